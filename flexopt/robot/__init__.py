@@ -1,0 +1,5 @@
+"""Robot descriptions and PCC kinematics (paper §3.2)."""
+from .robot import Robot, load_robot
+from .spec import RobotSpec, available_models, load_spec
+
+__all__ = ["Robot", "RobotSpec", "available_models", "load_robot", "load_spec"]

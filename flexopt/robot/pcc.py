@@ -1,0 +1,97 @@
+"""Piecewise-constant-curvature kinematics written once, symbolically, in CasADi (paper §3.2).
+
+Everything is expressed with the smooth, singularity-free parametrisation of reference notes §1:
+a module with bending vector (theta_x, theta_y) and length L, at fraction u of its length, is the
+exponential of a twist with angular part u (-theta_y, theta_x, 0) and linear part (0, 0, L u):
+
+    w = u^2 (theta_x^2 + theta_y^2),  A(w) = sin(sqrt w) / sqrt w,  B(w) = (1 - cos sqrt w) / w,
+    R(u) = I + A K + B K^2,           p(u) = L u [theta_x u B, theta_y u B, A].
+
+A and B are entire functions of w, evaluated from their Taylor series below ``SERIES_BELOW`` and in
+closed form (on a guarded argument) above it, so values *and* automatic derivatives are finite and
+exact at the straight pose, where the bending sensitivity is not zero.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+#: Below this w (rad^2) the Taylor series is used: its truncation error there is below 1e-16.
+SERIES_BELOW = 1e-2
+_A_SERIES = [(-1) ** k / math.factorial(2 * k + 1) for k in range(6)]
+_B_SERIES = [(-1) ** k / math.factorial(2 * k + 2) for k in range(6)]
+
+
+def _horner(w, coeffs):
+    out = coeffs[-1]
+    for c in reversed(coeffs[:-1]):
+        out = c + w * out
+    return out
+
+
+def arc_coefficients(w):
+    """(A(w), B(w)) of the exponential map, smooth in w = angle^2 (rad^2), including w = 0.
+
+    The closed form is evaluated on ``w_safe`` (1 where the series is used) so that its derivative
+    never sees 0/0 ("double where"); B uses the half-angle form 2 sin^2(x/2) / x^2, exact near 0.
+    """
+    small = w < SERIES_BELOW
+    w_safe = ca.if_else(small, 1.0, w)
+    x = ca.sqrt(w_safe)
+    a = ca.if_else(small, _horner(w, _A_SERIES), ca.sin(x) / x)
+    b = ca.if_else(small, _horner(w, _B_SERIES), 2 * ca.sin(x / 2) ** 2 / w_safe)
+    return a, b
+
+
+def rotation(omega):
+    """Rotation matrix exp([omega]x) of a rotation vector omega (3,), in rad."""
+    k = ca.skew(omega)
+    a, b = arc_coefficients(ca.dot(omega, omega))
+    return ca.SX.eye(3) + a * k + b * (k @ k)
+
+
+def module_transform(theta_x, theta_y, length, u):
+    """(R, p) of the frame at fraction u in [0, 1] of one module, in the module's base frame (m)."""
+    omega = ca.vertcat(-theta_y, theta_x, 0) * u
+    k = ca.skew(omega)
+    a, b = arc_coefficients(ca.dot(omega, omega))
+    rot = ca.SX.eye(3) + a * k + b * (k @ k)
+    pos = length * u * ca.vertcat(theta_x * u * b, theta_y * u * b, a)
+    return rot, pos
+
+
+def carrier_transform(q):
+    """(R, p) of the base of module 1 in the trocar frame: the carrier axis is e_z rotated by the
+    rotation vector (pivot_x, pivot_y, 0); the base lies on it at signed distance ``insertion``."""
+    rot = rotation(ca.vertcat(q[0], q[1], 0))
+    return rot, q[2] * rot[:, 2]
+
+
+def frame_expr(q, sigma, n_modules: int):
+    """Symbolic (R, p) of body index sigma in [0, M] (0 = base of module 1, M = tip).
+
+    Module m is taken at u_m = clip(sigma - m, 0, 1): modules before sigma contribute their whole
+    arc, those after it the identity, so one expression serves every sigma without branching.
+    """
+    rot, pos = carrier_transform(q)
+    for m in range(n_modules):
+        u = ca.fmin(ca.fmax(sigma - m, 0), 1)
+        r_m, p_m = module_transform(q[3 + 3 * m], q[4 + 3 * m], q[5 + 3 * m], u)
+        pos = pos + rot @ p_m
+        rot = rot @ r_m
+    return rot, pos
+
+
+def build_functions(n_modules: int) -> dict[str, ca.Function]:
+    """CasADi functions of one model size, built once: ``frame`` (q, sigma) -> (R, p) and
+    ``point`` (q, sigma) -> (p, dp/dq) with the Jacobian by automatic differentiation."""
+    n_dof = 3 + 3 * n_modules
+    q = ca.SX.sym("q", n_dof)
+    sigma = ca.SX.sym("sigma")
+    rot, pos = frame_expr(q, sigma, n_modules)
+    return {
+        "frame": ca.Function("frame", [q, sigma], [rot, pos], ["q", "sigma"], ["R", "p"]),
+        "point": ca.Function("point", [q, sigma], [pos, ca.jacobian(pos, q)],
+                             ["q", "sigma"], ["p", "J"]),
+    }

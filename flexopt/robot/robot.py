@@ -1,0 +1,214 @@
+"""The kinematic model of a flexible robot on a trocar carrier: the public ``Robot`` API.
+
+Conventions (public contract; SI units):
+- World frame = trocar frame: origin at the trocar point, z axis pointing into the patient.
+- q = [pivot_x, pivot_y, insertion, theta_x1, theta_y1, L1, ..., theta_xM, theta_yM, LM],
+  n_dof = 3 + 3M (rad, rad, m, then rad, rad, m per module).
+- Body index sigma in [0, M]: 0 = base of module 1, m = end of module m, M = the tip.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InputError
+from ..validation import as_array
+from . import pcc
+from .spec import RobotSpec, load_spec
+
+
+@lru_cache(maxsize=None)
+def _functions(n_modules: int) -> dict[str, ca.Function]:
+    # The kinematics depend only on M (lengths are part of q): build once per size, share by models.
+    return pcc.build_functions(n_modules)
+
+
+@lru_cache(maxsize=256)
+def _mapped(n_modules: int, kind: str, count: int) -> ca.Function:
+    # One call evaluates every body point: CasADi's per-call overhead dominates small functions.
+    return _functions(n_modules)[kind].map(count)
+
+
+class Robot:
+    """Kinematics of an M-module extensible PCC robot on a pivoting, inserting carrier.
+
+    Built from a :class:`RobotSpec`; see :func:`load_robot`. All lengths in metres, angles in
+    radians. Points are evaluated by compiled CasADi functions with AD Jacobians.
+    """
+
+    def __init__(self, spec: RobotSpec):
+        self.spec = spec
+        self.n_modules: int = spec.modules
+        self.n_dof: int = 3 + 3 * spec.modules
+        self.radius: float = spec.radius
+        self.rest_length: float = spec.rest_length
+        self.max_length: float = spec.rest_length * (1.0 + spec.max_elongation)
+        self.nominal_length: float = spec.rest_length * (1.0 + spec.nominal_elongation)
+        self.max_bending: float = spec.max_bending
+        self.max_pivot: float = spec.pivot
+        lower = [-spec.pivot, -spec.pivot, spec.insertion[0]]
+        upper = [spec.pivot, spec.pivot, spec.insertion[1]]
+        for _ in range(spec.modules):
+            lower += [-spec.max_bending, -spec.max_bending, spec.rest_length]
+            upper += [spec.max_bending, spec.max_bending, self.max_length]
+        #: Box limits of q (n_dof,). The bending limit |theta_m| <= max_bending and the tilt limit
+        #: |(pivot_x, pivot_y)| <= pivot are not boxes: see bending_angles and pivot_angle.
+        self.lower: np.ndarray = np.array(lower)
+        self.upper: np.ndarray = np.array(upper)
+        self._fun = _functions(spec.modules)
+
+    def __repr__(self) -> str:
+        return f"Robot({self.spec.name!r}, modules={self.n_modules})"
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    # -- indices into q ---------------------------------------------------------------------
+    @property
+    def length_indices(self) -> np.ndarray:
+        """Indices of L_1..L_M in q."""
+        return 5 + 3 * np.arange(self.n_modules)
+
+    @property
+    def bending_indices(self) -> np.ndarray:
+        """(M, 2) indices of (theta_x, theta_y) of each module in q."""
+        return np.stack([3 + 3 * np.arange(self.n_modules), 4 + 3 * np.arange(self.n_modules)], 1)
+
+    # -- checks -----------------------------------------------------------------------------
+    def check_q(self, q, name: str = "q") -> np.ndarray:
+        """q as a finite (n_dof,) array, or InputError naming the argument."""
+        return as_array(name, q, (self.n_dof,))
+
+    def _sigma(self, sigma) -> tuple[np.ndarray, bool]:
+        arr = np.asarray(sigma, dtype=float)
+        scalar = arr.ndim == 0
+        arr = as_array("sigma", np.atleast_1d(arr), (None,))
+        if arr.size and (arr.min() < 0 or arr.max() > self.n_modules):
+            bad = arr[(arr < 0) | (arr > self.n_modules)][0]
+            raise InputError(f"sigma must lie in [0, {self.n_modules}] (body index), got {bad:g}")
+        return arr, scalar
+
+    # -- configurations ---------------------------------------------------------------------
+    def initial_configuration(self) -> np.ndarray:
+        """The paper's start: straight modules at nominal length, tip exactly at the trocar, body
+        outside (insertion = -M L_nominal), carrier along the trocar axis."""
+        q = np.zeros(self.n_dof)
+        q[self.length_indices] = self.nominal_length
+        q[2] = -self.n_modules * self.nominal_length
+        return q
+
+    def module_lengths(self, q) -> np.ndarray:
+        """(M,) module lengths L_m, m."""
+        return self.check_q(q)[self.length_indices]
+
+    def bending_angles(self, q) -> np.ndarray:
+        """(M,) bending angles |theta_m| = hypot(theta_x, theta_y), rad."""
+        q = self.check_q(q)
+        return np.hypot(q[self.bending_indices[:, 0]], q[self.bending_indices[:, 1]])
+
+    def pivot_angle(self, q) -> float:
+        """Tilt of the carrier axis from the trocar axis, |(pivot_x, pivot_y)|, rad."""
+        q = self.check_q(q)
+        return float(np.hypot(q[0], q[1]))
+
+    def within_limits(self, q, tol: float = 0.0) -> bool:
+        """Whether q satisfies every hard limit (box, bending, tilt) within ``tol``."""
+        q = self.check_q(q)
+        return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol)
+                    and np.all(self.bending_angles(q) <= self.max_bending + tol)
+                    and self.pivot_angle(q) <= self.max_pivot + tol)
+
+    # -- kinematics -------------------------------------------------------------------------
+    def point(self, q, sigma) -> np.ndarray:
+        """Position (m) of body index sigma: (3,) for a scalar sigma, (n, 3) for an array."""
+        q = self.check_q(q)
+        s, scalar = self._sigma(sigma)
+        p, _ = _mapped(self.n_modules, "point", s.size)(q, s[None, :])
+        p = np.asarray(p).T
+        return p[0] if scalar else p
+
+    def point_jacobian(self, q, sigma) -> np.ndarray:
+        """d point / d q: (3, n_dof) for a scalar sigma, (n, 3, n_dof) for an array (m per unit
+        of q: m/rad for angles, dimensionless for lengths)."""
+        q = self.check_q(q)
+        s, scalar = self._sigma(sigma)
+        _, jac = _mapped(self.n_modules, "point", s.size)(q, s[None, :])
+        jac = np.asarray(jac).reshape(3, s.size, self.n_dof).transpose(1, 0, 2)
+        return jac[0] if scalar else jac
+
+    def points_and_jacobians(self, q, sigma) -> tuple[np.ndarray, np.ndarray]:
+        """Both of the above for an array of sigma in one compiled call: ((n, 3), (n, 3, n_dof))."""
+        q = self.check_q(q)
+        s, _ = self._sigma(sigma)
+        p, jac = _mapped(self.n_modules, "point", s.size)(q, s[None, :])
+        return np.asarray(p).T, np.asarray(jac).reshape(3, s.size, self.n_dof).transpose(1, 0, 2)
+
+    def frame(self, q, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+        """(R (3, 3), p (3,)) of the backbone frame at body index sigma; R[:, 2] is the tangent."""
+        q = self.check_q(q)
+        s, scalar = self._sigma(sigma)
+        if not scalar:
+            raise InputError(f"sigma must be a scalar for frame(), got shape {s.shape}")
+        rot, pos = self._fun["frame"](q, s[0])
+        return np.asarray(rot), np.asarray(pos).ravel()
+
+    def carrier_axis(self, q) -> np.ndarray:
+        """Unit vector (3,) of the carrier axis in the trocar frame."""
+        return self.frame(q, 0.0)[0][:, 2]
+
+    def distance_from_trocar(self, q, sigma) -> np.ndarray | float:
+        """Signed distance (m) from the trocar along the manipulator to body index sigma: insertion
+        plus arc length from the base; negative outside the patient. The paper's L (§4.1)."""
+        q = self.check_q(q)
+        s, scalar = self._sigma(sigma)
+        u = np.clip(s[:, None] - np.arange(self.n_modules)[None, :], 0.0, 1.0)
+        d = q[2] + u @ q[self.length_indices]
+        return float(d[0]) if scalar else d
+
+    def sigma_at_distance(self, q, distance) -> np.ndarray | float:
+        """Inverse of distance_from_trocar along the soft body: the body index whose signed
+        distance from the trocar is ``distance`` (m), clipped to [0, M]."""
+        q = self.check_q(q)
+        d = np.atleast_1d(np.asarray(distance, dtype=float))
+        edges = q[2] + np.concatenate([[0.0], np.cumsum(q[self.length_indices])])
+        sigma = np.interp(d, edges, np.arange(self.n_modules + 1.0))
+        return float(sigma[0]) if np.ndim(distance) == 0 else sigma
+
+    def backbone(self, q, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+        """Centre-line samples from the inner end of the body to the tip.
+
+        Includes the rigid shaft between the trocar and the base when the base is inside
+        (insertion > 0), then every module; the last sample is the tip. No two neighbours are
+        farther apart than ``spacing`` (m) along the curve (hence in space). Returns
+        (points (S, 3) in m, s (S,) signed distances from the trocar in m).
+        """
+        q = self.check_q(q)
+        if not (np.isfinite(spacing) and spacing > 0):
+            raise InputError(f"spacing must be a positive length in m, got {spacing!r}")
+        sig = [np.array([float(self.n_modules)])]
+        for m, length in enumerate(q[self.length_indices]):
+            n = max(1, int(np.ceil(length / spacing)))
+            sig.insert(m, m + np.arange(n) / n)
+        sigma = np.concatenate(sig)
+        points = self.point(q, sigma)
+        s = self.distance_from_trocar(q, sigma)
+        if q[2] > 0:
+            n = int(np.ceil(q[2] / spacing))
+            t = np.linspace(0.0, q[2], n + 1)[:-1]
+            points = np.vstack([t[:, None] * self.carrier_axis(q)[None, :], points])
+            s = np.concatenate([t, s])
+        return points, s
+
+
+def load_robot(name_or_path: str | Path | RobotSpec) -> Robot:
+    """Load a robot: a shipped model name (see ``models/``), a path to a model file, or a spec.
+
+    Raises ConfigError listing the available models for an unknown name, or naming the file, the
+    field and the value for an invalid file.
+    """
+    spec = name_or_path if isinstance(name_or_path, RobotSpec) else load_spec(name_or_path)
+    return Robot(spec)

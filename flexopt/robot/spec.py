@@ -1,0 +1,129 @@
+"""Robot descriptions: the plain, saveable data that defines a flexible robot (``models/*.yaml``).
+
+A :class:`RobotSpec` holds every number of a model file, validated; kinematics are built from it by
+:class:`flexopt.robot.Robot`. Units: metres and radians.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..data import shipped_dir
+from ..errors import ConfigError
+from ..validation import check_keys, integer, read_yaml, real
+
+REQUIRED = ("name", "modules", "rest_length", "radius", "max_elongation", "max_bending",
+            "nominal_elongation", "insertion", "pivot")
+OPTIONAL = ("description",)
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A multi-module extensible continuum robot on a trocar carrier (paper §3.2).
+
+    Attributes (SI units):
+        name: model name.
+        modules: number M of soft modules.
+        rest_length: L0 of each module, m.
+        radius: body radius, m.
+        max_elongation: module length L is in [L0, (1 + max_elongation) L0].
+        max_bending: largest bending angle |theta| of one module, rad.
+        nominal_elongation: the desired length is L0 (1 + nominal_elongation) (paper §5: 40 %).
+        insertion: (min, max) signed position of the base of module 1 along the carrier axis, m
+            (negative: outside the patient).
+        pivot: largest tilt of the carrier axis about the trocar point, rad.
+        description: free text.
+    """
+
+    name: str
+    modules: int
+    rest_length: float
+    radius: float
+    max_elongation: float
+    max_bending: float
+    nominal_elongation: float
+    insertion: tuple[float, float]
+    pivot: float
+    description: str = ""
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "<robot>") -> "RobotSpec":
+        """Validate a mapping of model fields; raise ConfigError naming source, field and value."""
+        check_keys(source, data, REQUIRED, OPTIONAL)
+        name = data["name"]
+        if not isinstance(name, str) or not name:
+            raise ConfigError(f"{source}: name must be a non-empty string, got {name!r}")
+        max_elong = real(source, "max_elongation", data["max_elongation"], gt=0)
+        ins = data["insertion"]
+        if not isinstance(ins, (list, tuple)) or len(ins) != 2:
+            raise ConfigError(f"{source}: insertion must be a list [min, max] in m, got {ins!r}")
+        lo = real(source, "insertion[0]", ins[0])
+        hi = real(source, "insertion[1]", ins[1], gt=lo)
+        description = data.get("description", "")
+        if not isinstance(description, str):
+            raise ConfigError(f"{source}: description must be a string, got {description!r}")
+        return cls(
+            name=name,
+            modules=integer(source, "modules", data["modules"], ge=1, le=64),
+            rest_length=real(source, "rest_length", data["rest_length"], gt=0),
+            radius=real(source, "radius", data["radius"], gt=0),
+            max_elongation=max_elong,
+            max_bending=real(source, "max_bending", data["max_bending"], gt=0, le=2 * 3.141592653589793),
+            nominal_elongation=real(source, "nominal_elongation", data["nominal_elongation"], ge=0,
+                                    le=max_elong),
+            insertion=(lo, hi),
+            pivot=real(source, "pivot", data["pivot"], ge=0, lt=3.141592653589793 / 2),
+            description=description,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The model-file mapping of this spec (``from_dict(to_dict())`` is the identity)."""
+        d = dataclasses.asdict(self)
+        d["insertion"] = list(self.insertion)
+        if not d["description"]:
+            del d["description"]
+        return d
+
+
+def models_dir() -> Path:
+    """The folder of the shipped model files (``models/`` of the source tree, installed as data)."""
+    return shipped_dir("models")
+
+
+def available_models() -> list[str]:
+    """Names of the shipped robot models."""
+    return sorted(p.stem for p in models_dir().glob("*.yaml"))
+
+
+def resolve_model_path(name_or_path: str | Path, relative_to: Path | None = None) -> Path:
+    """A shipped model name or a path (relative to ``relative_to`` if given) -> existing file path."""
+    text = str(name_or_path)
+    candidates = []
+    if text.endswith((".yaml", ".yml")) or "/" in text or "\\" in text:
+        path = Path(text)
+        if not path.is_absolute() and relative_to is not None:
+            path = relative_to / path
+        candidates.append(path)
+    else:
+        candidates.append(models_dir() / f"{text}.yaml")
+    for path in candidates:
+        if path.is_file():
+            return path
+    raise ConfigError(f"unknown robot model {text!r}: give a path to a model file or one of "
+                      f"{', '.join(available_models())}")
+
+
+def load_spec(name_or_path: str | Path, relative_to: Path | None = None) -> RobotSpec:
+    """Load and validate a model file by shipped name or path."""
+    path = resolve_model_path(name_or_path, relative_to)
+    return RobotSpec.from_dict(read_yaml(path), source=_display(path))
+
+
+def _display(path: Path) -> str:
+    """Show a shipped model as ``models/NAME.yaml``, any other file as given."""
+    try:
+        return f"models/{path.resolve().relative_to(models_dir().resolve())}"
+    except ValueError:
+        return str(path)

@@ -1,0 +1,97 @@
+"""Checks shared by every file format and public function: one-line errors that name the field.
+
+Model and problem files are validated field by field against a small schema so that a bad file
+is refused with ``<source>: <field> must be ..., got <value>`` and never half-loaded.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+import yaml
+
+from .errors import ConfigError, InputError
+
+
+def read_yaml(path: Path) -> dict:
+    """Read a YAML mapping from ``path``; refuse anything that is not a mapping, in one line."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{path}: is not valid YAML{where}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: must hold a mapping of fields, got {type(data).__name__}")
+    return data
+
+
+def check_keys(source: str, data: Mapping[str, Any], required: Iterable[str], optional: Iterable[str],
+               prefix: str = "") -> None:
+    """Refuse missing required keys and unknown keys (a typo must not be silently ignored)."""
+    required = list(required)
+    allowed = set(required) | set(optional)
+    for key in required:
+        if key not in data:
+            raise ConfigError(f"{source}: {prefix}{key} is missing (required)")
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(
+                f"{source}: {prefix}{key} is not a known field (allowed: {', '.join(sorted(allowed))})")
+
+
+def real(source: str, field: str, value: Any, *, gt: float | None = None, ge: float | None = None,
+         le: float | None = None, lt: float | None = None) -> float:
+    """A finite real number within the given bounds, or a ConfigError naming ``field``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{source}: {field} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{source}: {field} must be finite, got {value!r}")
+    for bound, ok, word in ((gt, lambda b: value > b, ">"), (ge, lambda b: value >= b, ">="),
+                            (lt, lambda b: value < b, "<"), (le, lambda b: value <= b, "<=")):
+        if bound is not None and not ok(bound):
+            raise ConfigError(f"{source}: {field} must be {word} {bound:g}, got {value:g}")
+    return value
+
+
+def integer(source: str, field: str, value: Any, *, ge: int | None = None, le: int | None = None) -> int:
+    """An integer within the given bounds, or a ConfigError naming ``field``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ConfigError(f"{source}: {field} must be an integer, got {value!r}")
+    if ge is not None and value < ge:
+        raise ConfigError(f"{source}: {field} must be >= {ge}, got {value}")
+    if le is not None and value > le:
+        raise ConfigError(f"{source}: {field} must be <= {le}, got {value}")
+    return int(value)
+
+
+def vector(source: str, field: str, value: Any, length: int) -> np.ndarray:
+    """A list of ``length`` finite numbers, or a ConfigError naming ``field``."""
+    if not isinstance(value, (list, tuple)) or len(value) != length:
+        raise ConfigError(f"{source}: {field} must be a list of {length} numbers, got {value!r}")
+    return np.array([real(source, f"{field}[{i}]", v) for i, v in enumerate(value)])
+
+
+def as_array(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
+    """Convert an API argument to a float array of ``shape`` (None = any size), finite everywhere.
+
+    Raises InputError naming ``name`` on a wrong shape, NaN or inf.
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be numeric, got {value!r}") from None
+    if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape)):
+        want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
+        raise InputError(f"{name} must have shape {want}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} must be finite, got NaN or inf at index "
+                         f"{tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])}")
+    return arr
