@@ -46,8 +46,7 @@ def _check_spd(name: str, mat: np.ndarray) -> None:
 
 def _check_sigma_hat(sigma_hat: Any) -> np.ndarray:
     """sigma_hat as a 0-d array (s meaning s*I, m^2) or a (D, D) SPD matrix (m^2)."""
-    arr = np.asarray(sigma_hat, dtype=float) if np.ndim(sigma_hat) == 0 else None
-    if arr is not None:
+    if np.ndim(sigma_hat) == 0:
         arr = as_array("sigma_hat", sigma_hat, ())
         if not arr > 0:
             raise InputError(f"sigma_hat must be > 0 (a variance in m^2), got {float(arr):g}")
