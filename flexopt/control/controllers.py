@@ -1,0 +1,289 @@
+"""Body controllers behind one interface: ``qp`` (default), ``pinv``, ``closest``, ``ik``.
+
+A controller knows the robot, its configuration and the tip commands it received; never the
+organs (paper §1): what it knows of free space it learned from the tip. Every ``step`` adds the
+current tip sample xi = [L_tip, P_tip] to the controller's online model (Algorithm 3, last line).
+Units: q in rad and m, tip velocity in m/s, dt in s, dq per step in q's units.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, InputError
+from ..learning import OnlineGMM, initial_model
+from ..robot import Robot
+from ..validation import as_array
+from .limits import active_limits, limit_violation, project_to_limits, step_limits
+from .qp import build_qp, check_solver, least_squares_rows, solve_qp
+from .settings import ControllerSettings
+from .targets import BodyTargets, body_targets, default_body_points, desired_distances
+from .trocar import trocar_task
+
+
+@dataclass
+class StepResult:
+    """One control step.
+
+    dq: (n_dof,) configuration step to apply (rad and m).
+    tip_residual: ||J_tip dq - v dt||, m (first order), against the whole command.
+    trocar_residual: distance of the body from the port after dq to first order, m (0 if no soft
+        body crosses the port).
+    status: "optimal", "trocar_relaxed", "tip_scaled", "solver_failed" or "unconstrained".
+    tip_scale: the fraction alpha of the tip command that was executed (1 = all of it).
+    scaled: whether the tip command had to be scaled to keep the hard limits.
+    trocar_relaxed: whether the hard trocar constraint was infeasible and became a penalty.
+    tube_slack: largest slack of the variability tube (0 = every point inside its tube).
+    active: names of the binding hard limits.
+    time_s: wall time of the step, s.
+    targets: the body targets used (None for ``ik``).
+    """
+
+    dq: np.ndarray
+    tip_residual: float
+    trocar_residual: float = 0.0
+    status: str = "optimal"
+    tip_scale: float = 1.0
+    scaled: bool = False
+    trocar_relaxed: bool = False
+    tube_slack: float = 0.0
+    active: list[str] = field(default_factory=list)
+    time_s: float = 0.0
+    targets: BodyTargets | None = None
+
+
+class Controller:
+    """Base class: the online model of free space and the per-step bookkeeping."""
+
+    name = "base"
+
+    def __init__(self, robot: Robot, settings: ControllerSettings | None = None):
+        self.robot = robot
+        self.settings = settings or ControllerSettings()
+        s = self.settings
+        self.sigma = (np.asarray(s.body_points, float) if s.body_points is not None
+                      else default_body_points(robot.n_modules))
+        if np.any(self.sigma > robot.n_modules) or np.any(self.sigma < 0):
+            raise ConfigError(f"controller: body_points must lie in [0, {robot.n_modules}], "
+                              f"got {list(self.sigma)}")
+        elong = robot.spec.nominal_elongation if s.nominal_elongation is None else s.nominal_elongation
+        self.nominal_length = robot.rest_length * (1.0 + elong)
+        self.model: OnlineGMM | None = None
+        self.steps = 0
+
+    def reset(self, q0) -> None:
+        """Initialise the online model from the robot's backbone at q0 (Algorithm 2)."""
+        q0 = self.robot.check_q(q0, "q0")
+        self.model = initial_model(self.robot, q0, lam=self.settings.lam,
+                                   exact_counts=self.settings.exact_counts)
+        self.steps = 0
+
+    def _check_step(self, q, tip_velocity, dt) -> tuple[np.ndarray, np.ndarray, float]:
+        q = self.robot.check_q(q)
+        v = as_array("tip_velocity", tip_velocity, (3,))
+        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+            raise InputError(f"dt must be a positive number of seconds, got {dt!r}")
+        if self.model is None:
+            self.reset(q)
+        return q, v, float(dt)
+
+    def step(self, q, tip_velocity, dt: float) -> StepResult:
+        """One control step from configuration q for the tip velocity command (m/s) over dt (s)."""
+        start = time.perf_counter()
+        q, v, dt = self._check_step(q, tip_velocity, dt)
+        result = self._step(q, v, dt)
+        if not np.all(np.isfinite(result.dq)):  # never emit NaN, whatever happened inside
+            result = StepResult(np.zeros_like(q), float(np.linalg.norm(v * dt)), status="solver_failed")
+        self._learn(q)
+        result.time_s = time.perf_counter() - start
+        return result
+
+    def _learn(self, q: np.ndarray) -> None:
+        m = float(self.robot.n_modules)
+        xi = np.concatenate([[self.robot.distance_from_trocar(q, m)], self.robot.point(q, m)])
+        self.model.update(xi)
+        self.steps += 1
+
+    def _targets(self, q: np.ndarray, dt: float) -> BodyTargets:
+        m = self.model
+        return body_targets(self.robot, q, m.priors, m.means, m.covariances, self.settings, dt,
+                            self.sigma, self.nominal_length)
+
+    def _step(self, q: np.ndarray, v: np.ndarray, dt: float) -> StepResult:
+        raise NotImplementedError
+
+
+def _tip(robot: Robot, q: np.ndarray) -> np.ndarray:
+    return robot.point_jacobian(q, float(robot.n_modules))
+
+
+class IKController(Controller):
+    """Minimal-norm IK of the tip alone, dq = J^+ v dt: the floor with no body control."""
+
+    name = "ik"
+
+    def _step(self, q, v, dt):
+        jac = _tip(self.robot, q)
+        dq = np.linalg.pinv(jac) @ (v * dt)
+        return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="unconstrained")
+
+
+class PinvController(Controller):
+    """The paper's RBBC, Algorithm 3 as printed: dq = J^+ theta + mean_i (I - J^+ J) J_i^+ V_i,
+    no limit handling (the simulator enforces physics). V_i from :mod:`flexopt.control.targets`."""
+
+    name = "pinv"
+
+    def _displacements(self, q, dt) -> tuple[np.ndarray, np.ndarray, BodyTargets]:
+        t = self._targets(q, dt)
+        return t.J, t.V, t
+
+    def _step(self, q, v, dt):
+        jac = _tip(self.robot, q)
+        jpinv = np.linalg.pinv(jac)
+        null = np.eye(self.robot.n_dof) - jpinv @ jac
+        jacs, disp, targets = self._displacements(q, dt)
+        dq_null = np.mean([null @ np.linalg.pinv(j) @ d for j, d in zip(jacs, disp)], axis=0)
+        dq = jpinv @ (v * dt) + dq_null
+        task = trocar_task(self.robot, q)
+        return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)),
+                          trocar_residual=task.residual(dq) if task else 0.0,
+                          status="unconstrained", targets=targets)
+
+
+class ClosestController(PinvController):
+    """The paper's closest-point baseline (§6.1): each control point is attracted to the nearest
+    demonstrated point in the 4-D [L, P] space (the tip samples, and the initial backbone); no
+    statistical model and no LQR. The same null-space merge as ``pinv``."""
+
+    name = "closest"
+
+    def reset(self, q0) -> None:
+        super().reset(q0)
+        points, s = self.robot.backbone(self.robot.check_q(q0, "q0"), self.robot.radius / 2)
+        self._demos = np.zeros((max(1024, 2 * len(s)), 4))
+        self._n_demos = len(s)
+        self._demos[:len(s)] = np.column_stack([s, points])
+
+    def _learn(self, q):
+        super()._learn(q)
+        if self._n_demos == len(self._demos):
+            self._demos = np.vstack([self._demos, np.zeros_like(self._demos)])
+        m = float(self.robot.n_modules)
+        self._demos[self._n_demos] = np.concatenate([[self.robot.distance_from_trocar(q, m)],
+                                                     self.robot.point(q, m)])
+        self._n_demos += 1
+
+    def _displacements(self, q, dt):
+        P, J = self.robot.points_and_jacobians(q, self.sigma)
+        delta = desired_distances(self.robot, q, self.sigma, self.nominal_length)
+        demos = self._demos[:self._n_demos]
+        query = np.column_stack([delta, P])
+        d2 = ((query[:, None, :] - demos[None, :, :]) ** 2).sum(-1)
+        nearest = demos[np.argmin(d2, axis=1), 1:]
+        V = min(self.settings.gain * dt, 1.0) * (nearest - P)
+        return J, V, None
+
+
+class QPController(Controller):
+    """The prioritized QP (our design): hard tip task, trocar, module length, bending, tilt,
+    insertion and rate limits; body tracking inside the learned variability tube in the null space
+    (see :mod:`flexopt.control.qp`). Fallbacks in order: trocar relaxed to a heavy penalty, then
+    the tip command scaled (same direction, largest feasible fraction), then a zero command."""
+
+    name = "qp"
+
+    def __init__(self, robot: Robot, settings: ControllerSettings | None = None):
+        super().__init__(robot, settings)
+        check_solver(self.settings.solver)
+        ang = robot.rest_length
+        self._damping_scale = np.array([ang, ang, 1.0] + [ang, ang, 1.0] * robot.n_modules)
+
+    def build(self, q, tip_velocity, dt: float, *, trocar_hard: bool = True, scale_tip: bool = False,
+              tip_scale: float = 1.0, targets: BodyTargets | None = None):
+        """The QP of this step without solving it (for inspection and tests)."""
+        q, v, dt = self._check_step(q, tip_velocity, dt)
+        s = self.settings
+        targets = targets if targets is not None else self._targets(q, dt)
+        lengths = q[self.robot.length_indices]
+        length_task = min(s.gain * dt, 1.0) * (self.nominal_length - lengths)
+        rows = least_squares_rows(targets, self.robot.n_dof, self.robot.length_indices, length_task,
+                                  s.length_weight, self._damping_scale, s.damping)
+        limits = step_limits(self.robot, q, s, dt)
+        problem = build_qp(rows, _tip(self.robot, q), v * dt, limits, targets, trocar_task(self.robot, q),
+                           trocar_hard=trocar_hard, trocar_weight=s.trocar_weight,
+                           tube_bound=s.tube_bound, tube_weight=s.tube_weight,
+                           length_unit=self.robot.rest_length, scale_tip=scale_tip, tip_scale=tip_scale)
+        return problem, limits, targets
+
+    def _step(self, q, v, dt):
+        solver = self.settings.solver
+        targets = self._targets(q, dt)
+        task = trocar_task(self.robot, q)
+        attempts = [dict(trocar_hard=True)] + ([dict(trocar_hard=False)] if task is not None else [])
+        for attempt in attempts:
+            problem, limits, _ = self.build(q, v, dt, targets=targets, **attempt)
+            x = solve_qp(problem, solver)
+            if x is not None:
+                return self._result(q, v, dt, x, problem, limits, targets, task,
+                                    "optimal" if attempt["trocar_hard"] else "trocar_relaxed")
+        # lexicographic fallback: the largest feasible fraction of the command, then the body
+        stage1, limits, _ = self.build(q, v, dt, targets=targets, trocar_hard=False, scale_tip=True)
+        x1 = solve_qp(stage1, solver)
+        if x1 is not None:
+            alpha = float(np.clip(x1[stage1.alpha_index], 0.0, 1.0))
+            # stage 2 a hair inside the largest fraction, so that it is not degenerate
+            inside = alpha * (1 - 1e-6)
+            stage2, _, _ = self.build(q, v, dt, targets=targets, trocar_hard=False, tip_scale=inside)
+            x2 = solve_qp(stage2, solver)
+            if x2 is not None:
+                return self._result(q, v, dt, x2, stage2, limits, targets, task, "tip_scaled", inside)
+            return self._result(q, v, dt, x1, stage1, limits, targets, task, "tip_scaled", alpha)
+        # nothing feasible (e.g. q measured outside its limits): step back inside, flagged
+        dq = project_to_limits(self.robot, q) - q
+        jac = _tip(self.robot, q)
+        return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="solver_failed",
+                          tip_scale=0.0, scaled=True, targets=targets)
+
+    def _result(self, q, v, dt, x, problem, limits, targets, task, status, alpha=1.0) -> StepResult:
+        n = problem.n_dq
+        dq = np.clip(x[:n], limits.lb, limits.ub)
+        if limit_violation(self.robot, q + dq) > 1e-12:
+            # the inscribed polygons make this unreachable from inside the limits; kept as the
+            # last guard of the contract "never emit a command that breaks a hard limit"
+            dq = project_to_limits(self.robot, q + dq) - q
+        n_t = len(problem.tube_points)
+        jac = _tip(self.robot, q)
+        return StepResult(
+            dq=dq,
+            tip_residual=float(np.linalg.norm(jac @ dq - v * dt)),
+            trocar_residual=task.residual(dq) if task else 0.0,
+            status=status, tip_scale=alpha, scaled=status == "tip_scaled",
+            trocar_relaxed=status in ("trocar_relaxed", "tip_scaled") and task is not None,
+            tube_slack=float(np.max(x[n:n + n_t], initial=0.0)),
+            active=active_limits(self.robot, q, dq, limits), targets=targets)
+
+
+CONTROLLERS: dict[str, type[Controller]] = {
+    "qp": QPController, "pinv": PinvController, "closest": ClosestController, "ik": IKController}
+
+
+def make_controller(name: str, robot: Robot, settings: ControllerSettings | dict[str, Any] | None = None,
+                    **overrides: Any) -> Controller:
+    """A controller by name ("qp" default, "pinv", "closest", "ik") for ``robot``.
+
+    ``settings`` is a :class:`ControllerSettings` or a mapping of overrides; keyword arguments
+    override single fields (validated: unknown names and bad values raise ConfigError).
+    """
+    if name not in CONTROLLERS:
+        raise ConfigError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
+    if isinstance(settings, ControllerSettings):
+        settings = settings.replace(**overrides) if overrides else settings
+    else:
+        merged = dict(settings or {})
+        merged.update(overrides)
+        settings = ControllerSettings.from_dict(merged)
+    return CONTROLLERS[name](robot, settings)

@@ -1,0 +1,129 @@
+"""Controller settings: one plain, saveable dataclass with documented defaults (SI units)."""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from ..errors import ConfigError
+from ..validation import integer, real
+
+SOLVERS = ("daqp", "osqp", "quadprog", "piqp", "clarabel", "proxqp", "highs", "cvxopt", "ecos",
+           "scs", "qpalm", "qpoases", "gurobi", "mosek", "hpipm", "qpswift", "kvxopt", "sip", "jaxopt_osqp")
+
+
+@dataclass
+class ControllerSettings:
+    """Settings shared by every controller (each uses the ones it needs).
+
+    Learning (paper §4.2, §5.1):
+        lam: DP-means splitting distance lambda, m; None = the module rest length L0 (paper).
+        exact_counts: use exact per-component counts instead of the authors' update (see OnlineGMM).
+    Body targets (paper Algorithm 3, eq. 11):
+        body_points: body indices sigma of the controlled points; None = the middle and the end
+            of every module but the tip (0.5, 1, ..., M - 0.5).
+        nominal_elongation: desired elongation of every module (L = L0 (1 + e)); None = the
+            model's nominal_elongation (paper §5: 0.4).
+        R: LQR control weight (paper eq. 3), dimensionless: lengths are measured in units of L0
+            inside the LQR, so the paper's R = 0.1 keeps its meaning across robot sizes.
+        ds: arc-length step of the LQR grid, m; None = L0 / 5.
+        infinite_horizon: use the paper's stationary eq. 9 instead of the finite-horizon LQR.
+        gain: null-space gain toward the targets, 1/s (the displacement applied per step is
+            gain * dt * w * e, w = 1 - exp(-e' Sigma^-1 e / 2) the covariance weight).
+    QP (``qp`` controller):
+        tube_bound: largest Mahalanobis distance of a controlled point from its target (the
+            variability tube learned by GMR), dimensionless; <= 0 disables the tube.
+        tube_weight: penalty on the tube slack (linear and quadratic), per unit of Mahalanobis
+            distance, relative to the tracking cost measured in units of L0.
+        trocar_weight: weight of the trocar residual, relative to the body tracking rows, when the
+            hard trocar constraint is infeasible (dimensionless).
+        length_weight: weight of the task that pulls module lengths to nominal, dimensionless.
+        damping: weight of ||D dq||^2 (D = L0 on angles, 1 on lengths, so in m^2).
+        polygon_sides: sides of the inscribed polygons that linearise the bending and tilt limits.
+        solver: qpsolvers backend ("daqp" default; "osqp", "quadprog", "piqp", "clarabel", ...).
+    Step bounds (every controller that handles limits): largest rates, per second.
+        pivot_rate (rad/s), insertion_rate (m/s), bending_rate (rad/s), length_rate (m/s).
+    """
+
+    lam: float | None = None
+    exact_counts: bool = False
+    body_points: tuple[float, ...] | None = None
+    nominal_elongation: float | None = None
+    R: float = 0.1
+    ds: float | None = None
+    infinite_horizon: bool = False
+    gain: float = 10.0
+    tube_bound: float = 3.0
+    tube_weight: float = 1e4
+    trocar_weight: float = 1e4
+    length_weight: float = 0.05
+    damping: float = 1e-3
+    polygon_sides: int = 16
+    solver: str = "daqp"
+    pivot_rate: float = 1.0
+    insertion_rate: float = 0.1
+    bending_rate: float = 4.0
+    length_rate: float = 0.1
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None, source: str = "controller") -> "ControllerSettings":
+        """Validate a mapping of overrides; unknown keys and bad values raise ConfigError."""
+        data = dict(data or {})
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        values: dict[str, Any] = {}
+        for key, value in data.items():
+            if key not in names:
+                raise ConfigError(f"{source}: {key} is not a controller setting "
+                                  f"(known: {', '.join(sorted(names))})")
+            values[key] = _check(source, key, value)
+        return cls(**values)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping (``from_dict(to_dict())`` gives the same settings)."""
+        d = dataclasses.asdict(self)
+        if d["body_points"] is not None:
+            d["body_points"] = list(d["body_points"])
+        return d
+
+    def replace(self, **changes: Any) -> "ControllerSettings":
+        """A copy with validated changes."""
+        merged = self.to_dict()
+        merged.update(changes)
+        return ControllerSettings.from_dict(merged)
+
+
+_POSITIVE = {"R", "gain", "tube_weight", "trocar_weight", "pivot_rate", "insertion_rate",
+             "bending_rate", "length_rate"}
+_NONNEGATIVE = {"length_weight", "damping"}
+
+
+def _check(source: str, key: str, value: Any) -> Any:
+    where = f"{source}.{key}"
+    if key in ("exact_counts", "infinite_horizon"):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
+        return value
+    if key == "solver":
+        if not isinstance(value, str) or value not in SOLVERS:
+            raise ConfigError(f"{source}: {key} must be one of {', '.join(SOLVERS)}, got {value!r}")
+        return value
+    if key == "polygon_sides":
+        return integer(source, key, value, ge=4, le=256)
+    if key == "body_points":
+        if value is None:
+            return None
+        if not isinstance(value, (list, tuple)) or not value:
+            raise ConfigError(f"{source}: {key} must be a non-empty list of body indices, got {value!r}")
+        return tuple(real(source, f"{key}[{i}]", v, ge=0) for i, v in enumerate(value))
+    if key in ("lam", "ds", "nominal_elongation"):
+        if value is None:
+            return None
+        return real(source, key, value, ge=0 if key == "nominal_elongation" else None,
+                    gt=None if key == "nominal_elongation" else 0)
+    if key == "tube_bound":
+        return real(source, key, value)
+    if key in _POSITIVE:
+        return real(source, key, value, gt=0)
+    if key in _NONNEGATIVE:
+        return real(source, key, value, ge=0)
+    raise AssertionError(where)  # every field is handled above

@@ -1,0 +1,288 @@
+"""Constraint-satisfaction suite of the body controllers (issue 4).
+
+Property-based over random robots (2-6 modules), configurations inside the limits (exactly straight
+and exactly at limits included), feasible and infeasible tip commands and random mixtures.
+Feasibility is decided independently of the QP path, by a linear program (scipy's HiGHS).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import qpsolvers
+from hypothesis import HealthCheck, given, settings, strategies as st
+from scipy.optimize import linprog
+
+import flexopt
+from flexopt.control import ControllerSettings, make_controller
+from flexopt.control.limits import limit_violation, step_limits
+from flexopt.control.trocar import trocar_task
+from flexopt.learning import OnlineGMM
+from flexopt.robot import RobotSpec
+
+DT = 0.01
+
+
+def make_robot(modules: int, rest: float = 0.05, radius: float = 0.02) -> flexopt.Robot:
+    return flexopt.load_robot(RobotSpec(name=f"r{modules}", modules=modules, rest_length=rest,
+                                        radius=radius, max_elongation=0.8, max_bending=3.0,
+                                        nominal_elongation=0.4, insertion=(-0.4, 0.3), pivot=0.6))
+
+
+def random_configuration(robot, rng, mode: str) -> np.ndarray:
+    """A configuration inside every hard limit; mode 'random', 'straight' or 'limits'."""
+    q = robot.initial_configuration()
+    q[2] = rng.uniform(max(robot.lower[2], -robot.n_modules * robot.max_length * 0.95), 0.25)
+    tilt = rng.uniform(0, robot.max_pivot * 0.9)
+    ang = rng.uniform(0, 2 * np.pi)
+    q[0], q[1] = tilt * np.cos(ang), tilt * np.sin(ang)
+    for m, (ix, iy) in enumerate(robot.bending_indices):
+        li = robot.length_indices[m]
+        if mode == "straight":
+            q[ix] = q[iy] = 0.0
+            q[li] = rng.uniform(robot.rest_length, robot.max_length)
+        elif mode == "limits":
+            a = rng.uniform(0, 2 * np.pi)
+            q[ix], q[iy] = robot.max_bending * np.cos(a), robot.max_bending * np.sin(a)
+            q[li] = robot.max_length if rng.random() < 0.5 else robot.rest_length
+        else:
+            bend = rng.uniform(0, 0.6 * robot.max_bending)
+            a = rng.uniform(0, 2 * np.pi)
+            q[ix], q[iy] = bend * np.cos(a), bend * np.sin(a)
+            q[li] = rng.uniform(robot.rest_length, robot.max_length)
+    if mode == "limits":
+        q[0], q[1] = robot.max_pivot * np.cos(ang), robot.max_pivot * np.sin(ang)
+    return q
+
+
+def random_mixture(robot, q, rng) -> OnlineGMM:
+    """A random model of explored space around the current body (K components in [L, P])."""
+    k = int(rng.integers(2, 12))
+    sig = np.linspace(0, robot.n_modules, k)
+    pts = robot.point(q, sig) + rng.normal(0, robot.radius, (k, 3))
+    dist = robot.distance_from_trocar(q, sig) + rng.normal(0, robot.radius, k)
+    means = np.column_stack([dist, pts])
+    covs = []
+    for _ in range(k):
+        a = rng.normal(0, robot.radius, (4, 4))
+        covs.append(a @ a.T + (robot.radius ** 2) * np.eye(4))
+    pri = rng.dirichlet(np.ones(k))
+    return OnlineGMM.from_mixture(pri, means, np.array(covs), 100, robot.rest_length,
+                                  robot.radius ** 2 * np.eye(4))
+
+
+def lp_feasible(a_eq, b_eq, limits) -> bool:
+    """Is there a dq with a_eq dq = b_eq inside the step's linear limits? (independent of the QP)"""
+    res = linprog(np.zeros(a_eq.shape[1]), A_ub=limits.G, b_ub=limits.h, A_eq=a_eq, b_eq=b_eq,
+                  bounds=list(zip(limits.lb, limits.ub)), method="highs")
+    return res.status == 0
+
+
+def constraint_case(data):
+    modules = data.draw(st.integers(2, 6), label="modules")
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1), label="seed"))
+    mode = data.draw(st.sampled_from(["random", "straight", "limits"]), label="mode")
+    speed = data.draw(st.sampled_from([0.005, 0.03, 0.3, 5.0]), label="speed")
+    robot = make_robot(modules)
+    q = random_configuration(robot, rng, mode)
+    direction = rng.normal(size=3)
+    v = speed * direction / np.linalg.norm(direction)
+    return robot, q, v, rng
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_qp_keeps_hard_limits_and_meets_feasible_tasks(data):
+    robot, q, v, rng = constraint_case(data)
+    ctrl = make_controller("qp", robot)
+    ctrl.reset(q)
+    ctrl.model = random_mixture(robot, q, rng)
+    assert limit_violation(robot, q) <= 1e-12
+    result = ctrl.step(q, v, DT)
+    dq = result.dq
+    assert np.all(np.isfinite(dq))
+    assert limit_violation(robot, q + dq) <= 1e-9
+    limits = step_limits(robot, q, ctrl.settings, DT)
+    assert np.all(dq >= limits.lb - 1e-9) and np.all(dq <= limits.ub + 1e-9)  # rate bounds too
+    jac = robot.point_jacobian(q, float(robot.n_modules))
+    tip_ok = lp_feasible(jac, v * DT, limits)
+    if tip_ok:
+        assert result.tip_residual <= 1e-9, result.status
+        assert not result.scaled
+        task = trocar_task(robot, q)
+        if task is not None and lp_feasible(np.vstack([jac, task.jacobian]),
+                                            np.concatenate([v * DT, -task.offset]), limits):
+            assert task.residual(dq) <= 1e-9
+            assert result.status == "optimal"
+    else:
+        assert result.scaled
+        # the executed part keeps the command's direction: J dq = alpha v dt
+        np.testing.assert_allclose(jac @ dq, result.tip_scale * v * DT, atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_every_controller_is_finite_and_qp_recovers(data):
+    robot, q, v, rng = constraint_case(data)
+    for name in ("qp", "pinv", "closest", "ik"):
+        ctrl = make_controller(name, robot)
+        ctrl.reset(q)
+        for _ in range(3):
+            result = ctrl.step(q, v, DT)
+            assert np.all(np.isfinite(result.dq)), name
+            if name == "qp":
+                assert limit_violation(robot, q + result.dq) <= 1e-9
+                q = q + result.dq
+
+
+def analytic_null_space_solution(a_ls, b_ls, c_eq, d_eq):
+    """argmin ||A dq - b||^2 subject to C dq = d, by the null space of C (no limits)."""
+    particular = np.linalg.pinv(c_eq) @ d_eq
+    _, sv, vt = np.linalg.svd(c_eq)
+    basis = vt[np.sum(sv > 1e-12):].T
+    z = np.linalg.lstsq(a_ls @ basis, b_ls - a_ls @ particular, rcond=None)[0]
+    return particular + basis @ z
+
+
+@pytest.mark.parametrize("modules, insertion", [(2, -0.05), (3, 0.02), (4, -0.12)])
+def test_qp_without_active_limits_equals_null_space_least_squares(modules, insertion):
+    robot = make_robot(modules)
+    rng = np.random.default_rng(modules)
+    q = random_configuration(robot, rng, "random")
+    q[robot.length_indices] = robot.nominal_length
+    q[2] = insertion
+    # straight modules up to the port, so that the body passes through it: the trocar task has
+    # no offset to correct and no limit binds
+    outside = int(np.ceil(-insertion / robot.nominal_length)) if insertion < 0 else 0
+    q[robot.bending_indices[:outside].ravel()] = 0.0
+    ctrl = make_controller("qp", robot, tube_bound=0.0, gain=0.5)  # small steps: no rate bound binds
+    ctrl.reset(q)
+    ctrl.model = random_mixture(robot, q, rng)
+    v = np.array([0.003, -0.002, 0.004])
+    problem, limits, targets = ctrl.build(q, v, DT)
+    result = ctrl.step(q, v, DT)
+    assert result.active == [], result.active
+    jac = robot.point_jacobian(q, float(modules))
+    c_eq, d_eq = jac, v * DT
+    task = trocar_task(robot, q)
+    if task is not None:
+        c_eq, d_eq = np.vstack([jac, task.jacobian]), np.concatenate([d_eq, -task.offset])
+    # the cost rebuilt here from the targets, not taken from the QP
+    s = ctrl.settings
+    d = np.ones(robot.n_dof)
+    d[[0, 1]] = robot.rest_length
+    d[robot.bending_indices.ravel()] = robot.rest_length
+    sel = np.zeros((modules, robot.n_dof))
+    sel[np.arange(modules), robot.length_indices] = 1.0
+    lengths = q[robot.length_indices]
+    a_ls = np.vstack([targets.J.reshape(-1, robot.n_dof), np.sqrt(s.length_weight) * sel,
+                      np.sqrt(s.damping) * np.diag(d)])
+    b_ls = np.concatenate([targets.V.ravel(),
+                           np.sqrt(s.length_weight) * min(s.gain * DT, 1) * (ctrl.nominal_length - lengths),
+                           np.zeros(robot.n_dof)])
+    expected = analytic_null_space_solution(a_ls, b_ls, c_eq, d_eq)
+    assert np.linalg.norm(result.dq - expected) <= 1e-8 * max(np.linalg.norm(expected), 1e-6)
+
+
+def test_pinv_equals_algorithm_3():
+    robot = make_robot(3)
+    rng = np.random.default_rng(1)
+    q = random_configuration(robot, rng, "random")
+    ctrl = make_controller("pinv", robot)
+    ctrl.reset(q)
+    ctrl.model = random_mixture(robot, q, rng)
+    v = np.array([0.01, 0.0, 0.02])
+    result = ctrl.step(q, v, DT)
+    t = result.targets
+    jac = robot.point_jacobian(q, 3.0)
+    # null-space projector from an orthonormal basis, pseudo-inverses by least squares
+    _, sv, vt = np.linalg.svd(jac)
+    basis = vt[np.sum(sv > 1e-12):].T
+    proj = basis @ basis.T
+    terms = [proj @ np.linalg.lstsq(t.J[i], t.V[i], rcond=None)[0] for i in range(len(t.sigma))]
+    expected = np.linalg.lstsq(jac, v * DT, rcond=None)[0] + np.mean(terms, axis=0)
+    np.testing.assert_allclose(result.dq, expected, atol=1e-12)
+
+
+BACKENDS = [s for s in ("daqp", "osqp", "quadprog", "piqp", "clarabel", "proxqp")
+            if s in qpsolvers.available_solvers]
+
+
+@pytest.mark.parametrize("solver", [s for s in BACKENDS if s != "daqp"])
+def test_backends_agree(solver):
+    robot = make_robot(3)
+    rng = np.random.default_rng(3)
+    for mode in ("random", "limits", "straight"):
+        q = random_configuration(robot, rng, mode)
+        v = rng.normal(size=3) * 0.02
+        steps = {}
+        for name in ("daqp", solver):
+            ctrl = make_controller("qp", robot, solver=name)
+            ctrl.reset(q)
+            ctrl.model = random_mixture(robot, q, np.random.default_rng(7))
+            steps[name] = ctrl.step(q, v, DT)
+        assert steps[solver].status == steps["daqp"].status
+        np.testing.assert_allclose(steps[solver].dq, steps["daqp"].dq, atol=1e-6)
+
+
+def test_infeasible_command_is_scaled_in_its_direction():
+    robot = make_robot(2)
+    q = robot.initial_configuration()
+    q[2] = -0.05
+    ctrl = make_controller("qp", robot)
+    ctrl.reset(q)
+    v = np.array([0.0, 3.0, 3.0])  # far beyond the rate bounds
+    result = ctrl.step(q, v, DT)
+    assert result.scaled and result.status == "tip_scaled"
+    assert 0 < result.tip_scale < 1
+    jac = robot.point_jacobian(q, 2.0)
+    np.testing.assert_allclose(jac @ result.dq, result.tip_scale * v * DT, atol=1e-10)
+    assert limit_violation(robot, q + result.dq) == 0.0
+
+
+def test_measured_q_outside_limits_is_brought_back():
+    robot = make_robot(2)
+    q = robot.initial_configuration()
+    q[robot.length_indices[0]] = robot.max_length + 1e-3  # noise on the measurement
+    ctrl = make_controller("qp", robot)
+    ctrl.reset(robot.initial_configuration())
+    result = ctrl.step(q, np.array([0, 0, 0.01]), DT)
+    assert limit_violation(robot, q + result.dq) <= 1e-12
+    assert np.all(np.isfinite(result.dq))
+
+
+def test_targets_pull_toward_the_lqr_curve():
+    robot = make_robot(2)
+    q = robot.initial_configuration()
+    q[2] = 0.02
+    ctrl = make_controller("pinv", robot)
+    ctrl.reset(q)
+    q_off = q.copy()
+    q_off[3] = 0.4  # bend module 1: its points leave the learned straight path
+    t = ctrl.step(q_off, np.zeros(3), DT).targets
+    assert np.all(np.einsum("ni,ni->n", t.V, t.target - t.P) > 0)  # V points to the target
+    assert np.all((t.weight >= 0) & (t.weight <= 1))
+    # the LQR curve starts at the trocar along the carrier axis
+    np.testing.assert_allclose(t.curve[0], 0.0, atol=1e-12)
+
+
+def test_settings_are_validated_and_round_trip():
+    s = ControllerSettings.from_dict({"R": 0.01, "solver": "osqp", "body_points": [0.5, 1.0]})
+    assert ControllerSettings.from_dict(s.to_dict()) == s
+    with pytest.raises(flexopt.ConfigError, match="R must be > 0, got -1"):
+        ControllerSettings.from_dict({"R": -1})
+    with pytest.raises(flexopt.ConfigError, match="gains is not a controller setting"):
+        ControllerSettings.from_dict({"gains": 1})
+    with pytest.raises(flexopt.ConfigError, match="unknown controller 'foo'"):
+        make_controller("foo", make_robot(2))
+
+
+def test_step_arguments_are_checked():
+    robot = make_robot(2)
+    ctrl = make_controller("qp", robot)
+    q = robot.initial_configuration()
+    with pytest.raises(flexopt.InputError, match="tip_velocity must be finite"):
+        ctrl.step(q, [np.nan, 0, 0], DT)
+    with pytest.raises(flexopt.InputError, match="q must have shape"):
+        ctrl.step(q[:3], [0, 0, 0], DT)
+    with pytest.raises(flexopt.InputError, match="dt must be a positive"):
+        ctrl.step(q, [0, 0, 0], -1.0)
