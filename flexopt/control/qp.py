@@ -155,8 +155,9 @@ def _solve_daqp(problem: QPProblem) -> np.ndarray | None:
     lower = np.concatenate([np.maximum(problem.lb, -big), np.full(n_in, -big), problem.b])
     sense = np.zeros(len(upper), dtype=np.intc)
     sense[n_box + n_in:] = 5  # active + immutable: equality
+    # primal_tol: daqp's default (1e-6) lets a step overshoot a bound by up to that much
     x, _, exitflag, _ = daqp.solve(problem.P, problem.c, np.vstack([problem.G, problem.A]),
-                                   upper, lower, sense)
+                                   upper, lower, sense, primal_tol=1e-11)
     return x if exitflag > 0 else None
 
 
@@ -194,6 +195,16 @@ def _refine(problem: QPProblem, x: np.ndarray, guess_tol: float = 1e-6) -> np.nd
     return out
 
 
+def _polish(problem: QPProblem, x: np.ndarray) -> np.ndarray:
+    """The exact active-set solution near x, or x itself when no guess of the active set works."""
+    # the looser the iterate, the wider the band in which constraints count as binding
+    for guess in (1e-7, 1e-6, 1e-5, 1e-4):
+        refined = _refine(problem, x, guess)
+        if refined is not None and _feasible(problem, refined, 1e-10):
+            return refined
+    return x
+
+
 def _feasible(problem: QPProblem, x: np.ndarray, tol: float) -> bool:
     return bool(np.all(np.isfinite(x)) and np.max(problem.G @ x - problem.h, initial=0.0) <= tol
                 and np.max(np.abs(problem.A @ x - problem.b), initial=0.0) <= tol
@@ -214,12 +225,7 @@ def solve_qp(problem: QPProblem, solver: str) -> np.ndarray | None:
             # an iterate that stopped at its iteration limit may still sit on the right active set
             x = qpsolvers.solve_problem(qp, solver=solver, **SOLVER_OPTIONS.get(solver, {})).x
             if x is not None and np.all(np.isfinite(x)):
-                # the looser the iterate, the wider the band in which constraints count as binding
-                for guess in (1e-7, 1e-6, 1e-5, 1e-4):
-                    refined = _refine(problem, x, guess)
-                    if refined is not None and _feasible(problem, refined, 1e-10):
-                        x = refined
-                        break
+                x = _polish(problem, x)
     except Exception:  # a backend that raises on an infeasible problem means "no solution"
         return None
     if x is None or not _feasible(problem, x, 1e-10):
