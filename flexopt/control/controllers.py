@@ -21,6 +21,7 @@ from .limits import active_limits, limit_violation, project_to_limits, step_limi
 from .qp import build_qp, check_solver, least_squares_rows, solve_qp
 from .settings import ControllerSettings
 from .targets import BodyTargets, body_targets, default_body_points, desired_distances
+from .timing import StepTimer
 from .trocar import trocar_task
 
 
@@ -73,6 +74,8 @@ class Controller:
         self.nominal_length = robot.rest_length * (1.0 + elong)
         self.model: OnlineGMM | None = None
         self.steps = 0
+        #: Optional clock of the parts of each step (see :mod:`flexopt.control.timing`).
+        self.timer: StepTimer | None = None
 
     def reset(self, q0) -> None:
         """Initialise the online model from the robot's backbone at q0 (Algorithm 2)."""
@@ -97,7 +100,11 @@ class Controller:
         result = self._step(q, v, dt)
         if not np.all(np.isfinite(result.dq)):  # never emit NaN, whatever happened inside
             result = StepResult(np.zeros_like(q), float(np.linalg.norm(v * dt)), status="solver_failed")
+        if self.timer:
+            self.timer.lap("result")
         self._learn(q)
+        if self.timer:
+            self.timer.lap("model_update")
         result.time_s = time.perf_counter() - start
         return result
 
@@ -110,7 +117,7 @@ class Controller:
     def _targets(self, q: np.ndarray, dt: float) -> BodyTargets:
         m = self.model
         return body_targets(self.robot, q, m.priors, m.means, m.covariances, self.settings, dt,
-                            self.sigma, self.nominal_length)
+                            self.sigma, self.nominal_length, timer=self.timer)
 
     def _step(self, q: np.ndarray, v: np.ndarray, dt: float) -> StepResult:
         raise NotImplementedError
@@ -143,11 +150,13 @@ class PinvController(Controller):
 
     def _step(self, q, v, dt):
         jac = _tip(self.robot, q)
+        jacs, disp, targets = self._displacements(q, dt)
         jpinv = np.linalg.pinv(jac)
         null = np.eye(self.robot.n_dof) - jpinv @ jac
-        jacs, disp, targets = self._displacements(q, dt)
         dq_null = np.mean([null @ np.linalg.pinv(j) @ d for j, d in zip(jacs, disp)], axis=0)
         dq = jpinv @ (v * dt) + dq_null
+        if self.timer:
+            self.timer.lap("pinv")
         task = trocar_task(self.robot, q)
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)),
                           trocar_residual=task.residual(dq) if task else 0.0,
@@ -221,12 +230,19 @@ class QPController(Controller):
 
     def _step(self, q, v, dt):
         solver = self.settings.solver
+        timer = self.timer
         targets = self._targets(q, dt)
         task = trocar_task(self.robot, q)
+        if timer:
+            timer.lap("kinematics")
         attempts = [dict(trocar_hard=True)] + ([dict(trocar_hard=False)] if task is not None else [])
         for attempt in attempts:
             problem, limits, _ = self.build(q, v, dt, targets=targets, **attempt)
+            if timer:
+                timer.lap("qp_build")
             x = solve_qp(problem, solver)
+            if timer:
+                timer.lap("qp_solve")
             if x is not None:
                 return self._result(q, v, dt, x, problem, limits, targets, task,
                                     "optimal" if attempt["trocar_hard"] else "trocar_relaxed")

@@ -21,6 +21,7 @@ import numpy as np
 from ..learning import gmr, lqr_track
 from ..robot import Robot
 from .settings import ControllerSettings
+from .timing import StepTimer
 
 
 @dataclass
@@ -58,11 +59,15 @@ def desired_distances(robot: Robot, q: np.ndarray, sigma: np.ndarray, nominal_le
 
 def body_targets(robot: Robot, q: np.ndarray, priors: np.ndarray, means: np.ndarray,
                  covariances: np.ndarray, settings: ControllerSettings, dt: float,
-                 sigma: np.ndarray, nominal_length: float) -> BodyTargets:
-    """Targets, tube covariances and displacements of the controlled points (Algorithm 3)."""
+                 sigma: np.ndarray, nominal_length: float, *, timer: StepTimer | None = None
+                 ) -> BodyTargets:
+    """Targets, tube covariances and displacements of the controlled points (Algorithm 3).
+    ``timer``: optional clock of the parts (kinematics, gmr, lqr, targets)."""
     P, J = robot.points_and_jacobians(q, sigma)
     delta = desired_distances(robot, q, sigma, nominal_length)
     axis = robot.carrier_axis(q)
+    if timer:
+        timer.lap("kinematics")
     target = delta[:, None] * axis[None, :]
     cov = np.repeat((robot.radius ** 2 * np.eye(3))[None], len(sigma), axis=0)
     tip_distance = robot.distance_from_trocar(q, float(robot.n_modules))
@@ -76,9 +81,13 @@ def body_targets(robot: Robot, q: np.ndarray, priors: np.ndarray, means: np.ndar
         curve_s = np.linspace(0.0, tip_distance, n)
         queries = np.concatenate([curve_s, delta[inside]])
         mu, sig = gmr(priors, means, covariances, queries, [0], [1, 2, 3])
+        if timer:
+            timer.lap("gmr")
         x0 = np.concatenate([np.zeros(3), axis])
         lqr = lqr_track(mu[:n], sig[:n], curve_s[1] - curve_s[0], R=settings.R, x0=x0,
                         length_scale=robot.rest_length, infinite_horizon=settings.infinite_horizon)
+        if timer:
+            timer.lap("lqr")
         curve, mean_path = lqr.x, mu[:n]
         target[inside] = lqr.at(delta[inside])
         cov[inside] = sig[n:]
@@ -86,4 +95,6 @@ def body_targets(robot: Robot, q: np.ndarray, priors: np.ndarray, means: np.ndar
     maha = np.sqrt(np.einsum("ni,ni->n", error, np.linalg.solve(cov, error[..., None])[..., 0]))
     weight = 1.0 - np.exp(-0.5 * maha ** 2)
     V = (min(settings.gain * dt, 1.0) * weight)[:, None] * error
+    if timer:
+        timer.lap("targets")
     return BodyTargets(sigma, delta, P, J, target, cov, error, maha, weight, V, curve_s, curve, mean_path)

@@ -1,0 +1,236 @@
+"""Step-latency and memory benchmark of the body controllers (issue 6).
+
+    python benchmarks/run.py [--quick] [--out FILE.json] [--markdown FILE.md]
+
+For every size (modules M, mixture components K) a ``qp`` and a ``pinv`` loop run the same
+scenario (benchmarks/scenario.py) with their steps interleaved, alternating which goes first, so
+that a noisy machine slows both alike and their ratio holds. After a warm-up, every step is timed
+with time.perf_counter_ns, whole and by part (the controllers' optional StepTimer hook). Then one
+long ``qp`` run records the resident memory. Writes JSON, prints a table, optionally a Markdown
+file with the table and the machine.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scenario import Loop, make_robot  # noqa: E402
+
+import flexopt  # noqa: E402
+from flexopt.control.timing import StepTimer  # noqa: E402
+
+CONTROLLERS = ("qp", "pinv")
+#: The sizes swept: M at K = 32, and K at M = 3 (the reference size is M = 3, K = 32).
+MODULES = (2, 3, 4, 6, 8)
+COMPONENTS = (8, 32, 128, 256)
+REFERENCE = (3, 32)
+PARTS = ("kinematics", "gmr", "lqr", "targets", "qp_build", "qp_solve", "pinv", "result",
+         "model_update")
+#: Targets of issue 6 for the reference size (us) and the qp / pinv ratio of medians.
+TARGET_MEDIAN_US, TARGET_P99_US, TARGET_RATIO = 500.0, 1500.0, 1.5
+
+
+def sizes() -> list[tuple[int, int]]:
+    """Every (M, K) of the two sweeps, once each."""
+    out = [(m, REFERENCE[1]) for m in MODULES]
+    out += [(REFERENCE[0], k) for k in COMPONENTS if (REFERENCE[0], k) not in out]
+    return out
+
+
+def stats(ns: list[int] | np.ndarray) -> dict[str, float]:
+    """median, p99, mean and max of durations given in ns, in us."""
+    us = np.asarray(ns, dtype=float) / 1e3
+    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
+            "mean_us": float(np.mean(us)), "max_us": float(np.max(us))}
+
+
+def inside(loop: Loop) -> bool:
+    """Whether the robot is inside the patient: base inside, or the trocar constraint active."""
+    robot, q = loop.robot, loop.q
+    return bool(q[2] > 0 or robot.distance_from_trocar(q, float(robot.n_modules)) > 0)
+
+
+def bench_size(modules: int, components: int, warmup: int, steps: int) -> dict:
+    """Interleaved qp / pinv loops of one size: per-step totals and parts."""
+    robot = make_robot(modules)
+    loops = {name: Loop(name, robot, components) for name in CONTROLLERS}
+    timers = {name: StepTimer() for name in CONTROLLERS}
+    for name in CONTROLLERS:
+        loops[name].ctrl.timer = timers[name]
+    total = {name: [] for name in CONTROLLERS}
+    parts = {name: {p: [] for p in PARTS} for name in CONTROLLERS}
+    statuses = {name: {} for name in CONTROLLERS}
+    n_inside = {name: 0 for name in CONTROLLERS}
+    for i in range(warmup + steps):
+        order = CONTROLLERS if i % 2 == 0 else CONTROLLERS[::-1]
+        for name in order:
+            loop, timer = loops[name], timers[name]
+            timer.take()
+            timer.start()
+            t0 = time.perf_counter_ns()
+            result = loop.step()
+            elapsed = time.perf_counter_ns() - t0
+            laps = timer.take()
+            if i < warmup:
+                continue
+            total[name].append(elapsed)
+            for p in PARTS:
+                parts[name][p].append(laps.get(p, 0))
+            statuses[name][result.status] = statuses[name].get(result.status, 0) + 1
+            n_inside[name] += inside(loop)
+    out = {"modules": modules, "components": components, "steps": steps, "warmup": warmup}
+    for name in CONTROLLERS:
+        ctrl = loops[name].ctrl
+        out[name] = {
+            "total": stats(total[name]),
+            "parts": {p: stats(v) for p, v in parts[name].items() if any(v)},
+            "status": statuses[name],
+            "inside_fraction": n_inside[name] / steps,
+            "components_at_end": ctrl.model.n_components,
+        }
+    out["ratio_qp_pinv_median"] = out["qp"]["total"]["median_us"] / out["pinv"]["total"]["median_us"]
+    out["ratio_qp_pinv_p99"] = out["qp"]["total"]["p99_us"] / out["pinv"]["total"]["p99_us"]
+    return out
+
+
+def rss_mb() -> float:
+    """Current resident set size, MB (Linux /proc; elsewhere the peak from getrusage)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+    except OSError:
+        return peak_rss_mb()
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process so far, MB."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2 ** 20 if sys.platform == "darwin" else peak / 2 ** 10  # bytes vs KiB
+
+
+def bench_memory(steps: int, every: int) -> dict:
+    """A long ``qp`` run at the reference size: RSS every ``every`` steps, its growth per 10k
+    steps (least-squares slope over the second half, after caches and the model have settled)."""
+    loop = Loop("qp", make_robot(REFERENCE[0]), REFERENCE[1])
+    samples = [(0, rss_mb())]
+    for i in range(1, steps + 1):
+        loop.step()  # the StepResult is dropped: no log is kept, so memory must stay flat
+        if i % every == 0:
+            samples.append((i, rss_mb()))
+    s = np.array(samples)
+    late = s[len(s) // 2:]
+    slope = float(np.polyfit(late[:, 0], late[:, 1], 1)[0]) if len(late) >= 2 else 0.0
+    return {"steps": steps, "controller": "qp", "modules": REFERENCE[0], "components": REFERENCE[1],
+            "peak_rss_mb": peak_rss_mb(), "rss_start_mb": float(s[0, 1]), "rss_end_mb": float(s[-1, 1]),
+            "rss_growth_mb_per_10k_steps": slope * 1e4,
+            "components_at_end": loop.ctrl.model.n_components,
+            "samples": [[int(a), float(b)] for a, b in samples]}
+
+
+def machine() -> dict:
+    """What the numbers were measured on."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    import casadi
+    import daqp  # noqa: F401
+    return {"nproc": os.cpu_count(), "cpu": cpu, "python": platform.python_version(),
+            "platform": platform.platform(), "numpy": np.__version__, "casadi": casadi.__version__,
+            "flexopt": flexopt.__version__}
+
+
+def table(result: dict) -> str:
+    """The printed summary: machine, sweep table, parts at the reference size, memory."""
+    m = result["machine"]
+    lines = [f"Machine: {m['nproc']} cores, {m['cpu']}, Python {m['python']}, numpy {m['numpy']}, "
+             f"casadi {m['casadi']}",
+             f"Steps per size: {result['settings']['steps']} per controller after "
+             f"{result['settings']['warmup']} warm-up, qp and pinv interleaved; times in us.", "",
+             "| M | K | qp median | qp p99 | pinv median | pinv p99 | qp/pinv | "
+             "qp: kinematics | gmr | lqr | targets | qp build | qp solve | result | model update |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in result["sizes"]:
+        qp, pv = r["qp"], r["pinv"]
+        med = [qp["parts"].get(p, {}).get("median_us", 0.0) for p in
+               ("kinematics", "gmr", "lqr", "targets", "qp_build", "qp_solve", "result", "model_update")]
+        lines.append(f"| {r['modules']} | {r['components']} | {qp['total']['median_us']:.0f} | "
+                     f"{qp['total']['p99_us']:.0f} | {pv['total']['median_us']:.0f} | "
+                     f"{pv['total']['p99_us']:.0f} | {r['ratio_qp_pinv_median']:.2f} | "
+                     + " | ".join(f"{x:.0f}" for x in med) + " |")
+    ref = next(r for r in result["sizes"] if (r["modules"], r["components"]) == REFERENCE)
+    lines += ["", f"Parts at M = {REFERENCE[0]}, K = {REFERENCE[1]} (median / p99, us):", "",
+              "| part | qp | pinv |", "|---|---|---|"]
+    for p in ("total",) + PARTS:
+        cells = []
+        for name in CONTROLLERS:
+            s = ref[name]["total"] if p == "total" else ref[name]["parts"].get(p)
+            cells.append(f"{s['median_us']:.1f} / {s['p99_us']:.1f}" if s else "-")
+        lines.append(f"| {p} | {cells[0]} | {cells[1]} |")
+    mem = result["memory"]
+    lines += ["", f"Memory ({mem['steps']} qp steps at M = {mem['modules']}, K = {mem['components']}): "
+              f"peak RSS {mem['peak_rss_mb']:.1f} MB, growth {mem['rss_growth_mb_per_10k_steps']:+.3f} "
+              f"MB per 10k steps (RSS {mem['rss_start_mb']:.1f} -> {mem['rss_end_mb']:.1f} MB)."]
+    t = result["targets"]
+    lines += ["", f"Targets at M = {REFERENCE[0]}, K <= 64: qp median {t['qp_median_us']:.0f} us "
+              f"(<= {TARGET_MEDIAN_US:.0f}: {'met' if t['median_met'] else 'NOT met'}), p99 "
+              f"{t['qp_p99_us']:.0f} us (<= {TARGET_P99_US:.0f}: {'met' if t['p99_met'] else 'NOT met'}), "
+              f"qp/pinv {t['ratio']:.2f} (<= {TARGET_RATIO}: {'met' if t['ratio_met'] else 'NOT met'})."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer steps (about a minute)")
+    parser.add_argument("--out", type=Path, help="write the results as JSON to this file")
+    parser.add_argument("--markdown", type=Path, help="write the table and the machine as Markdown")
+    parser.add_argument("--steps", type=int, help="timed steps per controller and size")
+    parser.add_argument("--warmup", type=int, help="untimed steps before them")
+    parser.add_argument("--memory-steps", type=int, help="steps of the long memory run")
+    args = parser.parse_args(argv)
+    steps = args.steps or (400 if args.quick else 3000)
+    warmup = args.warmup if args.warmup is not None else (50 if args.quick else 200)
+    mem_steps = args.memory_steps or (4000 if args.quick else 30000)
+    started = time.perf_counter()
+    results = []
+    for modules, components in sizes():
+        r = bench_size(modules, components, warmup, steps)
+        results.append(r)
+        print(f"M={modules} K={components}: qp {r['qp']['total']['median_us']:.0f} us, "
+              f"pinv {r['pinv']['total']['median_us']:.0f} us", file=sys.stderr, flush=True)
+    memory = bench_memory(mem_steps, max(1, mem_steps // 20))
+    ref = next(r for r in results if (r["modules"], r["components"]) == REFERENCE)
+    targets = {"qp_median_us": ref["qp"]["total"]["median_us"], "qp_p99_us": ref["qp"]["total"]["p99_us"],
+               "ratio": ref["ratio_qp_pinv_median"]}
+    targets.update(median_met=targets["qp_median_us"] <= TARGET_MEDIAN_US,
+                   p99_met=targets["qp_p99_us"] <= TARGET_P99_US, ratio_met=targets["ratio"] <= TARGET_RATIO)
+    out = {"machine": machine(),
+           "settings": {"steps": steps, "warmup": warmup, "quick": args.quick, "dt_s": 0.01,
+                        "reference": {"modules": REFERENCE[0], "components": REFERENCE[1]}},
+           "sizes": results, "memory": memory, "targets": targets,
+           "wall_time_s": time.perf_counter() - started}
+    text = table(out)
+    print(text)
+    if args.out:
+        args.out.write_text(json.dumps(out, indent=1))
+    if args.markdown:
+        args.markdown.write_text("# Step-latency benchmark\n\nProduced by `python benchmarks/run.py "
+                                 + " ".join(a for a in (argv if argv is not None else sys.argv[1:])
+                                            if not a.startswith("--markdown") and a != str(args.markdown))
+                                 + "`.\n\n" + text + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main()
