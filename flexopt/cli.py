@@ -3,11 +3,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Sequence
+from pathlib import Path
+from typing import Any, Sequence
 
 import numpy as np
+import yaml
 
-from .errors import FlexoptError
+from .errors import ConfigError, FlexoptError
 
 
 def _cmd_robot(args: argparse.Namespace) -> None:
@@ -31,12 +33,105 @@ def _cmd_robot(args: argparse.Namespace) -> None:
           f"smallest singular value {np.linalg.svd(jac, compute_uv=False)[-1]:.4f} m")
 
 
+def _parse_value(text: str) -> Any:
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        raise ConfigError(f"--set: cannot read the value {text!r}") from None
+
+
+def _settings(pairs: Sequence[str], sweep: bool) -> dict[str, Any]:
+    """--set key=value (or key=v1,v2,... to sweep) into a mapping of controller settings."""
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set takes key=value, got {pair!r}")
+        if sweep and not value.lstrip().startswith("["):
+            out[key] = [_parse_value(v) for v in value.split(",")]
+        else:
+            out[key] = [_parse_value(value)] if sweep else _parse_value(value)
+    return out
+
+
+def _summary(metrics: dict[str, Any]) -> str:
+    def mm(x):
+        return "-" if x is None else f"{1e3 * x:.1f} mm"
+
+    lr = metrics.get("length_ratio") or {}
+    rt = metrics["retraction"]
+    lines = [
+        f"{metrics['problem']} with {metrics['controller']}: {metrics['steps']} steps",
+        f"  collisions        {metrics['collision_steps']} steps ({100 * metrics['collision_fraction']:.1f} %)",
+        f"  clearance         min {mm(metrics['min_clearance'])}, mean {mm(metrics['mean_clearance'])}",
+        f"  length ratio      mean {lr.get('mean', float('nan')):.2f}, range [{lr.get('min', float('nan')):.2f}, "
+        f"{lr.get('max', float('nan')):.2f}]; steps at a length limit {metrics['length_out_of_range_steps']}",
+        f"  limit requests    {metrics['limit_requests']}",
+        f"  tip error         rms {1e3 * metrics['tip_error']['rms']:.3f} mm, max {1e3 * metrics['tip_error']['max']:.3f} mm",
+        f"  trocar error max  {1e3 * metrics['trocar_error_max']:.3f} mm",
+        f"  step time         median {metrics['step_time_ms']['median']:.2f} ms, p99 {metrics['step_time_ms']['p99']:.2f} ms",
+        f"  fallbacks         tip scaled {metrics['tip_scaled_steps']}, trocar relaxed {metrics['trocar_relaxed_steps']}, "
+        f"tube slack {metrics['tube_slack_steps']} steps",
+    ]
+    if "retract" in " ".join(metrics["phases"]):
+        lines.append(f"  retraction        done {rt['done']}, success {rt['success']}, min clearance {mm(rt['min_clearance'])}")
+    return "\n".join(lines)
+
+
+def _cmd_run(args: argparse.Namespace) -> None:
+    from .sim import load_problem, simulate
+    from .sim.metrics import write_run
+
+    problem = load_problem(args.problem)
+    record = simulate(problem, args.controller, _settings(args.set, sweep=False))
+    out = Path(args.out or f"runs/{problem.name}-{args.controller}")
+    metrics = write_run(record, out)
+    print(_summary(metrics))
+    print(f"  written           {out}/trajectory.npz, {out}/metrics.json")
+
+
+def _cmd_compare(args: argparse.Namespace) -> None:
+    from .control import CONTROLLERS
+    from .sim import load_problem
+    from .sim.compare import compare, format_table, write_comparison
+
+    problem = load_problem(args.problem)
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ConfigError(f"--controllers: unknown controller {c!r}; choose from {', '.join(CONTROLLERS)}")
+    if args.trials < 1:
+        raise ConfigError(f"--trials must be >= 1, got {args.trials}")
+    result = compare(problem, controllers, args.trials, _settings(args.set, sweep=True), args.jobs)
+    out = Path(args.out or f"runs/{problem.name}-compare")
+    write_comparison(result, out)
+    print(f"{problem.name}: {args.trials} trial(s) per controller")
+    print(format_table(result["summary"]))
+    print(f"written {out}/comparison.json, {out}/comparison.md")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flexopt", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("robot", help="print the kinematics of a robot model at its initial configuration")
     p.add_argument("model", help="a model name from models/ or a path to a model file")
     p.set_defaults(func=_cmd_robot)
+    p = sub.add_parser("run", help="run a controller on a scene; print and write its results")
+    p.add_argument("problem", help="a problem name from problems/ or a path to a problem file")
+    p.add_argument("--controller", default="qp", help="qp (default), pinv, closest or ik")
+    p.add_argument("--out", help="output folder (default runs/PROBLEM-CONTROLLER)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a controller setting (repeatable)")
+    p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("compare", help="run several controllers on the same scene and seeds")
+    p.add_argument("problem", help="a problem name from problems/ or a path to a problem file")
+    p.add_argument("--controllers", default="qp,pinv,closest,ik")
+    p.add_argument("--trials", type=int, default=1, help="seeds of the random phases per controller")
+    p.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib; -1 = all cores)")
+    p.add_argument("--out", help="output folder (default runs/PROBLEM-compare)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2",
+                   help="sweep a controller setting over values (repeatable)")
+    p.set_defaults(func=_cmd_compare)
     return parser
 
 

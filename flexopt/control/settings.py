@@ -56,7 +56,7 @@ class ControllerSettings:
     tube_bound: float = 3.0
     tube_weight: float = 1e4
     trocar_weight: float = 1e4
-    length_weight: float = 0.05
+    length_weight: float = 1.0
     damping: float = 1e-3
     polygon_sides: int = 16
     solver: str = "daqp"

@@ -1,0 +1,107 @@
+"""Side-by-side runs of several controllers (and setting sweeps) on the same scene and seeds."""
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .metrics import run_metrics
+from .problem import Problem
+from .simulator import simulate
+
+
+def variants(sweeps: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
+    """Every combination of the swept settings ({} when nothing is swept)."""
+    keys = list(sweeps)
+    return [dict(zip(keys, combo)) for combo in itertools.product(*(sweeps[k] for k in keys))] or [{}]
+
+
+def _one(problem: Problem, controller: str, overrides: dict[str, Any], trial: int) -> dict[str, Any]:
+    record = simulate(problem.with_seed_offset(trial), controller, overrides)
+    return run_metrics(record)
+
+
+def compare(problem: Problem, controllers: Sequence[str], trials: int = 1,
+            sweeps: Mapping[str, Sequence[Any]] | None = None, jobs: int = 1) -> dict[str, Any]:
+    """Run every controller x setting variant x trial (trial k reseeds the random phases by k).
+    Returns the per-run metrics and a summary row per (controller, variant)."""
+    from joblib import Parallel, delayed
+
+    combos = [(c, v, k) for c in controllers for v in variants(sweeps or {}) for k in range(trials)]
+    runs = Parallel(n_jobs=jobs)(delayed(_one)(problem, c, v, k) for c, v, k in combos)
+    rows = []
+    for c in controllers:
+        for v in variants(sweeps or {}):
+            ms = [m for (cc, vv, _), m in zip(combos, runs) if cc == c and vv == v]
+            rows.append(summarise(c, v, ms))
+    return {"problem": problem.name, "trials": trials, "sweeps": dict(sweeps or {}),
+            "summary": rows, "runs": [dict(m, overrides=v, trial=k) for (c, v, k), m in zip(combos, runs)]}
+
+
+def summarise(controller: str, overrides: dict[str, Any], ms: list[dict[str, Any]]) -> dict[str, Any]:
+    """Aggregate the runs of one controller and variant."""
+    def vals(key):
+        return np.array([m[key] for m in ms if m.get(key) is not None], float)
+
+    ratios = [m["length_ratio"] for m in ms if m.get("length_ratio")]
+    label = controller + "".join(f" {k}={v}" for k, v in overrides.items())
+    return {
+        "label": label,
+        "controller": controller,
+        "overrides": overrides,
+        "trials": len(ms),
+        "collision_probability": float(vals("collision_fraction").mean()),
+        "runs_with_collision": int(sum(m["collision_steps"] > 0 for m in ms)),
+        "min_clearance": float(vals("min_clearance").min()) if vals("min_clearance").size else None,
+        "mean_clearance": float(vals("mean_clearance").mean()) if vals("mean_clearance").size else None,
+        "length_ratio": {"mean": float(np.mean([r["mean"] for r in ratios])),
+                         "min": float(min(r["min"] for r in ratios)),
+                         "max": float(max(r["max"] for r in ratios))} if ratios else None,
+        "limit_requests": float(vals("limit_requests").mean()),
+        "tip_error_rms": float(np.mean([m["tip_error"]["rms"] for m in ms])),
+        "tip_error_max": float(max(m["tip_error"]["max"] for m in ms)),
+        "trocar_error_max": float(vals("trocar_error_max").max()),
+        "step_time_median_ms": float(np.median([m["step_time_ms"]["median"] for m in ms])),
+        "retraction_success": int(sum(bool(m["retraction"].get("success")) for m in ms)),
+    }
+
+
+HEADER = ("controller", "collision %", "runs w/ coll.", "min clear. [mm]", "length ratio [min, max]",
+          "limit req.", "tip err rms/max [mm]", "trocar max [mm]", "step [ms]")
+
+
+def table_rows(summary: list[dict[str, Any]]) -> list[tuple[str, ...]]:
+    out = []
+    for s in summary:
+        lr = s["length_ratio"]
+        out.append((
+            s["label"], f"{100 * s['collision_probability']:.1f}", f"{s['runs_with_collision']}/{s['trials']}",
+            "-" if s["min_clearance"] is None else f"{1e3 * s['min_clearance']:.1f}",
+            "-" if lr is None else f"{lr['mean']:.2f} [{lr['min']:.2f}, {lr['max']:.2f}]",
+            f"{s['limit_requests']:.0f}", f"{1e3 * s['tip_error_rms']:.2f}/{1e3 * s['tip_error_max']:.2f}",
+            f"{1e3 * s['trocar_error_max']:.2f}", f"{s['step_time_median_ms']:.2f}"))
+    return out
+
+
+def format_table(summary: list[dict[str, Any]], markdown: bool = False) -> str:
+    """The comparison table, plain text or Markdown."""
+    rows = [HEADER] + table_rows(summary)
+    if markdown:
+        lines = ["| " + " | ".join(r) + " |" for r in rows]
+        lines.insert(1, "|" + "|".join("---" for _ in HEADER) + "|")
+        return "\n".join(lines)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(HEADER))]
+    return "\n".join("  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths)))
+                     for r in rows)
+
+
+def write_comparison(result: dict[str, Any], out_dir: str | Path) -> None:
+    """comparison.json and comparison.md into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "comparison.json").write_text(json.dumps(result, indent=2))
+    md = [f"# {result['problem']}: {result['trials']} trial(s)", "", format_table(result["summary"], True), ""]
+    (out / "comparison.md").write_text("\n".join(md))

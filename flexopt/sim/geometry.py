@@ -1,0 +1,127 @@
+"""Organs and exact clearances (coal, from the ``pin`` package): the scene side of the simulator.
+
+Only the simulated surgeon and the metrics see this module: controllers never know the organs.
+The body is a tube of the robot's radius around its backbone, modelled as capsules between
+backbone samples (exact for the chords, which deviate from the arcs by far less than the
+sampling); distances are signed (negative = penetration depth), in metres.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import coal
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import ConfigError
+from ..validation import check_keys, real, vector
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """An organ: an ellipsoid with centre (m), semi-axes (m) and rotation [roll, pitch, yaw]
+    (rad, R = Rz(yaw) Ry(pitch) Rx(roll))."""
+
+    center: tuple[float, float, float]
+    semi_axes: tuple[float, float, float]
+    rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """Rotation matrix of the ellipsoid's axes in the trocar frame."""
+        return Rotation.from_euler("ZYX", self.rotation[::-1]).as_matrix()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "ellipsoid", "center": list(self.center), "semi_axes": list(self.semi_axes),
+                "rotation": list(self.rotation)}
+
+    def coal_object(self) -> tuple[coal.Ellipsoid, coal.Transform3s]:
+        geom = coal.Ellipsoid(*self.semi_axes)
+        tf = coal.Transform3s(self.matrix, np.asarray(self.center, float))
+        return geom, tf
+
+    def contains(self, point: np.ndarray, margin: float = 0.0) -> bool:
+        """Whether ``point`` lies inside the ellipsoid grown by ``margin`` (m)."""
+        return point_distance(self, point) < margin
+
+
+def obstacle_from_dict(data: Any, source: str, where: str) -> Obstacle:
+    """Validate one obstacle entry: {type: ellipsoid, center, semi_axes, rotation} or
+    {type: sphere, center, radius}."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: {where} must be a mapping, got {data!r}")
+    kind = data.get("type")
+    if kind == "sphere":
+        check_keys(source, data, ("type", "center", "radius"), (), prefix=f"{where}.")
+        r = real(source, f"{where}.radius", data["radius"], gt=0)
+        return Obstacle(tuple(vector(source, f"{where}.center", data["center"], 3)), (r, r, r))
+    if kind != "ellipsoid":
+        raise ConfigError(f"{source}: {where}.type must be ellipsoid or sphere, got {kind!r}")
+    check_keys(source, data, ("type", "center", "semi_axes"), ("rotation",), prefix=f"{where}.")
+    axes = vector(source, f"{where}.semi_axes", data["semi_axes"], 3)
+    for i, a in enumerate(axes):
+        real(source, f"{where}.semi_axes[{i}]", a, gt=0)
+    rot = vector(source, f"{where}.rotation", data.get("rotation", [0.0, 0.0, 0.0]), 3)
+    return Obstacle(tuple(vector(source, f"{where}.center", data["center"], 3)), tuple(axes), tuple(rot))
+
+
+def point_distance(obstacle: Obstacle, point: np.ndarray) -> float:
+    """Signed distance (m) from a point to the ellipsoid's surface (negative inside)."""
+    geom, tf = obstacle.coal_object()
+    return _distance(geom, tf, coal.Sphere(1e-12), _translation(np.asarray(point, float)))
+
+
+def _translation(p: np.ndarray) -> coal.Transform3s:
+    tf = coal.Transform3s()
+    tf.setTranslation(p)
+    return tf
+
+
+def _z_to(axis: np.ndarray, length: float) -> np.ndarray:
+    """A rotation taking e_z to the direction of ``axis`` (a capsule lies along its local z)."""
+    if length < 1e-12:
+        return np.eye(3)
+    u = axis / length
+    c = u[2]
+    if c < -1 + 1e-12:
+        return np.diag([1.0, -1.0, -1.0])
+    k = np.array([[0.0, 0.0, u[0]], [0.0, 0.0, u[1]], [-u[0], -u[1], 0.0]])  # skew(e_z x u)
+    return np.eye(3) + k + k @ k / (1 + c)
+
+
+def _distance(g1, t1, g2, t2) -> float:
+    return float(coal.distance(g1, t1, g2, t2, coal.DistanceRequest(), coal.DistanceResult()))
+
+
+class ClearanceModel:
+    """Signed clearances between the robot's tube and every organ, by coal (exact ellipsoids)."""
+
+    def __init__(self, obstacles: tuple[Obstacle, ...], radius: float):
+        self.obstacles = obstacles
+        self.radius = radius
+        self._objects = [o.coal_object() for o in obstacles]
+
+    def segments(self, points: np.ndarray) -> np.ndarray:
+        """(S - 1,) smallest signed distance (m) of each capsule between consecutive samples of
+        ``points`` (S, 3) to any organ (+inf with no organs)."""
+        out = np.full(max(len(points) - 1, 0), np.inf)
+        if not self._objects:
+            return out
+        for i in range(len(points) - 1):
+            a, b = points[i], points[i + 1]
+            length = float(np.linalg.norm(b - a))
+            rot = _z_to(b - a, length)
+            tf = coal.Transform3s(rot, (a + b) / 2)
+            capsule = coal.Capsule(self.radius, length)
+            out[i] = min(_distance(g, t, capsule, tf) for g, t in self._objects)
+        return out
+
+    def points(self, points: np.ndarray) -> np.ndarray:
+        """(S,) signed distance (m) of a sphere of the body radius at each point to any organ."""
+        out = np.full(len(points), np.inf)
+        sphere = coal.Sphere(self.radius)
+        for i, p in enumerate(points):
+            tf = _translation(np.asarray(p, float))
+            out[i] = min((_distance(g, t, sphere, tf) for g, t in self._objects), default=np.inf)
+        return out

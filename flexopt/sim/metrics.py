@@ -1,0 +1,89 @@
+"""Figures of a run (``metrics.json``) and the files of a run directory (``trajectory.npz``).
+
+Clearance is the smallest signed distance (m) between the body tube (the part inside the
+patient, rigid shaft included) and any organ; negative = penetration; a step is a collision step
+when it is negative. ``limit_requests`` counts the steps at which the controller's command would
+have broken a hard limit before the simulator clamped it.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .simulator import RunRecord
+
+
+def _finite_min(x: np.ndarray) -> float | None:
+    x = x[np.isfinite(x)]
+    return float(x.min()) if x.size else None
+
+
+def _finite_mean(x: np.ndarray) -> float | None:
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if x.size else None
+
+
+def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows: np.ndarray) -> dict[str, Any]:
+    """The metrics over the steps selected by the boolean mask ``rows``."""
+    steps = int(rows.sum())
+    if steps == 0:
+        return {"steps": 0}
+    clear = a["clearance"][rows]
+    lengths = a["module_lengths"][rows]
+    ratio = lengths[:, 1:] / lengths[:, :-1]
+    at_limit = np.any((lengths <= robot_rest + 1e-6) | (lengths >= robot_max - 1e-6), axis=1)
+    tip_err = np.linalg.norm(a["tip"][rows] - a["tip_ref"][rows], axis=1)
+    times = a["step_time"][rows] * 1e3
+    collisions = int(np.sum(clear < 0))
+    return {
+        "steps": steps,
+        "collision_steps": collisions,
+        "collision_fraction": collisions / steps,
+        "min_clearance": _finite_min(clear),
+        "mean_clearance": _finite_mean(clear),
+        "limit_requests": int(a["limit_request"][rows].sum()),
+        "length_ratio": ({"mean": float(ratio.mean()), "min": float(ratio.min()), "max": float(ratio.max())}
+                         if ratio.size else None),
+        "length_out_of_range_steps": int(at_limit.sum()),
+        "tip_error": {"max": float(tip_err.max()), "rms": float(np.sqrt(np.mean(tip_err ** 2)))},
+        "trocar_error_max": float(a["trocar_error"][rows].max()),
+        "step_time_ms": {"median": float(np.median(times)), "p99": float(np.percentile(times, 99))},
+        "tip_scaled_steps": int(a["tip_scaled"][rows].sum()),
+        "trocar_relaxed_steps": int(a["trocar_relaxed"][rows].sum()),
+        "tube_slack_steps": int(np.sum(a["tube_slack"][rows] > 1e-9)),
+    }
+
+
+def run_metrics(record: RunRecord) -> dict[str, Any]:
+    """metrics.json of a run: the figures over the whole run and per phase."""
+    a = record.arrays
+    spec = record.problem.robot
+    rest, top = spec.rest_length, spec.rest_length * (1 + spec.max_elongation)
+    out: dict[str, Any] = {"problem": record.problem.name, "controller": record.controller}
+    out.update(figures(a, rest, top, np.ones(len(a["t"]), bool)))
+    out["retraction"] = record.retraction or {"done": False, "success": False, "min_clearance": None}
+    out["phases"] = {name: figures(a, rest, top, a["phase"] == i) for i, name in enumerate(record.phase_names)}
+    return out
+
+
+def write_run(record: RunRecord, out_dir: str | Path) -> dict[str, Any]:
+    """Write trajectory.npz and metrics.json into ``out_dir``; returns the metrics."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    a = record.arrays
+    np.savez_compressed(
+        out / "trajectory.npz", t=a["t"], q=a["q"], tip=a["tip"], tip_ref=a["tip_ref"],
+        backbone=a["backbone"], backbone_s=a["backbone_s"], module_lengths=a["module_lengths"],
+        bending=a["bending"], phase=a["phase"].astype(int), phase_names=np.array(record.phase_names),
+        radius=np.array(record.problem.robot.radius), clearance=a["clearance"],
+        point_clearance=a["point_clearance"], point_clearance_sigma=np.array(
+            [0.0, record.problem.robot.modules / 2, float(record.problem.robot.modules)]),
+        trocar_error=a["trocar_error"], step_time=a["step_time"], limit_request=a["limit_request"],
+        status=a["status"], obstacles=np.array(json.dumps([o.to_dict() for o in record.problem.obstacles])),
+        **record.final_mixture)
+    metrics = run_metrics(record)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    return metrics

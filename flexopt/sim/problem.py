@@ -1,0 +1,185 @@
+"""Problem files (``problems/*.yaml``): a scene of organs, a robot and what the surgeon does.
+
+The world frame is the trocar frame (origin at the port, z into the patient); metres, radians,
+seconds. Every field is validated when the file is read; a bad file is refused with one line
+naming the file, the field and the value.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..control import ControllerSettings
+from ..data import shipped_dir
+from ..errors import ConfigError
+from ..robot import RobotSpec, load_spec
+from ..validation import check_keys, integer, read_yaml, real, vector
+from .geometry import Obstacle, obstacle_from_dict
+
+SEGMENT_KINDS = ("to", "explore", "random", "cut", "retract")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One step of the surgeon's tip path.
+
+    kind: "to" (move to ``target`` through ``via`` points), "explore" (show the free space around
+    the current point: ``amplitude`` m, ``cycles``), "random" (``count`` random tip targets within
+    ``radius`` m of the current point that keep one body radius from every organ, ``seed``),
+    "cut" (back and forth along ``direction``, ``amplitude`` m, ``cycles``) or "retract"
+    (automatic retraction along the learned path at ``speed`` m/s). duration in s (for retract:
+    the largest time allowed, None = automatic).
+    """
+
+    kind: str
+    duration: float | None
+    target: tuple[float, float, float] | None = None
+    via: tuple[tuple[float, float, float], ...] = ()
+    amplitude: float = 0.0
+    cycles: float = 0.0
+    count: int = 0
+    radius: float = 0.0
+    seed: int = 0
+    direction: tuple[float, float, float] | None = None
+    speed: float = 0.02
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A scene: robot, control period dt (s), organs, the surgeon's tip path, controller overrides."""
+
+    name: str
+    robot: RobotSpec
+    dt: float
+    obstacles: tuple[Obstacle, ...]
+    tip_path: tuple[Segment, ...]
+    controller: Mapping[str, Any] = field(default_factory=dict)
+    feedback_gain: float = 10.0
+    description: str = ""
+    source: str = "<problem>"
+
+    def with_seed_offset(self, offset: int) -> "Problem":
+        """The same scene with every random phase reseeded (seed + offset): one Monte Carlo trial."""
+        path = tuple(dataclasses.replace(s, seed=s.seed + offset) if s.kind == "random" else s
+                     for s in self.tip_path)
+        return dataclasses.replace(self, tip_path=path)
+
+
+def problems_dir() -> Path:
+    """The folder of the shipped problem files."""
+    return shipped_dir("problems")
+
+
+def available_problems() -> list[str]:
+    """Names of the shipped problems."""
+    return sorted(p.stem for p in problems_dir().glob("*.yaml"))
+
+
+def load_problem(name_or_path: str | Path) -> Problem:
+    """A shipped problem name or a path to a problem file, validated."""
+    text = str(name_or_path)
+    path = Path(text)
+    if not (text.endswith((".yaml", ".yml")) or "/" in text):
+        path = problems_dir() / f"{text}.yaml"
+        if not path.is_file():
+            raise ConfigError(f"unknown problem {text!r}: give a path to a problem file or one of "
+                              f"{', '.join(available_problems())}")
+    shown = f"problems/{path.name}" if path.parent.resolve() == problems_dir().resolve() else str(path)
+    return problem_from_dict(read_yaml(path), source=shown, base=path.parent)
+
+
+def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: Path | None = None) -> Problem:
+    """Validate a problem mapping; model paths are relative to ``base``."""
+    check_keys(source, data, ("name", "robot", "dt", "obstacles", "tip_path"),
+               ("controller", "feedback_gain", "description"))
+    name = data["name"]
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{source}: name must be a non-empty string, got {name!r}")
+    if not isinstance(data["robot"], str):
+        raise ConfigError(f"{source}: robot must be a model name or a path, got {data['robot']!r}")
+    try:
+        robot = load_spec(data["robot"], relative_to=base)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: robot: {exc}") from None
+    dt = real(source, "dt", data["dt"], gt=0, le=1.0)
+    obstacles = data["obstacles"]
+    if not isinstance(obstacles, list):
+        raise ConfigError(f"{source}: obstacles must be a list, got {obstacles!r}")
+    obs = tuple(obstacle_from_dict(o, source, f"obstacles[{i}]") for i, o in enumerate(obstacles))
+    for i, o in enumerate(obs):
+        if o.contains(np.zeros(3), margin=robot.radius):
+            raise ConfigError(f"{source}: obstacles[{i}] covers the trocar (the origin lies within "
+                              f"one body radius of it)")
+    path = data["tip_path"]
+    if not isinstance(path, list) or not path:
+        raise ConfigError(f"{source}: tip_path must be a non-empty list of segments, got {path!r}")
+    segments = tuple(_segment(source, f"tip_path[{i}]", s) for i, s in enumerate(path))
+    for i, seg in enumerate(segments[:-1]):
+        if seg.kind == "retract":
+            raise ConfigError(f"{source}: tip_path[{i}] retract must be the last segment")
+    for i, seg in enumerate(segments):
+        for j, point in enumerate(([seg.target] if seg.target else []) + list(seg.via)):
+            for k, o in enumerate(obs):
+                if o.contains(np.asarray(point), margin=0.0):
+                    where = "to" if j == 0 and seg.target else f"via[{j - (1 if seg.target else 0)}]"
+                    raise ConfigError(f"{source}: tip_path[{i}].{where} {list(point)} lies inside "
+                                      f"obstacles[{k}]: unreachable tip target")
+    controller = data.get("controller") or {}
+    if not isinstance(controller, dict):
+        raise ConfigError(f"{source}: controller must be a mapping of settings, got {controller!r}")
+    ControllerSettings.from_dict(controller, source=f"{source}: controller")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError(f"{source}: description must be a string, got {description!r}")
+    gain = real(source, "feedback_gain", data.get("feedback_gain", 10.0), gt=0)
+    return Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source)
+
+
+def _segment(source: str, where: str, data: Any) -> Segment:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: {where} must be a mapping, got {data!r}")
+    kinds = [k for k in SEGMENT_KINDS if k in data]
+    if len(kinds) != 1:
+        raise ConfigError(f"{source}: {where} must have exactly one of {', '.join(SEGMENT_KINDS)}, "
+                          f"got keys {sorted(data)}")
+    kind = kinds[0]
+    optional = {"to": ("via", "duration"), "retract": ("duration",)}.get(kind, ("duration",))
+    required = (kind,) if kind in ("to", "retract") else (kind, "duration")
+    check_keys(source, data, required, optional, prefix=f"{where}.")
+    duration = data.get("duration")
+    if kind != "retract" or duration is not None:
+        duration = real(source, f"{where}.duration", duration if duration is not None else 0.0, gt=0)
+    if kind == "to":
+        target = tuple(vector(source, f"{where}.to", data["to"], 3))
+        via = data.get("via", [])
+        if not isinstance(via, list):
+            raise ConfigError(f"{source}: {where}.via must be a list of points, got {via!r}")
+        vias = tuple(tuple(vector(source, f"{where}.via[{j}]", p, 3)) for j, p in enumerate(via))
+        return Segment(kind, duration, target=target, via=vias)
+    body = data[kind] if data[kind] is not None else {}
+    if not isinstance(body, dict):
+        raise ConfigError(f"{source}: {where}.{kind} must be a mapping, got {body!r}")
+    p = f"{where}.{kind}."
+    if kind == "explore":
+        check_keys(source, body, ("amplitude", "cycles"), (), prefix=p)
+        return Segment(kind, duration, amplitude=real(source, p + "amplitude", body["amplitude"], gt=0),
+                       cycles=real(source, p + "cycles", body["cycles"], gt=0))
+    if kind == "random":
+        check_keys(source, body, ("count", "radius"), ("seed",), prefix=p)
+        return Segment(kind, duration, count=integer(source, p + "count", body["count"], ge=1, le=10000),
+                       radius=real(source, p + "radius", body["radius"], gt=0),
+                       seed=integer(source, p + "seed", body.get("seed", 0), ge=0))
+    if kind == "cut":
+        check_keys(source, body, ("direction", "amplitude", "cycles"), (), prefix=p)
+        direction = vector(source, p + "direction", body["direction"], 3)
+        if np.linalg.norm(direction) == 0:
+            raise ConfigError(f"{source}: {p}direction must not be zero, got {list(direction)}")
+        return Segment(kind, duration, direction=tuple(direction / np.linalg.norm(direction)),
+                       amplitude=real(source, p + "amplitude", body["amplitude"], gt=0),
+                       cycles=real(source, p + "cycles", body["cycles"], gt=0))
+    check_keys(source, body, (), ("speed",), prefix=p)
+    return Segment(kind, duration, speed=real(source, p + "speed", body.get("speed", 0.02), gt=0))

@@ -1,0 +1,216 @@
+"""The simulator: a controller drives the robot while the simulated surgeon moves the tip.
+
+Physics: q is integrated with the controller's dq, and a module cannot exceed its limits, so a
+command beyond them is clamped (and counted). The controller never sees the organs; only the
+surgeon and the metrics do. Retraction (paper §6.2) is automatic: the tip is brought onto the
+learned mean path (GMR of the controller's model, smoothed by the LQR) and driven back along it
+until the whole body is out through the trocar. Units: m, rad, s.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..control import ControllerSettings, make_controller
+from ..control.limits import limit_violation, project_to_limits
+from ..learning import gmr, lqr_track
+from ..robot import Robot
+from .geometry import ClearanceModel
+from .problem import Problem
+from .surgeon import min_jerk, segment_path, tip_command
+
+
+class BackboneSampler:
+    """Backbone samples with a fixed count S (for stacking over time): a stretch of the carrier
+    axis from L0 outside the port (or behind the base, when it is outside) up to the base, then
+    every module at a fixed number of samples; spacing <= radius / 2, last sample = tip."""
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        spacing = robot.radius / 2
+        ins_max = max(robot.upper[2], 0.0)
+        self.n_shaft = int(np.ceil((ins_max + robot.rest_length) / spacing)) + 1
+        self.n_module = int(np.ceil(robot.max_length / spacing))
+        m = robot.n_modules
+        self.sigma = np.concatenate([np.arange(m * self.n_module) / self.n_module, [float(m)]])
+        self.size = self.n_shaft + len(self.sigma)
+
+    def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(points (S, 3) m, s (S,) m: signed distance from the trocar along the manipulator)."""
+        robot = self.robot
+        s_body = robot.distance_from_trocar(q, self.sigma)
+        s_shaft = np.linspace(min(0.0, q[2]) - robot.rest_length, q[2], self.n_shaft + 1)[:-1]
+        axis = robot.carrier_axis(q)
+        shaft = s_shaft[:, None] * axis[None]
+        return np.vstack([shaft, robot.point(q, self.sigma)]), np.concatenate([s_shaft, s_body])
+
+
+def inside_part(robot: Robot, q: np.ndarray, points: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """The samples inside the patient (s >= 0), starting exactly at the port crossing."""
+    keep = s >= 0
+    if not np.any(keep):
+        return np.zeros((0, 3))
+    first = np.argmax(keep)
+    if first > 0 and s[first] > 0:
+        # the crossing point between the last outside sample and the first inside one
+        if q[2] < 0:
+            cross = robot.point(q, float(robot.sigma_at_distance(q, 0.0)))
+        else:
+            cross = np.zeros(3)
+        return np.vstack([cross, points[keep]])
+    return points[keep]
+
+
+@dataclass
+class RunRecord:
+    """Everything a run records, one row per control step (see ``trajectory.npz`` in the README)."""
+
+    arrays: dict[str, np.ndarray]
+    phase_names: list[str]
+    problem: Problem
+    controller: str
+    settings: ControllerSettings
+    final_mixture: dict[str, np.ndarray]
+    retraction: dict[str, Any] = field(default_factory=dict)
+
+
+class Simulation:
+    """One run: the robot, the controller, the scene and the record of every step."""
+
+    COLUMNS = ("t", "q", "tip", "tip_ref", "backbone", "backbone_s", "module_lengths", "bending",
+               "phase", "clearance", "point_clearance", "trocar_error", "step_time", "limit_request",
+               "tip_scaled", "trocar_relaxed", "tube_slack", "status")
+
+    def __init__(self, problem: Problem, controller: str = "qp",
+                 overrides: Mapping[str, Any] | None = None):
+        self.problem = problem
+        self.robot = robot = Robot(problem.robot)
+        self.settings = ControllerSettings.from_dict({**problem.controller, **dict(overrides or {})},
+                                                     source=f"{problem.source}: controller")
+        self.controller_name = controller
+        self.ctrl = make_controller(controller, robot, self.settings)
+        self.q = robot.initial_configuration()
+        self.ctrl.reset(self.q)
+        self.clearance = ClearanceModel(problem.obstacles, robot.radius)
+        self.sampler = BackboneSampler(robot)
+        self.m = float(robot.n_modules)
+        self.track_sigma = np.array([0.0, self.m / 2, self.m])  # base, middle, tip
+        self.rows: dict[str, list] = {k: [] for k in self.COLUMNS}
+        self.t = 0.0
+
+    def run(self) -> RunRecord:
+        """Every segment of the tip path in order."""
+        reference = self.robot.point(self.q, self.m)
+        phase_names: list[str] = []
+        retraction: dict[str, Any] = {}
+        dt = self.problem.dt
+        for index, segment in enumerate(self.problem.tip_path):
+            phase_names.append(f"{index}-{segment.kind}")
+            if segment.kind == "retract":
+                retraction = self.retract(segment, index)
+                continue
+            path = segment_path(segment, reference, self.clearance, self.problem.source,
+                                f"tip_path[{index}]")
+            n = max(1, int(round(segment.duration / dt)))
+            for k in range(n):
+                self.advance(path(k * dt), path((k + 1) * dt), index)
+            reference = path(n * dt)
+        arrays = {k: np.asarray(v) for k, v in self.rows.items() if k != "status"}
+        arrays["status"] = np.asarray(self.rows["status"], dtype="U16")
+        model = self.ctrl.model
+        mixture = {"gmm_priors": model.priors, "gmm_means": model.means,
+                   "gmm_covariances": model.covariances}
+        return RunRecord(arrays, phase_names, self.problem, self.controller_name, self.settings,
+                         mixture, retraction)
+
+    def advance(self, ref_now: np.ndarray, ref_next: np.ndarray, phase: int) -> None:
+        """One control step toward the reference, the physics, and the record of it."""
+        robot, m, dt = self.robot, self.m, self.problem.dt
+        tip = robot.point(self.q, m)
+        v = tip_command(ref_now, ref_next, tip, dt, self.problem.feedback_gain)
+        step = self.ctrl.step(self.q, v, dt)
+        wanted = self.q + step.dq
+        request = limit_violation(robot, wanted) > 1e-12
+        q = self.q = project_to_limits(robot, wanted) if request else wanted
+        self.t += dt
+        points, s = self.sampler(q)
+        inside = inside_part(robot, q, points, s)
+        seg = self.clearance.segments(inside) if len(inside) > 1 else np.array([np.inf])
+        point_clear = np.full(3, np.nan)
+        entered = robot.distance_from_trocar(q, self.track_sigma) >= 0
+        if np.any(entered):
+            point_clear[entered] = self.clearance.points(robot.point(q, self.track_sigma[entered]))
+        row = dict(t=self.t, q=q.copy(), tip=robot.point(q, m), tip_ref=ref_next, backbone=points,
+                   backbone_s=s, module_lengths=q[robot.length_indices], bending=robot.bending_angles(q),
+                   phase=phase, clearance=float(np.min(seg)), point_clearance=point_clear,
+                   trocar_error=trocar_error(robot, q), step_time=step.time_s, limit_request=request,
+                   tip_scaled=step.scaled, trocar_relaxed=step.trocar_relaxed,
+                   tube_slack=step.tube_slack, status=step.status)
+        for key, value in row.items():
+            self.rows[key].append(value)
+
+    def retract(self, segment, phase: int) -> dict[str, Any]:
+        """Align the tip with the learned path (1 s), then drive it back along it at
+        ``segment.speed`` until the tip has left through the port (distance from trocar <= 0)."""
+        robot, m, dt = self.robot, self.m, self.problem.dt
+        path = learned_path(robot, self.ctrl, self.q)
+        start_tip = robot.point(self.q, m)
+        start_L = robot.distance_from_trocar(self.q, m)
+        align = 1.0
+        limit = segment.duration or align + start_L / segment.speed + 5.0
+        n_align = int(round(align / dt))
+        goal = path(start_L)
+        first_row = len(self.rows["t"])
+
+        def reference(k: int) -> np.ndarray:
+            if k <= n_align:
+                return start_tip + min_jerk(k * dt / align) * (goal - start_tip)
+            return path(start_L - segment.speed * (k - n_align) * dt)
+
+        k = 0
+        done = False
+        while k * dt < limit and not done:
+            self.advance(reference(k), reference(k + 1), phase)
+            k += 1
+            done = robot.distance_from_trocar(self.q, m) <= 0
+        clear = np.asarray(self.rows["clearance"][first_row:])
+        finite = clear[np.isfinite(clear)]
+        min_clear = float(finite.min()) if finite.size else None
+        return {"done": bool(done), "success": bool(done and (min_clear is None or min_clear >= 0)),
+                "min_clearance": min_clear, "duration": k * dt}
+
+
+def simulate(problem: Problem, controller: str = "qp",
+             overrides: Mapping[str, Any] | None = None) -> RunRecord:
+    """Run ``controller`` on ``problem``; ``overrides`` change controller settings on top of the
+    problem's ``controller`` section."""
+    return Simulation(problem, controller, overrides).run()
+
+
+def trocar_error(robot: Robot, q: np.ndarray) -> float:
+    """Distance (m) from the port of the body point at distance 0 along the manipulator (0 when
+    the rigid shaft crosses the port, or the body has not entered)."""
+    tip = robot.distance_from_trocar(q, float(robot.n_modules))
+    if q[2] >= 0 or tip <= 0:
+        return 0.0
+    return float(np.linalg.norm(robot.point(q, float(robot.sigma_at_distance(q, 0.0)))))
+
+
+def learned_path(robot: Robot, ctrl, q: np.ndarray):
+    """The learned mean path from the port to the tip's distance: GMR of the controller's model,
+    smoothed by the LQR (paper §6.2). Returns a function of the distance L (m) -> point (m); for
+    L < 0 the carrier axis outside the port."""
+    tip_distance = robot.distance_from_trocar(q, float(robot.n_modules))
+    axis = robot.carrier_axis(q)
+    if tip_distance <= 0:
+        return lambda L: L * axis
+    ds = ctrl.settings.ds or robot.rest_length / 5
+    n = max(2, int(np.ceil(tip_distance / ds)) + 1)
+    grid = np.linspace(0.0, tip_distance, n)
+    model = ctrl.model
+    mu, sigma = gmr(model.priors, model.means, model.covariances, grid, [0], [1, 2, 3])
+    curve = lqr_track(mu, sigma, grid[1], R=ctrl.settings.R, x0=np.concatenate([np.zeros(3), axis]),
+                      length_scale=robot.rest_length)
+    return lambda L: curve.at(L) if L >= 0 else L * axis

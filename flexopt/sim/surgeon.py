@@ -1,0 +1,99 @@
+"""The simulated surgeon: turns ``tip_path`` segments into a tip reference, and the reference
+into a tip velocity command every dt (feed-forward plus feedback on the tip error).
+
+The surgeon sees the scene (it picks random targets that keep clear of the organs); the
+controller does not. Units: m, s.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+from ..errors import ConfigError
+from .geometry import ClearanceModel
+from .problem import Segment
+
+
+def min_jerk(tau: np.ndarray | float) -> np.ndarray | float:
+    """Minimum-jerk timing s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on tau in [0, 1] (clipped)."""
+    tau = np.clip(tau, 0.0, 1.0)
+    return tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+
+
+Path = Callable[[float], np.ndarray]
+
+
+def segment_path(segment: Segment, start: np.ndarray, clearance: ClearanceModel, source: str,
+                 where: str) -> Path:
+    """The tip reference p(t), t in [0, duration] s, of one segment starting at ``start`` (m).
+    Every path starts at ``start`` with zero velocity and ends at rest."""
+    T = float(segment.duration)
+    start = np.asarray(start, float)
+    if segment.kind == "to":
+        return _through(np.vstack([start, *segment.via, segment.target]), T)
+    if segment.kind == "explore":
+        a, c = segment.amplitude, segment.cycles
+
+        def explore(t: float) -> np.ndarray:
+            tau = t / T
+            env = np.sin(np.pi * tau) ** 2
+            w = 2 * np.pi * c * tau
+            return start + a * env * np.array([np.cos(w), np.sin(w), 0.5 * np.sin(2 * w)])
+        return explore
+    if segment.kind == "cut":
+        a, c, d = segment.amplitude, segment.cycles, np.asarray(segment.direction)
+        return lambda t: start + a * np.sin(2 * np.pi * c * min_jerk(t / T)) * d
+    if segment.kind == "random":
+        targets = random_targets(segment, start, clearance, source, where)
+        legs = [_through(np.vstack([p, q]), T / segment.count) for p, q in zip(targets[:-1], targets[1:])]
+
+        def random_walk(t: float) -> np.ndarray:
+            k = min(int(t / (T / segment.count)), segment.count - 1)
+            return legs[k](t - k * T / segment.count)
+        return random_walk
+    raise ValueError(segment.kind)  # retraction is driven by the simulator
+
+
+def _through(points: np.ndarray, T: float) -> Path:
+    """A path through ``points`` with minimum-jerk timing over T seconds (zero end velocity).
+
+    The curve is a chord-length PCHIP interpolant: C1 and free of overshoot, so the tip never
+    swings beyond its via points toward an organ the scene keeps it clear of."""
+    chords = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    keep = np.concatenate([[True], chords > 1e-12])
+    points, u = points[keep], np.concatenate([[0.0], np.cumsum(chords[chords > 1e-12])])
+    if len(points) == 1:
+        return lambda t: points[0].copy()
+    spline = PchipInterpolator(u, points, axis=0)
+    return lambda t: spline(u[-1] * min_jerk(t / T))
+
+
+def random_targets(segment: Segment, start: np.ndarray, clearance: ClearanceModel, source: str,
+                   where: str) -> np.ndarray:
+    """``count`` random tip targets (seeded) in the ball of ``radius`` around ``start``, inside
+    the patient, each at least one body radius from every organ along the straight leg to it."""
+    rng = np.random.default_rng(segment.seed)
+    r = clearance.radius
+    points = [np.asarray(start, float)]
+    for k in range(segment.count):
+        for _ in range(2000):
+            d = rng.normal(size=3)
+            cand = start + segment.radius * rng.random() ** (1 / 3) * d / np.linalg.norm(d)
+            leg = points[-1][None] + np.linspace(0, 1, 12)[:, None] * (cand - points[-1])[None]
+            # the tip sphere of radius r must clear every organ by one body radius: d >= r
+            if cand[2] >= r and np.all(clearance.points(leg) >= 0.0):
+                points.append(cand)
+                break
+        else:
+            raise ConfigError(f"{source}: {where}.random: found no tip target {k + 1} clear of the "
+                              f"organs within radius {segment.radius:g} m of {np.round(start, 4).tolist()}")
+    return np.array(points)
+
+
+def tip_command(reference_now: np.ndarray, reference_next: np.ndarray, tip: np.ndarray, dt: float,
+                gain: float) -> np.ndarray:
+    """Velocity command (m/s): the reference's motion over the step plus ``gain`` (1/s) times
+    the tip error."""
+    return (reference_next - reference_now) / dt + gain * (reference_now - tip)
