@@ -16,13 +16,14 @@ import numpy as np
 from ..errors import ConfigError, InputError
 from ..learning import OnlineGMM, initial_model
 from ..robot import Robot
+from ..robot.robot import StepKinematics
 from ..validation import as_array
 from .limits import active_limits, limit_violation, project_to_limits, step_limits
 from .qp import build_qp, check_solver, least_squares_rows, solve_qp
 from .settings import ControllerSettings
 from .targets import BodyTargets, body_targets, default_body_points, desired_distances
 from .timing import StepTimer
-from .trocar import trocar_task
+from .trocar import trocar_sigma, trocar_task
 
 
 @dataclass
@@ -70,6 +71,8 @@ class Controller:
         if np.any(self.sigma > robot.n_modules) or np.any(self.sigma < 0):
             raise ConfigError(f"controller: body_points must lie in [0, {robot.n_modules}], "
                               f"got {list(self.sigma)}")
+        self._sigma_key = tuple(self.sigma.tolist())
+        self._kin: tuple[bytes, StepKinematics, float | None] | None = None
         elong = robot.spec.nominal_elongation if s.nominal_elongation is None else s.nominal_elongation
         self.nominal_length = robot.rest_length * (1.0 + elong)
         self.model: OnlineGMM | None = None
@@ -108,23 +111,38 @@ class Controller:
         result.time_s = time.perf_counter() - start
         return result
 
+    def _kinematics(self, q: np.ndarray) -> tuple[StepKinematics, float | None]:
+        """Everything kinematic of this step at q in one compiled call, and the trocar body index
+        (None: no soft body crosses the port). Kept for the rest of the step, keyed by the bytes
+        of q: the trocar task, the QP and the model update ask for the same q again."""
+        key = q.tobytes()
+        if self._kin is not None and self._kin[0] == key:
+            return self._kin[1], self._kin[2]
+        sigma_t = trocar_sigma(self.robot, q)
+        kin = self.robot.step_kinematics_unchecked(q, self._sigma_key, 0.0 if sigma_t is None else sigma_t)
+        self._kin = (key, kin, sigma_t)
+        return kin, sigma_t
+
+    def _trocar(self, q: np.ndarray):
+        kin, sigma_t = self._kinematics(q)
+        return None if sigma_t is None else trocar_task(self.robot, q, kin)
+
     def _learn(self, q: np.ndarray) -> None:
-        m = float(self.robot.n_modules)
-        xi = np.concatenate([[self.robot.distance_from_trocar(q, m)], self.robot.point(q, m)])
+        m = self.robot.n_modules
+        # the tip sample xi = [L_tip, P_tip]: distance as Robot.distance_from_trocar at sigma = M
+        tip = self._kinematics(q)[0].tip
+        xi = np.concatenate([[q[2] + np.ones(m) @ q[self.robot.length_indices]], tip])
         self.model.update(xi)
         self.steps += 1
 
     def _targets(self, q: np.ndarray, dt: float) -> BodyTargets:
         m = self.model
         return body_targets(self.robot, q, m.priors, m.means, m.covariances, self.settings, dt,
-                            self.sigma, self.nominal_length, timer=self.timer)
+                            self.sigma, self.nominal_length, timer=self.timer,
+                            kinematics=self._kinematics(q)[0])
 
     def _step(self, q: np.ndarray, v: np.ndarray, dt: float) -> StepResult:
         raise NotImplementedError
-
-
-def _tip(robot: Robot, q: np.ndarray) -> np.ndarray:
-    return robot.point_jacobian(q, float(robot.n_modules))
 
 
 class IKController(Controller):
@@ -133,7 +151,7 @@ class IKController(Controller):
     name = "ik"
 
     def _step(self, q, v, dt):
-        jac = _tip(self.robot, q)
+        jac = self._kinematics(q)[0].tip_jacobian
         dq = np.linalg.pinv(jac) @ (v * dt)
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="unconstrained")
 
@@ -149,7 +167,7 @@ class PinvController(Controller):
         return t.J, t.V, t
 
     def _step(self, q, v, dt):
-        jac = _tip(self.robot, q)
+        jac = self._kinematics(q)[0].tip_jacobian
         jacs, disp, targets = self._displacements(q, dt)
         jpinv = np.linalg.pinv(jac)
         null = np.eye(self.robot.n_dof) - jpinv @ jac
@@ -157,7 +175,7 @@ class PinvController(Controller):
         dq = jpinv @ (v * dt) + dq_null
         if self.timer:
             self.timer.lap("pinv")
-        task = trocar_task(self.robot, q)
+        task = self._trocar(q)
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)),
                           trocar_residual=task.residual(dq) if task else 0.0,
                           status="unconstrained", targets=targets)
@@ -187,7 +205,8 @@ class ClosestController(PinvController):
         self._n_demos += 1
 
     def _displacements(self, q, dt):
-        P, J = self.robot.points_and_jacobians(q, self.sigma)
+        kin = self._kinematics(q)[0]
+        P, J = kin.P, kin.J
         delta = desired_distances(self.robot, q, self.sigma, self.nominal_length)
         demos = self._demos[:self._n_demos]
         query = np.column_stack([delta, P])
@@ -222,7 +241,7 @@ class QPController(Controller):
         rows = least_squares_rows(targets, self.robot.n_dof, self.robot.length_indices, length_task,
                                   s.length_weight, self._damping_scale, s.damping)
         limits = step_limits(self.robot, q, s, dt)
-        problem = build_qp(rows, _tip(self.robot, q), v * dt, limits, targets, trocar_task(self.robot, q),
+        problem = build_qp(rows, self._kinematics(q)[0].tip_jacobian, v * dt, limits, targets, self._trocar(q),
                            trocar_hard=trocar_hard, trocar_weight=s.trocar_weight,
                            tube_bound=s.tube_bound, tube_weight=s.tube_weight,
                            length_unit=self.robot.rest_length, scale_tip=scale_tip, tip_scale=tip_scale)
@@ -232,7 +251,7 @@ class QPController(Controller):
         solver = self.settings.solver
         timer = self.timer
         targets = self._targets(q, dt)
-        task = trocar_task(self.robot, q)
+        task = self._trocar(q)
         if timer:
             timer.lap("kinematics")
         attempts = [dict(trocar_hard=True)] + ([dict(trocar_hard=False)] if task is not None else [])
@@ -260,7 +279,7 @@ class QPController(Controller):
             return self._result(q, v, dt, x1, stage1, limits, targets, task, "tip_scaled", alpha)
         # nothing feasible (e.g. q measured outside its limits): step back inside, flagged
         dq = project_to_limits(self.robot, q) - q
-        jac = _tip(self.robot, q)
+        jac = self._kinematics(q)[0].tip_jacobian
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="solver_failed",
                           tip_scale=0.0, scaled=True, targets=targets)
 
@@ -272,7 +291,7 @@ class QPController(Controller):
             # last guard of the contract "never emit a command that breaks a hard limit"
             dq = project_to_limits(self.robot, q + dq) - q
         n_t = len(problem.tube_points)
-        jac = _tip(self.robot, q)
+        jac = self._kinematics(q)[0].tip_jacobian
         return StepResult(
             dq=dq,
             tip_residual=float(np.linalg.norm(jac @ dq - v * dt)),

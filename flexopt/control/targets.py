@@ -18,8 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..learning import gmr, lqr_track
+from ..learning import GMRModel, lqr_track
 from ..robot import Robot
+from ..robot.robot import StepKinematics
 from .settings import ControllerSettings
 from .timing import StepTimer
 
@@ -46,6 +47,11 @@ class BodyTargets:
     gmr_mean: np.ndarray
 
 
+#: GMR of the mixture over xi = [L, P]: input L, outputs P; reg as gmr()'s default (m^2).
+_IN, _OUT = np.array([0]), np.array([1, 2, 3])
+GMR_REG = 1e-8
+
+
 def default_body_points(n_modules: int) -> np.ndarray:
     """The middle and the end of every module but the tip: 0.5, 1, ..., M - 0.5."""
     return np.arange(1, 2 * n_modules) / 2.0
@@ -59,18 +65,22 @@ def desired_distances(robot: Robot, q: np.ndarray, sigma: np.ndarray, nominal_le
 
 def body_targets(robot: Robot, q: np.ndarray, priors: np.ndarray, means: np.ndarray,
                  covariances: np.ndarray, settings: ControllerSettings, dt: float,
-                 sigma: np.ndarray, nominal_length: float, *, timer: StepTimer | None = None
-                 ) -> BodyTargets:
+                 sigma: np.ndarray, nominal_length: float, *, timer: StepTimer | None = None,
+                 kinematics: StepKinematics | None = None) -> BodyTargets:
     """Targets, tube covariances and displacements of the controlled points (Algorithm 3).
-    ``timer``: optional clock of the parts (kinematics, gmr, lqr, targets)."""
-    P, J = robot.points_and_jacobians(q, sigma)
-    delta = desired_distances(robot, q, sigma, nominal_length)
-    axis = robot.carrier_axis(q)
+    ``timer``: optional clock of the parts (kinematics, gmr, lqr, targets); ``kinematics``: the
+    step's kinematics at q for these sigma, if the caller has them already. The mixture (priors,
+    means, covariances) must be valid, as an OnlineGMM's always is: it is not checked here."""
+    if kinematics is None:
+        kinematics = robot.step_kinematics(q, sigma)
+    P, J, axis = kinematics.P, kinematics.J, kinematics.axis
+    # the signed distance of the tip from the trocar (Robot.distance_from_trocar at sigma = M)
+    tip_distance = float(q[2] + np.ones(robot.n_modules) @ q[robot.length_indices])
+    delta = tip_distance - nominal_length * (robot.n_modules - sigma)
     if timer:
         timer.lap("kinematics")
     target = delta[:, None] * axis[None, :]
     cov = np.repeat((robot.radius ** 2 * np.eye(3))[None], len(sigma), axis=0)
-    tip_distance = robot.distance_from_trocar(q, float(robot.n_modules))
     inside = delta > 0
     ds = settings.ds or robot.rest_length / 5
     curve_s = np.zeros(1)
@@ -80,7 +90,7 @@ def body_targets(robot: Robot, q: np.ndarray, priors: np.ndarray, means: np.ndar
         n = max(2, int(np.ceil(tip_distance / ds)) + 1)
         curve_s = np.linspace(0.0, tip_distance, n)
         queries = np.concatenate([curve_s, delta[inside]])
-        mu, sig = gmr(priors, means, covariances, queries, [0], [1, 2, 3])
+        mu, sig = GMRModel.from_trusted(priors, means, covariances, _IN, _OUT, GMR_REG)(queries)
         if timer:
             timer.lap("gmr")
         x0 = np.concatenate([np.zeros(3), axis])

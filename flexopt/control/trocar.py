@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..robot import Robot
+from ..robot.robot import StepKinematics
 
 
 @dataclass
@@ -30,16 +31,30 @@ class TrocarTask:
         return float(np.linalg.norm(self.offset + self.jacobian @ dq))
 
 
-def trocar_task(robot: Robot, q: np.ndarray) -> TrocarTask | None:
-    """The trocar task at q, or None when no soft body crosses the port (the base is inside, so
+def trocar_sigma(robot: Robot, q: np.ndarray) -> float | None:
+    """The body index at the port, or None when no soft body crosses it (the base is inside, so
     the rigid shaft pivots about it, or the tip has not entered yet)."""
-    tip = robot.distance_from_trocar(q, float(robot.n_modules))
+    lengths = q[robot.length_indices]
+    tip = q[2] + np.ones(robot.n_modules) @ lengths  # Robot.distance_from_trocar at sigma = M
     if q[2] >= 0 or tip <= 0:
         return None
-    sigma = float(robot.sigma_at_distance(q, 0.0))
-    rot, point = robot.frame(q, sigma)
+    edges = q[2] + np.concatenate([[0.0], np.cumsum(lengths)])  # as Robot.sigma_at_distance
+    return float(np.interp(0.0, edges, np.arange(robot.n_modules + 1.0)))
+
+
+def trocar_task(robot: Robot, q: np.ndarray, kinematics: StepKinematics | None = None
+                ) -> TrocarTask | None:
+    """The trocar task at q, or None when no soft body crosses the port. ``kinematics``: the
+    step's kinematics at q evaluated with trocar_sigma = :func:`trocar_sigma`, if the caller has
+    them (else they are computed)."""
+    sigma = trocar_sigma(robot, q)
+    if sigma is None:
+        return None
+    if kinematics is None:
+        kinematics = robot.step_kinematics(q, [], sigma)
+    rot, point = kinematics.trocar_rotation, kinematics.trocar_point
     tangent = rot[:, 2]
-    jac = robot.point_jacobian(q, sigma)
+    jac = kinematics.trocar_jacobian
     m = min(int(sigma), robot.n_modules - 1)
     u = sigma - m
     ddist = np.zeros(robot.n_dof)

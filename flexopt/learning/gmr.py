@@ -73,11 +73,25 @@ class GMRModel:
             raise InputError("covariances must be symmetric positive definite") from None
         if not np.allclose(covariances, np.swapaxes(covariances, 1, 2), rtol=1e-10, atol=0.0):
             raise InputError("covariances must be symmetric positive definite")
+        return cls.from_trusted(priors, means, covariances, i_in, i_out, float(reg))
+
+    @classmethod
+    def from_trusted(cls, priors: np.ndarray, means: np.ndarray, covariances: np.ndarray,
+                     in_dims: np.ndarray, out_dims: np.ndarray, reg: float) -> "GMRModel":
+        """:meth:`from_mixture` without the checks, for a mixture known to be valid (e.g. an
+        OnlineGMM's, in the control loop): in_dims and out_dims integer arrays."""
+        i_in, i_out = in_dims, out_dims
         s_in = covariances[:, i_in[:, None], i_in[None, :]]
         s_io = covariances[:, i_in[:, None], i_out[None, :]]
         s_out = covariances[:, i_out[:, None], i_out[None, :]]
-        chol = np.linalg.cholesky(s_in)
-        whiten = np.linalg.solve(chol, np.broadcast_to(np.eye(i_in.size), chol.shape))
+        if i_in.size == 1:
+            # the 1 x 1 Cholesky factor and its inverse (what the batched LAPACK calls return,
+            # without their per-call overhead)
+            chol = np.sqrt(s_in)
+            whiten = 1.0 / chol
+        else:
+            chol = np.linalg.cholesky(s_in)
+            whiten = np.linalg.solve(chol, np.broadcast_to(np.eye(i_in.size), chol.shape))
         y = whiten @ s_io                                   # (K, D_in, D_out)
         regression = np.swapaxes(np.swapaxes(whiten, 1, 2) @ y, 1, 2)
         cond_cov = s_out - np.swapaxes(y, 1, 2) @ y
@@ -86,7 +100,7 @@ class GMRModel:
             log_prior = np.log(priors / np.sum(priors))
         log_weight = log_prior - 0.5 * (log_det + i_in.size * np.log(2.0 * np.pi))
         return cls(i_in, i_out, log_weight, means[:, i_in], means[:, i_out], whiten, regression,
-                   cond_cov, float(reg))
+                   cond_cov, reg)
 
     def __call__(self, x_in: np.ndarray, *, return_weights: bool = False):
         """Condition on Q inputs x_in (Q, D_in), or (Q,) when D_in = 1.

@@ -12,9 +12,12 @@ lengths are measured in units of ``length_scale`` so that R is dimensionless.
 """
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
+import casadi as ca
 import numpy as np
 from scipy.linalg import solve, solve_discrete_are
 
@@ -76,11 +79,6 @@ class _Problem:
         out = np.zeros((t, 2 * d, 2 * d))
         out[:, :d, :d] = self.q_w
         return out
-
-    def q_bar_mu(self) -> np.ndarray:
-        """(T, 2D) Qbar_k [mu_k, 0]."""
-        t, d = self.mu.shape
-        return np.concatenate([np.einsum("kij,kj->ki", self.q_w, self.mu), np.zeros((t, d))], 1)
 
     def result(self, xs: np.ndarray, us: np.ndarray, gains: np.ndarray) -> LQRResult:
         d, ell = self.dim, self.scale
@@ -147,6 +145,84 @@ def _rollout(p: _Problem, feedback: np.ndarray, feedforward: np.ndarray):
     return xs, us
 
 
+@lru_cache(maxsize=128)
+def _riccati_function(t: int, d: int) -> ca.Function:
+    """The finite-horizon recursion and rollout of :func:`lqr_track` for T = t, D = d as one
+    compiled CasADi function, the same algebra step for step (a Python loop of small numpy
+    products costs ~20 us per step in call overheads; this costs ~3 us). Built in ~1 ms per step.
+
+    Inputs: q_w (T D D) the stage weights row by row, mu (T D), r_w (D D), x0 (2D,), h = ds~.
+    Outputs (column-major): xs (2D, T), us (D, T - 1), gains (2D D, T - 1) (each gain column-major).
+    """
+    q_w, mu = ca.SX.sym("q_w", d * d, t), ca.SX.sym("mu", d, t)
+    r_w, x0, h = ca.SX.sym("r_w", d * d), ca.SX.sym("x0", 2 * d), ca.SX.sym("h")
+    eye, zero = ca.SX.eye(d), ca.SX.zeros(d, d)
+    a = ca.blockcat([[eye, h * eye], [zero, eye]])
+    b = ca.vertcat(0.5 * h * h * eye, h * eye)
+    r = ca.reshape(r_w, d, d).T
+
+    def stage(k: int) -> tuple[ca.SX, ca.SX]:  # Qbar_k and Qbar_k mubar_k
+        q = ca.reshape(q_w[:, k], d, d).T
+        return ca.blockcat([[q, zero], [zero, zero]]), ca.vertcat(q @ mu[:, k], ca.SX.zeros(d))
+
+    s_mat, v = stage(t - 1)
+    feedback, feedforward = [None] * (t - 1), [None] * (t - 1)
+    for k in range(t - 2, -1, -1):
+        kff = ca.solve(b.T @ s_mat @ b + r, b.T)
+        gain = kff @ s_mat @ a
+        feedback[k], feedforward[k] = gain, kff @ v
+        closed = a - b @ gain
+        q_bar, q_bar_mu = stage(k)
+        s_mat = a.T @ s_mat @ closed + q_bar
+        s_mat = 0.5 * (s_mat + s_mat.T)
+        v = closed.T @ v + q_bar_mu
+    xs, us = [x0], []
+    for k in range(t - 1):
+        us.append(feedforward[k] - feedback[k] @ xs[-1])
+        xs.append(a @ xs[-1] + b @ us[-1])
+    return ca.Function("riccati", [q_w, mu, r_w, x0, h],
+                       [ca.densify(ca.horzcat(*xs)), ca.densify(ca.horzcat(*us)),
+                        ca.densify(ca.horzcat(*[ca.vec(g) for g in feedback]))])
+
+
+class _RiccatiEvaluator:
+    """:func:`_riccati_function` bound to preallocated input and output arrays (CasADi's buffer
+    interface: ~1 us of call overhead instead of ~30 us)."""
+
+    def __init__(self, t: int, d: int):
+        fun = _riccati_function(t, d)
+        self.t, self.d = t, d
+        self._buf, self._eval = fun.buffer()
+        self.args = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
+        self._out = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
+        for i, arr in enumerate(self.args):
+            self._buf.set_arg(i, memoryview(arr))
+        for i, arr in enumerate(self._out):
+            self._buf.set_res(i, memoryview(arr))
+
+    def __call__(self, p: _Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t, d = self.t, self.d
+        # h = ds~ is the (0, D) entry of A
+        for arr, value in zip(self.args, (p.q_w, p.mu, p.r_w, p.x0, p.a[0, d])):
+            arr[:] = np.ravel(value)
+        self._eval()
+        xs, us, gains = self._out
+        return (xs.reshape(t, 2 * d).copy(), us.reshape(t - 1, d).copy(),
+                gains.reshape(t - 1, 2 * d, d).transpose(0, 2, 1).copy())
+
+
+_evaluators = threading.local()  # their buffers are per thread
+
+
+def _riccati(p: _Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(xs, us, feedback gains) of the finite-horizon problem p, by the compiled recursion."""
+    cache = _evaluators.__dict__
+    key = p.mu.shape
+    if key not in cache:
+        cache[key] = _RiccatiEvaluator(*key)
+    return cache[key](p)
+
+
 def lqr_track(mu: np.ndarray, sigma: np.ndarray, ds: float, *, R: float | np.ndarray = 0.1,
               x0: np.ndarray | None = None, length_scale: float = 1.0,
               infinite_horizon: bool = False, s0: float = 0.0) -> LQRResult:
@@ -176,29 +252,18 @@ def lqr_track(mu: np.ndarray, sigma: np.ndarray, ds: float, *, R: float | np.nda
     for (A, B, Qbar_k, R) and apply the stationary gain towards [mu_k, 0] (no feedforward).
     """
     p = _problem(mu, sigma, ds, R, x0, length_scale, s0)
+    if not infinite_horizon:
+        return p.result(*_riccati(p))
     t, d = p.mu.shape
     bt = p.b.T
     feedback = np.empty((t - 1, d, 2 * d))
     feedforward = np.empty((t - 1, d))
     q_bar = p.q_bar()
-    if infinite_horizon:
-        for k in range(t - 1):
-            s_mat = solve_discrete_are(p.a, p.b, q_bar[k], p.r_w)
-            gain = np.linalg.solve(bt @ s_mat @ p.b + p.r_w, bt @ s_mat @ p.a)
-            feedback[k] = gain
-            feedforward[k] = gain[:, :d] @ p.mu[k]
-    else:
-        q_bar_mu = p.q_bar_mu()
-        s_mat, v = q_bar[t - 1], q_bar_mu[t - 1]
-        for k in range(t - 2, -1, -1):
-            kff = np.linalg.solve(bt @ s_mat @ p.b + p.r_w, bt)
-            gain = kff @ s_mat @ p.a
-            feedback[k] = gain
-            feedforward[k] = kff @ v
-            closed = p.a - p.b @ gain
-            s_mat = p.a.T @ s_mat @ closed + q_bar[k]
-            s_mat = 0.5 * (s_mat + s_mat.T)   # keep the Riccati matrix symmetric against round-off
-            v = closed.T @ v + q_bar_mu[k]
+    for k in range(t - 1):
+        s_mat = solve_discrete_are(p.a, p.b, q_bar[k], p.r_w)
+        gain = np.linalg.solve(bt @ s_mat @ p.b + p.r_w, bt @ s_mat @ p.a)
+        feedback[k] = gain
+        feedforward[k] = gain[:, :d] @ p.mu[k]
     xs, us = _rollout(p, feedback, feedforward)
     return p.result(xs, us, feedback)
 

@@ -95,3 +95,55 @@ def build_functions(n_modules: int) -> dict[str, ca.Function]:
         "point": ca.Function("point", [q, sigma], [pos, ca.jacobian(pos, q)],
                              ["q", "sigma"], ["p", "J"]),
     }
+
+
+
+def module_stop(sigma: float, n_modules: int) -> tuple[int, float]:
+    """(module m, fraction u in [0, 1]) of body index sigma, with u < 1 except at the tip."""
+    m = min(int(sigma), n_modules - 1)
+    return m, sigma - m
+
+
+def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module: int) -> ca.Function:
+    """Everything kinematic that a control step needs, in one compiled function (one call from
+    Python costs ~30 us of overhead; through the buffer interface about 1 us).
+
+    The controlled body indices ``sigma`` are constants of the function, and the trocar point
+    lies in module ``trocar_module`` at a fraction u_t that is an input: then the whole modules
+    before every point are computed once and shared, instead of once per point (frame_expr's
+    branch-free form costs M module transforms per point). The values are those of frame_expr.
+
+    Inputs: q (n_dof,), u_t (1,). Outputs (CasADi column-major): P (3, n) positions (m), J (3 n,
+    n_dof) their Jacobian (rows 3 i .. 3 i + 2 for point i), tip (3,), J_tip (3, n_dof), axis (3,)
+    the carrier axis, R_t (3, 3), p_t (3,), J_t (3, n_dof): frame, position and Jacobian of the
+    trocar point.
+    """
+    n_dof = 3 + 3 * n_modules
+    q = ca.SX.sym("q", n_dof)
+    u_t = ca.SX.sym("u_t")
+    rot, pos = carrier_transform(q)
+    axis = rot[:, 2]
+    ends = [(rot, pos)]  # frame at the base, then at the end of each module
+    for m in range(n_modules):
+        r_m, p_m = module_transform(q[3 + 3 * m], q[4 + 3 * m], q[5 + 3 * m], 1.0)
+        pos = pos + rot @ p_m
+        rot = rot @ r_m
+        ends.append((rot, pos))
+
+    def at(m: int, u) -> tuple[ca.SX, ca.SX]:
+        if not isinstance(u, ca.SX) and u in (0.0, 1.0):
+            return ends[m + int(u)]
+        r0, p0 = ends[m]
+        r_m, p_m = module_transform(q[3 + 3 * m], q[4 + 3 * m], q[5 + 3 * m], u)
+        return r0 @ r_m, p0 + r0 @ p_m
+
+    points = ca.horzcat(ca.SX(3, 0), *[at(*module_stop(s, n_modules))[1] for s in sigma])
+    tip = ends[n_modules][1]
+    rot_t, pos_t = at(trocar_module, u_t)
+    every = ca.vertcat(ca.vec(points), tip, pos_t)
+    jac = ca.densify(ca.jacobian(every, q))
+    n3 = 3 * len(sigma)
+    return ca.Function("step_kinematics", [q, u_t],
+                       [ca.densify(points), jac[:n3, :], ca.densify(tip), jac[n3:n3 + 3, :],
+                        ca.densify(axis), ca.densify(rot_t), ca.densify(pos_t), jac[n3 + 3:, :]],
+                       ["q", "u_t"], ["P", "J", "tip", "J_tip", "axis", "R_t", "p_t", "J_t"])

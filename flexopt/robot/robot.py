@@ -8,6 +8,8 @@ Conventions (public contract; SI units):
 """
 from __future__ import annotations
 
+import threading
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -30,6 +32,58 @@ def _functions(n_modules: int) -> dict[str, ca.Function]:
 def _mapped(n_modules: int, kind: str, count: int) -> ca.Function:
     # One call evaluates every body point: CasADi's per-call overhead dominates small functions.
     return _functions(n_modules)[kind].map(count)
+
+
+@lru_cache(maxsize=256)
+def _step_function(n_modules: int, sigma: tuple[float, ...], trocar_module: int) -> ca.Function:
+    return pcc.build_step_function(n_modules, sigma, trocar_module)
+
+
+@dataclass(frozen=True)
+class StepKinematics:
+    """What one control step needs of the kinematics at q (see :meth:`Robot.step_kinematics`).
+
+    P (n, 3) positions (m) and J (n, 3, n_dof) Jacobians of the requested body points; tip (3,)
+    and tip_jacobian (3, n_dof); axis (3,) the unit carrier axis; trocar_rotation (3, 3),
+    trocar_point (3,) and trocar_jacobian (3, n_dof) at the requested trocar body index.
+    Jacobians in m per unit of q.
+    """
+
+    P: np.ndarray
+    J: np.ndarray
+    tip: np.ndarray
+    tip_jacobian: np.ndarray
+    axis: np.ndarray
+    trocar_rotation: np.ndarray
+    trocar_point: np.ndarray
+    trocar_jacobian: np.ndarray
+
+
+class _StepEvaluator:
+    """Zero-copy evaluation of the step function through CasADi's buffer interface: inputs and
+    outputs are preallocated arrays bound once (about 1 us of overhead instead of ~30 us)."""
+
+    def __init__(self, n_modules: int, sigma: tuple[float, ...], trocar_module: int):
+        fun = _step_function(n_modules, sigma, trocar_module)
+        self.n, self.n_dof = len(sigma), 3 + 3 * n_modules
+        self._buf, self._eval = fun.buffer()
+        self.q = np.zeros(self.n_dof)
+        self.u_t = np.zeros(1)
+        self._out = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
+        for i, arr in enumerate((self.q, self.u_t)):
+            self._buf.set_arg(i, memoryview(arr))
+        for i, arr in enumerate(self._out):
+            self._buf.set_res(i, memoryview(arr))
+
+    def __call__(self, q: np.ndarray, u_t: float) -> StepKinematics:
+        self.q[:] = q
+        self.u_t[0] = u_t
+        self._eval()
+        n, n_dof = self.n, self.n_dof
+        p, jac, tip, jac_tip, axis, rot_t, p_t, jac_t = self._out  # column-major buffers
+        return StepKinematics(p.reshape(n, 3).copy(), jac.reshape(n_dof, n, 3).transpose(1, 2, 0).copy(),
+                              tip.copy(), jac_tip.reshape(n_dof, 3).T.copy(), axis.copy(),
+                              rot_t.reshape(3, 3).T.copy(), p_t.copy(), jac_t.reshape(n_dof, 3).T.copy())
 
 
 class Robot:
@@ -59,6 +113,8 @@ class Robot:
         self.lower: np.ndarray = np.array(lower)
         self.upper: np.ndarray = np.array(upper)
         self._fun = _functions(spec.modules)
+        # the evaluators own preallocated buffers: one set per thread
+        self._local = threading.local()
 
     def __repr__(self) -> str:
         return f"Robot({self.spec.name!r}, modules={self.n_modules})"
@@ -146,6 +202,28 @@ class Robot:
         s, _ = self._sigma(sigma)
         p, jac = _mapped(self.n_modules, "point", s.size)(q, s[None, :])
         return np.asarray(p).T, np.asarray(jac).reshape(3, s.size, self.n_dof).transpose(1, 0, 2)
+
+    def step_kinematics(self, q, sigma, trocar_sigma: float = 0.0) -> StepKinematics:
+        """Everything kinematic of a control step in one compiled call: the points and Jacobians
+        of the body indices ``sigma`` (n,), the tip, the carrier axis and the frame, point and
+        Jacobian at the body index ``trocar_sigma`` (the same numbers as point_jacobian, frame
+        and carrier_axis give, to round-off)."""
+        q = self.check_q(q)
+        s, _ = self._sigma(sigma)
+        t, _ = self._sigma(trocar_sigma)
+        return self.step_kinematics_unchecked(q, tuple(s.tolist()), float(t[0]))
+
+    def step_kinematics_unchecked(self, q: np.ndarray, sigma: tuple[float, ...],
+                                  trocar_sigma: float) -> StepKinematics:
+        """:meth:`step_kinematics` without the argument checks, for the control loop: q a finite
+        (n_dof,) array, sigma a tuple of body indices in [0, M], trocar_sigma in [0, M]."""
+        m, u = pcc.module_stop(trocar_sigma, self.n_modules)
+        key = (sigma, m)
+        cache = self._local.__dict__
+        evaluator = cache.get(key)
+        if evaluator is None:  # built once per body-point set and trocar module (~30 ms)
+            evaluator = cache[key] = _StepEvaluator(self.n_modules, *key)
+        return evaluator(q, u)
 
     def frame(self, q, sigma: float) -> tuple[np.ndarray, np.ndarray]:
         """(R (3, 3), p (3,)) of the backbone frame at body index sigma; R[:, 2] is the tangent."""
