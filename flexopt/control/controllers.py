@@ -83,7 +83,8 @@ class Controller:
     def reset(self, q0) -> None:
         """Initialise the online model from the robot's backbone at q0 (Algorithm 2)."""
         q0 = self.robot.check_q(q0, "q0")
-        self.model = initial_model(self.robot, q0, lam=self.settings.lam,
+        std = self.settings.sample_std or self.robot.radius / 2
+        self.model = initial_model(self.robot, q0, lam=self.settings.lam, sigma_hat=std ** 2 * np.eye(4),
                                    exact_counts=self.settings.exact_counts)
         self.steps = 0
 

@@ -19,6 +19,11 @@ class ControllerSettings:
     Learning (paper §4.2, §5.1):
         lam: DP-means splitting distance lambda, m; None = the module rest length L0 (paper).
         exact_counts: use exact per-component counts instead of the authors' update (see OnlineGMM).
+        sample_std: standard deviation (m) of the minimum covariance Sigma_hat = sample_std^2 I of
+            Algorithm 1, the spread given to one tip sample; None = half the body radius. The
+            tip is as thick as the body, so the places its centre visited are where the body's
+            centre line may go: a wider Sigma_hat inflates the learned free space (with r, a
+            3-module body grazed the organ of obstacle-cutting; with r / 2 it kept 4.8 mm).
     Body targets (paper Algorithm 3, eq. 11):
         body_points: body indices sigma of the controlled points; None = the middle and the end
             of every module but the tip (0.5, 1, ..., M - 0.5).
@@ -47,6 +52,7 @@ class ControllerSettings:
 
     lam: float | None = None
     exact_counts: bool = False
+    sample_std: float | None = None
     body_points: tuple[float, ...] | None = None
     nominal_elongation: float | None = None
     R: float = 0.1
@@ -115,7 +121,7 @@ def _check(source: str, key: str, value: Any) -> Any:
         if not isinstance(value, (list, tuple)) or not value:
             raise ConfigError(f"{source}: {key} must be a non-empty list of body indices, got {value!r}")
         return tuple(real(source, f"{key}[{i}]", v, ge=0) for i, v in enumerate(value))
-    if key in ("lam", "ds", "nominal_elongation"):
+    if key in ("lam", "ds", "nominal_elongation", "sample_std"):
         if value is None:
             return None
         return real(source, key, value, ge=0 if key == "nominal_elongation" else None,
