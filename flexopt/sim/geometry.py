@@ -101,6 +101,40 @@ class ClearanceModel:
         self.obstacles = obstacles
         self.radius = radius
         self._objects = [o.coal_object() for o in obstacles]
+        self._centers = np.array([o.center for o in obstacles]).reshape(-1, 3)
+        self._frames = np.array([o.matrix for o in obstacles]).reshape(-1, 3, 3)
+        self._axes = np.array([o.semi_axes for o in obstacles]).reshape(-1, 3)
+
+    def minimum(self, points: np.ndarray) -> float:
+        """Smallest signed distance (m) between the tube around the polyline ``points`` (S, 3)
+        and any organ; +inf with fewer than two points or no organs.
+
+        Exact (coal) but only for the capsule-organ pairs that can hold the minimum: the
+        pairs are visited in the order of a cheap lower bound until the bound passes the best
+        exact distance found. The bound: a point whose scaled coordinates u = A^-1 R'(p - c)
+        have norm rho > 1 is at least a_min (rho - 1) from the ellipsoid (the scaling is
+        1/a_min-Lipschitz), and one with rho < 1 at most a_max (1 - rho) deep in it; less the
+        capsule's half-length and radius.
+        """
+        if len(points) < 2 or not self._objects:
+            return float("inf")
+        a, b = points[:-1], points[1:]
+        mid = (a + b) / 2
+        half = np.linalg.norm(b - a, axis=1) / 2
+        local = np.einsum("kji,nkj->nki", self._frames, mid[:, None, :] - self._centers[None])
+        rho = np.linalg.norm(local / self._axes[None], axis=2)
+        scale = np.where(rho >= 1, self._axes.min(axis=1)[None], self._axes.max(axis=1)[None])
+        bound = scale * (rho - 1) - half[:, None] - self.radius
+        best = float("inf")
+        for flat in np.argsort(bound, axis=None):
+            i, k = np.unravel_index(flat, bound.shape)
+            if bound[i, k] >= best:
+                break
+            length = 2 * half[i]
+            tf = coal.Transform3s(_z_to(b[i] - a[i], length), mid[i])
+            g, t = self._objects[k]
+            best = min(best, _distance(g, t, coal.Capsule(self.radius, length), tf))
+        return best
 
     def segments(self, points: np.ndarray) -> np.ndarray:
         """(S - 1,) smallest signed distance (m) of each capsule between consecutive samples of

@@ -25,7 +25,8 @@ from .surgeon import min_jerk, segment_path, tip_command
 class BackboneSampler:
     """Backbone samples with a fixed count S (for stacking over time): a stretch of the carrier
     axis from L0 outside the port (or behind the base, when it is outside) up to the base, then
-    every module at a fixed number of samples; spacing <= radius / 2, last sample = tip."""
+    every module at a fixed number of samples; spacing <= radius / 2, last sample = tip.
+    One compiled call also evaluates the base, middle and tip and the body at the port."""
 
     def __init__(self, robot: Robot):
         self.robot = robot
@@ -35,32 +36,48 @@ class BackboneSampler:
         self.n_module = int(np.ceil(robot.max_length / spacing))
         m = robot.n_modules
         self.sigma = np.concatenate([np.arange(m * self.n_module) / self.n_module, [float(m)]])
+        self.track_sigma = np.array([0.0, m / 2, float(m)])  # base, middle, tip
         self.size = self.n_shaft + len(self.sigma)
 
-    def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(points (S, 3) m, s (S,) m: signed distance from the trocar along the manipulator)."""
+    def __call__(self, q: np.ndarray) -> "BodySample":
         robot = self.robot
+        tip_distance = q[2] + q[robot.length_indices].sum()
+        crossing = q[2] < 0 < tip_distance
+        sigma_port = float(robot.sigma_at_distance(q, 0.0)) if crossing else 0.0
+        sigma = np.concatenate([self.sigma, self.track_sigma, [sigma_port]])
+        pts = robot.point(q, sigma)
+        n = len(self.sigma)
         s_body = robot.distance_from_trocar(q, self.sigma)
         s_shaft = np.linspace(min(0.0, q[2]) - robot.rest_length, q[2], self.n_shaft + 1)[:-1]
-        axis = robot.carrier_axis(q)
-        shaft = s_shaft[:, None] * axis[None]
-        return np.vstack([shaft, robot.point(q, self.sigma)]), np.concatenate([s_shaft, s_body])
-
-
-def inside_part(robot: Robot, q: np.ndarray, points: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """The samples inside the patient (s >= 0), starting exactly at the port crossing."""
-    keep = s >= 0
-    if not np.any(keep):
-        return np.zeros((0, 3))
-    first = np.argmax(keep)
-    if first > 0 and s[first] > 0:
-        # the crossing point between the last outside sample and the first inside one
-        if q[2] < 0:
-            cross = robot.point(q, float(robot.sigma_at_distance(q, 0.0)))
+        shaft = s_shaft[:, None] * robot.carrier_axis(q)[None]
+        points = np.vstack([shaft, pts[:n]])
+        s = np.concatenate([s_shaft, s_body])
+        port = pts[-1] if crossing else np.zeros(3)
+        keep = s >= 0
+        if not np.any(keep):
+            inside = np.zeros((0, 3))
+        elif s[np.argmax(keep)] > 0 and np.argmax(keep) > 0:
+            inside = np.vstack([port, points[keep]])  # start exactly at the port crossing
         else:
-            cross = np.zeros(3)
-        return np.vstack([cross, points[keep]])
-    return points[keep]
+            inside = points[keep]
+        track_s = robot.distance_from_trocar(q, self.track_sigma)
+        return BodySample(points, s, inside, pts[n:n + 3], track_s >= 0,
+                          float(np.linalg.norm(pts[-1])) if crossing else 0.0)
+
+
+@dataclass
+class BodySample:
+    """One configuration's body: backbone (S, 3) m and s (S,) m (signed distance from the trocar),
+    the part inside the patient (from the port), base/middle/tip points (3, 3) m and which are
+    inside, and the trocar error: distance of the body at distance 0 from the port, m (0 when the
+    rigid shaft crosses the port or the body has not entered)."""
+
+    points: np.ndarray
+    s: np.ndarray
+    inside: np.ndarray
+    track: np.ndarray
+    track_inside: np.ndarray
+    trocar_error: float
 
 
 @dataclass
@@ -96,7 +113,7 @@ class Simulation:
         self.clearance = ClearanceModel(problem.obstacles, robot.radius)
         self.sampler = BackboneSampler(robot)
         self.m = float(robot.n_modules)
-        self.track_sigma = np.array([0.0, self.m / 2, self.m])  # base, middle, tip
+        self.tip = robot.point(self.q, self.m)
         self.rows: dict[str, list] = {k: [] for k in self.COLUMNS}
         self.t = 0.0
 
@@ -127,25 +144,22 @@ class Simulation:
 
     def advance(self, ref_now: np.ndarray, ref_next: np.ndarray, phase: int) -> None:
         """One control step toward the reference, the physics, and the record of it."""
-        robot, m, dt = self.robot, self.m, self.problem.dt
-        tip = robot.point(self.q, m)
-        v = tip_command(ref_now, ref_next, tip, dt, self.problem.feedback_gain)
+        robot, dt = self.robot, self.problem.dt
+        v = tip_command(ref_now, ref_next, self.tip, dt, self.problem.feedback_gain)
         step = self.ctrl.step(self.q, v, dt)
         wanted = self.q + step.dq
         request = limit_violation(robot, wanted) > 1e-12
         q = self.q = project_to_limits(robot, wanted) if request else wanted
         self.t += dt
-        points, s = self.sampler(q)
-        inside = inside_part(robot, q, points, s)
-        seg = self.clearance.segments(inside) if len(inside) > 1 else np.array([np.inf])
+        body = self.sampler(q)
         point_clear = np.full(3, np.nan)
-        entered = robot.distance_from_trocar(q, self.track_sigma) >= 0
-        if np.any(entered):
-            point_clear[entered] = self.clearance.points(robot.point(q, self.track_sigma[entered]))
-        row = dict(t=self.t, q=q.copy(), tip=robot.point(q, m), tip_ref=ref_next, backbone=points,
-                   backbone_s=s, module_lengths=q[robot.length_indices], bending=robot.bending_angles(q),
-                   phase=phase, clearance=float(np.min(seg)), point_clearance=point_clear,
-                   trocar_error=trocar_error(robot, q), step_time=step.time_s, limit_request=request,
+        if np.any(body.track_inside):
+            point_clear[body.track_inside] = self.clearance.points(body.track[body.track_inside])
+        self.tip = body.points[-1]
+        row = dict(t=self.t, q=q.copy(), tip=self.tip, tip_ref=ref_next, backbone=body.points,
+                   backbone_s=body.s, module_lengths=q[robot.length_indices], bending=robot.bending_angles(q),
+                   phase=phase, clearance=self.clearance.minimum(body.inside), point_clearance=point_clear,
+                   trocar_error=body.trocar_error, step_time=step.time_s, limit_request=request,
                    tip_scaled=step.scaled, trocar_relaxed=step.trocar_relaxed,
                    tube_slack=step.tube_slack, status=step.status)
         for key, value in row.items():
@@ -187,15 +201,6 @@ def simulate(problem: Problem, controller: str = "qp",
     """Run ``controller`` on ``problem``; ``overrides`` change controller settings on top of the
     problem's ``controller`` section."""
     return Simulation(problem, controller, overrides).run()
-
-
-def trocar_error(robot: Robot, q: np.ndarray) -> float:
-    """Distance (m) from the port of the body point at distance 0 along the manipulator (0 when
-    the rigid shaft crosses the port, or the body has not entered)."""
-    tip = robot.distance_from_trocar(q, float(robot.n_modules))
-    if q[2] >= 0 or tip <= 0:
-        return 0.0
-    return float(np.linalg.norm(robot.point(q, float(robot.sigma_at_distance(q, 0.0)))))
 
 
 def learned_path(robot: Robot, ctrl, q: np.ndarray):
