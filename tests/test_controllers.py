@@ -159,6 +159,9 @@ def test_qp_without_active_limits_equals_null_space_least_squares(modules, inser
     ctrl.model = random_mixture(robot, q, rng)
     v = np.array([0.003, -0.002, 0.004])
     problem, limits, targets = ctrl.build(q, v, DT)
+    tip = robot.point(q, float(modules))
+    # E[L | P_tip] of the model the step uses (the step itself then learns the tip sample)
+    mu_l, _ = flexopt.gmr(ctrl.model.priors, ctrl.model.means, ctrl.model.covariances, tip[None], [1, 2, 3], [0])
     result = ctrl.step(q, v, DT)
     assert result.active == [], result.active
     jac = robot.point_jacobian(q, float(modules))
@@ -174,11 +177,19 @@ def test_qp_without_active_limits_equals_null_space_least_squares(modules, inser
     sel = np.zeros((modules, robot.n_dof))
     sel[np.arange(modules), robot.length_indices] = 1.0
     lengths = q[robot.length_indices]
-    a_ls = np.vstack([targets.J.reshape(-1, robot.n_dof), np.sqrt(s.length_weight) * sel,
-                      np.sqrt(s.damping) * np.diag(d)])
-    b_ls = np.concatenate([targets.V.ravel(),
-                           np.sqrt(s.length_weight) * min(s.gain * DT, 1) * (ctrl.nominal_length - lengths),
-                           np.zeros(robot.n_dof)])
+    g = min(s.gain * DT, 1)
+    w = np.sqrt(targets.weight)
+    track = np.vstack([w[i] * targets.J[i] for i in range(len(w))])
+    lateral = np.vstack([(np.eye(3) - np.outer(t, t)) @ targets.J[i] for i, t in enumerate(targets.tangent)])
+    dist_row = np.zeros(robot.n_dof)
+    dist_row[[2, *robot.length_indices]] = 1.0
+    a_ls = np.vstack([track, np.sqrt(s.lateral_weight) * lateral, np.sqrt(s.length_weight) * sel,
+                      np.sqrt(s.damping) * np.diag(d), np.sqrt(s.distance_weight) * dist_row])
+    b_ls = np.concatenate([np.concatenate([w[i] * g * targets.error[i] for i in range(len(w))]),
+                           np.zeros(3 * len(w)),
+                           np.sqrt(s.length_weight) * g * (ctrl.nominal_length - lengths),
+                           np.zeros(robot.n_dof),
+                           [np.sqrt(s.distance_weight) * g * (mu_l[0, 0] - dist_row @ q)]])
     expected = analytic_null_space_solution(a_ls, b_ls, c_eq, d_eq)
     assert np.linalg.norm(result.dq - expected) <= 1e-8 * max(np.linalg.norm(expected), 1e-6)
 

@@ -19,6 +19,7 @@ from ..robot import Robot
 from ..robot.robot import StepKinematics
 from ..validation import as_array
 from .limits import active_limits, limit_violation, project_to_limits, step_limits
+from .distance import distance_task
 from .qp import build_qp, check_solver, least_squares_rows, solve_qp
 from .settings import ControllerSettings
 from .targets import BodyTargets, body_targets, default_body_points, desired_distances
@@ -240,7 +241,14 @@ class QPController(Controller):
         lengths = q[self.robot.length_indices]
         length_task = min(s.gain * dt, 1.0) * (self.nominal_length - lengths)
         rows = least_squares_rows(targets, self.robot.n_dof, self.robot.length_indices, length_task,
-                                  s.length_weight, self._damping_scale, s.damping)
+                                  s.length_weight, self._damping_scale, s.damping,
+                                  min(s.gain * dt, 1.0), s.lateral_weight)
+        if s.distance_weight > 0:
+            m = self.model
+            task = distance_task(self.robot, q, self._kinematics(q)[0].tip, m.priors, m.means,
+                                 m.covariances, min(s.gain * dt, 1.0))
+            w = np.sqrt(s.distance_weight)
+            rows = (np.vstack([rows[0], w * task.row]), np.concatenate([rows[1], [w * task.dL]]))
         limits = step_limits(self.robot, q, s, dt)
         problem = build_qp(rows, self._kinematics(q)[0].tip_jacobian, v * dt, limits, targets, self._trocar(q),
                            trocar_hard=trocar_hard, trocar_weight=s.trocar_weight,

@@ -8,8 +8,9 @@ Variables x = [dq (n_dof), t (tube slacks, one per tube row)] and, in the tip-sc
                lb <= dq <= ub, G dq <= h               box, rate, bending and tilt limits
                m_i + g_i' J_i dq <= tube_bound + t_i   linearised Mahalanobis tube, t >= 0
 
-where A, b stack the body tracking rows J_i dq ~ V_i (paper eq. 11, Algorithm 3), the length task
-dL ~ gain dt (L_nominal - L) and the damping D dq ~ 0. Units: rows of A in m.
+where A, b stack the body tracking rows (paper eq. 11, Algorithm 3, weighted by the covariance
+weight), the follow-the-leader rows, the length task dL ~ gain dt (L_nominal - L) and the damping
+D dq ~ 0 (see least_squares_rows). Units: rows of A in m.
 """
 from __future__ import annotations
 
@@ -44,11 +45,25 @@ class QPProblem:
 
 
 def least_squares_rows(targets: BodyTargets, n_dof: int, length_idx: np.ndarray, length_task: np.ndarray,
-                       length_weight: float, damping_scale: np.ndarray, damping: float
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """Rows (A, b) of ||A dq - b||^2: body tracking, module lengths, damping."""
-    rows = [targets.J.reshape(-1, n_dof)]
-    rhs = [targets.V.reshape(-1)]
+                       length_weight: float, damping_scale: np.ndarray, damping: float,
+                       gain_dt: float, lateral_weight: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rows (A, b) of ||A dq - b||^2, in m:
+
+    - body tracking, sqrt(w_i) (J_i dq - gain dt e_i): the full pull toward the target outside
+      the learned variability, none inside it (the minimal intervention principle);
+    - follow the leader, sqrt(lateral_weight) (I - t_i t_i') J_i dq ~ 0: inside its tube a body
+      point may slide along its own backbone but not sweep sideways, so the body retraces its
+      path, into the patient as out of it, instead of folding (t_i the unit tangent);
+    - module lengths toward nominal, and damping of D dq.
+    """
+    w = np.sqrt(targets.weight)[:, None, None]
+    rows = [(w * targets.J).reshape(-1, n_dof)]
+    rhs = [(w[:, :, 0] * gain_dt * targets.error).reshape(-1)]
+    if lateral_weight > 0:
+        t = targets.tangent
+        lateral = np.eye(3)[None] - t[:, :, None] * t[:, None, :]
+        rows.append(np.sqrt(lateral_weight) * (lateral @ targets.J).reshape(-1, n_dof))
+        rhs.append(np.zeros(3 * len(t)))
     if length_weight > 0:
         sel = np.zeros((len(length_idx), n_dof))
         sel[np.arange(len(length_idx)), length_idx] = 1.0

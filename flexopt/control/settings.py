@@ -42,7 +42,11 @@ class ControllerSettings:
             distance, relative to the tracking cost measured in units of L0.
         trocar_weight: weight of the trocar residual, relative to the body tracking rows, when the
             hard trocar constraint is infeasible (dimensionless).
+        lateral_weight: weight of the follow-the-leader rows (a body point inside its tube may
+            slide along the backbone, not sweep sideways), dimensionless.
         length_weight: weight of the task that pulls module lengths to nominal, dimensionless.
+        distance_weight: weight of the task that drives the tip's distance from the trocar along
+            the manipulator to the learned E[L | P_tip] (flexopt.control.distance), dimensionless.
         damping: weight of ||D dq||^2 (D = L0 on angles, 1 on lengths, so in m^2).
         polygon_sides: sides of the inscribed polygons that linearise the bending and tilt limits.
         solver: qpsolvers backend ("daqp" default; "osqp", "quadprog", "piqp", "clarabel", ...).
@@ -62,7 +66,9 @@ class ControllerSettings:
     tube_bound: float = 3.0
     tube_weight: float = 1e4
     trocar_weight: float = 1e4
+    lateral_weight: float = 1.0
     length_weight: float = 1.0
+    distance_weight: float = 1.0
     damping: float = 1e-3
     polygon_sides: int = 16
     solver: str = "daqp"
@@ -100,7 +106,7 @@ class ControllerSettings:
 
 _POSITIVE = {"R", "gain", "tube_weight", "trocar_weight", "pivot_rate", "insertion_rate",
              "bending_rate", "length_rate"}
-_NONNEGATIVE = {"length_weight", "damping"}
+_NONNEGATIVE = {"lateral_weight", "length_weight", "distance_weight", "damping"}
 
 
 def _check(source: str, key: str, value: Any) -> Any:

@@ -30,7 +30,8 @@ class BodyTargets:
     """Per controlled point i: sigma (N,), delta (N,) m, position P (N, 3) m, Jacobian J
     (N, 3, n_dof), target (N, 3) m, covariance (N, 3, 3) m^2, error e = target - P (N, 3) m,
     Mahalanobis distance (N,), weight w (N,), displacement V (N, 3) m; and the LQR curve
-    (curve_s (S,) m, curve (S, 3) m) with the GMR mean path (gmr_mean (S, 3) m)."""
+    (curve_s (S,) m, curve (S, 3) m) with the GMR mean path (gmr_mean (S, 3) m); the unit
+    backbone tangents at the points (tangent (N, 3))."""
 
     sigma: np.ndarray
     delta: np.ndarray
@@ -45,6 +46,7 @@ class BodyTargets:
     curve_s: np.ndarray
     curve: np.ndarray
     gmr_mean: np.ndarray
+    tangent: np.ndarray
 
 
 #: GMR of the mixture over xi = [L, P]: input L, outputs P; reg as gmr()'s default (m^2).
@@ -107,4 +109,5 @@ def body_targets(robot: Robot, q: np.ndarray, priors: np.ndarray, means: np.ndar
     V = (min(settings.gain * dt, 1.0) * weight)[:, None] * error
     if timer:
         timer.lap("targets")
-    return BodyTargets(sigma, delta, P, J, target, cov, error, maha, weight, V, curve_s, curve, mean_path)
+    return BodyTargets(sigma, delta, P, J, target, cov, error, maha, weight, V, curve_s, curve, mean_path,
+                       kinematics.tangent)

@@ -116,7 +116,7 @@ def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module:
     Inputs: q (n_dof,), u_t (1,). Outputs (CasADi column-major): P (3, n) positions (m), J (3 n,
     n_dof) their Jacobian (rows 3 i .. 3 i + 2 for point i), tip (3,), J_tip (3, n_dof), axis (3,)
     the carrier axis, R_t (3, 3), p_t (3,), J_t (3, n_dof): frame, position and Jacobian of the
-    trocar point.
+    trocar point, T (3, n) the unit tangents at the points.
     """
     n_dof = 3 + 3 * n_modules
     q = ca.SX.sym("q", n_dof)
@@ -137,7 +137,9 @@ def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module:
         r_m, p_m = module_transform(q[3 + 3 * m], q[4 + 3 * m], q[5 + 3 * m], u)
         return r0 @ r_m, p0 + r0 @ p_m
 
-    points = ca.horzcat(ca.SX(3, 0), *[at(*module_stop(s, n_modules))[1] for s in sigma])
+    frames = [at(*module_stop(s, n_modules)) for s in sigma]
+    points = ca.horzcat(ca.SX(3, 0), *[f[1] for f in frames])
+    tangents = ca.horzcat(ca.SX(3, 0), *[f[0][:, 2] for f in frames])
     tip = ends[n_modules][1]
     rot_t, pos_t = at(trocar_module, u_t)
     every = ca.vertcat(ca.vec(points), tip, pos_t)
@@ -145,5 +147,6 @@ def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module:
     n3 = 3 * len(sigma)
     return ca.Function("step_kinematics", [q, u_t],
                        [ca.densify(points), jac[:n3, :], ca.densify(tip), jac[n3:n3 + 3, :],
-                        ca.densify(axis), ca.densify(rot_t), ca.densify(pos_t), jac[n3 + 3:, :]],
-                       ["q", "u_t"], ["P", "J", "tip", "J_tip", "axis", "R_t", "p_t", "J_t"])
+                        ca.densify(axis), ca.densify(rot_t), ca.densify(pos_t), jac[n3 + 3:, :],
+                        ca.densify(tangents)],
+                       ["q", "u_t"], ["P", "J", "tip", "J_tip", "axis", "R_t", "p_t", "J_t", "T"])

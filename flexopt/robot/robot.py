@@ -45,8 +45,8 @@ class StepKinematics:
 
     P (n, 3) positions (m) and J (n, 3, n_dof) Jacobians of the requested body points; tip (3,)
     and tip_jacobian (3, n_dof); axis (3,) the unit carrier axis; trocar_rotation (3, 3),
-    trocar_point (3,) and trocar_jacobian (3, n_dof) at the requested trocar body index.
-    Jacobians in m per unit of q.
+    trocar_point (3,) and trocar_jacobian (3, n_dof) at the requested trocar body index; tangent
+    (n, 3) the unit backbone tangents at the body points. Jacobians in m per unit of q.
     """
 
     P: np.ndarray
@@ -57,6 +57,7 @@ class StepKinematics:
     trocar_rotation: np.ndarray
     trocar_point: np.ndarray
     trocar_jacobian: np.ndarray
+    tangent: np.ndarray
 
 
 class _StepEvaluator:
@@ -80,10 +81,11 @@ class _StepEvaluator:
         self.u_t[0] = u_t
         self._eval()
         n, n_dof = self.n, self.n_dof
-        p, jac, tip, jac_tip, axis, rot_t, p_t, jac_t = self._out  # column-major buffers
+        p, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = self._out  # column-major buffers
         return StepKinematics(p.reshape(n, 3).copy(), jac.reshape(n_dof, n, 3).transpose(1, 2, 0).copy(),
                               tip.copy(), jac_tip.reshape(n_dof, 3).T.copy(), axis.copy(),
-                              rot_t.reshape(3, 3).T.copy(), p_t.copy(), jac_t.reshape(n_dof, 3).T.copy())
+                              rot_t.reshape(3, 3).T.copy(), p_t.copy(), jac_t.reshape(n_dof, 3).T.copy(),
+                              tangent.reshape(n, 3).copy())
 
 
 class Robot:

@@ -3,7 +3,9 @@
 Only the simulated surgeon and the metrics see this module: controllers never know the organs.
 The body is a tube of the robot's radius around its backbone, modelled as capsules between
 backbone samples (exact for the chords, which deviate from the arcs by far less than the
-sampling); distances are signed (negative = penetration depth), in metres.
+sampling); distances are signed (negative = penetration depth), in metres. Separation distances
+are exact; penetration depths come from coal's EPA, exact near contact (1e-9 m at 1 mm deep)
+and an estimate deeper in (5 % off at the centre of a sphere).
 """
 from __future__ import annotations
 

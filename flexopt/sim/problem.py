@@ -122,12 +122,12 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
         if seg.kind == "retract":
             raise ConfigError(f"{source}: tip_path[{i}] retract must be the last segment")
     for i, seg in enumerate(segments):
-        for j, point in enumerate(([seg.target] if seg.target else []) + list(seg.via)):
+        named = ([("to", seg.target)] if seg.target else []) + [(f"via[{j}]", v) for j, v in enumerate(seg.via)]
+        for where, point in named:
             for k, o in enumerate(obs):
                 if o.contains(np.asarray(point), margin=0.0):
-                    where = "to" if j == 0 and seg.target else f"via[{j - (1 if seg.target else 0)}]"
-                    raise ConfigError(f"{source}: tip_path[{i}].{where} {list(point)} lies inside "
-                                      f"obstacles[{k}]: unreachable tip target")
+                    raise ConfigError(f"{source}: tip_path[{i}].{where} {[float(v) for v in point]} lies "
+                                      f"inside obstacles[{k}]: unreachable tip target")
     controller = data.get("controller") or {}
     if not isinstance(controller, dict):
         raise ConfigError(f"{source}: controller must be a mapping of settings, got {controller!r}")
@@ -147,12 +147,12 @@ def _segment(source: str, where: str, data: Any) -> Segment:
         raise ConfigError(f"{source}: {where} must have exactly one of {', '.join(SEGMENT_KINDS)}, "
                           f"got keys {sorted(data)}")
     kind = kinds[0]
-    optional = {"to": ("via", "duration"), "retract": ("duration",)}.get(kind, ("duration",))
-    required = (kind,) if kind in ("to", "retract") else (kind, "duration")
+    optional = {"to": ("via",), "retract": ("duration",)}.get(kind, ())
+    required = (kind,) if kind == "retract" else (kind, "duration")
     check_keys(source, data, required, optional, prefix=f"{where}.")
     duration = data.get("duration")
-    if kind != "retract" or duration is not None:
-        duration = real(source, f"{where}.duration", duration if duration is not None else 0.0, gt=0)
+    if duration is not None:
+        duration = real(source, f"{where}.duration", duration, gt=0)
     if kind == "to":
         target = tuple(vector(source, f"{where}.to", data["to"], 3))
         via = data.get("via", [])

@@ -166,27 +166,35 @@ class Simulation:
             self.rows[key].append(value)
 
     def retract(self, segment, phase: int) -> dict[str, Any]:
-        """Align the tip with the learned path (1 s), then drive it back along it at
-        ``segment.speed`` until the tip has left through the port (distance from trocar <= 0)."""
+        """Align the tip with the learned path (1 s), then drive it back along it until the tip
+        has left through the port (its distance from the trocar <= 0).
+
+        The path is parametrised by the distance from the trocar along the manipulator, and the
+        reference distance recedes at ``segment.speed`` but never more than ``lead`` (L0 / 5)
+        ahead of the robot's own tip distance: a tip pulled back faster than the body slides out
+        would leave the body piling up inside instead of retracing the path.
+        """
         robot, m, dt = self.robot, self.m, self.problem.dt
         path = learned_path(robot, self.ctrl, self.q)
-        start_tip = robot.point(self.q, m)
-        start_L = robot.distance_from_trocar(self.q, m)
+        start_tip = self.tip
+        distance = robot.distance_from_trocar(self.q, m)
         align = 1.0
-        limit = segment.duration or align + start_L / segment.speed + 5.0
+        lead = robot.rest_length / 5
+        limit = segment.duration or align + 2 * distance / segment.speed + 5.0
         n_align = int(round(align / dt))
-        goal = path(start_L)
+        goal = path(distance)
         first_row = len(self.rows["t"])
-
-        def reference(k: int) -> np.ndarray:
-            if k <= n_align:
-                return start_tip + min_jerk(k * dt / align) * (goal - start_tip)
-            return path(start_L - segment.speed * (k - n_align) * dt)
-
         k = 0
         done = False
         while k * dt < limit and not done:
-            self.advance(reference(k), reference(k + 1), phase)
+            if k < n_align:
+                now = start_tip + min_jerk(k * dt / align) * (goal - start_tip)
+                nxt = start_tip + min_jerk((k + 1) * dt / align) * (goal - start_tip)
+            else:
+                now = path(distance)
+                distance -= segment.speed * dt
+                nxt = path(distance)
+            self.advance(now, nxt, phase)
             k += 1
             done = robot.distance_from_trocar(self.q, m) <= 0
         clear = np.asarray(self.rows["clearance"][first_row:])

@@ -1,0 +1,205 @@
+"""Scenes, surgeon, geometry, the run files and the CLI (issue 5)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import flexopt
+from flexopt.sim import available_problems, load_problem, problem_from_dict, simulate
+from flexopt.sim.compare import compare, format_table
+from flexopt.sim.geometry import ClearanceModel, Obstacle, point_distance
+from flexopt.sim.metrics import run_metrics, write_run
+from flexopt.sim.surgeon import random_targets, segment_path
+
+SHIPPED = ["insertion", "random-motion", "retraction", "obstacle-cutting", "pelvis"]
+
+SMALL = {
+    "name": "small", "robot": "stiff-flop-2", "dt": 0.02,
+    "obstacles": [{"type": "sphere", "center": [0.06, 0.0, 0.08], "radius": 0.02}],
+    "tip_path": [{"to": [0.0, 0.0, 0.04], "duration": 0.6},
+                 {"explore": {"amplitude": 0.01, "cycles": 1}, "duration": 0.6},
+                 {"random": {"count": 2, "radius": 0.01, "seed": 3}, "duration": 0.6},
+                 {"cut": {"direction": [1, 0, 0], "amplitude": 0.005, "cycles": 1}, "duration": 0.4},
+                 {"retract": {"speed": 0.05}}],
+}
+
+
+def test_shipped_problems_load():
+    assert set(SHIPPED) <= set(available_problems())
+    for name in SHIPPED:
+        p = load_problem(name)
+        assert p.dt > 0 and p.obstacles and p.tip_path
+
+
+def write(tmp_path: Path, data: dict) -> Path:
+    path = tmp_path / "p.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d.update(dt=-1), "dt must be > 0, got -1"),
+    (lambda d: d.pop("obstacles"), "obstacles is missing"),
+    (lambda d: d.update(colour=1), "colour is not a known field"),
+    (lambda d: d["obstacles"].append({"type": "cube"}), "obstacles[1].type must be ellipsoid or sphere, got 'cube'"),
+    (lambda d: d["obstacles"].append({"type": "sphere", "center": [0, 0, 0.01], "radius": 0.02}),
+     "obstacles[1] covers the trocar"),
+    (lambda d: d["tip_path"].insert(0, {"to": [0.06, 0.0, 0.08], "duration": 1.0}),
+     "tip_path[0].to [0.06, 0.0, 0.08] lies inside obstacles[0]: unreachable tip target"),
+    (lambda d: d["tip_path"].insert(0, {"explore": {"amplitude": 0.01}, "duration": 1.0}),
+     "tip_path[0].explore.cycles is missing"),
+    (lambda d: d["tip_path"].insert(0, {"to": [0, 0, 0.05]}), "tip_path[0].duration is missing"),
+    (lambda d: d["tip_path"].insert(0, {"retract": {}}), "tip_path[0] retract must be the last segment"),
+    (lambda d: d.update(robot="no-such"), "robot: unknown robot model 'no-such'"),
+    (lambda d: d.update(controller={"R": 0}), "controller: R must be > 0, got 0"),
+    (lambda d: d["obstacles"][0].update(radius="big"), "obstacles[0].radius must be a number, got 'big'"),
+])
+def test_bad_problem_files_name_file_field_value(tmp_path, change, message):
+    data = yaml.safe_load(yaml.safe_dump(SMALL))
+    change(data)
+    path = write(tmp_path, data)
+    with pytest.raises(flexopt.ConfigError) as err:
+        load_problem(path)
+    assert str(err.value).startswith(f"{path}: "), str(err.value)
+    assert message in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_cli_bad_problem_exits_2(tmp_path):
+    path = write(tmp_path, dict(SMALL, dt="fast"))
+    proc = subprocess.run([sys.executable, "-m", "flexopt", "run", str(path)], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"flexopt: error: {path}: dt must be a number, got 'fast'"
+
+
+def test_coal_clearance_matches_closed_form_for_spheres():
+    sphere = Obstacle((0.1, 0.0, 0.05), (0.02, 0.02, 0.02))
+    model = ClearanceModel((sphere,), 0.01)
+    # a segment along z at x = 0: the nearest point is (0, 0, 0.05), 0.1 from the centre
+    pts = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.1]])
+    assert model.segments(pts)[0] == pytest.approx(0.1 - 0.02 - 0.01, abs=1e-9)
+    assert model.minimum(pts) == pytest.approx(0.07, abs=1e-9)
+    # penetration depths come from coal's EPA: exact near contact, which is what a collision is
+    assert point_distance(sphere, np.array([0.095, 0.0, 0.05])) == pytest.approx(-0.015, abs=1e-5)
+    grazing = np.array([[0.075, 0.0, 0.0], [0.075, 0.0, 0.1]])
+    assert model.minimum(grazing) == pytest.approx(-0.005, abs=1e-8)  # 5 mm into the organ
+
+
+def test_branch_and_bound_minimum_equals_all_pairs():
+    problem = load_problem("pelvis")
+    model = ClearanceModel(problem.obstacles, 0.006)
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        pts = np.cumsum(rng.normal(0, 0.004, (30, 3)), axis=0) + rng.uniform([-0.02, -0.03, 0.05],
+                                                                           [0.1, 0.03, 0.2])
+        assert model.minimum(pts) == pytest.approx(model.segments(pts).min(), abs=1e-12)
+
+
+def test_surgeon_paths_start_and_end_where_they_should():
+    problem = problem_from_dict(SMALL)
+    clearance = ClearanceModel(problem.obstacles, problem.robot.radius)
+    start = np.array([0.0, 0.0, 0.04])
+    to = segment_path(problem.tip_path[0], np.zeros(3), clearance, "s", "w")
+    np.testing.assert_allclose(to(0.0), 0.0, atol=1e-15)
+    np.testing.assert_allclose(to(0.6), [0.0, 0.0, 0.04], atol=1e-15)
+    for seg in problem.tip_path[1:4]:
+        path = segment_path(seg, start, clearance, "s", "w")
+        np.testing.assert_allclose(path(0.0), start, atol=1e-12)
+        np.testing.assert_allclose(path(seg.duration), random_targets(seg, start, clearance, "s", "w")[-1]
+                                   if seg.kind == "random" else start, atol=1e-12)
+
+
+def test_random_targets_are_seeded_and_clear():
+    problem = problem_from_dict(SMALL)
+    clearance = ClearanceModel(problem.obstacles, problem.robot.radius)
+    seg = problem.tip_path[2]
+    start = np.array([0.0, 0.0, 0.05])
+    a = random_targets(seg, start, clearance, "s", "w")
+    b = random_targets(seg, start, clearance, "s", "w")
+    np.testing.assert_array_equal(a, b)
+    assert np.all(clearance.points(a) >= 0)  # one body radius from every organ
+    assert np.all(np.linalg.norm(a[1:] - start, axis=1) <= seg.radius + 1e-12)
+    other = problem.with_seed_offset(1).tip_path[2]
+    assert not np.allclose(random_targets(other, start, clearance, "s", "w"), a)
+
+
+@pytest.fixture(scope="module")
+def small_run():
+    return simulate(problem_from_dict(SMALL), "qp")
+
+
+def test_run_files_follow_the_contract(small_run, tmp_path):
+    metrics = write_run(small_run, tmp_path)
+    data = np.load(tmp_path / "trajectory.npz")
+    T = len(data["t"])
+    robot = flexopt.load_robot("stiff-flop-2")
+    assert data["q"].shape == (T, robot.n_dof)
+    for key in ("tip", "tip_ref"):
+        assert data[key].shape == (T, 3)
+    S = data["backbone"].shape[1]
+    assert data["backbone"].shape == (T, S, 3) and data["backbone_s"].shape == (T, S)
+    np.testing.assert_allclose(data["backbone"][:, -1], data["tip"], atol=1e-15)  # last = tip
+    gaps = np.linalg.norm(np.diff(data["backbone"], axis=1), axis=2)
+    assert gaps.max() <= robot.radius / 2 + 1e-12
+    assert np.all(data["backbone_s"][:, 0] < 0)  # from outside
+    assert data["module_lengths"].shape == (T, 2) and data["bending"].shape == (T, 2)
+    assert data["phase"].dtype.kind == "i" and list(data["phase_names"]) == [
+        "0-to", "1-explore", "2-random", "3-cut", "4-retract"]
+    assert float(data["radius"]) == robot.radius
+    assert data["gmm_means"].shape[1] == 4 and data["gmm_covariances"].shape[1:] == (4, 4)
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved == json.loads(json.dumps(metrics))
+    for key in ("problem", "controller", "steps", "collision_steps", "collision_fraction", "min_clearance",
+                "mean_clearance", "limit_requests", "length_ratio", "length_out_of_range_steps",
+                "tip_error", "trocar_error_max", "step_time_ms", "retraction", "phases"):
+        assert key in saved, key
+    assert set(saved["retraction"]) >= {"done", "success", "min_clearance"}
+    assert saved["steps"] == T == sum(ph["steps"] for ph in saved["phases"].values())
+
+
+def test_qp_run_keeps_limits_and_tip(small_run):
+    a = small_run.arrays
+    assert not a["limit_request"].any()
+    assert np.linalg.norm(a["tip"] - a["tip_ref"], axis=1).max() < 1e-3
+    assert small_run.retraction["done"]
+    assert a["backbone_s"][-1, -1] <= 0  # the tip is out
+
+
+def test_metrics_count_collisions():
+    record = simulate(problem_from_dict(dict(SMALL, tip_path=SMALL["tip_path"][:1])), "ik")
+    record.arrays["clearance"][:3] = -0.001
+    m = run_metrics(record)
+    assert m["collision_steps"] >= 3
+    assert m["min_clearance"] == pytest.approx(min(-0.001, np.min(record.arrays["clearance"])))
+
+
+def test_compare_sweeps_and_tables():
+    problem = problem_from_dict(dict(SMALL, tip_path=SMALL["tip_path"][:2]))
+    result = compare(problem, ["qp", "ik"], trials=1, sweeps={"R": [1.0, 0.01]})
+    labels = [s["label"] for s in result["summary"]]
+    assert labels == ["qp R=1.0", "qp R=0.01", "ik R=1.0", "ik R=0.01"]
+    assert "collision %" in format_table(result["summary"])
+    assert format_table(result["summary"], markdown=True).count("\n") == len(labels) + 1
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_qp_is_collision_free_on_every_shipped_scene(name):
+    m = run_metrics(simulate(load_problem(name), "qp"))
+    assert m["collision_steps"] == 0
+    assert m["limit_requests"] == 0
+    assert m["tip_error"]["max"] < 1e-3
+    if name in ("insertion", "random-motion"):
+        assert 0.8 <= m["length_ratio"]["min"] and m["length_ratio"]["max"] <= 1.25
+    if name == "retraction":
+        assert m["retraction"]["success"]
+
+
+@pytest.mark.parametrize("name", ["insertion", "obstacle-cutting"])
+def test_a_body_without_control_collides(name):
+    assert run_metrics(simulate(load_problem(name), "ik"))["collision_steps"] > 0
