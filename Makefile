@@ -13,7 +13,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 run: $(VENV)/.installed
-	$(VENV)/bin/flexopt robot stiff-flop-2
+	$(VENV)/bin/flexopt compare insertion --jobs 2
 
 test: $(VENV)/.installed
 	$(VENV)/bin/pytest

@@ -37,7 +37,8 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
     at_limit = np.any((lengths <= robot_rest + 1e-6) | (lengths >= robot_max - 1e-6), axis=1)
     tip_err = np.linalg.norm(a["tip"][rows] - a["tip_ref"][rows], axis=1)
     times = a["step_time"][rows] * 1e3
-    collisions = int(np.sum(clear < 0))
+    hit = clear < 0
+    collisions = int(np.sum(hit))
     return {
         "steps": steps,
         "collision_steps": collisions,
@@ -54,6 +55,10 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
         "tip_scaled_steps": int(a["tip_scaled"][rows].sum()),
         "trocar_relaxed_steps": int(a["trocar_relaxed"][rows].sum()),
         "tube_slack_steps": int(np.sum(a["tube_slack"][rows] > 1e-9)),
+        # what the body was doing when it collided: a module at a length limit (a clamped
+        # command), the tip more than 5 mm from the surgeon's reference
+        "collision_steps_at_length_limit": int(np.sum(hit & at_limit)),
+        "collision_steps_tip_off_5mm": int(np.sum(hit & (tip_err > 0.005))),
     }
 
 
