@@ -244,11 +244,9 @@ class QPController(Controller):
                                   s.length_weight, self._damping_scale, s.damping,
                                   min(s.gain * dt, 1.0), s.lateral_weight)
         if s.distance_weight > 0:
-            m = self.model
-            task = distance_task(self.robot, q, self._kinematics(q)[0].tip, m.priors, m.means,
-                                 m.covariances, min(s.gain * dt, 1.0))
+            row, dL = distance_task(self.robot, targets, min(s.gain * dt, 1.0))
             w = np.sqrt(s.distance_weight)
-            rows = (np.vstack([rows[0], w * task.row]), np.concatenate([rows[1], [w * task.dL]]))
+            rows = (np.vstack([rows[0], w * row]), np.concatenate([rows[1], [w * dL]]))
         limits = step_limits(self.robot, q, s, dt)
         problem = build_qp(rows, self._kinematics(q)[0].tip_jacobian, v * dt, limits, targets, self._trocar(q),
                            trocar_hard=trocar_hard, trocar_weight=s.trocar_weight,

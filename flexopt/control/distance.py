@@ -10,31 +10,16 @@ by L_tip and cannot tell a folded body from a long path. Units: m.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from ..learning import gmr
 from ..robot import Robot
+from .targets import BodyTargets
 
 
-@dataclass
-class DistanceTask:
-    """Row ``row`` (n_dof,) with row . dq = d L_tip, and the displacement ``dL`` (m) it should make
-    toward the learned distance ``learned`` (m, variance ``variance`` m^2)."""
-
-    row: np.ndarray
-    dL: float
-    learned: float
-    variance: float
-
-
-def distance_task(robot: Robot, q: np.ndarray, tip: np.ndarray, priors: np.ndarray, means: np.ndarray,
-                  covariances: np.ndarray, gain_dt: float) -> DistanceTask:
-    """The task at q: dL = gain dt (E[L | P_tip] - L_tip)."""
+def distance_task(robot: Robot, targets: BodyTargets, gain_dt: float) -> tuple[np.ndarray, float]:
+    """(row (n_dof,), dL m): row . dq = d L_tip (insertion plus every module length) should make
+    dL = gain dt (E[L | P_tip] - L_tip), from the targets of this step."""
     row = np.zeros(robot.n_dof)
     row[2] = 1.0
     row[robot.length_indices] = 1.0
-    mu, var = gmr(priors, means, covariances, tip[None], [1, 2, 3], [0])
-    learned = float(mu[0, 0])
-    return DistanceTask(row, gain_dt * (learned - float(row @ q)), learned, float(var[0, 0, 0]))
+    return row, gain_dt * (targets.learned_tip_distance - targets.tip_distance)

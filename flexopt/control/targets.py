@@ -31,7 +31,9 @@ class BodyTargets:
     (N, 3, n_dof), target (N, 3) m, covariance (N, 3, 3) m^2, error e = target - P (N, 3) m,
     Mahalanobis distance (N,), weight w (N,), displacement V (N, 3) m; and the LQR curve
     (curve_s (S,) m, curve (S, 3) m) with the GMR mean path (gmr_mean (S, 3) m); the unit
-    backbone tangents at the points (tangent (N, 3))."""
+    backbone tangents at the points (tangent (N, 3)); the tip's distance from the trocar along
+    the manipulator (tip_distance, m) and the one the model learned for the tip's position,
+    E[L | P_tip] by GMR the other way round (learned_tip_distance, m)."""
 
     sigma: np.ndarray
     delta: np.ndarray
@@ -47,6 +49,8 @@ class BodyTargets:
     curve: np.ndarray
     gmr_mean: np.ndarray
     tangent: np.ndarray
+    tip_distance: float
+    learned_tip_distance: float
 
 
 #: GMR of the mixture over xi = [L, P]: input L, outputs P; reg as gmr()'s default (m^2).
@@ -109,5 +113,6 @@ def body_targets(robot: Robot, q: np.ndarray, priors: np.ndarray, means: np.ndar
     V = (min(settings.gain * dt, 1.0) * weight)[:, None] * error
     if timer:
         timer.lap("targets")
+    learned = GMRModel.from_trusted(priors, means, covariances, _OUT, _IN, GMR_REG)(kinematics.tip[None])[0]
     return BodyTargets(sigma, delta, P, J, target, cov, error, maha, weight, V, curve_s, curve, mean_path,
-                       kinematics.tangent)
+                       kinematics.tangent, tip_distance, float(learned[0, 0]))
