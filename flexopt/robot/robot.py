@@ -112,6 +112,9 @@ class Robot:
             upper += [spec.max_bending, spec.max_bending, self.max_length]
         #: Box limits of q (n_dof,). The bending limit |theta_m| <= max_bending and the tilt limit
         #: |(pivot_x, pivot_y)| <= pivot are not boxes: see bending_angles and pivot_angle.
+        # index arrays are asked for in every control step: built once
+        self._length_idx = 5 + 3 * np.arange(spec.modules)
+        self._bending_idx = np.stack([3 + 3 * np.arange(spec.modules), 4 + 3 * np.arange(spec.modules)], 1)
         self.lower: np.ndarray = np.array(lower)
         self.upper: np.ndarray = np.array(upper)
         self._fun = _functions(spec.modules)
@@ -128,13 +131,13 @@ class Robot:
     # -- indices into q ---------------------------------------------------------------------
     @property
     def length_indices(self) -> np.ndarray:
-        """Indices of L_1..L_M in q."""
-        return 5 + 3 * np.arange(self.n_modules)
+        """Indices of L_1..L_M in q (a fresh array: callers may modify it)."""
+        return self._length_idx.copy()
 
     @property
     def bending_indices(self) -> np.ndarray:
-        """(M, 2) indices of (theta_x, theta_y) of each module in q."""
-        return np.stack([3 + 3 * np.arange(self.n_modules), 4 + 3 * np.arange(self.n_modules)], 1)
+        """(M, 2) indices of (theta_x, theta_y) of each module in q (a fresh array)."""
+        return self._bending_idx.copy()
 
     # -- checks -----------------------------------------------------------------------------
     def check_q(self, q, name: str = "q") -> np.ndarray:
