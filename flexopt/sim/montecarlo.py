@@ -1,0 +1,120 @@
+"""Monte Carlo over random scenes: every controller on the same seeded scenes, in parallel.
+
+Trials run as independent joblib tasks (one scene x one controller each), so joblib's other
+backends (dask, ray) distribute them unchanged (``joblib.parallel_config(backend=...)``).
+Results carry 95 % confidence intervals: Wilson's for the probability that a run collides,
+Student's t for the means.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+from scipy import stats
+
+from ..robot import load_spec
+from .metrics import run_metrics
+from .scenegen import random_scene
+from .simulator import simulate
+
+
+def _trial(robot: str, seed: int, controller: str) -> dict[str, Any]:
+    problem = random_scene(load_spec(robot), seed)
+    m = run_metrics(simulate(problem, controller))
+    keep = ("collision_steps", "collision_fraction", "min_clearance", "limit_requests", "steps")
+    out = {k: m[k] for k in keep}
+    out.update(robot=robot, seed=seed, controller=controller, tip_error_max=m["tip_error"]["max"],
+               length_ratio_min=m["length_ratio"]["min"], length_ratio_max=m["length_ratio"]["max"])
+    return out
+
+
+def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (float(max(0.0, centre - half)), float(min(1.0, centre + half)))
+
+
+def mean_ci(values: Sequence[float]) -> dict[str, float]:
+    """Mean and its 95 % Student-t interval."""
+    x = np.asarray([v for v in values if v is not None and np.isfinite(v)], float)
+    if x.size == 0:
+        return {"mean": float("nan"), "low": float("nan"), "high": float("nan")}
+    mean = float(x.mean())
+    if x.size < 2:
+        return {"mean": mean, "low": mean, "high": mean}
+    half = float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
+    return {"mean": mean, "low": mean - half, "high": mean + half}
+
+
+def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, jobs: int = -1,
+               progress: bool = True) -> dict[str, Any]:
+    """``trials`` seeded random scenes per robot (seeds 0 .. trials - 1), every controller on
+    each; returns the runs and a summary per (robot, controller)."""
+    from joblib import Parallel, delayed
+
+    tasks = [(r, s, c) for r in robots for s in range(trials) for c in controllers]
+    start = time.perf_counter()
+    runs = []
+    for done, result in enumerate(Parallel(n_jobs=jobs, return_as="generator")(
+            delayed(_trial)(*t) for t in tasks), start=1):
+        runs.append(result)
+        if progress:
+            elapsed = time.perf_counter() - start
+            eta = elapsed / done * (len(tasks) - done)
+            print(f"\r{done}/{len(tasks)} runs, {elapsed:.0f} s, about {eta:.0f} s left", end="",
+                  file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+    summary = []
+    for robot in robots:
+        for c in controllers:
+            rs = [x for x in runs if x["robot"] == robot and x["controller"] == c]
+            hits = sum(x["collision_steps"] > 0 for x in rs)
+            summary.append({
+                "robot": robot, "controller": c, "trials": len(rs),
+                "collision_probability": hits / len(rs), "collision_probability_ci": wilson(hits, len(rs)),
+                "collision_fraction": mean_ci([x["collision_fraction"] for x in rs]),
+                "min_clearance": mean_ci([x["min_clearance"] for x in rs]),
+                "limit_requests": mean_ci([x["limit_requests"] for x in rs]),
+            })
+    return {"robots": list(robots), "controllers": list(controllers), "trials": trials,
+            "seconds": time.perf_counter() - start, "summary": summary, "runs": runs}
+
+
+def format_summary(result: dict[str, Any], markdown: bool = False) -> str:
+    """The Monte Carlo table: collision probability with its 95 % interval, means with theirs."""
+    head = ("robot", "controller", "runs colliding [95 % CI]", "collision % of steps",
+            "min clearance [mm]", "limit requests")
+    rows = [head]
+    for s in result["summary"]:
+        lo, hi = s["collision_probability_ci"]
+        cf, mc, lr = s["collision_fraction"], s["min_clearance"], s["limit_requests"]
+        rows.append((s["robot"], s["controller"],
+                     f"{100 * s['collision_probability']:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]",
+                     f"{100 * cf['mean']:.1f} [{100 * cf['low']:.1f}, {100 * cf['high']:.1f}]",
+                     f"{1e3 * mc['mean']:.1f} [{1e3 * mc['low']:.1f}, {1e3 * mc['high']:.1f}]",
+                     f"{lr['mean']:.0f} [{lr['low']:.0f}, {lr['high']:.0f}]"))
+    if markdown:
+        lines = ["| " + " | ".join(r) + " |" for r in rows]
+        lines.insert(1, "|" + "|".join("---" for _ in head) + "|")
+        return "\n".join(lines)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows)
+
+
+def write_montecarlo(result: dict[str, Any], out_dir: str | Path) -> None:
+    """montecarlo.json and montecarlo.md into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "montecarlo.json").write_text(json.dumps(result, indent=2))
+    (out / "montecarlo.md").write_text(
+        f"# Monte Carlo: {result['trials']} random scenes per robot, {result['seconds']:.0f} s\n\n"
+        + format_summary(result, markdown=True) + "\n")

@@ -1,0 +1,79 @@
+"""Seeded random scenes for Monte Carlo studies: organ layouts that leave a corridor for a random
+tip path with a corner, sized to the robot (SI units).
+
+Every scene has the shape that makes body control matter (reference notes §8): the tip goes a
+little in, explores, then sideways and deep, with an organ on the inside of the corner and one on
+its outside, so that a body cutting the corner meets the inner one. The corridor is kept wide
+enough for the tip: every point of the surgeon's path stays at least one body radius plus a
+random margin from every organ, and no organ comes near the trocar.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..robot import RobotSpec
+from .geometry import ClearanceModel, Obstacle
+from .problem import Problem, Segment
+from .surgeon import segment_path
+
+
+def random_scene(spec: RobotSpec, seed: int, dt: float = 0.01, random_motions: int = 3) -> Problem:
+    """A random corner scene for the robot ``spec`` (seeded: the same seed gives the same scene).
+
+    Sizes scale with the robot: r its radius, L the nominal body length M L0 (1 + e). The final
+    tip depth is 0.75 to 1.1 L, the corner at 0.3 to 0.45 of it, the lateral offset 1.5 to 3 r in
+    a random direction, the corridor 2 r plus 0.6 to 1.6 r wide; ``random_motions`` seeded random
+    tip motions of radius r / 2 end the path (0 for none).
+    """
+    rng = np.random.default_rng(seed)
+    r = spec.radius
+    body = spec.modules * spec.rest_length * (1 + spec.nominal_elongation)
+    for _ in range(100):
+        depth = rng.uniform(0.75, 1.1) * body
+        corner = rng.uniform(0.3, 0.45) * depth
+        offset = rng.uniform(1.5, 3.0) * r
+        phi = rng.uniform(0, 2 * np.pi)
+        side = np.array([np.cos(phi), np.sin(phi), 0.0])
+        start = np.array([0.0, 0.0, 0.6 * corner])
+        bend = offset * side + np.array([0.0, 0.0, corner])
+        end = offset * side + np.array([0.0, 0.0, depth])
+        margins = rng.uniform(0.3, 0.8, 2) * r
+        half_depth = 0.5 * (depth - corner) * rng.uniform(0.8, 1.0)
+        centre_z = corner + r + margins.max() + half_depth
+        organs = []
+        for sign, margin in zip((-1.0, 1.0), margins):
+            a_side = rng.uniform(1.0, 2.0) * r
+            lateral = offset + sign * (r + margin + a_side)
+            organs.append(Obstacle(tuple(lateral * side + np.array([0.0, 0.0, centre_z])),
+                                   (a_side, rng.uniform(1.5, 3.0) * r, half_depth),
+                                   (0.0, 0.0, float(phi))))
+        clearance = ClearanceModel(tuple(organs), r)
+        path = [Segment("to", 2.0, target=tuple(start)),
+                Segment("explore", 4.0, amplitude=0.5 * r, cycles=2.0),
+                Segment("to", 8.0, target=tuple(end), via=(tuple(bend),))]
+        if random_motions:
+            path.append(Segment("random", 2.0 * random_motions, count=random_motions, radius=0.5 * r,
+                                seed=int(rng.integers(2 ** 31))))
+        if _path_is_clear(path, clearance, source=f"scene {seed}") and not any(
+                o.contains(np.zeros(3), margin=3 * r) for o in organs):
+            return Problem(name=f"random-{spec.name}-{seed}", robot=spec, dt=dt, obstacles=tuple(organs),
+                           tip_path=tuple(path), source=f"random scene {seed}",
+                           description="seeded random corner scene (flexopt.sim.scenegen)")
+    raise ConfigError(f"random scene {seed}: no clear layout found for robot {spec.name}")
+
+
+def _path_is_clear(path: list[Segment], clearance: ClearanceModel, source: str) -> bool:
+    """Whether the tip (a sphere of the body radius) keeps clear of every organ along the path."""
+    point = np.zeros(3)
+    for i, segment in enumerate(path):
+        try:
+            trace = segment_path(segment, point, clearance, source, f"tip_path[{i}]")
+        except ConfigError:
+            return False
+        times = np.linspace(0.0, segment.duration, 80)
+        samples = np.array([trace(t) for t in times])
+        if np.any(clearance.points(samples) < 0):
+            return False
+        point = samples[-1]
+    return True

@@ -1,0 +1,42 @@
+"""Random scenes and the Monte Carlo summary (issue 6)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import flexopt
+from flexopt.robot import load_spec
+from flexopt.sim.geometry import ClearanceModel
+from flexopt.sim.montecarlo import format_summary, mean_ci, montecarlo, wilson
+from flexopt.sim.scenegen import _path_is_clear, random_scene
+
+
+@pytest.mark.parametrize("robot", flexopt.available_models())
+def test_random_scenes_are_seeded_and_leave_a_corridor(robot):
+    spec = load_spec(robot)
+    for seed in range(5):
+        a, b = random_scene(spec, seed), random_scene(spec, seed)
+        assert a == b
+        clearance = ClearanceModel(a.obstacles, spec.radius)
+        assert _path_is_clear(list(a.tip_path), clearance, "t")
+        assert all(not o.contains(np.zeros(3), margin=spec.radius) for o in a.obstacles)
+    assert random_scene(spec, 0).obstacles != random_scene(spec, 1).obstacles
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-3)
+    lo, hi = wilson(5, 10)
+    assert lo == pytest.approx(0.2366, abs=1e-3) and hi == pytest.approx(0.7634, abs=1e-3)
+
+
+def test_mean_ci_contains_the_mean():
+    ci = mean_ci([1.0, 2.0, 3.0, None, float("inf")])
+    assert ci["mean"] == 2.0 and ci["low"] < 2.0 < ci["high"]
+
+
+def test_montecarlo_summarises_every_controller():
+    result = montecarlo(["stiff-flop-2"], ["ik"], trials=1, jobs=1, progress=False)
+    assert [s["controller"] for s in result["summary"]] == ["ik"]
+    assert len(result["runs"]) == 1 and result["runs"][0]["steps"] > 0
+    assert "runs colliding" in format_summary(result)
