@@ -7,6 +7,7 @@ Units: q in rad and m, tip velocity in m/s, dt in s, dq per step in q's units.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,13 +16,15 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from ..learning import OnlineGMM, initial_model
-from ..robot import Robot
+from ..robot import Robot, RobotSpec
 from ..robot.robot import StepKinematics
 from ..validation import as_array
 from .limits import active_limits, limit_violation, project_to_limits, step_limits
 from .distance import distance_task
+from .qp import _feasible as qp_feasible
 from .qp import build_qp, check_solver, least_squares_rows, solve_qp
 from .settings import ControllerSettings
+from .state import ControllerState
 from .targets import BodyTargets, body_targets, default_body_points, desired_distances
 from .timing import StepTimer
 from .trocar import trocar_sigma, trocar_task
@@ -89,12 +92,32 @@ class Controller:
                                    exact_counts=self.settings.exact_counts)
         self.steps = 0
 
+    def state(self) -> ControllerState:
+        """Everything that changes per step, as plain data (copies): see ControllerState."""
+        return ControllerState(self.name, self.robot.spec.to_dict(), self.settings.to_dict(), self.steps,
+                               None if self.model is None else self.model.to_dict())
+
+    def restore(self, state: ControllerState) -> None:
+        """Continue from ``state`` (from :meth:`state` of a controller of the same name, robot and
+        settings): the commands that follow are bit-identical to those of the saved controller."""
+        for what, mine, theirs in (("controller", self.name, state.controller),
+                                   ("robot", self.robot.spec.to_dict(), state.robot),
+                                   ("settings", self.settings.to_dict(), state.settings)):
+            if mine != theirs:
+                raise ConfigError(f"controller state: {what} differs from this controller's "
+                                  f"({theirs!r} != {mine!r})")
+        self.model = None if state.model is None else OnlineGMM.from_dict(state.model)
+        self.steps = int(state.steps)
+        self._kin = None
+
     def _check_step(self, q, tip_velocity, dt) -> tuple[np.ndarray, np.ndarray, float]:
         q = self.robot.check_q(q)
         v = as_array("tip_velocity", tip_velocity, (3,))
-        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+        if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
             raise InputError(f"dt must be a positive number of seconds, got {dt!r}")
-        if self.model is None:
+        if self.model is None or self.model.n_components == 0:
+            # no model yet, or an empty one (restored or assigned): start from the backbone as
+            # Algorithm 2 does; the body targets need at least one component
             self.reset(q)
         return q, v, float(dt)
 
@@ -104,7 +127,9 @@ class Controller:
         q, v, dt = self._check_step(q, tip_velocity, dt)
         result = self._step(q, v, dt)
         if not np.all(np.isfinite(result.dq)):  # never emit NaN, whatever happened inside
-            result = StepResult(np.zeros_like(q), float(np.linalg.norm(v * dt)), status="solver_failed")
+            # the safe command: stay, or step back inside when q was measured outside its limits
+            result = StepResult(project_to_limits(self.robot, q) - q, float(np.linalg.norm(v * dt)),
+                                status="solver_failed", tip_scale=0.0, scaled=True)
         if self.timer:
             self.timer.lap("result")
         self._learn(q)
@@ -197,6 +222,19 @@ class ClosestController(PinvController):
         self._n_demos = len(s)
         self._demos[:len(s)] = np.column_stack([s, points])
 
+    def state(self) -> ControllerState:
+        demos = self._demos[:self._n_demos].copy() if self.model is not None else None
+        return dataclasses.replace(super().state(), demos=demos)
+
+    def restore(self, state: ControllerState) -> None:
+        super().restore(state)
+        if state.model is not None:
+            demos = np.asarray(state.demos, float).reshape(-1, 4)
+            # the same doubling capacity as reset and _learn, so nothing else changes
+            self._demos = np.zeros((max(1024, 2 * len(demos)), 4))
+            self._demos[:len(demos)] = demos
+            self._n_demos = len(demos)
+
     def _learn(self, q):
         super()._learn(q)
         if self._n_demos == len(self._demos):
@@ -255,7 +293,6 @@ class QPController(Controller):
         return problem, limits, targets
 
     def _step(self, q, v, dt):
-        solver = self.settings.solver
         timer = self.timer
         targets = self._targets(q, dt)
         task = self._trocar(q)
@@ -266,7 +303,7 @@ class QPController(Controller):
             problem, limits, _ = self.build(q, v, dt, targets=targets, **attempt)
             if timer:
                 timer.lap("qp_build")
-            x = solve_qp(problem, solver)
+            x = self._solve(problem)
             if timer:
                 timer.lap("qp_solve")
             if x is not None:
@@ -274,13 +311,13 @@ class QPController(Controller):
                                     "optimal" if attempt["trocar_hard"] else "trocar_relaxed")
         # lexicographic fallback: the largest feasible fraction of the command, then the body
         stage1, limits, _ = self.build(q, v, dt, targets=targets, trocar_hard=False, scale_tip=True)
-        x1 = solve_qp(stage1, solver)
+        x1 = self._solve(stage1)
         if x1 is not None:
             alpha = float(np.clip(x1[stage1.alpha_index], 0.0, 1.0))
             # stage 2 a hair inside the largest fraction, so that it is not degenerate
             inside = alpha * (1 - 1e-6)
             stage2, _, _ = self.build(q, v, dt, targets=targets, trocar_hard=False, tip_scale=inside)
-            x2 = solve_qp(stage2, solver)
+            x2 = self._solve(stage2)
             if x2 is not None:
                 return self._result(q, v, dt, x2, stage2, limits, targets, task, "tip_scaled", inside)
             return self._result(q, v, dt, x1, stage1, limits, targets, task, "tip_scaled", alpha)
@@ -289,6 +326,13 @@ class QPController(Controller):
         jac = self._kinematics(q)[0].tip_jacobian
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="solver_failed",
                           tip_scale=0.0, scaled=True, targets=targets)
+
+    def _solve(self, problem) -> np.ndarray | None:
+        """solve_qp, and its answer only if it meets every constraint of the problem: a backend
+        that returns garbage (NaN, or a point off the constraints) counts as a failure, so the
+        fallbacks take over instead of a wrong command being called optimal."""
+        x = solve_qp(problem, self.settings.solver)
+        return x if x is not None and qp_feasible(problem, x, 1e-9) else None
 
     def _result(self, q, v, dt, x, problem, limits, targets, task, status, alpha=1.0) -> StepResult:
         n = problem.n_dq
@@ -329,3 +373,12 @@ def make_controller(name: str, robot: Robot, settings: ControllerSettings | dict
         merged.update(overrides)
         settings = ControllerSettings.from_dict(merged)
     return CONTROLLERS[name](robot, settings)
+
+
+def controller_from_state(state: ControllerState, robot: Robot | None = None) -> Controller:
+    """A controller rebuilt from ``state`` (its name and settings), continuing exactly where the
+    saved one was; ``robot`` defaults to one built from the robot fields of the state."""
+    robot = robot or Robot(RobotSpec.from_dict(state.robot, source="controller state: robot"))
+    ctrl = make_controller(state.controller, robot, state.settings)
+    ctrl.restore(state)
+    return ctrl
