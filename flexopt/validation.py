@@ -27,6 +27,8 @@ def read_yaml(path: Path) -> dict:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise ConfigError(f"{path}: is not valid YAML{where}") from None
+    if data is None:
+        raise ConfigError(f"{path}: is empty (expected a mapping of fields)")
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: must hold a mapping of fields, got {type(data).__name__}")
     return data

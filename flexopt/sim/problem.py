@@ -21,6 +21,8 @@ from ..validation import check_keys, integer, read_yaml, real, vector
 from .geometry import Obstacle, obstacle_from_dict
 
 SEGMENT_KINDS = ("to", "explore", "random", "cut", "retract")
+#: Most control steps in one segment (a longer one is a typo in duration or dt, not a scene).
+MAX_SEGMENT_STEPS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -121,9 +123,19 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
     for i, seg in enumerate(segments[:-1]):
         if seg.kind == "retract":
             raise ConfigError(f"{source}: tip_path[{i}] retract must be the last segment")
+    # no tip reaches farther from the port than the farthest base plus every module at full length
+    reach = max(abs(robot.insertion[0]), abs(robot.insertion[1])) + robot.modules * robot.rest_length * (
+        1 + robot.max_elongation)
     for i, seg in enumerate(segments):
+        if seg.duration is not None and seg.duration / dt > MAX_SEGMENT_STEPS:
+            raise ConfigError(f"{source}: tip_path[{i}].duration {seg.duration:g} s is more than "
+                              f"{MAX_SEGMENT_STEPS} steps of dt = {dt:g} s")
         named = ([("to", seg.target)] if seg.target else []) + [(f"via[{j}]", v) for j, v in enumerate(seg.via)]
         for where, point in named:
+            if np.linalg.norm(point) > reach:
+                raise ConfigError(f"{source}: tip_path[{i}].{where} {[float(v) for v in point]} is "
+                                  f"{np.linalg.norm(point):.3g} m from the port, beyond the robot's reach "
+                                  f"({reach:.3g} m): unreachable tip target")
             for k, o in enumerate(obs):
                 if o.contains(np.asarray(point), margin=0.0):
                     raise ConfigError(f"{source}: tip_path[{i}].{where} {[float(v) for v in point]} lies "
@@ -145,7 +157,7 @@ def _segment(source: str, where: str, data: Any) -> Segment:
     kinds = [k for k in SEGMENT_KINDS if k in data]
     if len(kinds) != 1:
         raise ConfigError(f"{source}: {where} must have exactly one of {', '.join(SEGMENT_KINDS)}, "
-                          f"got keys {sorted(data)}")
+                          f"got keys {sorted(map(str, data))}")
     kind = kinds[0]
     optional = {"to": ("via",), "retract": ("duration",)}.get(kind, ())
     required = (kind,) if kind == "retract" else (kind, "duration")
