@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -78,16 +79,70 @@ def _summary(metrics: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _cmd_run(args: argparse.Namespace) -> None:
-    from .sim import load_problem, simulate
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .sim import Simulation, load_problem
+    from .sim.checkpoint import CHECKPOINT, resume, save_checkpoint
     from .sim.metrics import write_run
 
     problem = load_problem(args.problem)
-    record = simulate(problem, args.controller, _settings(args.set, sweep=False))
-    out = Path(args.out or f"runs/{problem.name}-{args.controller}")
+    if args.checkpoint_every < 0:
+        raise ConfigError(f"--checkpoint-every must be >= 0 steps, got {args.checkpoint_every}")
+    overrides = _settings(args.set, sweep=False)
+    out = Path(args.out or args.resume or f"runs/{problem.name}-{args.controller}")
+    if args.resume:
+        sim = resume(Path(args.resume) / CHECKPOINT, problem, args.controller, overrides)
+        print(f"resumed {args.resume}/{CHECKPOINT} at step {sim.steps}")
+    else:
+        sim = Simulation(problem, args.controller, overrides)
+    checkpoint = out / CHECKPOINT
+    every = args.checkpoint_every
+
+    def on_step(s: Simulation) -> None:
+        if every and s.steps % every == 0:
+            save_checkpoint(s, checkpoint)
+        if stop.signal is not None:
+            raise _Stopped()
+
+    stop = _StopOnSignal()
+    try:
+        with stop:
+            record = sim.run(on_step)
+    except _Stopped:
+        # stopped between two steps: the state is whole, so the checkpoint loses no step
+        save_checkpoint(sim, checkpoint)
+        print(f"flexopt: stopped by signal {stop.signal} at step {sim.steps}; {checkpoint} written; "
+              f"continue with --resume {out}", file=sys.stderr)
+        return 128 + stop.signal
+    save_checkpoint(sim, checkpoint)
     metrics = write_run(record, out)
     print(_summary(metrics))
-    print(f"  written           {out}/trajectory.npz, {out}/metrics.json")
+    print(f"  written           {out}/trajectory.npz, {out}/metrics.json, {checkpoint}")
+    return 0
+
+
+class _Stopped(Exception):
+    """Raised between two steps after SIGINT or SIGTERM."""
+
+
+class _StopOnSignal:
+    """While active, SIGINT and SIGTERM only record the signal; the run stops at the end of the
+    current step (a signal in the middle of a step would leave a half-updated state)."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> "_StopOnSignal":
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.signal = signum
+
+    def __exit__(self, *exc: Any) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
 
 
 def _cmd_compare(args: argparse.Namespace) -> None:
@@ -122,6 +177,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default runs/PROBLEM-CONTROLLER)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a controller setting (repeatable)")
+    p.add_argument("--checkpoint-every", type=int, default=100, metavar="N",
+                   help="write OUT/checkpoint.npz every N steps (default 100; 0: only at exit)")
+    p.add_argument("--resume", metavar="DIR",
+                   help="continue the run from DIR/checkpoint.npz (same problem, controller and --set); "
+                        "results go to DIR unless --out is given")
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("compare", help="run several controllers on the same scene and seeds")
     p.add_argument("problem", help="a problem name from problems/ or a path to a problem file")
@@ -139,11 +199,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        args.func(args)
+        return args.func(args) or 0
     except FlexoptError as exc:
         print(f"flexopt: error: {exc}", file=sys.stderr)
         return 2
-    return 0
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ until the whole body is out through the trocar. Units: m, rad, s.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -93,12 +93,37 @@ class RunRecord:
     retraction: dict[str, Any] = field(default_factory=dict)
 
 
+@dataclass
+class RetractionState:
+    """A retraction in progress. Its learned path is computed once, at its start, from the
+    configuration and the mixture of that instant; both are kept so that a resumed run rebuilds
+    the very same path. q0 (n_dof,), mixture {gmm_priors, gmm_means, gmm_covariances} (m, m^2),
+    start_tip (3,) m, distance0 and distance: the tip's distance from the trocar at the start and
+    the receding reference distance now (m), k: steps taken, first_row: its first row."""
+
+    q0: np.ndarray
+    mixture: dict[str, np.ndarray]
+    start_tip: np.ndarray
+    distance0: float
+    distance: float
+    k: int
+    first_row: int
+
+
 class Simulation:
-    """One run: the robot, the controller, the scene and the record of every step."""
+    """One run: the robot, the controller, the scene and the record of every step.
+
+    The run is a sequence of steps; where it stands is ``segment`` (index into the tip path),
+    ``k`` (steps taken in that segment), ``reference`` (the tip reference at the start of the
+    segment, m) and ``retraction_state`` during a retraction. Together with q, t, tip, the rows
+    and the controller's state, that is all a run needs to continue (see flexopt.sim.checkpoint).
+    """
 
     COLUMNS = ("t", "q", "tip", "tip_ref", "backbone", "backbone_s", "module_lengths", "bending",
                "phase", "clearance", "point_clearance", "trocar_error", "step_time", "limit_request",
                "tip_scaled", "trocar_relaxed", "tube_slack", "status")
+    #: Duration (s) of the retraction's first phase, which brings the tip onto the learned path.
+    ALIGN = 1.0
 
     def __init__(self, problem: Problem, controller: str = "qp",
                  overrides: Mapping[str, Any] | None = None):
@@ -116,31 +141,70 @@ class Simulation:
         self.tip = robot.point(self.q, self.m)
         self.rows: dict[str, list] = {k: [] for k in self.COLUMNS}
         self.t = 0.0
+        self.segment = 0
+        self.k = 0
+        self.reference = self.tip.copy()
+        self.retraction_state: RetractionState | None = None
+        self.retraction: dict[str, Any] = {}
+        # the current segment's reference path (and the retraction's goal), rebuilt on demand
+        self._path: tuple[Callable[[float], np.ndarray], np.ndarray | None] | None = None
 
-    def run(self) -> RunRecord:
-        """Every segment of the tip path in order."""
-        reference = self.robot.point(self.q, self.m)
-        phase_names: list[str] = []
-        retraction: dict[str, Any] = {}
-        dt = self.problem.dt
-        for index, segment in enumerate(self.problem.tip_path):
-            phase_names.append(f"{index}-{segment.kind}")
-            if segment.kind == "retract":
-                retraction = self.retract(segment, index)
-                continue
-            path = segment_path(segment, reference, self.clearance, self.problem.source,
-                                f"tip_path[{index}]")
-            n = max(1, int(round(segment.duration / dt)))
-            for k in range(n):
-                self.advance(path(k * dt), path((k + 1) * dt), index)
-            reference = path(n * dt)
+    @property
+    def finished(self) -> bool:
+        """Whether every segment of the tip path has been run."""
+        return self.segment >= len(self.problem.tip_path)
+
+    @property
+    def steps(self) -> int:
+        """Control steps taken so far."""
+        return len(self.rows["t"])
+
+    def run(self, on_step: Callable[["Simulation"], None] | None = None) -> RunRecord:
+        """Every remaining segment of the tip path in order (all of them for a new simulation);
+        ``on_step(self)`` is called after every step (e.g. to write a checkpoint)."""
+        while not self.finished:
+            self.step()
+            if on_step is not None:
+                on_step(self)
+        return self.record()
+
+    def step(self) -> None:
+        """One control step of the current segment; at the segment's end, on to the next one."""
+        index = self.segment
+        segment = self.problem.tip_path[index]
+        if segment.kind == "retract":
+            if self.retraction_state is None:
+                self.retraction_state = self._begin_retraction()
+            result = self._retract_step(segment, index)
+            if result is not None:
+                self.retraction = result
+                self._next_segment(self.reference)
+            return
+        if self._path is None:
+            self._path = (segment_path(segment, self.reference, self.clearance, self.problem.source,
+                                       f"tip_path[{index}]"), None)
+        path, dt = self._path[0], self.problem.dt
+        self.advance(path(self.k * dt), path((self.k + 1) * dt), index)
+        self.k += 1
+        if self.k == max(1, int(round(segment.duration / dt))):
+            self._next_segment(path(self.k * dt))
+
+    def _next_segment(self, reference: np.ndarray) -> None:
+        self.segment += 1
+        self.k = 0
+        self.reference = reference
+        self._path = None
+
+    def record(self) -> RunRecord:
+        """The record of the steps so far."""
         arrays = {k: np.asarray(v) for k, v in self.rows.items() if k != "status"}
         arrays["status"] = np.asarray(self.rows["status"], dtype="U16")
         model = self.ctrl.model
         mixture = {"gmm_priors": model.priors, "gmm_means": model.means,
                    "gmm_covariances": model.covariances}
+        phase_names = [f"{i}-{s.kind}" for i, s in enumerate(self.problem.tip_path)]
         return RunRecord(arrays, phase_names, self.problem, self.controller_name, self.settings,
-                         mixture, retraction)
+                         mixture, self.retraction)
 
     def advance(self, ref_now: np.ndarray, ref_next: np.ndarray, phase: int) -> None:
         """One control step toward the reference, the physics, and the record of it."""
@@ -166,42 +230,54 @@ class Simulation:
             self.rows[key].append(value)
 
     def retract(self, segment, phase: int) -> dict[str, Any]:
-        """Align the tip with the learned path (1 s), then drive it back along it until the tip
-        has left through the port (its distance from the trocar <= 0).
+        """Align the tip with the learned path (ALIGN s), then drive it back along it until the
+        tip has left through the port (its distance from the trocar <= 0), or until
+        ``segment.duration`` (default: ALIGN + twice the tip's distance at ``segment.speed`` +
+        5 s). The path is parametrised by the distance from the trocar along the manipulator; the
+        reference distance recedes at ``segment.speed`` (m/s). Returns {done, success,
+        min_clearance (m), duration (s)}."""
+        self.retraction_state = self._begin_retraction()
+        result = None
+        while result is None:
+            result = self._retract_step(segment, phase)
+        return result
 
-        The path is parametrised by the distance from the trocar along the manipulator, and the
-        reference distance recedes at ``segment.speed`` but never more than ``lead`` (L0 / 5)
-        ahead of the robot's own tip distance: a tip pulled back faster than the body slides out
-        would leave the body piling up inside instead of retracing the path.
-        """
-        robot, m, dt = self.robot, self.m, self.problem.dt
-        path = learned_path(robot, self.ctrl, self.q)
-        start_tip = self.tip
-        distance = robot.distance_from_trocar(self.q, m)
-        align = 1.0
-        lead = robot.rest_length / 5
-        limit = segment.duration or align + 2 * distance / segment.speed + 5.0
-        n_align = int(round(align / dt))
-        goal = path(distance)
-        first_row = len(self.rows["t"])
-        k = 0
-        done = False
-        while k * dt < limit and not done:
-            if k < n_align:
-                now = start_tip + min_jerk(k * dt / align) * (goal - start_tip)
-                nxt = start_tip + min_jerk((k + 1) * dt / align) * (goal - start_tip)
-            else:
-                now = path(distance)
-                distance -= segment.speed * dt
-                nxt = path(distance)
-            self.advance(now, nxt, phase)
-            k += 1
-            done = robot.distance_from_trocar(self.q, m) <= 0
-        clear = np.asarray(self.rows["clearance"][first_row:])
+    def _begin_retraction(self) -> RetractionState:
+        model = self.ctrl.model
+        mixture = {"gmm_priors": model.priors, "gmm_means": model.means,
+                   "gmm_covariances": model.covariances}
+        distance = self.robot.distance_from_trocar(self.q, self.m)
+        self._path = None
+        return RetractionState(self.q.copy(), mixture, self.tip.copy(), distance, distance, 0,
+                               self.steps)
+
+    def _retract_step(self, segment, phase: int) -> dict[str, Any] | None:
+        """One step of the retraction in progress; its result once it is over, else None."""
+        r, dt = self.retraction_state, self.problem.dt
+        if self._path is None:
+            path = learned_path(self.robot, self.ctrl, r.q0, r.mixture)
+            self._path = (path, path(r.distance0))
+        path, goal = self._path
+        if r.k < int(round(self.ALIGN / dt)):
+            now = r.start_tip + min_jerk(r.k * dt / self.ALIGN) * (goal - r.start_tip)
+            nxt = r.start_tip + min_jerk((r.k + 1) * dt / self.ALIGN) * (goal - r.start_tip)
+        else:
+            now = path(r.distance)
+            r.distance -= segment.speed * dt
+            nxt = path(r.distance)
+        self.advance(now, nxt, phase)
+        r.k += 1
+        done = self.robot.distance_from_trocar(self.q, self.m) <= 0
+        limit = segment.duration or self.ALIGN + 2 * r.distance0 / segment.speed + 5.0
+        if r.k * dt < limit and not done:
+            return None
+        clear = np.asarray(self.rows["clearance"][r.first_row:])
         finite = clear[np.isfinite(clear)]
         min_clear = float(finite.min()) if finite.size else None
+        self.retraction_state = None
+        self._path = None
         return {"done": bool(done), "success": bool(done and (min_clear is None or min_clear >= 0)),
-                "min_clearance": min_clear, "duration": k * dt}
+                "min_clearance": min_clear, "duration": r.k * dt}
 
 
 def simulate(problem: Problem, controller: str = "qp",
@@ -211,10 +287,11 @@ def simulate(problem: Problem, controller: str = "qp",
     return Simulation(problem, controller, overrides).run()
 
 
-def learned_path(robot: Robot, ctrl, q: np.ndarray):
-    """The learned mean path from the port to the tip's distance: GMR of the controller's model,
-    smoothed by the LQR (paper §6.2). Returns a function of the distance L (m) -> point (m); for
-    L < 0 the carrier axis outside the port."""
+def learned_path(robot: Robot, ctrl, q: np.ndarray, mixture: Mapping[str, np.ndarray] | None = None):
+    """The learned mean path from the port to the tip's distance: GMR of the controller's model
+    (or of ``mixture``: {gmm_priors, gmm_means, gmm_covariances}), smoothed by the LQR (paper
+    §6.2). Returns a function of the distance L (m) -> point (m); for L < 0 the carrier axis
+    outside the port."""
     tip_distance = robot.distance_from_trocar(q, float(robot.n_modules))
     axis = robot.carrier_axis(q)
     if tip_distance <= 0:
@@ -222,8 +299,12 @@ def learned_path(robot: Robot, ctrl, q: np.ndarray):
     ds = ctrl.settings.ds or robot.rest_length / 5
     n = max(2, int(np.ceil(tip_distance / ds)) + 1)
     grid = np.linspace(0.0, tip_distance, n)
-    model = ctrl.model
-    mu, sigma = gmr(model.priors, model.means, model.covariances, grid, [0], [1, 2, 3])
+    if mixture is None:
+        model = ctrl.model
+        mixture = {"gmm_priors": model.priors, "gmm_means": model.means,
+                   "gmm_covariances": model.covariances}
+    mu, sigma = gmr(mixture["gmm_priors"], mixture["gmm_means"], mixture["gmm_covariances"], grid,
+                    [0], [1, 2, 3])
     curve = lqr_track(mu, sigma, grid[1], R=ctrl.settings.R, x0=np.concatenate([np.zeros(3), axis]),
                       length_scale=robot.rest_length)
     return lambda L: curve.at(L) if L >= 0 else L * axis

@@ -1,0 +1,111 @@
+"""Checkpoints of a run (``DIR/checkpoint.npz``): a killed run continues where it was.
+
+A checkpoint holds the controller's whole state (flexopt.control.state), the simulator's
+position in the tip path (segment, step in segment, the segment's start reference, the
+retraction in progress with what rebuilds its learned path), q, t, the tip, and every row
+recorded so far, all as float64/int/bool arrays (bit-exact). It is written atomically, so a
+crash leaves the previous checkpoint intact. A resumed run issues the same commands as an
+uninterrupted one and writes the same trajectory.npz and metrics.json (step times aside).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..control.state import ControllerState, atomic_savez, load_npz
+from ..errors import ConfigError
+from .problem import Problem
+from .simulator import RetractionState, Simulation
+
+CHECKPOINT = "checkpoint.npz"
+#: Version of the checkpoint layout; a file of another version is refused.
+VERSION = 1
+
+_RETRACTION_ARRAYS = ("q0", "start_tip")
+_RETRACTION_NUMBERS = ("distance0", "distance", "k", "first_row")
+
+
+def fingerprint(problem: Problem) -> str:
+    """sha256 of the scene (every field but the file name it was read from): a checkpoint is
+    resumed only on the scene that wrote it."""
+    return hashlib.sha256(repr(dataclasses.replace(problem, source="")).encode()).hexdigest()
+
+
+def checkpoint_arrays(sim: Simulation) -> dict[str, np.ndarray]:
+    """Everything ``sim`` needs to continue, as arrays (see the module docstring)."""
+    meta = {"version": VERSION, "problem": fingerprint(sim.problem), "controller": sim.controller_name,
+            "steps": sim.steps, "segment": sim.segment, "k": sim.k,
+            "retraction": sim.retraction, "retracting": sim.retraction_state is not None}
+    out: dict[str, np.ndarray] = {"meta": np.array(json.dumps(meta)), "q": sim.q, "tip": sim.tip,
+                                  "reference": np.asarray(sim.reference, float), "t": np.array(sim.t)}
+    out.update(sim.ctrl.state().to_arrays(prefix="ctrl."))
+    for key, values in sim.rows.items():
+        out[f"rows.{key}"] = np.asarray(values, dtype="U16" if key == "status" else None)
+    r = sim.retraction_state
+    if r is not None:
+        for key in _RETRACTION_ARRAYS:
+            out[f"retraction.{key}"] = getattr(r, key)
+        for key in _RETRACTION_NUMBERS:
+            out[f"retraction.{key}"] = np.array(getattr(r, key))
+        for key, value in r.mixture.items():
+            out[f"retraction.mixture.{key}"] = value
+    return out
+
+
+def save_checkpoint(sim: Simulation, path: str | Path) -> Path:
+    """Write the checkpoint of ``sim`` atomically to ``path`` (.npz)."""
+    return atomic_savez(path, checkpoint_arrays(sim))
+
+
+def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(meta, arrays) of a checkpoint file; ConfigError naming the file when it is missing,
+    damaged or of another version."""
+    data = load_npz(path)
+    try:
+        meta = json.loads(str(data["meta"]))
+    except (KeyError, ValueError):
+        raise ConfigError(f"{path}: is not a flexopt checkpoint (no readable meta entry)") from None
+    if meta.get("version") != VERSION:
+        raise ConfigError(f"{path}: checkpoint version {meta.get('version')!r} is not {VERSION}")
+    return meta, data
+
+
+def resume(path: str | Path, problem: Problem, controller: str = "qp",
+           overrides: Mapping[str, Any] | None = None) -> Simulation:
+    """The simulation of ``problem`` continued from the checkpoint at ``path``; refused (ConfigError
+    naming the file) when it was written for another scene, controller or settings."""
+    meta, data = read_checkpoint(path)
+    if meta["problem"] != fingerprint(problem):
+        raise ConfigError(f"{path}: was written for another scene than {problem.source}")
+    if meta["controller"] != controller:
+        raise ConfigError(f"{path}: was written by controller {meta['controller']!r}, not {controller!r}")
+    sim = Simulation(problem, controller, overrides)
+    try:
+        sim.ctrl.restore(ControllerState.from_arrays(data, prefix="ctrl.", source=str(path)))
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc} (were the --set overrides the same?)") from None
+    try:
+        sim.q = np.array(data["q"], float)
+        sim.tip = np.array(data["tip"], float)
+        sim.reference = np.array(data["reference"], float)
+        sim.t = float(data["t"])
+        sim.segment, sim.k = int(meta["segment"]), int(meta["k"])
+        sim.retraction = dict(meta["retraction"])
+        sim.rows = {key: list(data[f"rows.{key}"]) for key in Simulation.COLUMNS}
+        if meta["retracting"]:
+            head = "retraction.mixture."
+            mixture = {key[len(head):]: data[key] for key in data if key.startswith(head)}
+            sim.retraction_state = RetractionState(
+                data["retraction.q0"], mixture, data["retraction.start_tip"],
+                float(data["retraction.distance0"]), float(data["retraction.distance"]),
+                int(data["retraction.k"]), int(data["retraction.first_row"]))
+    except KeyError as exc:
+        raise ConfigError(f"{path}: checkpoint is missing {exc.args[0]}") from None
+    if len(sim.rows["t"]) != meta["steps"] or sim.q.shape != (sim.robot.n_dof,):
+        raise ConfigError(f"{path}: checkpoint is inconsistent (rows or q do not match its step count)")
+    return sim
