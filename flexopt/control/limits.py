@@ -100,8 +100,7 @@ def active_limits(robot: Robot, q: np.ndarray, dq: np.ndarray, limits: StepLimit
     labels = robot_dof_names(robot)
     for j in range(robot.n_dof):
         if dq[j] <= limits.lb[j] + tol or dq[j] >= limits.ub[j] - tol:
-            if limits.lb[j] < limits.ub[j] - tol or abs(dq[j]) > tol:
-                names.append(labels[j])
+            names.append(labels[j])
     slack = limits.h - limits.G @ dq
     names += sorted({n for n, s in zip(limits.names, slack) if s <= tol})
     return names

@@ -110,7 +110,6 @@ _NONNEGATIVE = {"lateral_weight", "length_weight", "distance_weight", "damping"}
 
 
 def _check(source: str, key: str, value: Any) -> Any:
-    where = f"{source}.{key}"
     if key in ("exact_counts", "infinite_horizon"):
         if not isinstance(value, bool):
             raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
@@ -138,4 +137,4 @@ def _check(source: str, key: str, value: Any) -> Any:
         return real(source, key, value, gt=0)
     if key in _NONNEGATIVE:
         return real(source, key, value, ge=0)
-    raise AssertionError(where)  # every field is handled above
+    raise AssertionError(key)  # every field is handled above
