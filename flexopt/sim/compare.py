@@ -8,7 +8,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .metrics import run_metrics
+from .metrics import run_metrics, write_run
 from .problem import Problem
 from .simulator import simulate
 
@@ -19,19 +19,36 @@ def variants(sweeps: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
     return [dict(zip(keys, combo)) for combo in itertools.product(*(sweeps[k] for k in keys))] or [{}]
 
 
-def _one(problem: Problem, controller: str, overrides: dict[str, Any], trial: int) -> dict[str, Any]:
+def run_label(controller: str, overrides: Mapping[str, Any]) -> str:
+    """The summary label of a controller and setting variant, e.g. "qp R=0.1"."""
+    return controller + "".join(f" {k}={v}" for k, v in overrides.items())
+
+
+def run_dir_name(label: str) -> str:
+    """The folder name of a label's kept run: spaces and path separators become "_"."""
+    return "".join("_" if c in " /\\" else c for c in label)
+
+
+def _one(problem: Problem, controller: str, overrides: dict[str, Any], trial: int,
+         keep: Path | None) -> dict[str, Any]:
     record = simulate(problem.with_seed_offset(trial), controller, overrides)
+    if keep is not None:
+        return write_run(record, keep)
     return run_metrics(record)
 
 
 def compare(problem: Problem, controllers: Sequence[str], trials: int = 1,
-            sweeps: Mapping[str, Sequence[Any]] | None = None, jobs: int = 1) -> dict[str, Any]:
+            sweeps: Mapping[str, Sequence[Any]] | None = None, jobs: int = 1,
+            runs_dir: str | Path | None = None) -> dict[str, Any]:
     """Run every controller x setting variant x trial (trial k reseeds the random phases by k).
-    Returns the per-run metrics and a summary row per (controller, variant)."""
+    Returns the per-run metrics and a summary row per (controller, variant). With ``runs_dir``,
+    trial 0 of each row is also written (write_run) to runs_dir/run_dir_name(label)/, for figures."""
     from joblib import Parallel, delayed
 
     combos = [(c, v, k) for c in controllers for v in variants(sweeps or {}) for k in range(trials)]
-    runs = Parallel(n_jobs=jobs)(delayed(_one)(problem, c, v, k) for c, v, k in combos)
+    keep = [Path(runs_dir) / run_dir_name(run_label(c, v)) if runs_dir is not None and k == 0 else None
+            for c, v, k in combos]
+    runs = Parallel(n_jobs=jobs)(delayed(_one)(problem, c, v, k, d) for (c, v, k), d in zip(combos, keep))
     rows = []
     for c in controllers:
         for v in variants(sweeps or {}):
@@ -47,9 +64,8 @@ def summarise(controller: str, overrides: dict[str, Any], ms: list[dict[str, Any
         return np.array([m[key] for m in ms if m.get(key) is not None], float)
 
     ratios = [m["length_ratio"] for m in ms if m.get("length_ratio")]
-    label = controller + "".join(f" {k}={v}" for k, v in overrides.items())
     return {
-        "label": label,
+        "label": run_label(controller, overrides),
         "controller": controller,
         "overrides": overrides,
         "trials": len(ms),
