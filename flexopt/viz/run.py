@@ -1,0 +1,117 @@
+"""A saved run read back for plotting: ``trajectory.npz`` + ``metrics.json`` of a run folder.
+
+Plotting only ever reads these files, never the control loop. The run files do not name the robot
+model nor the controller settings, which the learned-shape overlays need; they are resolved in this
+order: given by the caller (``flexopt run --plot``, ``flexopt compare``, ``flexopt plot --model``),
+else the shipped problem named in ``metrics.json`` (its robot and controller overrides), else the one
+shipped model with the run's number of modules and radius.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..control import ControllerSettings
+from ..errors import ConfigError
+from ..robot import RobotSpec, available_models, load_spec
+from ..sim.geometry import Obstacle
+from ..sim.problem import available_problems, load_problem
+
+RETRACT_SUFFIX = "-retract"
+
+
+@dataclass
+class RunData:
+    """The arrays of ``trajectory.npz`` (SI units, see flexopt.sim.metrics.write_run), the parsed
+    organs, ``metrics.json``, the robot model and the controller settings of the run."""
+
+    path: Path
+    arrays: dict[str, np.ndarray]
+    obstacles: list[Obstacle]
+    metrics: dict[str, Any]
+    spec: RobotSpec
+    settings: ControllerSettings
+
+    @property
+    def phase_names(self) -> list[str]:
+        return [str(p) for p in self.arrays["phase_names"]]
+
+    @property
+    def title(self) -> str:
+        """"problem with controller", as in the run summary."""
+        return f"{self.metrics.get('problem', self.path.name)} with {self.metrics.get('controller', '?')}"
+
+    @property
+    def retract_phase(self) -> int | None:
+        """Index of the retraction phase (name ending in "-retract"), None without one."""
+        hits = [i for i, n in enumerate(self.phase_names) if n.endswith(RETRACT_SUFFIX)]
+        return hits[0] if hits else None
+
+    def phase_spans(self) -> list[tuple[str, float, float]]:
+        """(name, first t, last t) in s of every phase that has steps."""
+        t, phase = self.arrays["t"], self.arrays["phase"]
+        return [(name, float(t[phase == i][0]), float(t[phase == i][-1]))
+                for i, name in enumerate(self.phase_names) if np.any(phase == i)]
+
+    def shape_step(self) -> int:
+        """The step whose configuration the learned-shape overlays use: the last one, or with a
+        retraction the last step before it (afterwards the body has left the patient)."""
+        r = self.retract_phase
+        before = np.flatnonzero(self.arrays["phase"] < r) if r is not None else np.array([], int)
+        return int(before[-1]) if before.size else len(self.arrays["t"]) - 1
+
+    def instants(self, count: int = 5, last: int | None = None) -> np.ndarray:
+        """About ``count`` step indices (up to step ``last``, default the final one) to draw the
+        body at: the end of every phase, topped up with evenly spaced steps, sorted and unique."""
+        n = len(self.arrays["t"]) if last is None else last + 1
+        phase = self.arrays["phase"][:n]
+        ends = [int(np.flatnonzero(phase == i)[-1]) for i in range(len(self.phase_names)) if np.any(phase == i)]
+        picked = set(ends[-count:])
+        for k in np.linspace(0, n - 1, count).round().astype(int):
+            if len(picked) >= count:
+                break
+            picked.add(int(k))
+        return np.array(sorted(picked))
+
+
+def _specs_by_shape(modules: int, radius: float) -> list[RobotSpec]:
+    specs = [load_spec(m) for m in available_models()]
+    return [s for s in specs if s.modules == modules and np.isclose(s.radius, radius)]
+
+
+def load_run(run_dir: str | Path, spec: RobotSpec | None = None,
+             settings: ControllerSettings | Mapping[str, Any] | None = None) -> RunData:
+    """Read a run folder; ``spec`` and ``settings`` override the resolution described above.
+    Raises ConfigError when the folder is not a run or the robot cannot be told."""
+    path = Path(run_dir)
+    npz, js = path / "trajectory.npz", path / "metrics.json"
+    if not npz.is_file():
+        raise ConfigError(f"{path}: not a run folder (no trajectory.npz); make one with flexopt run")
+    with np.load(npz) as data:
+        arrays = {k: data[k] for k in data.files}
+    metrics = json.loads(js.read_text()) if js.is_file() else {}
+    obstacles = [Obstacle(tuple(o["center"]), tuple(o["semi_axes"]), tuple(o["rotation"]))
+                 for o in json.loads(str(arrays["obstacles"]))]
+    modules = (arrays["q"].shape[1] - 3) // 3
+    radius = float(arrays["radius"])
+    overrides: Mapping[str, Any] = {}
+    problem = metrics.get("problem")
+    if spec is None and problem in available_problems():
+        shipped = load_problem(problem)
+        if shipped.robot.modules == modules and np.isclose(shipped.robot.radius, radius):
+            spec, overrides = shipped.robot, shipped.controller
+    if spec is None:
+        candidates = _specs_by_shape(modules, radius)
+        if len(candidates) != 1:
+            raise ConfigError(f"{path}: cannot tell the robot model of this run ({modules} modules, "
+                              f"radius {radius * 1e3:g} mm): pass --model NAME_OR_PATH")
+        spec = candidates[0]
+    if spec.modules != modules:
+        raise ConfigError(f"{path}: the run has {modules} modules but the model {spec.name} has {spec.modules}")
+    if not isinstance(settings, ControllerSettings):
+        settings = ControllerSettings.from_dict({**overrides, **dict(settings or {})})
+    return RunData(path, arrays, obstacles, metrics, spec, settings)

@@ -1,0 +1,163 @@
+"""The 3D scene in matplotlib (paper Figs. 2, 3, 8-11), drawn in mm in the trocar frame: organs,
+trocar, the body as a tube at selected instants, the mixture's 1-sigma position ellipsoids and the
+learned shape (GMR mean path, LQR curve, attractor points)."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from ..sim.geometry import Obstacle
+from .canvas import MM, new_figure
+from .meshes import covariance_axes, ellipsoid, tube
+from .run import RunData
+from .shape import LearnedShape, learned_shape
+
+SCENE_SIZE = (1000, 800)
+ORGAN_COLOUR = "#d9776b"
+MIXTURE_COLOUR = "#4daf4a"
+GMR_COLOUR = "#1f5fd1"   # paper Fig. 2: the GMR trajectory in blue
+LQR_COLOUR = "#d62728"   # paper Fig. 2: the minimal-curvature LQR curve and attractors in red
+TROCAR_COLOUR = "#333333"
+#: how much of the rigid shaft outside the patient to draw, in body radii: enough to show the
+#: carrier's direction without stretching the axes to the carrier's full travel
+OUTSIDE_RADII = 3.0
+
+
+def instant_colours(n: int) -> list:
+    """One colour per drawn instant, early = dark, late = bright."""
+    cmap = colormaps["viridis"]
+    return [cmap(x) for x in np.linspace(0.1, 0.9, max(n, 1))][:n]
+
+
+class SceneAxes:
+    """A 3D axes that draws in mm and remembers the extent of what it drew, for equal aspect."""
+
+    def __init__(self, fig: Figure, *args, title: str = ""):
+        # draw in the order added (surfaces first, lines and points last): matplotlib's depth sort
+        # of whole artists would hide the learned curves inside the translucent tubes
+        self.ax = fig.add_subplot(*args, projection="3d", computed_zorder=False)
+        self.ax.set_xlabel("x [mm]")
+        self.ax.set_ylabel("y [mm]")
+        self.ax.set_zlabel("z, into the patient [mm]")
+        self.ax.view_init(elev=18, azim=-62)
+        if title:
+            self.ax.set_title(title)
+        self._points: list[np.ndarray] = []
+        self.handles: list = []
+
+    def include(self, *xyz: np.ndarray) -> None:
+        """Make equal_aspect() keep these coordinates (mm) in view."""
+        self._points.append(np.stack([np.ravel(c) for c in xyz], axis=1))
+
+    def organs(self, obstacles: Sequence[Obstacle]) -> None:
+        for o in obstacles:
+            x, y, z = ellipsoid(np.asarray(o.center) * MM, o.matrix * np.asarray(o.semi_axes) * MM)
+            self.ax.plot_surface(x, y, z, color=ORGAN_COLOUR, alpha=0.35, linewidth=0, shade=True)
+            self.include(x, y, z)
+        if obstacles:
+            self.handles.append(Patch(color=ORGAN_COLOUR, alpha=0.5, label="organs"))
+
+    def trocar(self, radius: float) -> None:
+        """The port: a ring of 1.5 body radii in the z = 0 plane at the origin."""
+        phi = np.linspace(0, 2 * np.pi, 40)
+        r = 1.5 * radius * MM
+        self.ax.plot(r * np.cos(phi), r * np.sin(phi), 0 * phi, color=TROCAR_COLOUR, lw=2.5)
+        self.handles.append(Line2D([], [], color=TROCAR_COLOUR, lw=2.5, label="trocar port"))
+
+    def body(self, backbone: np.ndarray, s: np.ndarray, radius: float, colour, label: str | None = None,
+             alpha: float = 0.4) -> None:
+        """The tube around the backbone (S, 3) m, from OUTSIDE_RADII radii outside the port to the tip."""
+        keep = s >= -OUTSIDE_RADII * radius
+        pts = backbone[keep] * MM
+        if len(pts) < 2:
+            return
+        x, y, z = tube(pts, radius * MM)
+        self.ax.plot_surface(x, y, z, color=colour, alpha=alpha, linewidth=0, shade=True)
+        self.include(x, y, z)
+        if label:
+            self.handles.append(Patch(color=colour, label=label))
+
+    def mixture(self, means: np.ndarray, covariances: np.ndarray) -> None:
+        """1-sigma ellipsoids of the position block [x, y, z] of each component (means (K, 4),
+        covariances (K, 4, 4) over [L, x, y, z], m and m^2)."""
+        for mu, cov in zip(means, covariances):
+            x, y, z = ellipsoid(mu[1:4] * MM, covariance_axes(cov[1:4, 1:4]) * MM, n=18)
+            self.ax.plot_wireframe(x, y, z, color=MIXTURE_COLOUR, alpha=0.45, linewidth=0.6)
+            self.include(x, y, z)
+        if len(means):
+            self.handles.append(Line2D([], [], color=MIXTURE_COLOUR, lw=1,
+                                       label=f"mixture, 1 sigma ({len(means)} components)"))
+
+    def shape(self, shape: LearnedShape) -> None:
+        if not len(shape.curve):
+            return
+        g, c, a = shape.gmr_mean * MM, shape.curve * MM, shape.attractors * MM
+        self.ax.plot(*g.T, color=GMR_COLOUR, lw=2)
+        self.ax.plot(*c.T, color=LQR_COLOUR, lw=2.5)
+        self.handles += [Line2D([], [], color=GMR_COLOUR, lw=2, label="GMR mean path"),
+                         Line2D([], [], color=LQR_COLOUR, lw=2.5, label="LQR curve (minimal curvature)")]
+        if len(a):
+            self.ax.scatter(*a.T, color=LQR_COLOUR, s=36, edgecolor="k", depthshade=False, zorder=5)
+            self.handles.append(Line2D([], [], color=LQR_COLOUR, marker="o", mec="k", ls="",
+                                       label="attractor points"))
+        self.include(*c.T)
+
+    def path(self, points: np.ndarray, colour, label: str, **style) -> None:
+        """A polyline (T, 3) m, e.g. the tip path."""
+        p = points * MM
+        self.ax.plot(*p.T, color=colour, **style)
+        self.handles.append(Line2D([], [], color=colour, label=label, **style))
+        self.include(*p.T)
+
+    def extent(self) -> np.ndarray:
+        """Every coordinate (N, 3) in mm kept by include()."""
+        return np.vstack(self._points) if self._points else np.zeros((1, 3))
+
+    def equal_aspect(self, extent: np.ndarray | None = None, margin: float = 0.05) -> None:
+        """Limits around ``extent`` (N, 3) mm (default self.extent()), one scale on all three axes."""
+        pts = self.extent() if extent is None else extent
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        pad = margin * max(float(np.max(hi - lo)), 1.0)
+        lo, hi = lo - pad, hi + pad
+        self.ax.set_xlim(lo[0], hi[0])
+        self.ax.set_ylim(lo[1], hi[1])
+        self.ax.set_zlim(lo[2], hi[2])
+        self.ax.set_box_aspect(tuple(hi - lo))
+
+    def legend(self) -> None:
+        """The legend outside the axes, on the right of the figure (room kept by the layout)."""
+        self.ax.figure.legend(handles=self.handles, loc="outside right upper", fontsize=8)
+
+
+def draw_bodies(sa: SceneAxes, run: RunData, steps: Sequence[int]) -> None:
+    """The body at each of ``steps``, coloured by time, with "t = ... s" legend entries."""
+    a = run.arrays
+    radius = float(a["radius"])
+    for i, (k, colour) in enumerate(zip(steps, instant_colours(len(steps)))):
+        sa.body(a["backbone"][k], a["backbone_s"][k], radius, colour, label=f"body at t = {a['t'][k]:.2f} s",
+                alpha=0.55 if i == len(steps) - 1 else 0.3)
+
+
+def scene_figure(run: RunData, shape: LearnedShape | None = None, instants: int = 5) -> Figure:
+    """The run up to the learned shape's step (all of it, or up to the retraction) in one 3D view:
+    organs, trocar, body at ``instants`` instants, tip path, the final mixture and the learned shape
+    (default learned_shape(run))."""
+    shape = learned_shape(run) if shape is None else shape
+    a = run.arrays
+    fig = new_figure(*SCENE_SIZE)
+    t_shape = a["t"][shape.step]
+    sa = SceneAxes(fig, 1, 1, 1, title=f"{run.title}: final mixture and learned shape at t = {t_shape:.2f} s")
+    sa.organs(run.obstacles)
+    sa.trocar(float(a["radius"]))
+    draw_bodies(sa, run, run.instants(instants, last=shape.step))
+    sa.path(a["tip"][:shape.step + 1], "k", "tip path", lw=0.8, ls=":")
+    sa.mixture(a["gmm_means"], a["gmm_covariances"])
+    sa.shape(shape)
+    sa.equal_aspect()
+    sa.legend()
+    return fig
