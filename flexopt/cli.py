@@ -117,6 +117,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     metrics = write_run(record, out)
     print(_summary(metrics))
     print(f"  written           {out}/trajectory.npz, {out}/metrics.json, {checkpoint}")
+    if args.plot:
+        _plot(out, out, spec=problem.robot, settings=record.settings)
     return 0
 
 
@@ -157,12 +159,34 @@ def _cmd_compare(args: argparse.Namespace) -> None:
             raise ConfigError(f"--controllers: unknown controller {c!r}; choose from {', '.join(CONTROLLERS)}")
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
-    result = compare(problem, controllers, args.trials, _settings(args.set, sweep=True), args.jobs)
     out = Path(args.out or f"runs/{problem.name}-compare")
+    runs = None if args.no_plot else out / "runs"
+    result = compare(problem, controllers, args.trials, _settings(args.set, sweep=True), args.jobs, runs_dir=runs)
     write_comparison(result, out)
     print(f"{problem.name}: {args.trials} trial(s) per controller")
     print(format_table(result["summary"]))
     print(f"written {out}/comparison.json, {out}/comparison.md")
+    if runs is not None:
+        from .viz import plot_comparison
+
+        figures = plot_comparison(result, runs, out, spec=problem.robot, base_settings=problem.controller)
+        print(f"written {', '.join(str(f) for f in figures)}; the trial-0 runs in {runs}/ "
+              f"(flexopt plot {runs}/CONTROLLER)")
+
+
+def _plot(run_dir: Path, out: Path, **kw: Any) -> None:
+    from .viz import plot_run
+
+    for path in plot_run(run_dir, out, **kw):
+        print(f"  written           {path}")
+
+
+def _cmd_plot(args: argparse.Namespace) -> None:
+    from .robot import load_spec
+
+    spec = load_spec(args.model) if args.model else None
+    _plot(Path(args.run_dir), Path(args.out or args.run_dir), html=not args.no_html, animate=args.animate,
+          spec=spec)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -182,6 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", metavar="DIR",
                    help="continue the run from DIR/checkpoint.npz (same problem, controller and --set); "
                         "results go to DIR unless --out is given")
+    p.add_argument("--plot", action="store_true", help="write the figures of flexopt plot into the output folder")
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("compare", help="run several controllers on the same scene and seeds")
     p.add_argument("problem", help="a problem name from problems/ or a path to a problem file")
@@ -191,7 +216,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default runs/PROBLEM-compare)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2",
                    help="sweep a controller setting over values (repeatable)")
+    p.add_argument("--no-plot", action="store_true",
+                   help="skip the side-by-side figures and the trial-0 runs kept for them (OUT/runs/)")
     p.set_defaults(func=_cmd_compare)
+    p = sub.add_parser("plot", help="figures of a saved run: PNGs, view.html, optionally a GIF")
+    p.add_argument("run_dir", help="a run folder (trajectory.npz, metrics.json)")
+    p.add_argument("--out", help="output folder (default: the run folder)")
+    p.add_argument("--animate", action="store_true", help="also write animation.gif (slower: ~10 s)")
+    p.add_argument("--no-html", action="store_true", help="skip view.html (self-contained, ~5-8 MB)")
+    p.add_argument("--model", help="the robot model name or file, when the run's problem is not a shipped one")
+    p.set_defaults(func=_cmd_plot)
     return parser
 
 

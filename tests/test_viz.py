@@ -1,0 +1,164 @@
+"""Figures of saved runs (issue 7): every PNG exists at its pixel size and is not blank, the GIF
+moves, the HTML view is self-contained and renders in headless Chromium, compare draws the
+controllers side by side, and the CLI wires it all."""
+from __future__ import annotations
+
+import copy
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+from flexopt.cli import main
+from flexopt.errors import ConfigError
+from flexopt.sim import problem_from_dict, simulate
+from flexopt.sim.compare import compare, run_dir_name
+from flexopt.sim.metrics import write_run
+from flexopt.viz import load_run, plot_comparison, plot_run
+from flexopt.viz.animation import GIF_SIZE, write_gif
+from flexopt.viz.comparison import COMPARE_CLEARANCE, COMPARE_LENGTHS, COMPARE_SCENE, LEGEND_WIDTH, PANEL_HEIGHT, PANEL_WIDTH
+from flexopt.viz.plot import CLEARANCE, LENGTHS, RETRACTION, SCENE, VIEW
+from flexopt.viz.scene import SCENE_SIZE
+from flexopt.viz.series import CLEARANCE_SIZE, LENGTHS_SIZE
+from flexopt.viz.shape import learned_shape
+
+# a short scene that enters, explores, moves at random, cuts and retracts (~300 steps, ~2 s)
+TINY = {
+    "name": "tiny", "robot": "stiff-flop-2", "dt": 0.02,
+    "obstacles": [{"type": "sphere", "center": [0.06, 0.0, 0.08], "radius": 0.02}],
+    "tip_path": [{"to": [0.0, 0.0, 0.09], "duration": 1.0},
+                 {"explore": {"amplitude": 0.01, "cycles": 1}, "duration": 0.6},
+                 {"random": {"count": 2, "radius": 0.01, "seed": 3}, "duration": 0.6},
+                 {"cut": {"direction": [1, 0, 0], "amplitude": 0.005, "cycles": 1}, "duration": 0.4},
+                 {"retract": {"speed": 0.05}}],
+}
+NO_RETRACT = copy.deepcopy(TINY)
+NO_RETRACT["tip_path"] = NO_RETRACT["tip_path"][:2]
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("run")
+    write_run(simulate(problem_from_dict(TINY), "qp"), out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def plotted(run_dir, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("figures")
+    plot_run(run_dir, out)
+    return out
+
+
+def assert_picture(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
+    """The image exists, has ``size`` (width, height) px and is not blank: pixel values spread
+    and many distinct colours. Returns its RGB pixels."""
+    assert path.is_file(), path
+    image = Image.open(path)
+    if size is not None:
+        assert image.size == size, (path.name, image.size)
+    rgb = np.asarray(image.convert("RGB"))
+    assert rgb.std() > 15, f"{path.name} looks blank (pixel std {rgb.std():.1f})"
+    colours = len(np.unique(rgb.reshape(-1, 3), axis=0))
+    assert colours > 64, f"{path.name} has only {colours} distinct colours"
+    return rgb
+
+
+@pytest.mark.parametrize("name, size", [(SCENE, SCENE_SIZE), (CLEARANCE, CLEARANCE_SIZE),
+                                        (LENGTHS, LENGTHS_SIZE), (RETRACTION, SCENE_SIZE)])
+def test_each_figure_exists_at_its_size_and_is_not_blank(plotted, name, size):
+    assert_picture(plotted / name, size)
+
+
+def test_learned_shape_uses_the_last_configuration_before_retraction(run_dir):
+    run = load_run(run_dir)
+    assert run.spec.name == "stiff-flop-2"  # not a shipped problem: told by modules and radius
+    shape = learned_shape(run)
+    assert run.arrays["phase"][shape.step] == run.retract_phase - 1
+    assert len(shape.curve) > 2 and shape.curve.shape == shape.gmr_mean.shape
+    assert len(shape.attractors) >= 1 and np.all(np.isfinite(shape.attractors))
+    np.testing.assert_allclose(shape.curve[0], 0.0, atol=1e-9)  # the LQR starts at the trocar
+
+
+def test_no_retraction_figure_without_a_retract_phase(tmp_path):
+    write_run(simulate(problem_from_dict(NO_RETRACT), "ik"), tmp_path / "run")
+    written = plot_run(tmp_path / "run", tmp_path / "fig", html=False)
+    assert sorted(p.name for p in written) == sorted([SCENE, CLEARANCE, LENGTHS])
+
+
+def test_gif_has_several_frames(run_dir, tmp_path):
+    path = write_gif(load_run(run_dir), tmp_path / "a.gif", frames=4, fps=5)
+    image = Image.open(path)
+    assert image.n_frames == 4 and image.size == GIF_SIZE
+    first = np.asarray(image.convert("RGB"))
+    image.seek(3)
+    assert np.any(first != np.asarray(image.convert("RGB")))  # the body moved
+    assert_picture(path)
+
+
+def test_view_html_is_self_contained(plotted):
+    text = (plotted / VIEW).read_text()
+    assert "<script src=" not in text  # no CDN: plotly.js is inlined
+    assert "plotly" in text.lower() and len(text) > 3_000_000
+    assert text.count('"name":"') > 10  # frames of the time slider
+
+
+def chromium() -> str:
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        pytest.fail("chromium is not installed: the HTML view test needs it "
+                    "(Debian: apt-get update && apt-get install -y chromium)")
+    return exe
+
+
+def test_view_html_renders_in_headless_chromium(plotted, tmp_path):
+    shot = tmp_path / "shot.png"
+    with tempfile.TemporaryDirectory() as profile:
+        subprocess.run([chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+                        "--disable-quic", "--no-first-run", "--disable-background-networking",
+                        "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
+                        f"--screenshot={shot}", "--window-size=900,700", (plotted / VIEW).as_uri()],
+                       capture_output=True, timeout=120, check=True)
+    rgb = assert_picture(shot, (900, 700))
+    # plotly drew the scene: organs (reddish) and mixture ellipsoids (greenish) in the picture
+    r, g, b = (rgb[..., i].astype(int) for i in range(3))
+    assert np.sum((r - g > 40) & (r - b > 40)) > 500, "no organ surface in the screenshot"
+    assert np.mean(np.all(rgb > 245, axis=-1)) < 0.9, "the screenshot is mostly white"
+
+
+def test_compare_keeps_trial_zero_and_draws_the_controllers_side_by_side(tmp_path):
+    problem = problem_from_dict(NO_RETRACT)
+    result = compare(problem, ["qp", "ik"], trials=1, sweeps={"R": [0.1]}, runs_dir=tmp_path / "runs")
+    assert set(result) == {"problem", "trials", "sweeps", "summary", "runs"}
+    labels = [row["label"] for row in result["summary"]]
+    assert all((tmp_path / "runs" / run_dir_name(label) / "trajectory.npz").is_file() for label in labels)
+    plot_comparison(result, tmp_path / "runs", tmp_path, spec=problem.robot)
+    assert_picture(tmp_path / COMPARE_SCENE, (2 * PANEL_WIDTH + LEGEND_WIDTH, PANEL_HEIGHT))
+    assert_picture(tmp_path / COMPARE_CLEARANCE)
+    assert_picture(tmp_path / COMPARE_LENGTHS)
+
+
+def test_cli_plot_run_plot_and_compare_no_plot(run_dir, tmp_path):
+    assert main(["plot", str(run_dir), "--out", str(tmp_path / "p"), "--no-html"]) == 0
+    assert {p.name for p in (tmp_path / "p").iterdir()} == {SCENE, CLEARANCE, LENGTHS, RETRACTION}
+    problem = tmp_path / "tiny.yaml"
+    problem.write_text(yaml.safe_dump(NO_RETRACT))
+    assert main(["run", str(problem), "--controller", "ik", "--out", str(tmp_path / "r"), "--plot"]) == 0
+    assert (tmp_path / "r" / SCENE).is_file() and (tmp_path / "r" / VIEW).is_file()
+    assert main(["compare", str(problem), "--controllers", "ik", "--out", str(tmp_path / "c"), "--no-plot"]) == 0
+    assert not list((tmp_path / "c").glob("*.png")) and not (tmp_path / "c" / "runs").exists()
+    assert main(["plot", str(tmp_path / "nothing")]) == 2
+
+
+def test_a_run_of_an_unknown_robot_asks_for_the_model(run_dir, tmp_path):
+    with np.load(run_dir / "trajectory.npz") as data:
+        arrays = dict(data)
+    arrays["radius"] = np.array(0.0123)  # no shipped model has this radius
+    np.savez(tmp_path / "trajectory.npz", **arrays)
+    with pytest.raises(ConfigError, match="pass --model"):
+        load_run(tmp_path)
