@@ -147,16 +147,42 @@ class _StopOnSignal:
             signal.signal(sig, handler)
 
 
-def _cmd_compare(args: argparse.Namespace) -> None:
+def _controllers(text: str) -> list[str]:
+    """--controllers a,b,c: names checked against the known controllers."""
     from .control import CONTROLLERS
+
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    for c in names:
+        if c not in CONTROLLERS:
+            raise ConfigError(f"--controllers: unknown controller {c!r}; choose from {', '.join(CONTROLLERS)}")
+    if not names:
+        raise ConfigError("--controllers: name at least one controller")
+    return names
+
+
+def _cmd_montecarlo(args: argparse.Namespace) -> None:
+    from .robot import available_models, load_spec
+    from .sim.montecarlo import format_summary, montecarlo, write_montecarlo
+
+    robots = [r.strip() for r in args.robots.split(",") if r.strip()] if args.robots else available_models()
+    for r in robots:
+        load_spec(r)  # an unknown model fails here, in one line, before any work
+    if args.trials < 1:
+        raise ConfigError(f"--trials must be >= 1, got {args.trials}")
+    result = montecarlo(robots, _controllers(args.controllers), args.trials, args.jobs)
+    out = Path(args.out or "runs/montecarlo")
+    write_montecarlo(result, out)
+    print(f"{args.trials} random scenes per robot, {result['seconds']:.0f} s")
+    print(format_summary(result))
+    print(f"written {out}/montecarlo.json, {out}/montecarlo.md")
+
+
+def _cmd_compare(args: argparse.Namespace) -> None:
     from .sim import load_problem
     from .sim.compare import compare, format_table, write_comparison
 
     problem = load_problem(args.problem)
-    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    for c in controllers:
-        if c not in CONTROLLERS:
-            raise ConfigError(f"--controllers: unknown controller {c!r}; choose from {', '.join(CONTROLLERS)}")
+    controllers = _controllers(args.controllers)
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
     out = Path(args.out or f"runs/{problem.name}-compare")
@@ -219,12 +245,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plot", action="store_true",
                    help="skip the side-by-side figures and the trial-0 runs kept for them (OUT/runs/)")
     p.set_defaults(func=_cmd_compare)
+    p = sub.add_parser("montecarlo", help="every controller on the same seeded random scenes, in parallel")
+    p.add_argument("--trials", type=int, default=20, help="random scenes per robot")
+    p.add_argument("--robots", help="comma-separated model names (default: every shipped model)")
+    p.add_argument("--controllers", default="qp,pinv,closest,ik")
+    p.add_argument("--jobs", type=int, default=-1, help="parallel processes (joblib; default all cores)")
+    p.add_argument("--out", help="output folder (default runs/montecarlo)")
+    p.set_defaults(func=_cmd_montecarlo)
     p = sub.add_parser("plot", help="figures of a saved run: PNGs, view.html, optionally a GIF")
     p.add_argument("run_dir", help="a run folder (trajectory.npz, metrics.json)")
     p.add_argument("--out", help="output folder (default: the run folder)")
     p.add_argument("--animate", action="store_true", help="also write animation.gif (slower: ~10 s)")
     p.add_argument("--no-html", action="store_true", help="skip view.html (self-contained, ~5-8 MB)")
-    p.add_argument("--model", help="the robot model name or file, when the run's problem is not a shipped one")
+    p.add_argument("--model", help="a robot model name or file to use instead of the one the run recorded")
     p.set_defaults(func=_cmd_plot)
     return parser
 

@@ -1,6 +1,8 @@
 """Random scenes and the Monte Carlo summary (issue 6)."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -40,3 +42,15 @@ def test_montecarlo_summarises_every_controller():
     assert [s["controller"] for s in result["summary"]] == ["ik"]
     assert len(result["runs"]) == 1 and result["runs"][0]["steps"] > 0
     assert "runs colliding" in format_summary(result)
+
+
+def test_montecarlo_command_writes_its_files(tmp_path):
+    from flexopt.cli import main
+
+    out = tmp_path / "mc"
+    assert main(["montecarlo", "--trials", "1", "--robots", "surgical-4", "--controllers", "ik",
+                 "--jobs", "1", "--out", str(out)]) == 0
+    result = json.loads((out / "montecarlo.json").read_text())
+    assert result["summary"][0]["robot"] == "surgical-4"
+    assert (out / "montecarlo.md").read_text().startswith("# Monte Carlo")
+    assert main(["montecarlo", "--robots", "nope"]) == 2

@@ -3,6 +3,8 @@ moves, the HTML view is self-contained and renders in headless Chromium, compare
 controllers side by side, and the CLI wires it all."""
 from __future__ import annotations
 
+import json
+
 import copy
 import shutil
 import subprocess
@@ -15,6 +17,7 @@ import yaml
 from PIL import Image
 
 from flexopt.cli import main
+from flexopt.control import ControllerSettings
 from flexopt.errors import ConfigError
 from flexopt.sim import problem_from_dict, simulate
 from flexopt.sim.compare import compare, run_dir_name
@@ -155,10 +158,13 @@ def test_cli_plot_run_plot_and_compare_no_plot(run_dir, tmp_path):
     assert main(["plot", str(tmp_path / "nothing")]) == 2
 
 
-def test_a_run_of_an_unknown_robot_asks_for_the_model(run_dir, tmp_path):
+def test_a_run_carries_its_robot_and_settings(run_dir, tmp_path):
+    run = load_run(run_dir)
+    assert run.spec.name == "stiff-flop-2"
+    assert run.settings == ControllerSettings.from_dict(json.loads((run_dir / "metrics.json").read_text())["settings"])
+    assert load_run(run_dir, settings={"R": 0.01}).settings.R == 0.01  # a caller's override wins
     with np.load(run_dir / "trajectory.npz") as data:
-        arrays = dict(data)
-    arrays["radius"] = np.array(0.0123)  # no shipped model has this radius
+        arrays = {k: v for k, v in data.items() if k != "robot"}
     np.savez(tmp_path / "trajectory.npz", **arrays)
-    with pytest.raises(ConfigError, match="pass --model"):
+    with pytest.raises(ConfigError, match="has no robot"):
         load_run(tmp_path)

@@ -67,7 +67,8 @@ def run_metrics(record: RunRecord) -> dict[str, Any]:
     a = record.arrays
     spec = record.problem.robot
     rest, top = spec.rest_length, spec.rest_length * (1 + spec.max_elongation)
-    out: dict[str, Any] = {"problem": record.problem.name, "controller": record.controller}
+    out: dict[str, Any] = {"problem": record.problem.name, "controller": record.controller,
+                           "robot": record.problem.robot.to_dict(), "settings": record.settings.to_dict()}
     out.update(figures(a, rest, top, np.ones(len(a["t"]), bool)))
     out["retraction"] = record.retraction or {"done": False, "success": False, "min_clearance": None}
     out["phases"] = {name: figures(a, rest, top, a["phase"] == i) for i, name in enumerate(record.phase_names)}
@@ -88,6 +89,8 @@ def write_run(record: RunRecord, out_dir: str | Path) -> dict[str, Any]:
             [0.0, record.problem.robot.modules / 2, float(record.problem.robot.modules)]),
         trocar_error=a["trocar_error"], step_time=a["step_time"], limit_request=a["limit_request"],
         status=a["status"], obstacles=np.array(json.dumps([o.to_dict() for o in record.problem.obstacles])),
+        robot=np.array(json.dumps(record.problem.robot.to_dict())),
+        settings=np.array(json.dumps(record.settings.to_dict())),
         **record.final_mixture)
     metrics = run_metrics(record)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))

@@ -1,10 +1,8 @@
 """A saved run read back for plotting: ``trajectory.npz`` + ``metrics.json`` of a run folder.
 
-Plotting only ever reads these files, never the control loop. The run files do not name the robot
-model nor the controller settings, which the learned-shape overlays need; they are resolved in this
-order: given by the caller (``flexopt run --plot``, ``flexopt compare``, ``flexopt plot --model``),
-else the shipped problem named in ``metrics.json`` (its robot and controller overrides), else the one
-shipped model with the run's number of modules and radius.
+Plotting only ever reads these files, never the control loop. The run files carry the robot model
+and the controller settings of the run (``robot`` and ``settings``, JSON), which the learned-shape
+overlays need; a caller may override them.
 """
 from __future__ import annotations
 
@@ -17,9 +15,8 @@ import numpy as np
 
 from ..control import ControllerSettings
 from ..errors import ConfigError
-from ..robot import RobotSpec, available_models, load_spec
+from ..robot import RobotSpec
 from ..sim.geometry import Obstacle
-from ..sim.problem import available_problems, load_problem
 
 RETRACT_SUFFIX = "-retract"
 
@@ -78,40 +75,28 @@ class RunData:
         return np.array(sorted(picked))
 
 
-def _specs_by_shape(modules: int, radius: float) -> list[RobotSpec]:
-    specs = [load_spec(m) for m in available_models()]
-    return [s for s in specs if s.modules == modules and np.isclose(s.radius, radius)]
-
-
 def load_run(run_dir: str | Path, spec: RobotSpec | None = None,
              settings: ControllerSettings | Mapping[str, Any] | None = None) -> RunData:
-    """Read a run folder; ``spec`` and ``settings`` override the resolution described above.
-    Raises ConfigError when the folder is not a run or the robot cannot be told."""
+    """Read a run folder; ``spec`` and ``settings`` override the run's own robot and settings.
+    Raises ConfigError when the folder is not a run."""
     path = Path(run_dir)
     npz, js = path / "trajectory.npz", path / "metrics.json"
     if not npz.is_file():
         raise ConfigError(f"{path}: not a run folder (no trajectory.npz); make one with flexopt run")
     with np.load(npz) as data:
         arrays = {k: data[k] for k in data.files}
+    missing = [k for k in ("robot", "settings", "obstacles") if k not in arrays]
+    if missing:
+        raise ConfigError(f"{npz}: has no {', '.join(missing)} (written by an older flexopt): run it again")
     metrics = json.loads(js.read_text()) if js.is_file() else {}
     obstacles = [Obstacle(tuple(o["center"]), tuple(o["semi_axes"]), tuple(o["rotation"]))
                  for o in json.loads(str(arrays["obstacles"]))]
-    modules = (arrays["q"].shape[1] - 3) // 3
-    radius = float(arrays["radius"])
-    overrides: Mapping[str, Any] = {}
-    problem = metrics.get("problem")
-    if spec is None and problem in available_problems():
-        shipped = load_problem(problem)
-        if shipped.robot.modules == modules and np.isclose(shipped.robot.radius, radius):
-            spec, overrides = shipped.robot, shipped.controller
     if spec is None:
-        candidates = _specs_by_shape(modules, radius)
-        if len(candidates) != 1:
-            raise ConfigError(f"{path}: cannot tell the robot model of this run ({modules} modules, "
-                              f"radius {radius * 1e3:g} mm): pass --model NAME_OR_PATH")
-        spec = candidates[0]
+        spec = RobotSpec.from_dict(json.loads(str(arrays["robot"])), source=f"{npz}: robot")
+    modules = (arrays["q"].shape[1] - 3) // 3
     if spec.modules != modules:
         raise ConfigError(f"{path}: the run has {modules} modules but the model {spec.name} has {spec.modules}")
     if not isinstance(settings, ControllerSettings):
-        settings = ControllerSettings.from_dict({**overrides, **dict(settings or {})})
+        saved = json.loads(str(arrays["settings"]))
+        settings = ControllerSettings.from_dict({**saved, **dict(settings or {})}, source=f"{npz}: settings")
     return RunData(path, arrays, obstacles, metrics, spec, settings)
