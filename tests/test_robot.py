@@ -216,3 +216,10 @@ def test_bad_arguments_raise_named_input_errors():
         robot.point(q, 2.5)
     with pytest.raises(flexopt.InputError, match="spacing"):
         robot.backbone(q, 0.0)
+
+
+def test_fixed_points_match_point():
+    robot = make_robot(3)
+    q = random_q(robot, np.random.default_rng(8))
+    sigma = (0.0, 0.3, 1.0, 1.5, 2.75, 3.0)
+    np.testing.assert_allclose(robot.fixed_points(q, sigma), robot.point(q, np.array(sigma)), atol=1e-15)

@@ -104,6 +104,35 @@ def module_stop(sigma: float, n_modules: int) -> tuple[int, float]:
     return m, sigma - m
 
 
+def module_ends(q, n_modules: int) -> list[tuple[ca.SX, ca.SX]]:
+    """Frames (R, p) at the base and at the end of every module: the shared part of any set of
+    body points (frame_expr's branch-free form costs M module transforms per point)."""
+    rot, pos = carrier_transform(q)
+    ends = [(rot, pos)]
+    for m in range(n_modules):
+        r_m, p_m = module_transform(q[3 + 3 * m], q[4 + 3 * m], q[5 + 3 * m], 1.0)
+        pos = pos + rot @ p_m
+        rot = rot @ r_m
+        ends.append((rot, pos))
+    return ends
+
+
+def build_points_function(n_modules: int, sigma: tuple[float, ...]) -> ca.Function:
+    """Positions only, P (3, n), of the fixed body indices ``sigma`` as a function of q (n_dof,):
+    the backbone samples of the simulator, where no Jacobian is needed."""
+    q = ca.SX.sym("q", 3 + 3 * n_modules)
+    ends = module_ends(q, n_modules)
+    cols = []
+    for s in sigma:
+        m, u = module_stop(s, n_modules)
+        if u in (0.0, 1.0):
+            cols.append(ends[m + int(u)][1])
+        else:
+            r0, p0 = ends[m]
+            cols.append(p0 + r0 @ module_transform(q[3 + 3 * m], q[4 + 3 * m], q[5 + 3 * m], u)[1])
+    return ca.Function("points", [q], [ca.densify(ca.horzcat(ca.SX(3, 0), *cols))], ["q"], ["P"])
+
+
 def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module: int) -> ca.Function:
     """Everything kinematic that a control step needs, in one compiled function (one call from
     Python costs ~30 us of overhead; through the buffer interface about 1 us).
@@ -121,14 +150,8 @@ def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module:
     n_dof = 3 + 3 * n_modules
     q = ca.SX.sym("q", n_dof)
     u_t = ca.SX.sym("u_t")
-    rot, pos = carrier_transform(q)
-    axis = rot[:, 2]
-    ends = [(rot, pos)]  # frame at the base, then at the end of each module
-    for m in range(n_modules):
-        r_m, p_m = module_transform(q[3 + 3 * m], q[4 + 3 * m], q[5 + 3 * m], 1.0)
-        pos = pos + rot @ p_m
-        rot = rot @ r_m
-        ends.append((rot, pos))
+    ends = module_ends(q, n_modules)  # frame at the base, then at the end of each module
+    axis = ends[0][0][:, 2]
 
     def at(m: int, u) -> tuple[ca.SX, ca.SX]:
         if not isinstance(u, ca.SX) and u in (0.0, 1.0):

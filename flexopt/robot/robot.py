@@ -39,6 +39,11 @@ def _step_function(n_modules: int, sigma: tuple[float, ...], trocar_module: int)
     return pcc.build_step_function(n_modules, sigma, trocar_module)
 
 
+@lru_cache(maxsize=64)
+def _points_function(n_modules: int, sigma: tuple[float, ...]) -> ca.Function:
+    return pcc.build_points_function(n_modules, sigma)
+
+
 @dataclass(frozen=True)
 class StepKinematics:
     """What one control step needs of the kinematics at q (see :meth:`Robot.step_kinematics`).
@@ -60,28 +65,37 @@ class StepKinematics:
     tangent: np.ndarray
 
 
-class _StepEvaluator:
-    """Zero-copy evaluation of the step function through CasADi's buffer interface: inputs and
-    outputs are preallocated arrays bound once (about 1 us of overhead instead of ~30 us)."""
+class _Buffered:
+    """Zero-copy evaluation of a CasADi function through its buffer interface: inputs and outputs
+    are preallocated arrays bound once (about 1 us of overhead per call instead of ~30 us)."""
 
-    def __init__(self, n_modules: int, sigma: tuple[float, ...], trocar_module: int):
-        fun = _step_function(n_modules, sigma, trocar_module)
-        self.n, self.n_dof = len(sigma), 3 + 3 * n_modules
+    def __init__(self, fun: ca.Function):
         self._buf, self._eval = fun.buffer()
-        self.q = np.zeros(self.n_dof)
-        self.u_t = np.zeros(1)
-        self._out = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
-        for i, arr in enumerate((self.q, self.u_t)):
+        self.args = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
+        self.out = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
+        for i, arr in enumerate(self.args):
             self._buf.set_arg(i, memoryview(arr))
-        for i, arr in enumerate(self._out):
+        for i, arr in enumerate(self.out):
             self._buf.set_res(i, memoryview(arr))
 
-    def __call__(self, q: np.ndarray, u_t: float) -> StepKinematics:
-        self.q[:] = q
-        self.u_t[0] = u_t
+    def __call__(self, *args) -> list[np.ndarray]:
+        """Outputs (column-major buffers, overwritten by the next call) for these inputs."""
+        for arr, value in zip(self.args, args):
+            arr[:] = value
         self._eval()
+        return self.out
+
+
+class _StepEvaluator:
+    """The step function of one body-point set and trocar module, evaluated through buffers."""
+
+    def __init__(self, n_modules: int, sigma: tuple[float, ...], trocar_module: int):
+        self._fun = _Buffered(_step_function(n_modules, sigma, trocar_module))
+        self.n, self.n_dof = len(sigma), 3 + 3 * n_modules
+
+    def __call__(self, q: np.ndarray, u_t: float) -> StepKinematics:
         n, n_dof = self.n, self.n_dof
-        p, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = self._out  # column-major buffers
+        p, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = self._fun(q, u_t)
         return StepKinematics(p.reshape(n, 3).copy(), jac.reshape(n_dof, n, 3).transpose(1, 2, 0).copy(),
                               tip.copy(), jac_tip.reshape(n_dof, 3).T.copy(), axis.copy(),
                               rot_t.reshape(3, 3).T.copy(), p_t.copy(), jac_t.reshape(n_dof, 3).T.copy(),
@@ -230,6 +244,17 @@ class Robot:
             evaluator = cache[key] = _StepEvaluator(self.n_modules, *key)
         return evaluator(q, u)
 
+    def fixed_points(self, q: np.ndarray, sigma: tuple[float, ...]) -> np.ndarray:
+        """(n, 3) positions (m) of a fixed tuple of body indices, for loops that ask for the same
+        set at every step (the simulator's backbone samples): built once per set, evaluated
+        through buffers. q must be a finite (n_dof,) array and sigma in [0, M] (not checked)."""
+        cache = self._local.__dict__
+        key = ("points", sigma)
+        evaluator = cache.get(key)
+        if evaluator is None:
+            evaluator = cache[key] = _Buffered(_points_function(self.n_modules, sigma))
+        return evaluator(q)[0].reshape(len(sigma), 3).copy()
+
     def frame(self, q, sigma: float) -> tuple[np.ndarray, np.ndarray]:
         """(R (3, 3), p (3,)) of the backbone frame at body index sigma; R[:, 2] is the tangent."""
         q = self.check_q(q)
@@ -240,8 +265,13 @@ class Robot:
         return np.asarray(rot), np.asarray(pos).ravel()
 
     def carrier_axis(self, q) -> np.ndarray:
-        """Unit vector (3,) of the carrier axis in the trocar frame."""
-        return self.frame(q, 0.0)[0][:, 2]
+        """Unit vector (3,) of the carrier axis in the trocar frame: e_z rotated by the rotation
+        vector w = (pivot_x, pivot_y, 0), which is (sinc|w| w_y, -sinc|w| w_x, cos|w|) (the third
+        column of the exponential map, in closed form: no compiled call needed)."""
+        q = self.check_q(q)
+        angle = float(np.hypot(q[0], q[1]))
+        sinc = np.sinc(angle / np.pi)  # sin(angle) / angle, 1 at 0
+        return np.array([sinc * q[1], -sinc * q[0], np.cos(angle)])
 
     def distance_from_trocar(self, q, sigma) -> np.ndarray | float:
         """Signed distance (m) from the trocar along the manipulator to body index sigma: insertion

@@ -26,7 +26,7 @@ class BackboneSampler:
     """Backbone samples with a fixed count S (for stacking over time): a stretch of the carrier
     axis from L0 outside the port (or behind the base, when it is outside) up to the base, then
     every module at a fixed number of samples; spacing <= radius / 2, last sample = tip.
-    One compiled call also evaluates the base, middle and tip and the body at the port."""
+    One buffered compiled call evaluates them with the base, middle and tip points."""
 
     def __init__(self, robot: Robot):
         self.robot = robot
@@ -37,22 +37,21 @@ class BackboneSampler:
         m = robot.n_modules
         self.sigma = np.concatenate([np.arange(m * self.n_module) / self.n_module, [float(m)]])
         self.track_sigma = np.array([0.0, m / 2, float(m)])  # base, middle, tip
+        self._fixed = tuple(np.concatenate([self.sigma, self.track_sigma]).tolist())
         self.size = self.n_shaft + len(self.sigma)
 
     def __call__(self, q: np.ndarray) -> "BodySample":
         robot = self.robot
         tip_distance = q[2] + q[robot.length_indices].sum()
         crossing = q[2] < 0 < tip_distance
-        sigma_port = float(robot.sigma_at_distance(q, 0.0)) if crossing else 0.0
-        sigma = np.concatenate([self.sigma, self.track_sigma, [sigma_port]])
-        pts = robot.point(q, sigma)
+        pts = robot.fixed_points(q, self._fixed)
+        port = robot.point(q, float(robot.sigma_at_distance(q, 0.0))) if crossing else np.zeros(3)
         n = len(self.sigma)
         s_body = robot.distance_from_trocar(q, self.sigma)
         s_shaft = np.linspace(min(0.0, q[2]) - robot.rest_length, q[2], self.n_shaft + 1)[:-1]
         shaft = s_shaft[:, None] * robot.carrier_axis(q)[None]
         points = np.vstack([shaft, pts[:n]])
         s = np.concatenate([s_shaft, s_body])
-        port = pts[-1] if crossing else np.zeros(3)
         keep = s >= 0
         if not np.any(keep):
             inside = np.zeros((0, 3))
@@ -61,8 +60,7 @@ class BackboneSampler:
         else:
             inside = points[keep]
         track_s = robot.distance_from_trocar(q, self.track_sigma)
-        return BodySample(points, s, inside, pts[n:n + 3], track_s >= 0,
-                          float(np.linalg.norm(pts[-1])) if crossing else 0.0)
+        return BodySample(points, s, inside, pts[n:], track_s >= 0, float(np.linalg.norm(port)))
 
 
 @dataclass
