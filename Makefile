@@ -4,7 +4,7 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: run test bench
+.PHONY: run test bench chromium
 
 $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
@@ -15,7 +15,11 @@ $(VENV)/.installed: pyproject.toml
 run: $(VENV)/.installed
 	$(VENV)/bin/flexopt compare insertion --jobs 2
 
-test: $(VENV)/.installed
+# headless Chromium, for the test that renders the HTML view (Debian's package; needs root)
+chromium:
+	@command -v chromium >/dev/null || { apt-get update -qq && apt-get install -y -qq chromium; }
+
+test: $(VENV)/.installed chromium
 	$(VENV)/bin/pytest
 
 bench: $(VENV)/.installed

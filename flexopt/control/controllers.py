@@ -166,7 +166,12 @@ class Controller:
         m = self.model
         return body_targets(self.robot, q, m.priors, m.means, m.covariances, self.settings, dt,
                             self.sigma, self.nominal_length, timer=self.timer,
-                            kinematics=self._kinematics(q)[0])
+                            kinematics=self._kinematics(q)[0], reverse=self.uses_distance)
+
+    @property
+    def uses_distance(self) -> bool:
+        """Whether the step needs the learned tip distance E[L | P_tip] (the qp's distance task)."""
+        return False
 
     def _step(self, q: np.ndarray, v: np.ndarray, dt: float) -> StepResult:
         raise NotImplementedError
@@ -269,6 +274,10 @@ class QPController(Controller):
         check_solver(self.settings.solver)
         ang = robot.rest_length
         self._damping_scale = np.array([ang, ang, 1.0] + [ang, ang, 1.0] * robot.n_modules)
+
+    @property
+    def uses_distance(self) -> bool:
+        return self.settings.distance_weight > 0
 
     def build(self, q, tip_velocity, dt: float, *, trocar_hard: bool = True, scale_tip: bool = False,
               tip_scale: float = 1.0, targets: BodyTargets | None = None):

@@ -32,8 +32,8 @@ class BodyTargets:
     Mahalanobis distance (N,), weight w (N,), displacement V (N, 3) m; and the LQR curve
     (curve_s (S,) m, curve (S, 3) m) with the GMR mean path (gmr_mean (S, 3) m); the unit
     backbone tangents at the points (tangent (N, 3)); the tip's distance from the trocar along
-    the manipulator (tip_distance, m) and the one the model learned for the tip's position,
-    E[L | P_tip] by GMR the other way round (learned_tip_distance, m)."""
+    the manipulator (tip_distance, m) and, when asked for, the one the model learned for the tip's
+    position, E[L | P_tip] by GMR the other way round (learned_tip_distance, m; else None)."""
 
     sigma: np.ndarray
     delta: np.ndarray
@@ -50,7 +50,7 @@ class BodyTargets:
     gmr_mean: np.ndarray
     tangent: np.ndarray
     tip_distance: float
-    learned_tip_distance: float
+    learned_tip_distance: float | None
 
 
 #: GMR of the mixture over xi = [L, P]: input L, outputs P; reg as gmr()'s default (m^2).
@@ -72,10 +72,11 @@ def desired_distances(robot: Robot, q: np.ndarray, sigma: np.ndarray, nominal_le
 def body_targets(robot: Robot, q: np.ndarray, priors: np.ndarray, means: np.ndarray,
                  covariances: np.ndarray, settings: ControllerSettings, dt: float,
                  sigma: np.ndarray, nominal_length: float, *, timer: StepTimer | None = None,
-                 kinematics: StepKinematics | None = None) -> BodyTargets:
+                 kinematics: StepKinematics | None = None, reverse: bool = False) -> BodyTargets:
     """Targets, tube covariances and displacements of the controlled points (Algorithm 3).
     ``timer``: optional clock of the parts (kinematics, gmr, lqr, targets); ``kinematics``: the
-    step's kinematics at q for these sigma, if the caller has them already. The mixture (priors,
+    step's kinematics at q for these sigma, if the caller has them already; ``reverse``: also
+    E[L | P_tip] (the tip-distance task of the qp controller). The mixture (priors,
     means, covariances) must be valid, as an OnlineGMM's always is: it is not checked here."""
     if kinematics is None:
         kinematics = robot.step_kinematics(q, sigma)
@@ -113,6 +114,11 @@ def body_targets(robot: Robot, q: np.ndarray, priors: np.ndarray, means: np.ndar
     V = (min(settings.gain * dt, 1.0) * weight)[:, None] * error
     if timer:
         timer.lap("targets")
-    learned = GMRModel.from_trusted(priors, means, covariances, _OUT, _IN, GMR_REG)(kinematics.tip[None])[0]
+    learned = None
+    if reverse:
+        learned = float(GMRModel.from_trusted(priors, means, covariances, _OUT, _IN, GMR_REG)(
+            kinematics.tip[None])[0][0, 0])
+        if timer:
+            timer.lap("gmr")
     return BodyTargets(sigma, delta, P, J, target, cov, error, maha, weight, V, curve_s, curve, mean_path,
-                       kinematics.tangent, tip_distance, float(learned[0, 0]))
+                       kinematics.tangent, tip_distance, learned)
