@@ -297,3 +297,16 @@ def test_step_arguments_are_checked():
         ctrl.step(q[:3], [0, 0, 0], DT)
     with pytest.raises(flexopt.InputError, match="dt must be a positive"):
         ctrl.step(q, [0, 0, 0], -1.0)
+
+
+def test_learned_distance_equals_general_gmr():
+    from flexopt.control.distance import learned_distance
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        robot = make_robot(int(rng.integers(2, 5)))
+        q = random_configuration(robot, rng, "random")
+        m = random_mixture(robot, q, rng)
+        tip = robot.point(q, float(robot.n_modules)) + rng.normal(0, 0.05, 3)
+        mu, _ = flexopt.gmr(m.priors, m.means, m.covariances, tip[None], [1, 2, 3], [0])
+        assert learned_distance(m.priors, m.means, m.covariances, tip) == pytest.approx(mu[0, 0], rel=1e-10, abs=1e-12)

@@ -21,6 +21,7 @@ import numpy as np
 from ..learning import GMRModel, lqr_track
 from ..robot import Robot
 from ..robot.robot import StepKinematics
+from .distance import learned_distance
 from .settings import ControllerSettings
 from .timing import StepTimer
 
@@ -116,8 +117,7 @@ def body_targets(robot: Robot, q: np.ndarray, priors: np.ndarray, means: np.ndar
         timer.lap("targets")
     learned = None
     if reverse:
-        learned = float(GMRModel.from_trusted(priors, means, covariances, _OUT, _IN, GMR_REG)(
-            kinematics.tip[None])[0][0, 0])
+        learned = learned_distance(priors, means, covariances, kinematics.tip)
         if timer:
             timer.lap("gmr")
     return BodyTargets(sigma, delta, P, J, target, cov, error, maha, weight, V, curve_s, curve, mean_path,
