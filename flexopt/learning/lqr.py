@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import solve, solve_discrete_are
 
+from ..compiled import Buffered
 from ..errors import InputError
 from ..validation import as_array
 
@@ -186,27 +187,16 @@ def _riccati_function(t: int, d: int) -> ca.Function:
 
 
 class _RiccatiEvaluator:
-    """:func:`_riccati_function` bound to preallocated input and output arrays (CasADi's buffer
-    interface: ~1 us of call overhead instead of ~30 us)."""
+    """:func:`_riccati_function` for one (T, D), evaluated through buffers."""
 
     def __init__(self, t: int, d: int):
-        fun = _riccati_function(t, d)
+        self._fun = Buffered(_riccati_function(t, d))
         self.t, self.d = t, d
-        self._buf, self._eval = fun.buffer()
-        self.args = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
-        self._out = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
-        for i, arr in enumerate(self.args):
-            self._buf.set_arg(i, memoryview(arr))
-        for i, arr in enumerate(self._out):
-            self._buf.set_res(i, memoryview(arr))
 
     def __call__(self, p: _Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t, d = self.t, self.d
         # h = ds~ is the (0, D) entry of A
-        for arr, value in zip(self.args, (p.q_w, p.mu, p.r_w, p.x0, p.a[0, d])):
-            arr[:] = np.ravel(value)
-        self._eval()
-        xs, us, gains = self._out
+        xs, us, gains = self._fun(p.q_w, p.mu, p.r_w, p.x0, p.a[0, d])
         return (xs.reshape(t, 2 * d).copy(), us.reshape(t - 1, d).copy(),
                 gains.reshape(t - 1, 2 * d, d).transpose(0, 2, 1).copy())
 

@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
+from ..compiled import Buffered
 from ..validation import as_array
 from . import pcc
 from .spec import RobotSpec, load_spec
@@ -65,32 +66,11 @@ class StepKinematics:
     tangent: np.ndarray
 
 
-class _Buffered:
-    """Zero-copy evaluation of a CasADi function through its buffer interface: inputs and outputs
-    are preallocated arrays bound once (about 1 us of overhead per call instead of ~30 us)."""
-
-    def __init__(self, fun: ca.Function):
-        self._buf, self._eval = fun.buffer()
-        self.args = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
-        self.out = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
-        for i, arr in enumerate(self.args):
-            self._buf.set_arg(i, memoryview(arr))
-        for i, arr in enumerate(self.out):
-            self._buf.set_res(i, memoryview(arr))
-
-    def __call__(self, *args) -> list[np.ndarray]:
-        """Outputs (column-major buffers, overwritten by the next call) for these inputs."""
-        for arr, value in zip(self.args, args):
-            arr[:] = value
-        self._eval()
-        return self.out
-
-
 class _StepEvaluator:
     """The step function of one body-point set and trocar module, evaluated through buffers."""
 
     def __init__(self, n_modules: int, sigma: tuple[float, ...], trocar_module: int):
-        self._fun = _Buffered(_step_function(n_modules, sigma, trocar_module))
+        self._fun = Buffered(_step_function(n_modules, sigma, trocar_module))
         self.n, self.n_dof = len(sigma), 3 + 3 * n_modules
 
     def __call__(self, q: np.ndarray, u_t: float) -> StepKinematics:
@@ -252,7 +232,7 @@ class Robot:
         key = ("points", sigma)
         evaluator = cache.get(key)
         if evaluator is None:
-            evaluator = cache[key] = _Buffered(_points_function(self.n_modules, sigma))
+            evaluator = cache[key] = Buffered(_points_function(self.n_modules, sigma))
         return evaluator(q)[0].reshape(len(sigma), 3).copy()
 
     def frame(self, q, sigma: float) -> tuple[np.ndarray, np.ndarray]:
