@@ -16,8 +16,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import warnings
+
 import numpy as np
 import qpsolvers
+from scipy import sparse
 
 from ..errors import SolverError
 from .limits import StepLimits
@@ -145,7 +148,8 @@ def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], tip_jacobian: np.ndarray,
 
 #: Tolerances that make the iterative backends accurate enough for hard limits (reference notes §5).
 SOLVER_OPTIONS: dict[str, dict] = {
-    "osqp": dict(eps_abs=1e-9, eps_rel=1e-9, polish=True, max_iter=50000, verbose=False),
+    "osqp": dict(eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=50000, verbose=False,
+                 raise_error=False),
     "clarabel": dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, verbose=False),
     "piqp": dict(eps_abs=1e-10, eps_rel=1e-10, verbose=False),
     "proxqp": dict(eps_abs=1e-10, eps_rel=0.0, verbose=False),
@@ -235,10 +239,17 @@ def solve_qp(problem: QPProblem, solver: str) -> np.ndarray | None:
         if solver == "daqp":
             x = _solve_daqp(problem)
         else:
-            qp = qpsolvers.Problem(problem.P, problem.c, problem.G, problem.h, problem.A, problem.b,
-                                   problem.lb, problem.ub)
-            # an iterate that stopped at its iteration limit may still sit on the right active set
-            x = qpsolvers.solve_problem(qp, solver=solver, **SOLVER_OPTIONS.get(solver, {})).x
+            matrices = [problem.P, problem.G, problem.A]
+            if solver not in qpsolvers.dense_solvers:  # what these backends take natively
+                matrices = [sparse.csc_matrix(m) for m in matrices]
+            qp = qpsolvers.Problem(matrices[0], problem.c, matrices[1], problem.h, matrices[2],
+                                   problem.b, problem.lb, problem.ub)
+            with warnings.catch_warnings():
+                # a backend's "infeasible" / "iteration limit" notice: the caller is told by the
+                # return value and reports it in StepResult.status
+                warnings.simplefilter("ignore", UserWarning)
+                # an iterate that stopped at its iteration limit may still sit on the right active set
+                x = qpsolvers.solve_problem(qp, solver=solver, **SOLVER_OPTIONS.get(solver, {})).x
             if x is not None and np.all(np.isfinite(x)):
                 x = _polish(problem, x)
     except Exception:  # a backend that raises on an infeasible problem means "no solution"
