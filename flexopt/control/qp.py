@@ -14,9 +14,8 @@ D dq ~ 0 (see least_squares_rows). Units: rows of A in m.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 import qpsolvers
