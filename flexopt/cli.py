@@ -187,9 +187,11 @@ def _cmd_compare(args: argparse.Namespace) -> None:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
     out = Path(args.out or f"runs/{problem.name}-compare")
     runs = None if args.no_plot else out / "runs"
-    result = compare(problem, controllers, args.trials, _settings(args.set, sweep=True), args.jobs, runs_dir=runs)
+    result = compare(problem, controllers, args.trials, _settings(args.set, sweep=True), args.jobs,
+                     runs_dir=runs, phase=args.phase)
     write_comparison(result, out)
-    print(f"{problem.name}: {args.trials} trial(s) per controller")
+    scope = f", phase {args.phase}" if args.phase else ""
+    print(f"{problem.name}: {args.trials} trial(s) per controller{scope}")
     print(format_table(result["summary"]))
     print(f"written {out}/comparison.json, {out}/comparison.md")
     if runs is not None:
@@ -238,6 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("problem", help="a problem name from problems/ or a path to a problem file")
     p.add_argument("--controllers", default="qp,pinv,closest,ik")
     p.add_argument("--trials", type=int, default=1, help="seeds of the random phases per controller")
+    p.add_argument("--phase", help="summarise one phase only, e.g. 3-random (names as in metrics.json)")
     p.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib; -1 = all cores)")
     p.add_argument("--out", help="output folder (default runs/PROBLEM-compare)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2",

@@ -186,6 +186,11 @@ def test_compare_sweeps_and_tables():
     assert labels == ["qp R=1.0", "qp R=0.01", "ik R=1.0", "ik R=0.01"]
     assert "collision %" in format_table(result["summary"])
     assert format_table(result["summary"], markdown=True).count("\n") == len(labels) + 1
+    phase = compare(problem, ["ik"], trials=1, phase="1-explore")
+    whole = compare(problem, ["ik"], trials=1)
+    assert phase["summary"][0]["min_clearance"] == whole["runs"][0]["phases"]["1-explore"]["min_clearance"]
+    with pytest.raises(flexopt.ConfigError, match="--phase must be one of 0-to, 1-explore"):
+        compare(problem, ["ik"], phase="2-random")
 
 
 @pytest.mark.parametrize("name", SHIPPED)

@@ -8,6 +8,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..errors import ConfigError
 from .metrics import run_metrics, write_run
 from .problem import Problem
 from .simulator import simulate
@@ -37,13 +38,22 @@ def _one(problem: Problem, controller: str, overrides: dict[str, Any], trial: in
     return run_metrics(record)
 
 
+def phase_names(problem: Problem) -> list[str]:
+    """The phase names of a problem's runs ("0-to", "1-explore", ...), as in metrics.json."""
+    return [f"{i}-{s.kind}" for i, s in enumerate(problem.tip_path)]
+
+
 def compare(problem: Problem, controllers: Sequence[str], trials: int = 1,
             sweeps: Mapping[str, Sequence[Any]] | None = None, jobs: int = 1,
-            runs_dir: str | Path | None = None) -> dict[str, Any]:
+            runs_dir: str | Path | None = None, phase: str | None = None) -> dict[str, Any]:
     """Run every controller x setting variant x trial (trial k reseeds the random phases by k).
-    Returns the per-run metrics and a summary row per (controller, variant). With ``runs_dir``,
-    trial 0 of each row is also written (write_run) to runs_dir/run_dir_name(label)/, for figures."""
+    Returns the per-run metrics and a summary row per (controller, variant), over the whole runs
+    or over one ``phase`` (a name of :func:`phase_names`). With ``runs_dir``, trial 0 of each row
+    is also written (write_run) to runs_dir/run_dir_name(label)/, for figures."""
     from joblib import Parallel, delayed
+
+    if phase is not None and phase not in phase_names(problem):
+        raise ConfigError(f"--phase must be one of {', '.join(phase_names(problem))}, got {phase!r}")
 
     combos = [(c, v, k) for c in controllers for v in variants(sweeps or {}) for k in range(trials)]
     keep = [Path(runs_dir) / run_dir_name(run_label(c, v)) if runs_dir is not None and k == 0 else None
@@ -53,8 +63,10 @@ def compare(problem: Problem, controllers: Sequence[str], trials: int = 1,
     for c in controllers:
         for v in variants(sweeps or {}):
             ms = [m for (cc, vv, _), m in zip(combos, runs) if cc == c and vv == v]
+            if phase is not None:
+                ms = [dict(m["phases"][phase], retraction=m["retraction"]) for m in ms]
             rows.append(summarise(c, v, ms))
-    return {"problem": problem.name, "trials": trials, "sweeps": dict(sweeps or {}),
+    return {"problem": problem.name, "trials": trials, "sweeps": dict(sweeps or {}), "phase": phase,
             "summary": rows, "runs": [dict(m, overrides=v, trial=k) for (c, v, k), m in zip(combos, runs)]}
 
 
@@ -119,5 +131,6 @@ def write_comparison(result: dict[str, Any], out_dir: str | Path) -> None:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "comparison.json").write_text(json.dumps(result, indent=2))
-    md = [f"# {result['problem']}: {result['trials']} trial(s)", "", format_table(result["summary"], True), ""]
+    scope = f", phase {result['phase']}" if result.get("phase") else ""
+    md = [f"# {result['problem']}: {result['trials']} trial(s){scope}", "", format_table(result["summary"], True), ""]
     (out / "comparison.md").write_text("\n".join(md))
