@@ -137,7 +137,7 @@ def test_view_html_renders_in_headless_chromium(plotted, tmp_path):
 def test_compare_keeps_trial_zero_and_draws_the_controllers_side_by_side(tmp_path):
     problem = problem_from_dict(NO_RETRACT)
     result = compare(problem, ["qp", "ik"], trials=1, sweeps={"R": [0.1]}, runs_dir=tmp_path / "runs")
-    assert set(result) == {"problem", "trials", "sweeps", "summary", "runs"}
+    assert set(result) == {"problem", "trials", "sweeps", "phase", "summary", "runs"}
     labels = [row["label"] for row in result["summary"]]
     assert all((tmp_path / "runs" / run_dir_name(label) / "trajectory.npz").is_file() for label in labels)
     plot_comparison(result, tmp_path / "runs", tmp_path, spec=problem.robot)

@@ -197,12 +197,9 @@ class Simulation:
         """The record of the steps so far."""
         arrays = {k: np.asarray(v) for k, v in self.rows.items() if k != "status"}
         arrays["status"] = np.asarray(self.rows["status"], dtype="U16")
-        model = self.ctrl.model
-        mixture = {"gmm_priors": model.priors, "gmm_means": model.means,
-                   "gmm_covariances": model.covariances}
         phase_names = [f"{i}-{s.kind}" for i, s in enumerate(self.problem.tip_path)]
         return RunRecord(arrays, phase_names, self.problem, self.controller_name, self.settings,
-                         mixture, self.retraction)
+                         mixture_arrays(self.ctrl.model), self.retraction)
 
     def advance(self, ref_now: np.ndarray, ref_next: np.ndarray, phase: int) -> None:
         """One control step toward the reference, the physics, and the record of it."""
@@ -227,27 +224,16 @@ class Simulation:
         for key, value in row.items():
             self.rows[key].append(value)
 
-    def retract(self, segment, phase: int) -> dict[str, Any]:
+    def _begin_retraction(self) -> RetractionState:
         """Align the tip with the learned path (ALIGN s), then drive it back along it until the
         tip has left through the port (its distance from the trocar <= 0), or until
         ``segment.duration`` (default: ALIGN + twice the tip's distance at ``segment.speed`` +
         5 s). The path is parametrised by the distance from the trocar along the manipulator; the
-        reference distance recedes at ``segment.speed`` (m/s). Returns {done, success,
-        min_clearance (m), duration (s)}."""
-        self.retraction_state = self._begin_retraction()
-        result = None
-        while result is None:
-            result = self._retract_step(segment, phase)
-        return result
-
-    def _begin_retraction(self) -> RetractionState:
-        model = self.ctrl.model
-        mixture = {"gmm_priors": model.priors, "gmm_means": model.means,
-                   "gmm_covariances": model.covariances}
+        reference distance recedes at ``segment.speed`` (m/s)."""
         distance = self.robot.distance_from_trocar(self.q, self.m)
         self._path = None
-        return RetractionState(self.q.copy(), mixture, self.tip.copy(), distance, distance, 0,
-                               self.steps)
+        return RetractionState(self.q.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
+                               distance, distance, 0, self.steps)
 
     def _retract_step(self, segment, phase: int) -> dict[str, Any] | None:
         """One step of the retraction in progress; its result once it is over, else None."""
@@ -285,11 +271,17 @@ def simulate(problem: Problem, controller: str = "qp",
     return Simulation(problem, controller, overrides).run()
 
 
-def learned_path(robot: Robot, ctrl, q: np.ndarray, mixture: Mapping[str, np.ndarray] | None = None):
-    """The learned mean path from the port to the tip's distance: GMR of the controller's model
-    (or of ``mixture``: {gmm_priors, gmm_means, gmm_covariances}), smoothed by the LQR (paper
-    §6.2). Returns a function of the distance L (m) -> point (m); for L < 0 the carrier axis
-    outside the port."""
+def mixture_arrays(model) -> dict[str, np.ndarray]:
+    """{gmm_priors, gmm_means, gmm_covariances} of an OnlineGMM (copies; m, m^2), as run files
+    store them."""
+    return {"gmm_priors": model.priors, "gmm_means": model.means, "gmm_covariances": model.covariances}
+
+
+def learned_path(robot: Robot, ctrl, q: np.ndarray, mixture: Mapping[str, np.ndarray]):
+    """The learned mean path from the port to the tip's distance at q: GMR of ``mixture``
+    ({gmm_priors, gmm_means, gmm_covariances}), smoothed by the LQR with the controller's
+    settings (paper §6.2). Returns a function of the distance L (m) -> point (m); for L < 0 the
+    carrier axis outside the port."""
     tip_distance = robot.distance_from_trocar(q, float(robot.n_modules))
     axis = robot.carrier_axis(q)
     if tip_distance <= 0:
@@ -297,10 +289,6 @@ def learned_path(robot: Robot, ctrl, q: np.ndarray, mixture: Mapping[str, np.nda
     ds = ctrl.settings.ds or robot.rest_length / 5
     n = max(2, int(np.ceil(tip_distance / ds)) + 1)
     grid = np.linspace(0.0, tip_distance, n)
-    if mixture is None:
-        model = ctrl.model
-        mixture = {"gmm_priors": model.priors, "gmm_means": model.means,
-                   "gmm_covariances": model.covariances}
     mu, sigma = gmr(mixture["gmm_priors"], mixture["gmm_means"], mixture["gmm_covariances"], grid,
                     [0], [1, 2, 3])
     curve = lqr_track(mu, sigma, grid[1], R=ctrl.settings.R, x0=np.concatenate([np.zeros(3), axis]),
