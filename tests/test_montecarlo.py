@@ -54,3 +54,21 @@ def test_montecarlo_command_writes_its_files(tmp_path):
     assert result["summary"][0]["robot"] == "surgical-4"
     assert (out / "montecarlo.md").read_text().startswith("# Monte Carlo")
     assert main(["montecarlo", "--robots", "nope"]) == 2
+
+
+UNSHIPPED = [
+    flexopt.RobotSpec("six-thin", 6, 0.03, 0.008, 0.5, 2.0, 0.25, (-0.3, 0.3), 0.4),
+    flexopt.RobotSpec("stiff-3", 3, 0.04, 0.012, 0.3, 1.2, 0.15, (-0.25, 0.25), 0.5),
+    flexopt.RobotSpec("long-2", 2, 0.08, 0.015, 1.0, 3.0, 0.5, (-0.4, 0.3), 0.7),
+]
+
+
+@pytest.mark.parametrize("spec", UNSHIPPED, ids=lambda s: s.name)
+def test_qp_on_robots_and_scenes_not_in_the_repository(spec):
+    from flexopt.sim import simulate
+    from flexopt.sim.metrics import run_metrics
+
+    m = run_metrics(simulate(random_scene(spec, 0), "qp"))
+    assert m["collision_steps"] == 0
+    assert m["limit_requests"] == 0
+    assert m["tip_error"]["max"] < 1e-3
