@@ -17,7 +17,7 @@ run: $(VENV)/.installed
 
 # headless Chromium, for the test that renders the HTML view (Debian's package; needs root)
 chromium:
-	@command -v chromium >/dev/null || { apt-get update -qq && apt-get install -y -qq chromium; }
+	@command -v chromium >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
 
 test: $(VENV)/.installed chromium
 	$(VENV)/bin/pytest
