@@ -74,10 +74,12 @@ def step_limits(robot: Robot, q: np.ndarray, settings: ControllerSettings, dt: f
 
 def limit_violation(robot: Robot, q: np.ndarray) -> float:
     """Largest violation of any hard limit at q (0 inside): box in q's units, circles in rad."""
-    box = np.max(np.concatenate([robot.lower - q, q - robot.upper, [0.0]]))
-    bend = np.max(robot.bending_angles(q) - robot.max_bending, initial=0.0)
-    tilt = robot.pivot_angle(q) - robot.max_pivot
-    return float(max(box, bend, tilt, 0.0))
+    # checked by the callers' step; computed directly because it runs several times a step
+    box = max(float(np.max(robot.lower - q)), float(np.max(q - robot.upper)))
+    idx = robot.bending_indices
+    bend = float(np.max(np.hypot(q[idx[:, 0]], q[idx[:, 1]]))) - robot.max_bending
+    tilt = float(np.hypot(q[0], q[1])) - robot.max_pivot
+    return max(box, bend, tilt, 0.0)
 
 
 def project_to_limits(robot: Robot, q: np.ndarray) -> np.ndarray:

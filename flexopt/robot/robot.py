@@ -163,7 +163,7 @@ class Robot:
     def bending_angles(self, q) -> np.ndarray:
         """(M,) bending angles |theta_m| = hypot(theta_x, theta_y), rad."""
         q = self.check_q(q)
-        return np.hypot(q[self.bending_indices[:, 0]], q[self.bending_indices[:, 1]])
+        return np.hypot(q[self._bending_idx[:, 0]], q[self._bending_idx[:, 1]])
 
     def pivot_angle(self, q) -> float:
         """Tilt of the carrier axis from the trocar axis, |(pivot_x, pivot_y)|, rad."""

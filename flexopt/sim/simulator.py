@@ -37,7 +37,11 @@ class BackboneSampler:
         m = robot.n_modules
         self.sigma = np.concatenate([np.arange(m * self.n_module) / self.n_module, [float(m)]])
         self.track_sigma = np.array([0.0, m / 2, float(m)])  # base, middle, tip
-        self._fixed = tuple(np.concatenate([self.sigma, self.track_sigma]).tolist())
+        fixed = np.concatenate([self.sigma, self.track_sigma])
+        self._fixed = tuple(fixed.tolist())
+        # distance from the trocar of fixed body indices: insertion + U @ lengths (as in
+        # Robot.distance_from_trocar), U the fraction of each module before the index
+        self._fraction = np.clip(fixed[:, None] - np.arange(m)[None, :], 0.0, 1.0)
         self.size = self.n_shaft + len(self.sigma)
 
     def __call__(self, q: np.ndarray) -> "BodySample":
@@ -47,7 +51,8 @@ class BackboneSampler:
         pts = robot.fixed_points(q, self._fixed)
         port = robot.point(q, float(robot.sigma_at_distance(q, 0.0))) if crossing else np.zeros(3)
         n = len(self.sigma)
-        s_body = robot.distance_from_trocar(q, self.sigma)
+        s_fixed = q[2] + self._fraction @ q[robot.length_indices]
+        s_body = s_fixed[:n]
         s_shaft = np.linspace(min(0.0, q[2]) - robot.rest_length, q[2], self.n_shaft + 1)[:-1]
         shaft = s_shaft[:, None] * robot.carrier_axis(q)[None]
         points = np.vstack([shaft, pts[:n]])
@@ -59,8 +64,7 @@ class BackboneSampler:
             inside = np.vstack([port, points[keep]])  # start exactly at the port crossing
         else:
             inside = points[keep]
-        track_s = robot.distance_from_trocar(q, self.track_sigma)
-        return BodySample(points, s, inside, pts[n:], track_s >= 0, float(np.linalg.norm(port)))
+        return BodySample(points, s, inside, pts[n:], s_fixed[n:] >= 0, float(np.linalg.norm(port)))
 
 
 @dataclass
