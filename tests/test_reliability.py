@@ -167,7 +167,9 @@ def test_sigkill_mid_run_then_resume_equals_uninterrupted(scene, tmp_path):
     # learning lost is at most EVERY steps: the checkpoint is on the EVERY grid and its model
     # holds exactly the steps it records
     assert steps % EVERY == 0 and 8 * EVERY <= steps < 792
-    assert state.steps == steps == len(data["rows.t"])
+    assert state.steps == steps == meta["chunks"][-1][1]
+    # each checkpoint wrote only the rows since the previous one (linear cost over a long run)
+    assert [c[1] - c[0] for c in meta["chunks"]] == [EVERY] * (steps // EVERY)
     resumed = flexopt_run(str(problem), "--resume", str(out), "--checkpoint-every", str(EVERY))
     stdout, err = resumed.communicate(timeout=120)
     assert resumed.returncode == 0, err

@@ -2,10 +2,14 @@
 
 A checkpoint holds the controller's whole state (flexopt.control.state), the simulator's
 position in the tip path (segment, step in segment, the segment's start reference, the
-retraction in progress with what rebuilds its learned path), q, t, the tip, and every row
-recorded so far, all as float64/int/bool arrays (bit-exact). It is written atomically, so a
-crash leaves the previous checkpoint intact. A resumed run issues the same commands as an
-uninterrupted one and writes the same trajectory.npz and metrics.json (step times aside).
+retraction in progress with what rebuilds its learned path), q, t and the tip, all as
+float64/int/bool arrays (bit-exact). The recorded rows go to chunk files beside it
+(``checkpoint.rows/000000100.npz`` holds rows 100 onwards up to the next chunk), each written
+once: a checkpoint writes only the rows since the previous one, so a long run's checkpoints
+cost time linear in its length. Every file is written atomically and the checkpoint, written
+last, names the chunks it covers, so a crash leaves the previous checkpoint intact and whole.
+A resumed run issues the same commands as an uninterrupted one and writes the same
+trajectory.npz and metrics.json (step times aside).
 """
 from __future__ import annotations
 
@@ -36,16 +40,15 @@ def fingerprint(problem: Problem) -> str:
     return hashlib.sha256(repr(dataclasses.replace(problem, source="")).encode()).hexdigest()
 
 
-def checkpoint_arrays(sim: Simulation) -> dict[str, np.ndarray]:
-    """Everything ``sim`` needs to continue, as arrays (see the module docstring)."""
+def checkpoint_arrays(sim: Simulation, chunks: list[list[Any]]) -> dict[str, np.ndarray]:
+    """Everything ``sim`` needs to continue but its rows, as arrays; ``chunks`` lists the row
+    chunk files [first row, end row, file name] that hold its rows (see the module docstring)."""
     meta = {"version": VERSION, "problem": fingerprint(sim.problem), "controller": sim.controller_name,
-            "steps": sim.steps, "segment": sim.segment, "k": sim.k,
+            "steps": sim.steps, "segment": sim.segment, "k": sim.k, "chunks": chunks,
             "retraction": sim.retraction, "retracting": sim.retraction_state is not None}
     out: dict[str, np.ndarray] = {"meta": np.array(json.dumps(meta)), "q": sim.q, "tip": sim.tip,
                                   "reference": np.asarray(sim.reference, float), "t": np.array(sim.t)}
     out.update(sim.ctrl.state().to_arrays(prefix="ctrl."))
-    for key, values in sim.rows.items():
-        out[f"rows.{key}"] = np.asarray(values, dtype="U16" if key == "status" else None)
     r = sim.retraction_state
     if r is not None:
         for key in _RETRACTION_ARRAYS:
@@ -57,9 +60,21 @@ def checkpoint_arrays(sim: Simulation) -> dict[str, np.ndarray]:
     return out
 
 
+def _rows(sim: Simulation, first: int, end: int) -> dict[str, np.ndarray]:
+    return {key: np.asarray(values[first:end], dtype="U16" if key == "status" else None)
+            for key, values in sim.rows.items()}
+
+
 def save_checkpoint(sim: Simulation, path: str | Path) -> Path:
-    """Write the checkpoint of ``sim`` atomically to ``path`` (.npz)."""
-    return atomic_savez(path, checkpoint_arrays(sim))
+    """Write the checkpoint of ``sim`` atomically to ``path`` (.npz), after a chunk file with
+    the rows recorded since its previous checkpoint (``sim.row_chunks``, which this extends)."""
+    path = Path(path)
+    first = sim.row_chunks[-1][1] if sim.row_chunks else 0
+    if sim.steps > first:
+        name = f"{path.stem}.rows/{first:09d}.npz"
+        atomic_savez(path.parent / name, _rows(sim, first, sim.steps))
+        sim.row_chunks.append([first, sim.steps, name])
+    return atomic_savez(path, checkpoint_arrays(sim, sim.row_chunks))
 
 
 def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -96,7 +111,14 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
         sim.t = float(data["t"])
         sim.segment, sim.k = int(meta["segment"]), int(meta["k"])
         sim.retraction = dict(meta["retraction"])
-        sim.rows = {key: list(data[f"rows.{key}"]) for key in Simulation.COLUMNS}
+        sim.rows = {key: [] for key in Simulation.COLUMNS}
+        sim.row_chunks = [list(c) for c in meta["chunks"]]
+        for first, end, name in meta["chunks"]:
+            chunk = load_npz(Path(path).parent / name)
+            if len(chunk["t"]) != end - first:
+                raise ConfigError(f"{path}: row chunk {name} holds {len(chunk['t'])} rows, not {end - first}")
+            for key in Simulation.COLUMNS:
+                sim.rows[key].extend(chunk[key])
         if meta["retracting"]:
             head = "retraction.mixture."
             mixture = {key[len(head):]: data[key] for key in data if key.startswith(head)}

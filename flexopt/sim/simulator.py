@@ -148,6 +148,9 @@ class Simulation:
         self.reference = self.tip.copy()
         self.retraction_state: RetractionState | None = None
         self.retraction: dict[str, Any] = {}
+        #: [first row, end row, file name] of the row chunks its checkpoints wrote so far
+        #: (flexopt.sim.checkpoint): a checkpoint writes only the rows after the last one
+        self.row_chunks: list[list[Any]] = []
         # the current segment's reference path (and the retraction's goal), rebuilt on demand
         self._path: tuple[Callable[[float], np.ndarray], np.ndarray | None] | None = None
 
