@@ -34,6 +34,12 @@ def read_yaml(path: Path) -> dict:
     return data
 
 
+def shown_key(key: Any) -> str:
+    """A user's key as an error message shows it: as is, or quoted when it holds a line break or
+    another control character (the error must stay one line)."""
+    return key if isinstance(key, str) and key.isprintable() else repr(key)
+
+
 def check_keys(source: str, data: Mapping[str, Any], required: Iterable[str], optional: Iterable[str],
                prefix: str = "") -> None:
     """Refuse missing required keys and unknown keys (a typo must not be silently ignored)."""
@@ -44,8 +50,8 @@ def check_keys(source: str, data: Mapping[str, Any], required: Iterable[str], op
             raise ConfigError(f"{source}: {prefix}{key} is missing (required)")
     for key in data:
         if key not in allowed:
-            raise ConfigError(
-                f"{source}: {prefix}{key} is not a known field (allowed: {', '.join(sorted(allowed))})")
+            raise ConfigError(f"{source}: {prefix}{shown_key(key)} is not a known field "
+                              f"(allowed: {', '.join(sorted(allowed))})")
 
 
 def real(source: str, field: str, value: Any, *, gt: float | None = None, ge: float | None = None,
