@@ -70,10 +70,15 @@ def random_mixture(robot, q, rng) -> OnlineGMM:
                                   robot.radius ** 2 * np.eye(4))
 
 
-def lp_feasible(a_eq, b_eq, limits) -> bool:
-    """Is there a dq with a_eq dq = b_eq inside the step's linear limits? (independent of the QP)"""
-    res = linprog(np.zeros(a_eq.shape[1]), A_ub=limits.G, b_ub=limits.h, A_eq=a_eq, b_eq=b_eq,
-                  bounds=list(zip(limits.lb, limits.ub)), method="highs")
+def lp_feasible(a_eq, b_eq, limits, margin: float = 1e-7) -> bool:
+    """Is there a dq with a_eq dq = b_eq strictly inside the step's linear limits, by ``margin``
+    (rad or m)? (independent of the QP). The margin keeps the oracle off the knife edge where
+    HiGHS's own feasibility tolerance (1e-7) would call feasible what is not, to 1e-10."""
+    lb, ub = limits.lb + margin, limits.ub - margin
+    if np.any(lb > ub):
+        return False
+    res = linprog(np.zeros(a_eq.shape[1]), A_ub=limits.G, b_ub=limits.h - margin, A_eq=a_eq, b_eq=b_eq,
+                  bounds=list(zip(lb, ub)), method="highs")
     return res.status == 0
 
 

@@ -135,10 +135,16 @@ def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], tip_jacobian: np.ndarray,
     else:
         b_eq = tip_scale * tip_step
     if trocar is not None and trocar_hard:
-        extra = np.zeros((2, n_x))
-        extra[:, :n] = trocar.jacobian
+        # rows scaled to unit norm: near the base of module 1 the port point barely moves
+        # (rows of 1e-7 m/rad), and a solver's tolerance on such a row is no tolerance at all;
+        # a row that nothing moves and that holds already (0 = 0) is left out
+        norms = np.linalg.norm(trocar.jacobian, axis=1)
+        keep = (norms > 1e-12) | (np.abs(trocar.offset) > 1e-12)
+        scale = 1.0 / np.maximum(norms[keep], 1e-12)
+        extra = np.zeros((int(keep.sum()), n_x))
+        extra[:, :n] = scale[:, None] * trocar.jacobian[keep]
         a_eq = np.vstack([a_eq, extra])
-        b_eq = np.concatenate([b_eq, -trocar.offset])
+        b_eq = np.concatenate([b_eq, -scale * trocar.offset[keep]])
     lb = np.concatenate([limits.lb, np.zeros(n_t), [0.0] if scale_tip else []])
     ub = np.concatenate([limits.ub, np.full(n_t, np.inf), [1.0] if scale_tip else []])
     return QPProblem(P, c, np.vstack(g_rows), np.concatenate(h_rows), a_eq, b_eq, lb, ub, n,
