@@ -46,14 +46,20 @@ def brute_force(priors, means, covs, x, i_in, i_out):
     return np.array(mus), np.array(sigmas)
 
 
-@settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2 ** 32 - 1), k=st.integers(1, 8), d=st.integers(2, 5))
-def test_matches_brute_force_conditioning(seed, k, d):
+def random_case(seed: int, k: int, d: int, queries: int):
+    """A random mixture, input/output split and queries near its means, with gmr's answer."""
     rng = np.random.default_rng(seed)
     priors, means, covs = random_mixture(rng, k, d)
     i_in, i_out = random_split(rng, d)
-    x = means[rng.integers(0, k, 7)][:, i_in] + rng.normal(size=(7, i_in.size))
+    x = means[rng.integers(0, k, queries)][:, i_in] + rng.normal(size=(queries, i_in.size))
     mu, sigma = gmr(priors, means, covs, x, i_in, i_out, reg=0.0)
+    return priors, means, covs, i_in, i_out, x, mu, sigma
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1), k=st.integers(1, 8), d=st.integers(2, 5))
+def test_matches_brute_force_conditioning(seed, k, d):
+    priors, means, covs, i_in, i_out, x, mu, sigma = random_case(seed, k, d, 7)
     mu_ref, sigma_ref = brute_force(priors, means, covs, x, i_in, i_out)
     scale = np.max(np.abs(mu_ref)) + 1.0
     np.testing.assert_allclose(mu, mu_ref, rtol=1e-9, atol=1e-9 * scale)
@@ -63,11 +69,7 @@ def test_matches_brute_force_conditioning(seed, k, d):
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2 ** 32 - 1), k=st.integers(1, 6), d=st.integers(2, 5))
 def test_matches_gmr_package(seed, k, d):
-    rng = np.random.default_rng(seed)
-    priors, means, covs = random_mixture(rng, k, d)
-    i_in, i_out = random_split(rng, d)
-    x = means[rng.integers(0, k, 5)][:, i_in] + rng.normal(size=(5, i_in.size))
-    mu, sigma = gmr(priors, means, covs, x, i_in, i_out, reg=0.0)
+    priors, means, covs, i_in, i_out, x, mu, sigma = random_case(seed, k, d, 5)
     reference = GMM(n_components=k, priors=priors, means=means, covariances=covs)
     for q in range(len(x)):
         cond = reference.condition(i_in, x[q])

@@ -15,7 +15,6 @@ import pytest
 import yaml
 
 import flexopt
-import flexopt.control.controllers as controllers_module
 import flexopt.control.qp as qp_module
 import flexopt.control.state as state_module
 from flexopt.control import ControllerState, controller_from_state, make_controller
@@ -350,17 +349,18 @@ def assert_safe(robot, q, result) -> None:
 
 
 def garbage(kind):
-    return {"none": lambda p, s: None,
-            "nan": lambda p, s: np.full(len(p.c), np.nan),
-            "huge": lambda p, s: np.full(len(p.c), 1e3),
-            "zero-off-constraints": lambda p, s: np.zeros(len(p.c))}[kind]
+    """A backend (qp._solve_daqp) answering with garbage of one kind."""
+    return {"none": lambda p: None,
+            "nan": lambda p: np.full(len(p.c), np.nan),
+            "huge": lambda p: np.full(len(p.c), 1e3),
+            "zero-off-constraints": lambda p: np.zeros(len(p.c))}[kind]
 
 
 @pytest.mark.parametrize("kind", ["none", "nan", "huge", "zero-off-constraints"])
 def test_solver_garbage_gives_a_safe_flagged_command_then_recovers(inserted, monkeypatch, kind):
     robot, ctrl, q = fresh(inserted)
     v = np.array([0.01, 0.0, 0.01])
-    monkeypatch.setattr(controllers_module, "solve_qp", garbage(kind))
+    monkeypatch.setattr(qp_module, "_solve_daqp", garbage(kind))
     result = ctrl.step(q, v, DT)
     assert_safe(robot, q, result)
     # no usable answer: no motion, flagged (a zero answer is a feasible "execute none of the

@@ -21,7 +21,6 @@ from ..robot.robot import StepKinematics
 from ..validation import as_array
 from .limits import active_limits, limit_violation, project_to_limits, step_limits
 from .distance import distance_task
-from .qp import _feasible as qp_feasible
 from .qp import build_qp, check_solver, least_squares_rows, solve_qp
 from .settings import ControllerSettings
 from .state import ControllerState
@@ -312,7 +311,7 @@ class QPController(Controller):
             problem, limits, _ = self.build(q, v, dt, targets=targets, **attempt)
             if timer:
                 timer.lap("qp_build")
-            x = self._solve(problem)
+            x = solve_qp(problem, self.settings.solver)
             if timer:
                 timer.lap("qp_solve")
             if x is not None:
@@ -320,13 +319,13 @@ class QPController(Controller):
                                     "optimal" if attempt["trocar_hard"] else "trocar_relaxed")
         # lexicographic fallback: the largest feasible fraction of the command, then the body
         stage1, limits, _ = self.build(q, v, dt, targets=targets, trocar_hard=False, scale_tip=True)
-        x1 = self._solve(stage1)
+        x1 = solve_qp(stage1, self.settings.solver)
         if x1 is not None:
             alpha = float(np.clip(x1[stage1.alpha_index], 0.0, 1.0))
             # stage 2 a hair inside the largest fraction, so that it is not degenerate
             inside = alpha * (1 - 1e-6)
             stage2, _, _ = self.build(q, v, dt, targets=targets, trocar_hard=False, tip_scale=inside)
-            x2 = self._solve(stage2)
+            x2 = solve_qp(stage2, self.settings.solver)
             if x2 is not None:
                 return self._result(q, v, dt, x2, stage2, limits, targets, task, "tip_scaled", inside)
             return self._result(q, v, dt, x1, stage1, limits, targets, task, "tip_scaled", alpha)
@@ -335,13 +334,6 @@ class QPController(Controller):
         jac = self._kinematics(q)[0].tip_jacobian
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="solver_failed",
                           tip_scale=0.0, scaled=True, targets=targets)
-
-    def _solve(self, problem) -> np.ndarray | None:
-        """solve_qp, and its answer only if it meets every constraint of the problem: a backend
-        that returns garbage (NaN, or a point off the constraints) counts as a failure, so the
-        fallbacks take over instead of a wrong command being called optimal."""
-        x = solve_qp(problem, self.settings.solver)
-        return x if x is not None and qp_feasible(problem, x, 1e-9) else None
 
     def _result(self, q, v, dt, x, problem, limits, targets, task, status, alpha=1.0) -> StepResult:
         n = problem.n_dq
