@@ -21,9 +21,10 @@ from ..robot.robot import StepKinematics
 from ..validation import as_array
 from .limits import active_limits, limit_violation, project_to_limits, step_limits
 from .distance import distance_task
-from .qp import build_qp, check_solver, least_squares_rows, solve_qp
+from .qp import build_qp, check_solver, least_squares_rows, normal_equations, solve_qp, tube_rows
 from .settings import ControllerSettings
 from .state import ControllerState
+from .stepfunction import CompiledStep, StepNumbers
 from .targets import BodyTargets, body_targets, default_body_points, desired_distances
 from .timing import StepTimer
 from .trocar import trocar_sigma, trocar_task
@@ -76,6 +77,8 @@ class Controller:
                               f"got {list(self.sigma)}")
         self._sigma_key = tuple(self.sigma.tolist())
         self._kin: tuple[bytes, StepKinematics, float | None] | None = None
+        self._numbers_of: tuple[tuple[bytes, float], StepNumbers] | None = None
+        self._compiled: CompiledStep | None = None
         elong = robot.spec.nominal_elongation if s.nominal_elongation is None else s.nominal_elongation
         self.nominal_length = robot.rest_length * (1.0 + elong)
         self.model: OnlineGMM | None = None
@@ -107,7 +110,7 @@ class Controller:
                                   f"({theirs!r} != {mine!r})")
         self.model = None if state.model is None else OnlineGMM.from_dict(state.model)
         self.steps = int(state.steps)
-        self._kin = None
+        self._kin = self._numbers_of = None
 
     def _check_step(self, q, tip_velocity, dt) -> tuple[np.ndarray, np.ndarray, float]:
         q = self.robot.check_q(q)
@@ -153,6 +156,26 @@ class Controller:
         kin, sigma_t = self._kinematics(q)
         return None if sigma_t is None else trocar_task(self.robot, q, kin)
 
+    @property
+    def compiled(self) -> bool:
+        """Whether the step's numbers come from the compiled step function (settings.compiled)."""
+        return self.settings.compiled and not self.settings.infinite_horizon
+
+    def _numbers(self, q: np.ndarray, dt: float) -> StepNumbers:
+        """The compiled step function at (q, dt) with this step's mixture, kept for the rest of the
+        step (its kinematics too, so that every later query of this q is free)."""
+        key = (q.tobytes(), dt)
+        if self._numbers_of is not None and self._numbers_of[0] == key:
+            return self._numbers_of[1]
+        if self._compiled is None:
+            self._compiled = CompiledStep(self.robot, self.settings, self.sigma, self.nominal_length)
+        sigma_t = trocar_sigma(self.robot, q)
+        m = self.model
+        numbers = self._compiled(q, dt, sigma_t, m.priors, m.means, m.covariances, self.uses_distance)
+        self._numbers_of = (key, numbers)
+        self._kin = (q.tobytes(), numbers.kinematics, sigma_t)
+        return numbers
+
     def _learn(self, q: np.ndarray) -> None:
         m = self.robot.n_modules
         # the tip sample xi = [L_tip, P_tip]: distance as Robot.distance_from_trocar at sigma = M
@@ -162,6 +185,8 @@ class Controller:
         self.steps += 1
 
     def _targets(self, q: np.ndarray, dt: float) -> BodyTargets:
+        if self.compiled:
+            return self._numbers(q, dt).targets
         m = self.model
         return body_targets(self.robot, q, m.priors, m.means, m.covariances, self.settings, dt,
                             self.sigma, self.nominal_length, timer=self.timer,
@@ -283,27 +308,43 @@ class QPController(Controller):
         """The QP of this step without solving it (for inspection and tests)."""
         q, v, dt = self._check_step(q, tip_velocity, dt)
         s = self.settings
-        targets = targets if targets is not None else self._targets(q, dt)
-        lengths = q[self.robot.length_indices]
-        length_task = min(s.gain * dt, 1.0) * (self.nominal_length - lengths)
-        rows = least_squares_rows(targets, self.robot.n_dof, self.robot.length_indices, length_task,
-                                  s.length_weight, self._damping_scale, s.damping,
-                                  min(s.gain * dt, 1.0), s.lateral_weight)
-        if s.distance_weight > 0:
-            row, dL = distance_task(self.robot, targets, min(s.gain * dt, 1.0))
-            w = np.sqrt(s.distance_weight)
-            rows = (np.vstack([rows[0], w * row]), np.concatenate([rows[1], [w * dL]]))
-        limits = step_limits(self.robot, q, s, dt)
-        problem = build_qp(rows, self._kinematics(q)[0].tip_jacobian, v * dt, limits, targets, self._trocar(q),
-                           trocar_hard=trocar_hard, trocar_weight=s.trocar_weight,
+        if self.compiled:
+            numbers = self._numbers(q, dt)
+            targets = targets if targets is not None else numbers.targets
+            rows, normal, limits, tube = numbers.rows, numbers.normal, numbers.limits, numbers.tube
+            trocar = numbers.trocar
+        else:
+            targets = targets if targets is not None else self._targets(q, dt)
+            rows = self._cost_rows(q, dt, targets)
+            normal = normal_equations(rows)
+            limits = step_limits(self.robot, q, s, dt)
+            tube = tube_rows(targets, s.tube_bound)
+            trocar = self._trocar(q)
+        problem = build_qp(rows, normal, self._kinematics(q)[0].tip_jacobian, v * dt, limits, targets, tube,
+                           trocar, trocar_hard=trocar_hard, trocar_weight=s.trocar_weight,
                            tube_bound=s.tube_bound, tube_weight=s.tube_weight,
                            length_unit=self.robot.rest_length, scale_tip=scale_tip, tip_scale=tip_scale)
         return problem, limits, targets
 
+    def _cost_rows(self, q: np.ndarray, dt: float, targets: BodyTargets) -> tuple[np.ndarray, np.ndarray]:
+        """Least-squares rows of the numpy path: body tracking, follow the leader, lengths,
+        damping, then the tip-distance task."""
+        s = self.settings
+        gain_dt = min(s.gain * dt, 1.0)
+        lengths = q[self.robot.length_indices]
+        rows = least_squares_rows(targets, self.robot.n_dof, self.robot.length_indices,
+                                  gain_dt * (self.nominal_length - lengths), s.length_weight,
+                                  self._damping_scale, s.damping, gain_dt, s.lateral_weight)
+        if s.distance_weight > 0:
+            row, dL = distance_task(self.robot, targets, gain_dt)
+            w = np.sqrt(s.distance_weight)
+            rows = (np.vstack([rows[0], w * row]), np.concatenate([rows[1], [w * dL]]))
+        return rows
+
     def _step(self, q, v, dt):
         timer = self.timer
         targets = self._targets(q, dt)
-        task = self._trocar(q)
+        task = self._numbers(q, dt).trocar if self.compiled else self._trocar(q)
         if timer:
             timer.lap("kinematics")
         attempts = [dict(trocar_hard=True)] + ([dict(trocar_hard=False)] if task is not None else [])

@@ -61,15 +61,19 @@ def step_limits(robot: Robot, q: np.ndarray, settings: ControllerSettings, dt: f
     lb[out_high] = ub[out_high] = robot.upper[out_high] - q[out_high]
     lb[out_low] = ub[out_low] = robot.lower[out_low] - q[out_low]
     lb = np.minimum(lb, ub)
-    rows, rhs, names = [], [], []
-    pairs = [((0, 1), robot.max_pivot, "tilt")]
-    pairs += [(tuple(ix), robot.max_bending, f"bending{m + 1}") for m, ix in enumerate(robot.bending_indices)]
-    for idx, radius, name in pairs:
+    rows, rhs = [], []
+    pairs = [((0, 1), robot.max_pivot)] + [(tuple(ix), robot.max_bending) for ix in robot.bending_indices]
+    for idx, radius in pairs:
         g, h = _circle_rows(robot.n_dof, idx, radius, q[list(idx)], settings.polygon_sides)
         rows.append(g)
         rhs.append(h)
-        names += [name] * settings.polygon_sides
-    return StepLimits(lb, ub, np.vstack(rows), np.concatenate(rhs), names)
+    return StepLimits(lb, ub, np.vstack(rows), np.concatenate(rhs), limit_names(robot, settings.polygon_sides))
+
+
+def limit_names(robot: Robot, sides: int) -> list[str]:
+    """Names of the rows of StepLimits.G: the tilt polygon, then each module's bending polygon."""
+    return [name for name in ["tilt"] + [f"bending{m + 1}" for m in range(robot.n_modules)]
+            for _ in range(sides)]
 
 
 def limit_violation(robot: Robot, q: np.ndarray) -> float:

@@ -77,24 +77,43 @@ def least_squares_rows(targets: BodyTargets, n_dof: int, length_idx: np.ndarray,
     return np.vstack(rows), np.concatenate(rhs)
 
 
-def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], tip_jacobian: np.ndarray, tip_step: np.ndarray,
-             limits: StepLimits, targets: BodyTargets, trocar: TrocarTask | None, *,
+def normal_equations(rows: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(A'A, A'b) of least-squares rows (A, b)."""
+    a, b = rows
+    return a.T @ a, a.T @ b
+
+
+def tube_rows(targets: BodyTargets, tube_bound: float) -> tuple[np.ndarray, np.ndarray]:
+    """The linearised tube of every controlled point, (G (N, n_dof), h (N,)) with
+    G_i dq <= h_i meaning m_i + g_i' J_i dq <= tube_bound, g_i = dm_i/dP_i = -Sigma_i^-1 e_i / m_i
+    (m_i the Mahalanobis distance of the point from its target, e_i = target - P_i)."""
+    white = np.linalg.solve(targets.covariance, targets.error[..., None])[..., 0]
+    grad = -white / np.maximum(targets.mahalanobis, 1e-300)[:, None]
+    return np.einsum("ni,nij->nj", grad, targets.J), tube_bound - targets.mahalanobis
+
+
+def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], normal: tuple[np.ndarray, np.ndarray],
+             tip_jacobian: np.ndarray, tip_step: np.ndarray, limits: StepLimits, targets: BodyTargets,
+             tube: tuple[np.ndarray, np.ndarray], trocar: TrocarTask | None, *,
              trocar_hard: bool, trocar_weight: float, tube_bound: float, tube_weight: float,
              length_unit: float, scale_tip: bool = False, tip_scale: float = 1.0) -> QPProblem:
     """Assemble the QP of one control step (no solving): see the module docstring.
 
-    The least-squares cost is divided by ``length_unit``^2 (m^2; the controller passes L0) so that
-    the Hessian is O(1) and the relative weights (trocar, tube) are dimensionless: this keeps the
-    problem well conditioned for every backend. ``scale_tip`` adds the variable alpha in [0, 1]
-    (J_tip dq = alpha v dt) and makes (1 - alpha)^2 dominate the rest of the cost, scaled by 1e-6:
-    the first stage of the lexicographic fallback. Otherwise the tip row uses ``tip_scale``.
+    ``cost_rows`` (A, b) and their ``normal`` equations (A'A, A'b) give the least-squares cost;
+    ``tube`` the tube rows of every controlled point (:func:`tube_rows`), of which those near or
+    beyond their bound enter the QP. The least-squares cost is divided by ``length_unit``^2 (m^2;
+    the controller passes L0) so that the Hessian is O(1) and the relative weights (trocar, tube)
+    are dimensionless: this keeps the problem well conditioned for every backend. ``scale_tip``
+    adds the variable alpha in [0, 1] (J_tip dq = alpha v dt) and makes (1 - alpha)^2 dominate
+    the rest of the cost, scaled by 1e-6: the first stage of the lexicographic fallback. Otherwise
+    the tip row uses ``tip_scale``.
     """
-    a_ls, b_ls = cost_rows
-    n = a_ls.shape[1]
+    ata, atb = normal
+    n = ata.shape[0]
     if trocar is not None and not trocar_hard:
-        w = np.sqrt(trocar_weight)
-        a_ls = np.vstack([a_ls, w * trocar.jacobian])
-        b_ls = np.concatenate([b_ls, -w * trocar.offset])
+        # the rows sqrt(w) (Jt dq + offset) ~ 0 appended to the cost
+        ata = ata + trocar_weight * trocar.jacobian.T @ trocar.jacobian
+        atb = atb - trocar_weight * trocar.jacobian.T @ trocar.offset
     # tube rows where a point is near or beyond its bound (the linearisation is meaningful there)
     tube_pts = np.zeros(0, int)
     if tube_bound > 0:
@@ -104,22 +123,17 @@ def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], tip_jacobian: np.ndarray,
     P = np.zeros((n_x, n_x))
     c = np.zeros(n_x)
     unit2 = length_unit ** 2
-    P[:n, :n] = 2.0 / unit2 * a_ls.T @ a_ls
-    c[:n] = -2.0 / unit2 * a_ls.T @ b_ls
+    P[:n, :n] = 2.0 / unit2 * ata
+    c[:n] = -2.0 / unit2 * atb
     P[n:n + n_t, n:n + n_t] = 2.0 * tube_weight * np.eye(n_t)
     c[n:n + n_t] = tube_weight
-    # inequalities
-    g_rows = [np.hstack([limits.G, np.zeros((len(limits.h), n_x - n))])]
-    h_rows = [limits.h]
-    g_names = list(limits.names)
-    for k, i in enumerate(tube_pts):
-        grad = -np.linalg.solve(targets.covariance[i], targets.error[i]) / targets.mahalanobis[i]
-        row = np.zeros(n_x)
-        row[:n] = grad @ targets.J[i]
-        row[n + k] = -1.0
-        g_rows.append(row[None])
-        h_rows.append(np.array([tube_bound - targets.mahalanobis[i]]))
-        g_names.append(f"tube{i}")
+    # inequalities: the limits, then one tube row per point with its slack
+    G = np.zeros((len(limits.h) + n_t, n_x))
+    G[:len(limits.h), :n] = limits.G
+    G[len(limits.h):, :n] = tube[0][tube_pts]
+    G[len(limits.h) + np.arange(n_t), n + np.arange(n_t)] = -1.0
+    h = np.concatenate([limits.h, tube[1][tube_pts]])
+    g_names = list(limits.names) + [f"tube{i}" for i in tube_pts]
     # equalities
     a_eq = np.zeros((3, n_x))
     a_eq[:, :n] = tip_jacobian
@@ -147,8 +161,8 @@ def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], tip_jacobian: np.ndarray,
         b_eq = np.concatenate([b_eq, -scale * trocar.offset[keep]])
     lb = np.concatenate([limits.lb, np.zeros(n_t), [0.0] if scale_tip else []])
     ub = np.concatenate([limits.ub, np.full(n_t, np.inf), [1.0] if scale_tip else []])
-    return QPProblem(P, c, np.vstack(g_rows), np.concatenate(h_rows), a_eq, b_eq, lb, ub, n,
-                     (cost_rows[0], cost_rows[1]), g_names, tube_pts, alpha_index)
+    return QPProblem(P, c, G, h, a_eq, b_eq, lb, ub, n, (cost_rows[0], cost_rows[1]), g_names,
+                     tube_pts, alpha_index)
 
 
 #: Tolerances that make the iterative backends accurate enough for hard limits (reference notes §5).

@@ -50,6 +50,11 @@ class ControllerSettings:
         damping: weight of ||D dq||^2 (D = L0 on angles, 1 on lengths, so in m^2).
         polygon_sides: sides of the inscribed polygons that linearise the bending and tilt limits.
         solver: qpsolvers backend ("daqp" default; "osqp", "quadprog", "piqp", "clarabel", ...).
+    Evaluation (``qp`` and ``pinv``):
+        compiled: compute each step's numbers (kinematics, GMR, LQR, targets, QP matrices) with one
+            compiled CasADi function (flexopt.control.stepfunction; C code cached on disk, ~1 s to
+            compile a new size once per machine); False: the numpy reference path. Both give the
+            same steps up to rounding; ``infinite_horizon`` always takes the numpy path.
     Step bounds (every controller that handles limits): largest rates, per second.
         pivot_rate (rad/s), insertion_rate (m/s), bending_rate (rad/s), length_rate (m/s).
     """
@@ -72,6 +77,7 @@ class ControllerSettings:
     damping: float = 1e-3
     polygon_sides: int = 16
     solver: str = "daqp"
+    compiled: bool = True
     pivot_rate: float = 1.0
     insertion_rate: float = 0.1
     bending_rate: float = 4.0
@@ -110,7 +116,7 @@ _NONNEGATIVE = {"lateral_weight", "length_weight", "distance_weight", "damping"}
 
 
 def _check(source: str, key: str, value: Any) -> Any:
-    if key in ("exact_counts", "infinite_horizon"):
+    if key in ("exact_counts", "infinite_horizon", "compiled"):
         if not isinstance(value, bool):
             raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
         return value

@@ -146,6 +146,27 @@ def _rollout(p: _Problem, feedback: np.ndarray, feedforward: np.ndarray):
     return xs, us
 
 
+def dynamics(h, d: int) -> tuple[ca.SX, ca.SX]:
+    """(A, B) of the double integrator in units of the length scale, step h = ds~ (symbolic)."""
+    eye, zero = ca.SX.eye(d), ca.SX.zeros(d, d)
+    return ca.blockcat([[eye, h * eye], [zero, eye]]), ca.vertcat(0.5 * h * h * eye, h * eye)
+
+
+def backward_stage(s_mat, v, a, b, r, q, q_mu):
+    """One step of the backward recursion from (S_{k+1}, v_{k+1}) with stage weight Q_k (D, D) and
+    Q_k mu_k (D,) (symbolic): returns (K_k, Kff_k v_{k+1}, S_k, v_k) as in :func:`lqr_track`.
+    The one statement of the recursion, shared by this module and the compiled control step."""
+    d = q.shape[0]
+    zero = ca.SX.zeros(d, d)
+    kff = ca.solve(b.T @ s_mat @ b + r, b.T)
+    gain = kff @ s_mat @ a
+    closed = a - b @ gain
+    s_new = a.T @ s_mat @ closed + ca.blockcat([[q, zero], [zero, zero]])
+    s_new = 0.5 * (s_new + s_new.T)
+    v_new = closed.T @ v + ca.vertcat(q_mu, ca.SX.zeros(d))
+    return gain, kff @ v, s_new, v_new
+
+
 @lru_cache(maxsize=128)
 def _riccati_function(t: int, d: int) -> ca.Function:
     """The finite-horizon recursion and rollout of :func:`lqr_track` for T = t, D = d as one
@@ -157,26 +178,19 @@ def _riccati_function(t: int, d: int) -> ca.Function:
     """
     q_w, mu = ca.SX.sym("q_w", d * d, t), ca.SX.sym("mu", d, t)
     r_w, x0, h = ca.SX.sym("r_w", d * d), ca.SX.sym("x0", 2 * d), ca.SX.sym("h")
-    eye, zero = ca.SX.eye(d), ca.SX.zeros(d, d)
-    a = ca.blockcat([[eye, h * eye], [zero, eye]])
-    b = ca.vertcat(0.5 * h * h * eye, h * eye)
+    a, b = dynamics(h, d)
     r = ca.reshape(r_w, d, d).T
 
-    def stage(k: int) -> tuple[ca.SX, ca.SX]:  # Qbar_k and Qbar_k mubar_k
-        q = ca.reshape(q_w[:, k], d, d).T
-        return ca.blockcat([[q, zero], [zero, zero]]), ca.vertcat(q @ mu[:, k], ca.SX.zeros(d))
+    def weight(k: int) -> ca.SX:
+        return ca.reshape(q_w[:, k], d, d).T
 
-    s_mat, v = stage(t - 1)
+    q_last = weight(t - 1)
+    s_mat = ca.blockcat([[q_last, ca.SX.zeros(d, d)], [ca.SX.zeros(d, d), ca.SX.zeros(d, d)]])
+    v = ca.vertcat(q_last @ mu[:, t - 1], ca.SX.zeros(d))
     feedback, feedforward = [None] * (t - 1), [None] * (t - 1)
     for k in range(t - 2, -1, -1):
-        kff = ca.solve(b.T @ s_mat @ b + r, b.T)
-        gain = kff @ s_mat @ a
-        feedback[k], feedforward[k] = gain, kff @ v
-        closed = a - b @ gain
-        q_bar, q_bar_mu = stage(k)
-        s_mat = a.T @ s_mat @ closed + q_bar
-        s_mat = 0.5 * (s_mat + s_mat.T)
-        v = closed.T @ v + q_bar_mu
+        q = weight(k)
+        feedback[k], feedforward[k], s_mat, v = backward_stage(s_mat, v, a, b, r, q, q @ mu[:, k])
     xs, us = [x0], []
     for k in range(t - 1):
         us.append(feedforward[k] - feedback[k] @ xs[-1])
