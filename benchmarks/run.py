@@ -33,14 +33,23 @@ CONTROLLERS = ("qp", "pinv")
 MODULES = (2, 3, 4, 6, 8)
 COMPONENTS = (8, 32, 128, 256)
 REFERENCE = (3, 32)
-PARTS = ("kinematics", "gmr", "lqr", "targets", "qp_build", "qp_solve", "pinv", "result",
+#: Parts of a step: the compiled step function (kinematics, GMR, LQR, targets, QP rows; the
+#: default), or the numpy path's kinematics, gmr, lqr, targets (settings.compiled = False).
+PARTS = ("step_function", "kinematics", "gmr", "lqr", "targets", "qp_build", "qp_solve", "pinv", "result",
          "model_update")
+TABLE_PARTS = ("step_function", "qp_build", "qp_solve", "result", "model_update")
 #: Targets of issue 6 for the reference size (us) and the qp / pinv ratio of medians.
 TARGET_MEDIAN_US, TARGET_P99_US, TARGET_RATIO = 500.0, 1500.0, 1.5
 
 
-def sizes() -> list[tuple[int, int]]:
-    """Every (M, K) of the two sweeps, once each."""
+def sizes(spec: str | None = None) -> list[tuple[int, int]]:
+    """Every (M, K) of the two sweeps, once each; or those of ``spec`` ("3x32,2x8": MxK pairs,
+    which must include the reference size)."""
+    if spec:
+        out = [tuple(int(v) for v in item.split("x")) for item in spec.split(",")]
+        if REFERENCE not in out:
+            raise SystemExit(f"--sizes must include the reference size {REFERENCE[0]}x{REFERENCE[1]}")
+        return out
     out = [(m, REFERENCE[1]) for m in MODULES]
     out += [(REFERENCE[0], k) for k in COMPONENTS if (REFERENCE[0], k) not in out]
     return out
@@ -159,12 +168,11 @@ def table(result: dict) -> str:
              f"Steps per size: {result['settings']['steps']} per controller after "
              f"{result['settings']['warmup']} warm-up, qp and pinv interleaved; times in us.", "",
              "| M | K | qp median | qp p99 | pinv median | pinv p99 | qp/pinv | "
-             "qp: kinematics | gmr | lqr | targets | qp build | qp solve | result | model update |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "qp: " + " | ".join(p.replace("_", " ") for p in TABLE_PARTS) + " |",
+             "|---|---|---|---|---|---|---|" + "---|" * len(TABLE_PARTS)]
     for r in result["sizes"]:
         qp, pv = r["qp"], r["pinv"]
-        med = [qp["parts"].get(p, {}).get("median_us", 0.0) for p in
-               ("kinematics", "gmr", "lqr", "targets", "qp_build", "qp_solve", "result", "model_update")]
+        med = [qp["parts"].get(p, {}).get("median_us", 0.0) for p in TABLE_PARTS]
         lines.append(f"| {r['modules']} | {r['components']} | {qp['total']['median_us']:.0f} | "
                      f"{qp['total']['p99_us']:.0f} | {pv['total']['median_us']:.0f} | "
                      f"{pv['total']['p99_us']:.0f} | {r['ratio_qp_pinv_median']:.2f} | "
@@ -173,6 +181,8 @@ def table(result: dict) -> str:
     lines += ["", f"Parts at M = {REFERENCE[0]}, K = {REFERENCE[1]} (median / p99, us):", "",
               "| part | qp | pinv |", "|---|---|---|"]
     for p in ("total",) + PARTS:
+        if p != "total" and not any(p in ref[name]["parts"] for name in CONTROLLERS):
+            continue
         cells = []
         for name in CONTROLLERS:
             s = ref[name]["total"] if p == "total" else ref[name]["parts"].get(p)
@@ -198,13 +208,14 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--steps", type=int, help="timed steps per controller and size")
     parser.add_argument("--warmup", type=int, help="untimed steps before them")
     parser.add_argument("--memory-steps", type=int, help="steps of the long memory run")
+    parser.add_argument("--sizes", help="only these MxK sizes, e.g. 3x32,2x8 (default: both sweeps)")
     args = parser.parse_args(argv)
     steps = args.steps or (400 if args.quick else 3000)
     warmup = args.warmup if args.warmup is not None else (50 if args.quick else 200)
     mem_steps = args.memory_steps or (4000 if args.quick else 30000)
     started = time.perf_counter()
     results = []
-    for modules, components in sizes():
+    for modules, components in sizes(args.sizes):
         r = bench_size(modules, components, warmup, steps)
         results.append(r)
         print(f"M={modules} K={components}: qp {r['qp']['total']['median_us']:.0f} us, "

@@ -21,8 +21,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-#: Flags of the C compiler: -O2 and no fast-math (IEEE semantics: log(0) = -inf is relied on).
-CFLAGS = ("-O2", "-fPIC", "-shared")
+#: Flags of the C compiler: -O1 (as fast as -O2 here and compiles in 2/3 of the time), no
+#: fast-math (IEEE semantics: log(0) = -inf is relied on).
+CFLAGS = ("-O1", "-fPIC", "-shared")
 _lock = threading.Lock()
 _warned: set[str] = set()
 

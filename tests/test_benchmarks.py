@@ -12,18 +12,25 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_benchmark_runs_and_writes_json(tmp_path):
     out, md = tmp_path / "bench.json", tmp_path / "RESULTS.md"
     subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "--steps", "3",
-                    "--warmup", "2", "--memory-steps", "40", "--out", str(out), "--markdown", str(md)],
+                    "--warmup", "2", "--memory-steps", "40", "--sizes", "3x32,2x8", "--out", str(out),
+                    "--markdown", str(md)],
                    check=True, capture_output=True, text=True, timeout=600)
     data = json.loads(out.read_text())
     assert {"machine", "settings", "sizes", "memory", "targets"} <= data.keys()
     assert {"nproc", "cpu", "python"} <= data["machine"].keys()
     sizes = {(r["modules"], r["components"]) for r in data["sizes"]}
-    assert {(m, 32) for m in (2, 3, 4, 6, 8)} | {(3, k) for k in (8, 32, 128, 256)} == sizes
+    assert {(3, 32), (2, 8)} == sizes
     for r in data["sizes"]:
         assert r["ratio_qp_pinv_median"] > 0
         for name in ("qp", "pinv"):
             assert {"median_us", "p99_us"} <= r[name]["total"].keys()
-            assert {"kinematics", "gmr", "lqr", "model_update"} <= r[name]["parts"].keys()
+            assert {"step_function", "model_update"} <= r[name]["parts"].keys()
         assert "qp_solve" in r["qp"]["parts"] and "pinv" in r["pinv"]["parts"]
     assert {"peak_rss_mb", "rss_growth_mb_per_10k_steps"} <= data["memory"].keys()
     assert "| M | K |" in md.read_text()
+
+
+def test_default_sizes_are_both_sweeps():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import run
+    assert set(run.sizes()) == {(m, 32) for m in (2, 3, 4, 6, 8)} | {(3, k) for k in (8, 32, 128, 256)}

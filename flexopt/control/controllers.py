@@ -172,6 +172,8 @@ class Controller:
         sigma_t = trocar_sigma(self.robot, q)
         m = self.model
         numbers = self._compiled(q, dt, sigma_t, m.priors, m.means, m.covariances, self.uses_distance)
+        if self.timer:
+            self.timer.lap("step_function")
         self._numbers_of = (key, numbers)
         self._kin = (q.tobytes(), numbers.kinematics, sigma_t)
         return numbers
@@ -223,8 +225,8 @@ class PinvController(Controller):
         return t.J, t.V, t
 
     def _step(self, q, v, dt):
+        jacs, disp, targets = self._displacements(q, dt)  # first: the compiled path brings the kinematics
         jac = self._kinematics(q)[0].tip_jacobian
-        jacs, disp, targets = self._displacements(q, dt)
         jpinv = np.linalg.pinv(jac)
         null = np.eye(self.robot.n_dof) - jpinv @ jac
         dq_null = np.mean([null @ np.linalg.pinv(j) @ d for j, d in zip(jacs, disp)], axis=0)
@@ -345,7 +347,7 @@ class QPController(Controller):
         timer = self.timer
         targets = self._targets(q, dt)
         task = self._numbers(q, dt).trocar if self.compiled else self._trocar(q)
-        if timer:
+        if timer and not self.compiled:
             timer.lap("kinematics")
         attempts = [dict(trocar_hard=True)] + ([dict(trocar_hard=False)] if task is not None else [])
         for attempt in attempts:

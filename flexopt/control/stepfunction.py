@@ -1,19 +1,21 @@
-"""The numbers of a whole control step as one compiled CasADi function (issue 6).
+"""The numbers of a whole control step as compiled CasADi functions (issue 6).
 
-From (q, tip step, the online mixture padded to a capacity) it computes, in one call: the
-kinematics of every controlled point, of the tip and of the body at the port (AD Jacobians), GMR
-of the mixture over the LQR grid and at the controlled points (eqs. 13-16), the finite-horizon
-LQR along the arc length (eqs. 3-8), the targets, covariance weights and displacements of
-Algorithm 3, the reverse regression E[L | P_tip], and the QP's matrices: the normal equations of
-the least-squares cost, the hard limits, the tube rows and the trocar rows. Python then selects
-the rows that apply, calls daqp and checks the answer (:mod:`flexopt.control.qp`).
+From (q, the online mixture padded to a capacity) three compiled calls compute: the kinematics
+of every controlled point, of the tip and of the body at the port (AD Jacobians); GMR of the
+mixture over the LQR grid and at the controlled points (eqs. 13-16), the finite-horizon LQR along
+the arc length (eqs. 3-8) and the reverse regression E[L | P_tip]; then the targets, covariance
+weights and displacements of Algorithm 3 and the QP's matrices: the least-squares rows, the hard
+limits, the tube rows and the trocar rows. Python selects the rows that apply, calls daqp and
+checks the answer (:mod:`flexopt.control.qp`). Three functions rather than one because each
+depends on fewer sizes: the kinematics and the QP rows on the robot's (M, N), the model on the
+capacities (K, T), so a growing mixture recompiles only the small middle one.
 
 The numpy modules (targets, distance, limits, trocar, qp, the LQR of flexopt.learning) state the
 same step readably; they are the reference that the tests hold this function to (1e-9), and the
 path taken where this one does not apply (``infinite_horizon``, no C compiler: see
 :mod:`flexopt.compiled`, which runs it in CasADi's virtual machine then).
 
-Sizes are the function's only constants: modules M, controlled points N, mixture capacity K,
+Sizes are the functions' only constants: modules M, controlled points N, mixture capacity K,
 LQR grid capacity T and polygon sides. Everything else (body indices, model parameters,
 settings, the grid's length and step) is an input, so one compiled library serves every robot
 and setting of a size. Padding is exact: a component of prior 0 has responsibility exp(-inf) = 0,
@@ -37,10 +39,9 @@ from .settings import ControllerSettings
 from .targets import GMR_REG, BodyTargets
 from .trocar import TrocarTask
 
-#: Order of the scalar parameters in the input ``params``.
-PARAMS = ("gain_dt", "nominal_length", "radius", "length_scale", "R", "lateral_weight",
-          "length_weight", "distance_weight", "damping", "tube_bound", "max_pivot", "max_bending",
-          "gmr_reg")
+#: Order of the scalar parameters in the input ``params`` of the targets-and-QP function.
+PARAMS = ("gain_dt", "nominal_length", "radius", "length_scale", "lateral_weight", "length_weight",
+          "distance_weight", "damping", "tube_bound", "max_pivot", "max_bending")
 _SYM6 = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
@@ -53,23 +54,31 @@ def _inv3(m: ca.SX) -> tuple[ca.SX, ca.SX]:
                         [cof[2], cof[4], cof[5]]]) / det, det
 
 
-def _components(k: int) -> ca.Function:
-    """Per-component GMR quantities of a mixture over xi = [L, P] with input L (GMRModel)."""
-    priors, means, covs = ca.SX.sym("priors", 1, k), ca.SX.sym("means", 4, k), ca.SX.sym("covs", 16, k)
-    s_in = covs[0, :]
-    log_w = ca.log(priors / ca.sum2(priors)) - 0.5 * (ca.log(s_in) + np.log(2 * np.pi))
-    regression = covs[1:4, :] / ca.repmat(s_in, 3, 1)          # Sigma^OI (Sigma^I)^-1
-    cond = []
-    for i, j in _SYM6:                                          # Sigma^O - Sigma^OI Sigma^IO / Sigma^I
-        cond.append(covs[4 * (i + 1) + j + 1, :] - covs[i + 1, :] * covs[j + 1, :] / s_in)
-    return ca.Function("gmr_components", [priors, means, covs],
-                       [log_w, means[0, :], 1.0 / ca.sqrt(s_in), regression, means[1:4, :],
-                        ca.vertcat(*cond)])
+def _component(with_position: bool) -> ca.Function:
+    """One component's GMR quantities for the input L (GMRModel.from_trusted): log weight, mean
+    and whitening of L, regression Sigma^OI (Sigma^I)^-1, mean and conditional covariance of P
+    (its 6 entries); ``with_position``: also, for E[L | P = tip], the log weight and value of
+    the component conditioned on the position (flexopt.control.distance.learned_distance)."""
+    prior, mean, flat = ca.SX.sym("prior"), ca.SX.sym("mean", 4), ca.SX.sym("cov", 16)
+    cov = ca.reshape(flat, 4, 4)
+    s_in = cov[0, 0]
+    log_w = ca.log(prior) - 0.5 * (ca.log(s_in) + np.log(2 * np.pi))
+    cond = [cov[i + 1, j + 1] - cov[i + 1, 0] * cov[j + 1, 0] / s_in for i, j in _SYM6]
+    outs = [log_w, mean[0], 1.0 / ca.sqrt(s_in), cov[1:, 0] / s_in, mean[1:], ca.vertcat(*cond)]
+    ins = [prior, mean, flat]
+    if with_position:
+        tip = ca.SX.sym("tip", 3)
+        inv, det = _inv3(cov[1:, 1:])
+        diff = tip - mean[1:]
+        white = inv @ diff
+        outs += [ca.log(prior) - 0.5 * (ca.log(det) + ca.dot(diff, white)), mean[0] + ca.dot(cov[1:, 0], white)]
+        ins.append(tip)
+    return ca.Function("gmr_component", ins, outs)
 
 
 def _query(k: int) -> ca.Function:
-    """GMR at one input x (eqs. 14-16): mean (3,), covariance (3, 3) including reg I, and its
-    inverse; responsibilities by log-sum-exp."""
+    """GMR at one input x (eqs. 14-16) from the K components' quantities: mean (3,), covariance
+    (3, 3) including reg I, and its inverse; responsibilities by log-sum-exp."""
     x, reg = ca.SX.sym("x"), ca.SX.sym("reg")
     log_w, mu_in, whiten = ca.SX.sym("log_w", 1, k), ca.SX.sym("mu_in", 1, k), ca.SX.sym("whiten", 1, k)
     regression, mu_out, cond = ca.SX.sym("regression", 3, k), ca.SX.sym("mu_out", 3, k), ca.SX.sym("cond", 6, k)
@@ -82,57 +91,79 @@ def _query(k: int) -> ca.Function:
     mu = mu_k @ h.T
     dm = mu_k - ca.repmat(mu, 1, k)
     c6 = cond @ h.T
-    entries = {ij: c6[n] + ca.sum2(h * dm[ij[0], :] * dm[ij[1], :]) for n, ij in enumerate(_SYM6)}
     sig = ca.SX(3, 3)
-    for (i, j), val in entries.items():
-        sig[i, j] = val
-        sig[j, i] = val
+    for n, (i, j) in enumerate(_SYM6):
+        sig[i, j] = sig[j, i] = c6[n] + ca.sum2(h * dm[i, :] * dm[j, :])
     sig = sig + reg * ca.SX.eye(3)
     return ca.Function("gmr_query", [x, log_w, mu_in, whiten, regression, mu_out, cond, reg],
                        [mu, ca.vec(sig), ca.vec(_inv3(sig)[0])])
 
 
-def _learned_distance(k: int) -> ca.Function:
-    """E[L | P = tip] (flexopt.control.distance.learned_distance), one query."""
-    tip, priors = ca.SX.sym("tip", 3), ca.SX.sym("priors", 1, k)
-    means, covs = ca.SX.sym("means", 4, k), ca.SX.sym("covs", 16, k)
-    log_w, value = [], []
-    for c in range(k):
-        cov = ca.reshape(covs[:, c], 4, 4)
-        inv, det = _inv3(cov[1:, 1:])
-        diff = tip - means[1:, c]
-        white = inv @ diff
-        log_w.append(ca.log(priors[c]) - 0.5 * (ca.log(det) + ca.dot(diff, white)))
-        value.append(means[0, c] + ca.dot(cov[0, 1:].T, white))
-    log_w = ca.vertcat(*log_w)
-    h = ca.exp(log_w - ca.mmax(log_w))
-    return ca.Function("learned_distance", [tip, priors, means, covs],
-                       [ca.dot(h, ca.vertcat(*value)) / ca.sum1(h)])
+@lru_cache(maxsize=64)
+def model_function(k: int, t: int, n: int) -> ca.Function:
+    """GMR, LQR and E[L | P_tip] for mixture capacity K, grid capacity T and N controlled points.
+
+    Inputs: priors (1, K), means (4, K), covs (16, K) (each component's covariance, flat), grid
+    (2,) = [number of grid points n <= T, step ds (m)], delta (N,) the points' distances (m),
+    axis (3,) the carrier axis, tip (3,) m, params (3,) = [GMR reg (m^2), length scale L0 (m), R].
+    Outputs: xs (6, T) = LQR positions (m) and tangents at s_k = k ds, us (3, T) its second
+    derivatives (1/m, 0 in the last column), mu (3, T + N) the GMR mean on the grid then at the
+    points, sig and prec (9, N) the GMR covariance at the points (m^2) and its inverse,
+    learned (1,) = E[L | P_tip] (m).
+    """
+    priors, means, covs = ca.MX.sym("priors", 1, k), ca.MX.sym("means", 4, k), ca.MX.sym("covs", 16, k)
+    grid, delta, axis, tip = ca.MX.sym("grid", 2), ca.MX.sym("delta", n), ca.MX.sym("axis", 3), ca.MX.sym("tip", 3)
+    params = ca.MX.sym("params", 3)
+    reg, ell, r_weight = params[0], params[1], params[2]
+    n_grid, ds = grid[0], grid[1]
+    log_w, mu_in, whiten, regression, mu_out, cond, lw_pos, value = _component(True).map(
+        k, [False, False, False, True], [False] * 8, {})(priors, means, covs, tip)
+    log_w = log_w - ca.log(ca.sum2(priors))
+    h = ca.exp(lw_pos - ca.mmax(lw_pos))
+    learned = ca.dot(h, value) / ca.sum2(h)
+    queries = ca.horzcat(ds * ca.DM(np.arange(t)).T, delta.T)
+    mu, sig, prec = _query(k).map(t + n, [False] + [True] * 7, [False] * 3, {})(
+        queries, log_w, mu_in, whiten, regression, mu_out, cond, reg)
+    hh = ds / ell
+    # Sigma_k^-1 ell^2 ds~ on the real grid, 0 on the padding (LQR stage weights of lqr_track)
+    mask = ca.DM(np.arange(t)).T < n_grid
+    q_w = ca.reshape(prec[:, :t] * ca.repmat(mask, 9, 1), 3, 3 * t) * (ell ** 2 * hh)
+    q_mu = ca.horzcat(*[q_w[:, 3 * i:3 * i + 3] @ mu[:, i] for i in range(t)]) / ell
+    xs, us = _lqr(t)(q_w, q_mu, hh, r_weight, ca.vertcat(ca.MX(3, 1), axis))
+    scale = ca.vertcat(ell * ca.DM.ones(3, 1), ca.DM.ones(3, 1))
+    return ca.Function("flexopt_model", [priors, means, covs, grid, delta, axis, tip, params],
+                       [ca.densify(v) for v in (xs * ca.repmat(scale, 1, t),
+                                                 ca.horzcat(us / ell, ca.MX(3, 1)), mu, sig[:, t:],
+                                                 prec[:, t:], learned)],
+                       ["priors", "means", "covs", "grid", "delta", "axis", "tip", "params"],
+                       ["xs", "us", "mu", "sig", "prec", "learned"])
 
 
-def _kinematics(m: int, n: int) -> ca.Function:
-    """Points, Jacobians, tangents at N body indices given as inputs, the tip, the carrier axis and
-    the trocar rows at body index sigma_t (TrocarTask: N' (J_t - t dL/dq) and N' p_t)."""
+@lru_cache(maxsize=64)
+def kinematics_function(m: int, sigma: tuple[float, ...]) -> ca.Function:
+    """Points, Jacobians and tangents at the body indices sigma, the tip, the carrier axis, and at
+    the body index sigma_t (the input) the frame, position, Jacobian and the trocar rows
+    (TrocarTask: N' (J_t - t dL/dq) and N' p_t). Outputs: see KINEMATICS_OUTPUTS."""
     n_dof = 3 + 3 * m
-    q, sigma, sigma_t = ca.SX.sym("q", n_dof), ca.SX.sym("sigma", n), ca.SX.sym("sigma_t")
-    frames = [pcc.frame_expr(q, sigma[i], m) for i in range(n)]
-    rot_t, p_t = pcc.frame_expr(q, sigma_t, m)
-    ends = pcc.module_ends(q, m)
-    tip, axis = ends[m][1], ends[0][0][:, 2]
-    points = ca.horzcat(*[f[1] for f in frames])
-    jac = ca.jacobian(ca.vertcat(ca.vec(points), tip, p_t), q)
-    n3 = 3 * n
+    q, sigma_t = ca.SX.sym("q", n_dof), ca.SX.sym("sigma_t")
+    points, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = pcc.build_step_function(m, sigma, None)(q, sigma_t)
     # d(distance of sigma_t)/dq: the insertion, every whole module before it, the fraction of its own
     ddist = ca.SX.zeros(1, n_dof)
     ddist[2] = 1.0
     for j in range(m):
         ddist[5 + 3 * j] = ca.fmin(ca.fmax(sigma_t - j, 0), 1)
-    moving = jac[n3 + 3:, :] - rot_t[:, 2] @ ddist
+    moving = jac_t - rot_t[:, 2] @ ddist
     normals = rot_t[:, :2]
-    return ca.Function("kinematics", [q, sigma, sigma_t],
-                       [points, jac[:n3, :], tip, jac[n3:n3 + 3, :], axis,
-                        ca.horzcat(*[f[0][:, 2] for f in frames]), p_t, normals.T @ moving,
-                        normals.T @ p_t, rot_t, jac[n3 + 3:, :]])
+    return ca.Function("flexopt_kinematics", [q, sigma_t],
+                       [ca.densify(v) for v in (
+                           points, jac.T, tip, jac_tip.T, axis, tangent, p_t, (normals.T @ moving).T,
+                           normals.T @ p_t, rot_t.T, jac_t.T)],
+                       ["q", "sigma_t"], list(KINEMATICS_OUTPUTS))
+
+
+#: Outputs of kinematics_function (numpy layouts after CompiledStep's reshapes).
+KINEMATICS_OUTPUTS = ("P", "J", "tip", "J_tip", "axis", "tangent", "trocar_point", "trocar_rows",
+                      "trocar_offset", "trocar_rotation", "trocar_jacobian")
 
 
 def _lqr(t: int) -> ca.Function:
@@ -164,31 +195,31 @@ def _lqr(t: int) -> ca.Function:
     return ca.Function("lqr", [qw, qmu, hh, rr, x0], [ca.horzcat(x0, xs), us])
 
 
-def _targets_and_qp(m: int, n: int, t: int, sides: int) -> ca.Function:
-    """Algorithm 3's targets, weights and displacements at the controlled points, then the QP's
-    matrices (targets.body_targets, qp.least_squares_rows, distance.distance_task,
-    limits.step_limits and qp.tube_rows in numpy)."""
+@lru_cache(maxsize=64)
+def targets_function(m: int, n: int, sides: int) -> ca.Function:
+    """Algorithm 3's targets, weights and displacements at the N controlled points of an M-module
+    robot, then the QP's rows (targets.body_targets, qp.least_squares_rows,
+    distance.distance_task, limits.step_limits and qp.tube_rows in numpy).
+
+    Inputs: q, P (3, N), J (3 N, n_dof), tangent (3, N), axis (3,), delta (N,), L_tip (1,),
+    on_curve (3, N) the LQR curve at the points' distances, sig_b and prec_b (9, N) the GMR
+    covariance there and its inverse, learned (1,) = E[L | P_tip], params (see PARAMS), lower,
+    upper and rate (n_dof,). Outputs: see TARGET_OUTPUTS.
+    """
     n_dof = 3 + 3 * m
     sym = ca.SX.sym
     q, P, J = sym("q", n_dof), sym("P", 3, n), sym("J", 3 * n, n_dof)
     tangent, axis, delta, tip_distance = sym("tangent", 3, n), sym("axis", 3), sym("delta", n), sym("L_tip")
-    mu_b, sig_b, prec_b = sym("mu_b", 3, n), sym("sig_b", 9, n), sym("prec_b", 9, n)
-    xs, us, n_grid, ds, learned = sym("xs", 6, t), sym("us", 3, t), sym("n_grid"), sym("ds"), sym("learned")
+    curve, sig_b, prec_b, learned = sym("on_curve", 3, n), sym("sig_b", 9, n), sym("prec_b", 9, n), sym("learned")
     params, lower, upper, rate = sym("params", len(PARAMS)), sym("lower", n_dof), sym("upper", n_dof), sym("rate", n_dof)
     p = {name: params[i] for i, name in enumerate(PARAMS)}
     g_dt, r = p["gain_dt"], p["radius"]
 
-    # the LQR curve at each point's distance (LQRResult.at: clamped, exact quadratic between samples)
-    s_q = ca.fmin(ca.fmax(delta, 0), (n_grid - 1) * ds)
-    k_q = ca.fmin(ca.floor(s_q / ds), n_grid - 1)
     rows, rhs, tube_rows, tube_rhs = [], [], [], []
     targets, covs, errors, mahas, weights, disps = [], [], [], [], [], []
     for i in range(n):
-        tt = s_q[i] - k_q[i] * ds
-        on_curve = sum(ca.if_else(k_q[i] == k, xs[:3, k] + xs[3:, k] * tt + 0.5 * us[:, k] * tt * tt, 0)
-                       for k in range(t))
         inside = delta[i] > 0
-        target = ca.if_else(inside, on_curve, delta[i] * axis)
+        target = ca.if_else(inside, curve[:, i], delta[i] * axis)
         cov = ca.if_else(inside, sig_b[:, i], ca.vec(r * r * ca.SX.eye(3)))
         prec = ca.reshape(ca.if_else(inside, prec_b[:, i], ca.vec(ca.SX.eye(3) / (r * r))), 3, 3)
         e = target - P[:, i]
@@ -196,15 +227,17 @@ def _targets_and_qp(m: int, n: int, t: int, sides: int) -> ca.Function:
         maha = ca.sqrt(ca.dot(e, white))
         w = 1 - ca.exp(-0.5 * maha * maha)
         j_i = J[3 * i:3 * i + 3, :]
-        rows += [ca.sqrt(w) * j_i]
-        rhs += [ca.sqrt(w) * g_dt * e]
+        rows.append(ca.sqrt(w) * j_i)
+        rhs.append(ca.sqrt(w) * g_dt * e)
         tube_rows.append((-white / ca.fmax(maha, 1e-300)).T @ j_i)
         tube_rhs.append(p["tube_bound"] - maha)
-        targets.append(target), covs.append(cov), errors.append(e), mahas.append(maha), weights.append(w)
-        disps.append(g_dt * w * e)
+        for out, value in zip((targets, covs, errors, mahas, weights, disps),
+                              (target, cov, e, maha, w, g_dt * w * e)):
+            out.append(value)
     for i in range(n):  # follow the leader
         ti = tangent[:, i]
-        rows.append(ca.sqrt(p["lateral_weight"]) * (ca.SX.eye(3) - ti @ ti.T) @ J[3 * i:3 * i + 3, :])
+        j_i = J[3 * i:3 * i + 3, :]
+        rows.append(ca.sqrt(p["lateral_weight"]) * (j_i - ti @ (ti.T @ j_i)))  # (I - t t') J_i
         rhs.append(ca.SX.zeros(3))
     lengths = [5 + 3 * j for j in range(m)]
     sel = ca.SX.zeros(m, n_dof)
@@ -240,77 +273,32 @@ def _targets_and_qp(m: int, n: int, t: int, sides: int) -> ca.Function:
             row[ix], row[iy] = nx, ny
             g_rows.append(row)
             g_rhs.append(ca.fmax(radius * np.cos(np.pi / sides) - nx * q[ix] - ny * q[iy], 0))
-    return ca.Function("targets_and_qp",
-                       [q, P, J, tangent, axis, delta, tip_distance, mu_b, sig_b, prec_b, xs,
-                        us, n_grid, ds, learned, params, lower, upper, rate],
-                       [ca.horzcat(*targets), ca.horzcat(*covs), ca.horzcat(*errors), ca.vertcat(*mahas),
-                        ca.vertcat(*weights), ca.horzcat(*disps), a_ls.T, b_ls, a_ls.T @ a_ls, a_ls.T @ b_ls,
-                        ca.fmin(lb1, ub1), ub1, ca.vertcat(*g_rows).T, ca.vertcat(*g_rhs),
-                        ca.vertcat(*tube_rows).T, ca.vertcat(*tube_rhs)])
+    return ca.Function("flexopt_targets",
+                       [q, P, J, tangent, axis, delta, tip_distance, curve, sig_b, prec_b, learned, params,
+                        lower, upper, rate],
+                       [ca.densify(v) for v in (
+                           ca.horzcat(*targets), ca.horzcat(*covs), ca.horzcat(*errors), ca.vertcat(*mahas),
+                           ca.vertcat(*weights), ca.horzcat(*disps), a_ls.T, b_ls, ca.fmin(lb1, ub1), ub1,
+                           ca.vertcat(*g_rows).T, ca.vertcat(*g_rhs), ca.vertcat(*tube_rows).T,
+                           ca.vertcat(*tube_rhs))],
+                       ["q", "P", "J", "tangent", "axis", "delta", "L_tip", "on_curve", "sig_b", "prec_b",
+                        "learned", "params", "lower", "upper", "rate"], list(TARGET_OUTPUTS))
 
 
-#: Outputs of the step function, in order (numpy layouts after CompiledStep's reshapes).
-OUTPUTS = ("P", "J", "tip", "J_tip", "axis", "tangent", "trocar_point", "trocar_rows", "trocar_offset",
-           "delta", "curve", "gmr_mean", "target", "covariance", "error", "mahalanobis", "weight", "V",
-           "A_ls", "b_ls", "AtA", "Atb", "lb", "ub", "G", "h", "tube_G", "tube_h", "learned_distance",
-           "trocar_rotation", "trocar_jacobian")
-
-
-@lru_cache(maxsize=64)
-def step_function(m: int, n: int, k: int, t: int, sides: int) -> ca.Function:
-    """The step function for M modules, N controlled points, mixture capacity K, grid capacity T
-    and polygons of ``sides`` sides (uncompiled; see :func:`compiled_step_function`).
-
-    Inputs: q (n_dof,), sigma (N,), sigma_t (1,) body index at the port
-    (any valid index when no body crosses it), priors (K,), means (4, K), covs (16, K) (each
-    component's covariance, flat), grid (2,) = [number of grid points n <= T, step ds (m)],
-    params (len(PARAMS),), lower, upper, rate (n_dof,) the box and the largest step of q.
-    Outputs: see :data:`OUTPUTS` (numpy layouts after :class:`CompiledStep` reshapes them).
-    """
-    n_dof = 3 + 3 * m
-    q = ca.MX.sym("q", n_dof)
-    sigma, sigma_t = ca.MX.sym("sigma", n), ca.MX.sym("sigma_t")
-    priors, means, covs = ca.MX.sym("priors", 1, k), ca.MX.sym("means", 4, k), ca.MX.sym("covs", 16, k)
-    grid, params = ca.MX.sym("grid", 2), ca.MX.sym("params", len(PARAMS))
-    lower, upper, rate = ca.MX.sym("lower", n_dof), ca.MX.sym("upper", n_dof), ca.MX.sym("rate", n_dof)
-    p = {name: params[i] for i, name in enumerate(PARAMS)}
-    ell = p["length_scale"]
-
-    P, J, tip, J_tip, axis, tangent, p_t, J_t, off_t, rot_t, jac_t = _kinematics(m, n)(q, sigma, sigma_t)
-    tip_distance = q[2] + sum(q[5 + 3 * j] for j in range(m))
-    delta = tip_distance - p["nominal_length"] * (m - sigma)
-    n_grid, ds = grid[0], grid[1]
-    comp = _components(k)(priors, means, covs)
-    queries = ca.horzcat(ds * ca.DM(np.arange(t)).T, delta.T)
-    mu, sig, prec = _query(k).map(t + n, [False] + [True] * 7, [False] * 3, {})(queries, *comp, p["gmr_reg"])
-    h = ds / ell
-    q_w = ca.horzcat(*[ca.reshape(prec[:, i], 3, 3) * (i < n_grid) for i in range(t)]) * (ell ** 2 * h)
-    q_mu = ca.horzcat(*[q_w[:, 3 * i:3 * i + 3] @ mu[:, i] for i in range(t)]) / ell
-    xs, us = _lqr(t)(q_w, q_mu, h, p["R"], ca.vertcat(ca.MX(3, 1), axis))
-    learned = _learned_distance(k)(tip, priors, means, covs)
-    outs = _targets_and_qp(m, n, t, sides)(
-        q, P, J, tangent, axis, delta, tip_distance, mu[:, t:],
-        sig[:, t:], prec[:, t:], xs * ca.vertcat(ell * ca.DM.ones(3, 1), ca.DM.ones(3, 1)),
-        ca.horzcat(us / ell, ca.MX(3, 1)), n_grid, ds, learned,
-        params, lower, upper, rate)
-    names_in = ["q", "sigma", "sigma_t", "priors", "means", "covs", "grid", "params",
-                "lower", "upper", "rate"]
-    return ca.Function("flexopt_step", [q, sigma, sigma_t, priors, means, covs, grid, params,
-                                        lower, upper, rate],
-                       [P, J.T, tip, J_tip.T, axis, tangent, p_t, J_t.T, off_t, delta, xs[:3, :] * ell,
-                        mu[:, :t], *outs, learned, rot_t.T, jac_t.T], names_in, list(OUTPUTS))
-
-
-@lru_cache(maxsize=64)
-def compiled_step_function(m: int, n: int, k: int, t: int, sides: int) -> ca.Function:
-    """:func:`step_function` as compiled C (cached on disk; see :func:`flexopt.compiled.compile_c`)."""
-    return compile_c(step_function(m, n, k, t, sides))
+#: Outputs of targets_function (numpy layouts after CompiledStep's reshapes).
+TARGET_OUTPUTS = ("target", "covariance", "error", "mahalanobis", "weight", "V", "A_ls", "b_ls",
+                  "lb", "ub", "G", "h", "tube_G", "tube_h")
 
 
 def capacities(n_components: int, n_grid: int) -> tuple[int, int]:
     """The padded sizes (K, T) that serve K components and a grid of T points: powers of two from
     8 for the mixture, multiples of 16 for the grid (few sizes to compile, at most 2x the work)."""
     return max(8, 1 << (n_components - 1).bit_length()), 16 * -(-n_grid // 16)
+
+
+@lru_cache(maxsize=128)
+def _compiled(builder, *sizes: int) -> ca.Function:
+    return compile_c(builder(*sizes))
 
 
 @dataclass
@@ -330,7 +318,7 @@ class StepNumbers:
 
 
 class CompiledStep:
-    """The step function of one controller (robot, settings, controlled points), with the mixture
+    """The step functions of one controller (robot, settings, controlled points), with the mixture
     padded to the current capacity. Not thread-safe (buffers): one per controller."""
 
     def __init__(self, robot: Robot, settings: ControllerSettings, sigma: np.ndarray,
@@ -339,21 +327,25 @@ class CompiledStep:
         self.sigma = np.asarray(sigma, float)
         self.nominal_length = nominal_length
         self.ds = settings.ds or robot.rest_length / 5
+        m, n = robot.n_modules, len(self.sigma)
         values = dict(gain_dt=0.0, nominal_length=nominal_length, radius=robot.radius,
-                      length_scale=robot.rest_length, R=settings.R, lateral_weight=settings.lateral_weight,
+                      length_scale=robot.rest_length, lateral_weight=settings.lateral_weight,
                       length_weight=settings.length_weight, distance_weight=settings.distance_weight,
                       damping=settings.damping, tube_bound=settings.tube_bound,
-                      max_pivot=robot.max_pivot, max_bending=robot.max_bending, gmr_reg=GMR_REG)
-        self._params = np.array([values[name] for name in PARAMS])
+                      max_pivot=robot.max_pivot, max_bending=robot.max_bending)
+        self._kin = Buffered(_compiled(kinematics_function, m, tuple(self.sigma.tolist())))
+        self._targets = Buffered(_compiled(targets_function, m, n, settings.polygon_sides))
+        args = self._targets.args
+        args[11][:] = [values[name] for name in PARAMS]
+        args[12][:], args[13][:] = robot.lower, robot.upper
+        self._model_params = np.array([GMR_REG, robot.rest_length, settings.R])
+        self._models: dict[tuple[int, int], Buffered] = {}
         self._names = limit_names(robot, settings.polygon_sides)
-        self._evaluators: dict[tuple[int, int], Buffered] = {}
 
-    def _evaluator(self, k: int, t: int) -> Buffered:
-        if (k, t) not in self._evaluators:
-            fun = compiled_step_function(self.robot.n_modules, len(self.sigma), k, t,
-                                         self.settings.polygon_sides)
-            self._evaluators[(k, t)] = Buffered(fun)
-        return self._evaluators[(k, t)]
+    def _model(self, k: int, t: int) -> Buffered:
+        if (k, t) not in self._models:
+            self._models[(k, t)] = Buffered(_compiled(model_function, k, t, len(self.sigma)))
+        return self._models[(k, t)]
 
     def __call__(self, q: np.ndarray, dt: float, sigma_t: float | None, priors: np.ndarray,
                  means: np.ndarray, covariances: np.ndarray, reverse: bool) -> StepNumbers:
@@ -361,58 +353,72 @@ class CompiledStep:
         sigma_t (None: no body crosses it) and the mixture (priors, means (K, 4), covariances
         (K, 4, 4)) of a valid model; ``reverse``: fill the targets' learned_tip_distance."""
         robot, s = self.robot, self.settings
-        m, n = robot.n_modules, len(self.sigma)
+        m, n, n_dof = robot.n_modules, len(self.sigma), robot.n_dof
         tip_distance = float(q[2] + q[robot.length_indices].sum())
         delta = tip_distance - self.nominal_length * (m - self.sigma)
         active = tip_distance > 0 and bool(np.any(delta > 0))
         n_grid = max(2, int(np.ceil(tip_distance / self.ds)) + 1) if active else 2
         ds = tip_distance / (n_grid - 1) if active else self.ds
+
+        kin_out = dict(zip(KINEMATICS_OUTPUTS, self._kin(q, 0.0 if sigma_t is None else sigma_t)))
+        P = kin_out["P"].reshape(n, 3).copy()
+        J = kin_out["J"].reshape(n, 3, n_dof).copy()
+        tangent = kin_out["tangent"].reshape(n, 3).copy()
+        axis, tip = kin_out["axis"].copy(), kin_out["tip"].copy()
+        kin = StepKinematics(P, J, tip, kin_out["J_tip"].reshape(3, n_dof).copy(), axis,
+                             kin_out["trocar_rotation"].reshape(3, 3).copy(), kin_out["trocar_point"].copy(),
+                             kin_out["trocar_jacobian"].reshape(3, n_dof).copy(), tangent)
+        trocar = None
+        if sigma_t is not None:
+            trocar = TrocarTask(sigma_t, kin.trocar_point, kin_out["trocar_rows"].reshape(2, n_dof).copy(),
+                                kin_out["trocar_offset"].copy())
+
         k_count = len(priors)
         k_cap, t_cap = capacities(k_count, n_grid)
-        fun = self._evaluator(k_cap, t_cap)
-        args = fun.args
-        args[0][:] = q
-        args[1][:] = self.sigma
-        args[2][0] = 0.0 if sigma_t is None else sigma_t
-        args[3][:k_count] = priors
-        args[3][k_count:] = 0.0
-        args[4].reshape(k_cap, 4)[:k_count] = means
-        covs = args[5].reshape(k_cap, 16)
+        model = self._model(k_cap, t_cap)
+        args = model.args
+        args[0][:k_count] = priors
+        args[0][k_count:] = 0.0     # log 0 = -inf: no responsibility
+        args[1].reshape(k_cap, 4)[:k_count] = means
+        covs = args[2].reshape(k_cap, 16)
         covs[:k_count] = covariances.reshape(k_count, 16)
         covs[k_count:] = np.eye(4).ravel()
-        args[6][:] = (n_grid, ds)
-        self._params[0] = min(s.gain * dt, 1.0)
-        args[7][:] = self._params
-        args[8][:] = robot.lower
-        args[9][:] = robot.upper
-        args[10][:] = rate_bounds(robot, s, dt)
-        fun._eval()
-        o = dict(zip(OUTPUTS, fun.out))
-        n_dof = robot.n_dof
-        P = o["P"].reshape(n, 3).copy()
-        J = o["J"].reshape(n, 3, n_dof).copy()
-        tangent = o["tangent"].reshape(n, 3).copy()
-        kin = StepKinematics(P, J, o["tip"].copy(), o["J_tip"].reshape(3, n_dof).copy(), o["axis"].copy(),
-                             o["trocar_rotation"].reshape(3, 3).copy(), o["trocar_point"].copy(),
-                             o["trocar_jacobian"].reshape(3, n_dof).copy(), tangent)
+        args[3][:] = (n_grid, ds)
+        args[4][:] = delta
+        args[5][:] = axis
+        args[6][:] = tip
+        args[7][:] = self._model_params
+        model._eval()
+        xs, us, mu, sig, prec, learned = model.out
+        xs = xs.reshape(t_cap, 6)
+        us = us.reshape(t_cap, 3)
+        # the LQR curve at the points' distances, as LQRResult.at (u = 0 from the last sample on)
+        s_q = np.clip(delta, 0.0, (n_grid - 1) * ds)
+        k = np.minimum(np.floor(s_q / ds), n_grid - 1).astype(int)
+        tt = (s_q - k * ds)[:, None]
+        on_curve = xs[k, :3] + xs[k, 3:] * tt + 0.5 * us[k] * tt * tt
         if active:
             curve_s = np.linspace(0.0, tip_distance, n_grid)
-            curve = o["curve"].reshape(t_cap, 3)[:n_grid].copy()
-            mean_path = o["gmr_mean"].reshape(t_cap, 3)[:n_grid].copy()
+            curve = xs[:n_grid, :3].copy()
+            mean_path = mu.reshape(t_cap + n, 3)[:n_grid].copy()
         else:
             curve_s, curve, mean_path = np.zeros(1), np.zeros((1, 3)), np.zeros((1, 3))
-        targets = BodyTargets(self.sigma, o["delta"].copy(), P, J, o["target"].reshape(n, 3).copy(),
+
+        fun = self._targets
+        fun.args[11][0] = min(s.gain * dt, 1.0)
+        fun.args[14][:] = rate_bounds(robot, s, dt)
+        # (N, 3) arrays in C order are CasADi's (3, N) in column-major order
+        out = fun(q, P, J.reshape(3 * n, n_dof).T, tangent, axis, delta, tip_distance, on_curve, sig,
+                  prec, learned)
+        o = dict(zip(TARGET_OUTPUTS, out))
+        targets = BodyTargets(self.sigma, delta, P, J, o["target"].reshape(n, 3).copy(),
                               o["covariance"].reshape(n, 3, 3).copy(), o["error"].reshape(n, 3).copy(),
                               o["mahalanobis"].copy(), o["weight"].copy(), o["V"].reshape(n, 3).copy(),
                               curve_s, curve, mean_path, tangent, tip_distance,
-                              float(o["learned_distance"][0]) if reverse else None)
-        trocar = None
-        if sigma_t is not None:
-            trocar = TrocarTask(sigma_t, kin.trocar_point, o["trocar_rows"].reshape(2, n_dof).copy(),
-                                o["trocar_offset"].copy())
+                              float(learned[0]) if reverse else None)
         limits = StepLimits(o["lb"].copy(), o["ub"].copy(), o["G"].reshape(-1, n_dof).copy(),
                             o["h"].copy(), self._names)
-        rows = (o["A_ls"].reshape(-1, n_dof).copy(), o["b_ls"].copy())
-        normal = (o["AtA"].reshape(n_dof, n_dof).copy(), o["Atb"].copy())
+        a_ls = o["A_ls"].reshape(-1, n_dof).copy()
+        b_ls = o["b_ls"].copy()
         tube = (o["tube_G"].reshape(n, n_dof).copy(), o["tube_h"].copy())
-        return StepNumbers(kin, targets, trocar, limits, rows, normal, tube)
+        return StepNumbers(kin, targets, trocar, limits, (a_ls, b_ls), (a_ls.T @ a_ls, a_ls.T @ b_ls), tube)

@@ -133,7 +133,7 @@ def build_points_function(n_modules: int, sigma: tuple[float, ...]) -> ca.Functi
     return ca.Function("points", [q], [ca.densify(ca.horzcat(ca.SX(3, 0), *cols))], ["q"], ["P"])
 
 
-def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module: int) -> ca.Function:
+def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module: int | None) -> ca.Function:
     """Everything kinematic that a control step needs, in one compiled function (one call from
     Python costs ~30 us of overhead; through the buffer interface about 1 us).
 
@@ -141,6 +141,8 @@ def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module:
     lies in module ``trocar_module`` at a fraction u_t that is an input: then the whole modules
     before every point are computed once and shared, instead of once per point (frame_expr's
     branch-free form costs M module transforms per point). The values are those of frame_expr.
+    ``trocar_module=None``: u_t is the trocar point's body index in [0, M] (frame_expr's form for
+    that point alone), so one function serves every module.
 
     Inputs: q (n_dof,), u_t (1,). Outputs (CasADi column-major): P (3, n) positions (m), J (3 n,
     n_dof) their Jacobian (rows 3 i .. 3 i + 2 for point i), tip (3,), J_tip (3, n_dof), axis (3,)
@@ -164,7 +166,7 @@ def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module:
     points = ca.horzcat(ca.SX(3, 0), *[f[1] for f in frames])
     tangents = ca.horzcat(ca.SX(3, 0), *[f[0][:, 2] for f in frames])
     tip = ends[n_modules][1]
-    rot_t, pos_t = at(trocar_module, u_t)
+    rot_t, pos_t = frame_expr(q, u_t, n_modules) if trocar_module is None else at(trocar_module, u_t)
     every = ca.vertcat(ca.vec(points), tip, pos_t)
     jac = ca.densify(ca.jacobian(every, q))
     n3 = 3 * len(sigma)
