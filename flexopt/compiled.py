@@ -31,15 +31,36 @@ _warned: set[str] = set()
 class Buffered:
     """A CasADi function evaluated through its buffer interface: inputs and outputs are
     preallocated arrays bound once (about 1 us of overhead per call instead of ~30 us).
-    Not thread-safe: keep one per thread."""
 
-    def __init__(self, fun: ca.Function):
+    ``args`` / ``out``: arrays (float64, contiguous, of the input's or output's number of
+    nonzeros) to bind instead of fresh ones, e.g. one function's output as another's input, so
+    that chained calls copy nothing. The other outputs are views into one block, so that
+    :meth:`snapshot` copies them all at once. Not thread-safe: keep one per thread."""
+
+    def __init__(self, fun: ca.Function, args: dict[int, np.ndarray] | None = None,
+                 out: dict[int, np.ndarray] | None = None):
         self._buf, self._eval = fun.buffer()
-        self.args = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
-        self.out = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
+        args, out = args or {}, out or {}
+        self.args = [args[i] if i in args else np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
+        own = [i for i in range(fun.n_out()) if i not in out]
+        self.block = np.zeros(sum(fun.nnz_out(i) for i in own))
+        self._slices: list[tuple[int, int]] = []
+        self.out = [None] * fun.n_out()
+        start = 0
+        for i in range(fun.n_out()):
+            if i in out:
+                self.out[i] = out[i]
+                self._slices.append((0, 0))
+                continue
+            stop = start + fun.nnz_out(i)
+            self.out[i] = self.block[start:stop]
+            self._slices.append((start, stop))
+            start = stop
         for i, arr in enumerate(self.args):
+            assert arr.dtype == np.float64 and arr.size == fun.nnz_in(i) and arr.flags.c_contiguous
             self._buf.set_arg(i, memoryview(arr))
         for i, arr in enumerate(self.out):
+            assert arr.dtype == np.float64 and arr.size == fun.nnz_out(i)
             self._buf.set_res(i, memoryview(arr))
 
     def __call__(self, *args) -> list[np.ndarray]:
@@ -48,6 +69,16 @@ class Buffered:
             arr[:] = np.ravel(value)
         self._eval()
         return self.out
+
+    def evaluate(self) -> None:
+        """Evaluate with the inputs as they are in ``args``."""
+        self._eval()
+
+    def snapshot(self) -> list[np.ndarray]:
+        """A copy of the block's outputs (one copy; views into it, in output order; the outputs
+        bound to outside arrays come back empty)."""
+        block = self.block.copy()
+        return [block[a:b] for a, b in self._slices]
 
 
 def cache_dir() -> Path:

@@ -99,7 +99,7 @@ def as_array(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray
     if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape)):
         want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
         raise InputError(f"{name} must have shape {want}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise InputError(f"{name} must be finite, got NaN or inf at index "
                          f"{tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])}")
     return arr

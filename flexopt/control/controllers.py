@@ -229,7 +229,8 @@ class PinvController(Controller):
         jac = self._kinematics(q)[0].tip_jacobian
         jpinv = np.linalg.pinv(jac)
         null = np.eye(self.robot.n_dof) - jpinv @ jac
-        dq_null = np.mean([null @ np.linalg.pinv(j) @ d for j, d in zip(jacs, disp)], axis=0)
+        # mean_i (I - J^+ J) J_i^+ V_i, with the points' pseudo-inverses in one batched call
+        dq_null = null @ np.einsum("nij,nj->i", np.linalg.pinv(jacs), disp) / len(disp)
         dq = jpinv @ (v * dt) + dq_null
         if self.timer:
             self.timer.lap("pinv")
@@ -309,6 +310,12 @@ class QPController(Controller):
               tip_scale: float = 1.0, targets: BodyTargets | None = None):
         """The QP of this step without solving it (for inspection and tests)."""
         q, v, dt = self._check_step(q, tip_velocity, dt)
+        return self._build(q, v, dt, trocar_hard=trocar_hard, scale_tip=scale_tip, tip_scale=tip_scale,
+                           targets=targets)
+
+    def _build(self, q, v, dt, *, trocar_hard: bool = True, scale_tip: bool = False,
+               tip_scale: float = 1.0, targets: BodyTargets | None = None):
+        """:meth:`build` of checked arguments (the step's own calls)."""
         s = self.settings
         if self.compiled:
             numbers = self._numbers(q, dt)
@@ -351,7 +358,7 @@ class QPController(Controller):
             timer.lap("kinematics")
         attempts = [dict(trocar_hard=True)] + ([dict(trocar_hard=False)] if task is not None else [])
         for attempt in attempts:
-            problem, limits, _ = self.build(q, v, dt, targets=targets, **attempt)
+            problem, limits, _ = self._build(q, v, dt, targets=targets, **attempt)
             if timer:
                 timer.lap("qp_build")
             x = solve_qp(problem, self.settings.solver)
@@ -361,13 +368,13 @@ class QPController(Controller):
                 return self._result(q, v, dt, x, problem, limits, targets, task,
                                     "optimal" if attempt["trocar_hard"] else "trocar_relaxed")
         # lexicographic fallback: the largest feasible fraction of the command, then the body
-        stage1, limits, _ = self.build(q, v, dt, targets=targets, trocar_hard=False, scale_tip=True)
+        stage1, limits, _ = self._build(q, v, dt, targets=targets, trocar_hard=False, scale_tip=True)
         x1 = solve_qp(stage1, self.settings.solver)
         if x1 is not None:
             alpha = float(np.clip(x1[stage1.alpha_index], 0.0, 1.0))
             # stage 2 a hair inside the largest fraction, so that it is not degenerate
             inside = alpha * (1 - 1e-6)
-            stage2, _, _ = self.build(q, v, dt, targets=targets, trocar_hard=False, tip_scale=inside)
+            stage2, _, _ = self._build(q, v, dt, targets=targets, trocar_hard=False, tip_scale=inside)
             x2 = solve_qp(stage2, self.settings.solver)
             if x2 is not None:
                 return self._result(q, v, dt, x2, stage2, limits, targets, task, "tip_scaled", inside)

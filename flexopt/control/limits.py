@@ -102,13 +102,10 @@ def project_to_limits(robot: Robot, q: np.ndarray) -> np.ndarray:
 def active_limits(robot: Robot, q: np.ndarray, dq: np.ndarray, limits: StepLimits,
                   tol: float = 1e-9) -> list[str]:
     """Names of the limits that bind the step dq (bounds at their value, polygon rows at h)."""
-    names = []
     labels = robot_dof_names(robot)
-    for j in range(robot.n_dof):
-        if dq[j] <= limits.lb[j] + tol or dq[j] >= limits.ub[j] - tol:
-            names.append(labels[j])
+    names = [labels[j] for j in np.flatnonzero((dq <= limits.lb + tol) | (dq >= limits.ub - tol))]
     slack = limits.h - limits.G @ dq
-    names += sorted({n for n, s in zip(limits.names, slack) if s <= tol})
+    names += sorted({limits.names[i] for i in np.flatnonzero(slack <= tol)})
     return names
 
 

@@ -120,23 +120,27 @@ def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], normal: tuple[np.ndarray,
         tube_pts = np.flatnonzero((targets.mahalanobis >= 0.5 * tube_bound) & (targets.delta > 0))
     n_t = len(tube_pts)
     n_x = n + n_t + (1 if scale_tip else 0)
-    P = np.zeros((n_x, n_x))
-    c = np.zeros(n_x)
     unit2 = length_unit ** 2
-    P[:n, :n] = 2.0 / unit2 * ata
-    c[:n] = -2.0 / unit2 * atb
-    P[n:n + n_t, n:n + n_t] = 2.0 * tube_weight * np.eye(n_t)
-    c[n:n + n_t] = tube_weight
-    # inequalities: the limits, then one tube row per point with its slack
-    G = np.zeros((len(limits.h) + n_t, n_x))
-    G[:len(limits.h), :n] = limits.G
-    G[len(limits.h):, :n] = tube[0][tube_pts]
-    G[len(limits.h) + np.arange(n_t), n + np.arange(n_t)] = -1.0
-    h = np.concatenate([limits.h, tube[1][tube_pts]])
     g_names = list(limits.names) + [f"tube{i}" for i in tube_pts]
+    if n_x == n:  # the usual step: no slack, no alpha; the limits as they are
+        P, c, G, h = (2.0 / unit2) * ata, (-2.0 / unit2) * atb, limits.G, limits.h
+        a_eq = tip_jacobian.copy()
+    else:
+        P = np.zeros((n_x, n_x))
+        c = np.zeros(n_x)
+        P[:n, :n] = 2.0 / unit2 * ata
+        c[:n] = -2.0 / unit2 * atb
+        P[n:n + n_t, n:n + n_t] = 2.0 * tube_weight * np.eye(n_t)
+        c[n:n + n_t] = tube_weight
+        # inequalities: the limits, then one tube row per point with its slack
+        G = np.zeros((len(limits.h) + n_t, n_x))
+        G[:len(limits.h), :n] = limits.G
+        G[len(limits.h):, :n] = tube[0][tube_pts]
+        G[len(limits.h) + np.arange(n_t), n + np.arange(n_t)] = -1.0
+        h = np.concatenate([limits.h, tube[1][tube_pts]])
+        a_eq = np.zeros((3, n_x))
+        a_eq[:, :n] = tip_jacobian
     # equalities
-    a_eq = np.zeros((3, n_x))
-    a_eq[:, :n] = tip_jacobian
     b_eq = np.zeros(3)
     alpha_index = None
     if scale_tip:
@@ -159,8 +163,10 @@ def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], normal: tuple[np.ndarray,
         extra[:, :n] = scale[:, None] * trocar.jacobian[keep]
         a_eq = np.vstack([a_eq, extra])
         b_eq = np.concatenate([b_eq, -scale * trocar.offset[keep]])
-    lb = np.concatenate([limits.lb, np.zeros(n_t), [0.0] if scale_tip else []])
-    ub = np.concatenate([limits.ub, np.full(n_t, np.inf), [1.0] if scale_tip else []])
+    lb, ub = limits.lb, limits.ub
+    if n_x > n:
+        lb = np.concatenate([lb, np.zeros(n_t), [0.0] if scale_tip else []])
+        ub = np.concatenate([ub, np.full(n_t, np.inf), [1.0] if scale_tip else []])
     return QPProblem(P, c, G, h, a_eq, b_eq, lb, ub, n, (cost_rows[0], cost_rows[1]), g_names,
                      tube_pts, alpha_index)
 
@@ -244,9 +250,10 @@ def _polish(problem: QPProblem, x: np.ndarray) -> np.ndarray:
 
 
 def _feasible(problem: QPProblem, x: np.ndarray, tol: float) -> bool:
-    return bool(np.all(np.isfinite(x)) and np.max(problem.G @ x - problem.h, initial=0.0) <= tol
-                and np.max(np.abs(problem.A @ x - problem.b), initial=0.0) <= tol
-                and np.all(x >= problem.lb - tol) and np.all(x <= problem.ub + tol))
+    # array methods, not np.all / np.max: this runs on every accepted step
+    return bool(np.isfinite(x).all() and (problem.G @ x - problem.h <= tol).all()
+                and (np.abs(problem.A @ x - problem.b) <= tol).all()
+                and (x >= problem.lb - tol).all() and (x <= problem.ub + tol).all())
 
 
 def solve_qp(problem: QPProblem, solver: str) -> np.ndarray | None:

@@ -106,10 +106,7 @@ def model_function(k: int, t: int, n: int) -> ca.Function:
     Inputs: priors (1, K), means (4, K), covs (16, K) (each component's covariance, flat), grid
     (2,) = [number of grid points n <= T, step ds (m)], delta (N,) the points' distances (m),
     axis (3,) the carrier axis, tip (3,) m, params (3,) = [GMR reg (m^2), length scale L0 (m), R].
-    Outputs: xs (6, T) = LQR positions (m) and tangents at s_k = k ds, us (3, T) its second
-    derivatives (1/m, 0 in the last column), mu (3, T + N) the GMR mean on the grid then at the
-    points, sig and prec (9, N) the GMR covariance at the points (m^2) and its inverse,
-    learned (1,) = E[L | P_tip] (m).
+    Outputs: see MODEL_OUTPUTS.
     """
     priors, means, covs = ca.MX.sym("priors", 1, k), ca.MX.sym("means", 4, k), ca.MX.sym("covs", 16, k)
     grid, delta, axis, tip = ca.MX.sym("grid", 2), ca.MX.sym("delta", n), ca.MX.sym("axis", 3), ca.MX.sym("tip", 3)
@@ -130,13 +127,35 @@ def model_function(k: int, t: int, n: int) -> ca.Function:
     q_w = ca.reshape(prec[:, :t] * ca.repmat(mask, 9, 1), 3, 3 * t) * (ell ** 2 * hh)
     q_mu = ca.horzcat(*[q_w[:, 3 * i:3 * i + 3] @ mu[:, i] for i in range(t)]) / ell
     xs, us = _lqr(t)(q_w, q_mu, hh, r_weight, ca.vertcat(ca.MX(3, 1), axis))
-    scale = ca.vertcat(ell * ca.DM.ones(3, 1), ca.DM.ones(3, 1))
+    xs = xs * ca.repmat(ca.vertcat(ell * ca.DM.ones(3, 1), ca.DM.ones(3, 1)), 1, t)
+    us = ca.horzcat(us / ell, ca.MX(3, 1))
+    on_curve = _on_curve(t, n)(xs, us, delta, n_grid, ds)
     return ca.Function("flexopt_model", [priors, means, covs, grid, delta, axis, tip, params],
-                       [ca.densify(v) for v in (xs * ca.repmat(scale, 1, t),
-                                                 ca.horzcat(us / ell, ca.MX(3, 1)), mu, sig[:, t:],
-                                                 prec[:, t:], learned)],
+                       [ca.densify(v) for v in (on_curve, sig[:, t:], prec[:, t:], learned, xs[:3, :],
+                                                 mu[:, :t])],
                        ["priors", "means", "covs", "grid", "delta", "axis", "tip", "params"],
-                       ["xs", "us", "mu", "sig", "prec", "learned"])
+                       list(MODEL_OUTPUTS))
+
+
+#: Outputs of model_function: the LQR curve at the points' distances (3, N) m, the GMR covariance
+#: there and its inverse (9, N), E[L | P_tip] (1,) m, the curve on the grid (3, T) m and the GMR
+#: mean on the grid (3, T) m.
+MODEL_OUTPUTS = ("on_curve", "sig", "prec", "learned", "curve", "gmr_mean")
+
+
+def _on_curve(t: int, n: int) -> ca.Function:
+    """The LQR curve at the distances delta (LQRResult.at: clamped to [0, (n - 1) ds], the exact
+    quadratic x_k + dx_k t + u_k t^2 / 2 between samples, u = 0 from the last real sample on)."""
+    xs, us, delta = ca.SX.sym("xs", 6, t), ca.SX.sym("us", 3, t), ca.SX.sym("delta", n)
+    n_grid, ds = ca.SX.sym("n_grid"), ca.SX.sym("ds")
+    s_q = ca.fmin(ca.fmax(delta, 0), (n_grid - 1) * ds)
+    k_q = ca.fmin(ca.floor(s_q / ds), n_grid - 1)
+    cols = []
+    for i in range(n):
+        tt = s_q[i] - k_q[i] * ds
+        cols.append(sum(ca.if_else(k_q[i] == k, xs[:3, k] + xs[3:, k] * tt + 0.5 * us[:, k] * tt * tt, 0)
+                        for k in range(t)))
+    return ca.Function("lqr_at", [xs, us, delta, n_grid, ds], [ca.horzcat(*cols)])
 
 
 @lru_cache(maxsize=64)
@@ -201,14 +220,15 @@ def targets_function(m: int, n: int, sides: int) -> ca.Function:
     robot, then the QP's rows (targets.body_targets, qp.least_squares_rows,
     distance.distance_task, limits.step_limits and qp.tube_rows in numpy).
 
-    Inputs: q, P (3, N), J (3 N, n_dof), tangent (3, N), axis (3,), delta (N,), L_tip (1,),
+    Inputs: q, P (3, N), J_T (n_dof, 3 N) the transposed Jacobian of the points, tangent (3, N), axis (3,), delta (N,), L_tip (1,),
     on_curve (3, N) the LQR curve at the points' distances, sig_b and prec_b (9, N) the GMR
     covariance there and its inverse, learned (1,) = E[L | P_tip], params (see PARAMS), lower,
     upper and rate (n_dof,). Outputs: see TARGET_OUTPUTS.
     """
     n_dof = 3 + 3 * m
     sym = ca.SX.sym
-    q, P, J = sym("q", n_dof), sym("P", 3, n), sym("J", 3 * n, n_dof)
+    q, P, J_T = sym("q", n_dof), sym("P", 3, n), sym("J_T", n_dof, 3 * n)
+    J = J_T.T
     tangent, axis, delta, tip_distance = sym("tangent", 3, n), sym("axis", 3), sym("delta", n), sym("L_tip")
     curve, sig_b, prec_b, learned = sym("on_curve", 3, n), sym("sig_b", 9, n), sym("prec_b", 9, n), sym("learned")
     params, lower, upper, rate = sym("params", len(PARAMS)), sym("lower", n_dof), sym("upper", n_dof), sym("rate", n_dof)
@@ -274,14 +294,14 @@ def targets_function(m: int, n: int, sides: int) -> ca.Function:
             g_rows.append(row)
             g_rhs.append(ca.fmax(radius * np.cos(np.pi / sides) - nx * q[ix] - ny * q[iy], 0))
     return ca.Function("flexopt_targets",
-                       [q, P, J, tangent, axis, delta, tip_distance, curve, sig_b, prec_b, learned, params,
+                       [q, P, J_T, tangent, axis, delta, tip_distance, curve, sig_b, prec_b, learned, params,
                         lower, upper, rate],
                        [ca.densify(v) for v in (
                            ca.horzcat(*targets), ca.horzcat(*covs), ca.horzcat(*errors), ca.vertcat(*mahas),
                            ca.vertcat(*weights), ca.horzcat(*disps), a_ls.T, b_ls, ca.fmin(lb1, ub1), ub1,
                            ca.vertcat(*g_rows).T, ca.vertcat(*g_rhs), ca.vertcat(*tube_rows).T,
                            ca.vertcat(*tube_rhs))],
-                       ["q", "P", "J", "tangent", "axis", "delta", "L_tip", "on_curve", "sig_b", "prec_b",
+                       ["q", "P", "J_T", "tangent", "axis", "delta", "L_tip", "on_curve", "sig_b", "prec_b",
                         "learned", "params", "lower", "upper", "rate"], list(TARGET_OUTPUTS))
 
 
@@ -319,7 +339,9 @@ class StepNumbers:
 
 class CompiledStep:
     """The step functions of one controller (robot, settings, controlled points), with the mixture
-    padded to the current capacity. Not thread-safe (buffers): one per controller."""
+    padded to the current capacity. The three functions are chained through shared buffers (the
+    kinematics' outputs are the others' inputs), so a step copies only what it returns.
+    Not thread-safe (buffers): one per controller."""
 
     def __init__(self, robot: Robot, settings: ControllerSettings, sigma: np.ndarray,
                  nominal_length: float):
@@ -328,23 +350,37 @@ class CompiledStep:
         self.nominal_length = nominal_length
         self.ds = settings.ds or robot.rest_length / 5
         m, n = robot.n_modules, len(self.sigma)
+        self._lengths = robot.length_indices
+        self._offsets = nominal_length * (m - self.sigma)
         values = dict(gain_dt=0.0, nominal_length=nominal_length, radius=robot.radius,
                       length_scale=robot.rest_length, lateral_weight=settings.lateral_weight,
                       length_weight=settings.length_weight, distance_weight=settings.distance_weight,
                       damping=settings.damping, tube_bound=settings.tube_bound,
                       max_pivot=robot.max_pivot, max_bending=robot.max_bending)
         self._kin = Buffered(_compiled(kinematics_function, m, tuple(self.sigma.tolist())))
-        self._targets = Buffered(_compiled(targets_function, m, n, settings.polygon_sides))
+        ko = dict(zip(KINEMATICS_OUTPUTS, self._kin.out))
+        self._delta, self._tip_distance = np.zeros(n), np.zeros(1)
+        self._targets = Buffered(_compiled(targets_function, m, n, settings.polygon_sides), args={
+            0: self._kin.args[0], 1: ko["P"], 2: ko["J"], 3: ko["tangent"], 4: ko["axis"],
+            5: self._delta, 6: self._tip_distance})
         args = self._targets.args
         args[11][:] = [values[name] for name in PARAMS]
         args[12][:], args[13][:] = robot.lower, robot.upper
         self._model_params = np.array([GMR_REG, robot.rest_length, settings.R])
         self._models: dict[tuple[int, int], Buffered] = {}
         self._names = limit_names(robot, settings.polygon_sides)
+        self._rates: tuple[float, np.ndarray] | None = None
 
     def _model(self, k: int, t: int) -> Buffered:
         if (k, t) not in self._models:
-            self._models[(k, t)] = Buffered(_compiled(model_function, k, t, len(self.sigma)))
+            ko = dict(zip(KINEMATICS_OUTPUTS, self._kin.out))
+            ta = self._targets.args  # the model's outputs are the targets' inputs 7 - 10
+            model = Buffered(_compiled(model_function, k, t, len(self.sigma)),
+                             args={4: self._delta, 5: ko["axis"], 6: ko["tip"]},
+                             out={0: ta[7], 1: ta[8], 2: ta[9], 3: ta[10]})
+            model.args[7][:] = self._model_params
+            model.args[2].reshape(k, 16)[:] = np.eye(4).ravel()  # padding: any SPD covariance
+            self._models[(k, t)] = model
         return self._models[(k, t)]
 
     def __call__(self, q: np.ndarray, dt: float, sigma_t: float | None, priors: np.ndarray,
@@ -353,72 +389,58 @@ class CompiledStep:
         sigma_t (None: no body crosses it) and the mixture (priors, means (K, 4), covariances
         (K, 4, 4)) of a valid model; ``reverse``: fill the targets' learned_tip_distance."""
         robot, s = self.robot, self.settings
-        m, n, n_dof = robot.n_modules, len(self.sigma), robot.n_dof
-        tip_distance = float(q[2] + q[robot.length_indices].sum())
-        delta = tip_distance - self.nominal_length * (m - self.sigma)
-        active = tip_distance > 0 and bool(np.any(delta > 0))
+        n, n_dof = len(self.sigma), robot.n_dof
+        tip_distance = float(q[2] + q[self._lengths].sum())
+        delta = self._delta
+        np.subtract(tip_distance, self._offsets, out=delta)
+        self._tip_distance[0] = tip_distance
+        active = tip_distance > 0 and bool((delta > 0).any())
         n_grid = max(2, int(np.ceil(tip_distance / self.ds)) + 1) if active else 2
         ds = tip_distance / (n_grid - 1) if active else self.ds
-
-        kin_out = dict(zip(KINEMATICS_OUTPUTS, self._kin(q, 0.0 if sigma_t is None else sigma_t)))
-        P = kin_out["P"].reshape(n, 3).copy()
-        J = kin_out["J"].reshape(n, 3, n_dof).copy()
-        tangent = kin_out["tangent"].reshape(n, 3).copy()
-        axis, tip = kin_out["axis"].copy(), kin_out["tip"].copy()
-        kin = StepKinematics(P, J, tip, kin_out["J_tip"].reshape(3, n_dof).copy(), axis,
-                             kin_out["trocar_rotation"].reshape(3, 3).copy(), kin_out["trocar_point"].copy(),
-                             kin_out["trocar_jacobian"].reshape(3, n_dof).copy(), tangent)
-        trocar = None
-        if sigma_t is not None:
-            trocar = TrocarTask(sigma_t, kin.trocar_point, kin_out["trocar_rows"].reshape(2, n_dof).copy(),
-                                kin_out["trocar_offset"].copy())
-
         k_count = len(priors)
         k_cap, t_cap = capacities(k_count, n_grid)
         model = self._model(k_cap, t_cap)
-        args = model.args
-        args[0][:k_count] = priors
-        args[0][k_count:] = 0.0     # log 0 = -inf: no responsibility
-        args[1].reshape(k_cap, 4)[:k_count] = means
-        covs = args[2].reshape(k_cap, 16)
-        covs[:k_count] = covariances.reshape(k_count, 16)
-        covs[k_count:] = np.eye(4).ravel()
-        args[3][:] = (n_grid, ds)
-        args[4][:] = delta
-        args[5][:] = axis
-        args[6][:] = tip
-        args[7][:] = self._model_params
-        model._eval()
-        xs, us, mu, sig, prec, learned = model.out
-        xs = xs.reshape(t_cap, 6)
-        us = us.reshape(t_cap, 3)
-        # the LQR curve at the points' distances, as LQRResult.at (u = 0 from the last sample on)
-        s_q = np.clip(delta, 0.0, (n_grid - 1) * ds)
-        k = np.minimum(np.floor(s_q / ds), n_grid - 1).astype(int)
-        tt = (s_q - k * ds)[:, None]
-        on_curve = xs[k, :3] + xs[k, 3:] * tt + 0.5 * us[k] * tt * tt
+
+        kin, targets = self._kin, self._targets
+        kin.args[0][:] = q
+        kin.args[1][0] = 0.0 if sigma_t is None else sigma_t
+        kin.evaluate()
+        ma = model.args
+        ma[0][:k_count] = priors
+        ma[0][k_count:] = 0.0  # log 0 = -inf: no responsibility
+        ma[1].reshape(k_cap, 4)[:k_count] = means
+        ma[2].reshape(k_cap, 16)[:k_count] = covariances.reshape(k_count, 16)
+        ma[3][:] = (n_grid, ds)
+        model.evaluate()
+        targets.args[11][0] = min(s.gain * dt, 1.0)
+        if self._rates is None or self._rates[0] != dt:
+            self._rates = (dt, rate_bounds(robot, s, dt))
+        targets.args[14][:] = self._rates[1]
+        targets.evaluate()
+
+        ko = dict(zip(KINEMATICS_OUTPUTS, kin.snapshot()))
+        P, J, tangent = ko["P"].reshape(n, 3), ko["J"].reshape(n, 3, n_dof), ko["tangent"].reshape(n, 3)
+        step_kin = StepKinematics(P, J, ko["tip"], ko["J_tip"].reshape(3, n_dof), ko["axis"],
+                                  ko["trocar_rotation"].reshape(3, 3), ko["trocar_point"],
+                                  ko["trocar_jacobian"].reshape(3, n_dof), tangent)
+        trocar = None
+        if sigma_t is not None:
+            trocar = TrocarTask(sigma_t, ko["trocar_point"], ko["trocar_rows"].reshape(2, n_dof),
+                                ko["trocar_offset"])
+        mo = dict(zip(MODEL_OUTPUTS, model.snapshot()))
         if active:
-            curve_s = np.linspace(0.0, tip_distance, n_grid)
-            curve = xs[:n_grid, :3].copy()
-            mean_path = mu.reshape(t_cap + n, 3)[:n_grid].copy()
+            curve_s = ds * np.arange(n_grid)
+            curve_s[-1] = tip_distance  # as np.linspace(0, tip_distance, n_grid)
+            curve = mo["curve"].reshape(t_cap, 3)[:n_grid]
+            mean_path = mo["gmr_mean"].reshape(t_cap, 3)[:n_grid]
         else:
             curve_s, curve, mean_path = np.zeros(1), np.zeros((1, 3)), np.zeros((1, 3))
-
-        fun = self._targets
-        fun.args[11][0] = min(s.gain * dt, 1.0)
-        fun.args[14][:] = rate_bounds(robot, s, dt)
-        # (N, 3) arrays in C order are CasADi's (3, N) in column-major order
-        out = fun(q, P, J.reshape(3 * n, n_dof).T, tangent, axis, delta, tip_distance, on_curve, sig,
-                  prec, learned)
-        o = dict(zip(TARGET_OUTPUTS, out))
-        targets = BodyTargets(self.sigma, delta, P, J, o["target"].reshape(n, 3).copy(),
-                              o["covariance"].reshape(n, 3, 3).copy(), o["error"].reshape(n, 3).copy(),
-                              o["mahalanobis"].copy(), o["weight"].copy(), o["V"].reshape(n, 3).copy(),
-                              curve_s, curve, mean_path, tangent, tip_distance,
-                              float(learned[0]) if reverse else None)
-        limits = StepLimits(o["lb"].copy(), o["ub"].copy(), o["G"].reshape(-1, n_dof).copy(),
-                            o["h"].copy(), self._names)
-        a_ls = o["A_ls"].reshape(-1, n_dof).copy()
-        b_ls = o["b_ls"].copy()
-        tube = (o["tube_G"].reshape(n, n_dof).copy(), o["tube_h"].copy())
-        return StepNumbers(kin, targets, trocar, limits, (a_ls, b_ls), (a_ls.T @ a_ls, a_ls.T @ b_ls), tube)
+        o = dict(zip(TARGET_OUTPUTS, targets.snapshot()))
+        body = BodyTargets(self.sigma, delta.copy(), P, J, o["target"].reshape(n, 3),
+                           o["covariance"].reshape(n, 3, 3), o["error"].reshape(n, 3), o["mahalanobis"],
+                           o["weight"], o["V"].reshape(n, 3), curve_s, curve, mean_path, tangent,
+                           tip_distance, float(targets.args[10][0]) if reverse else None)
+        limits = StepLimits(o["lb"], o["ub"], o["G"].reshape(-1, n_dof), o["h"], self._names)
+        a_ls, b_ls = o["A_ls"].reshape(-1, n_dof), o["b_ls"]
+        tube = (o["tube_G"].reshape(n, n_dof), o["tube_h"])
+        return StepNumbers(step_kin, body, trocar, limits, (a_ls, b_ls), (a_ls.T @ a_ls, a_ls.T @ b_ls), tube)
