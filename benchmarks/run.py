@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scenario import Loop, make_robot  # noqa: E402
 
 import flexopt  # noqa: E402
+from flexopt.compiled import compilations  # noqa: E402
 from flexopt.control.timing import StepTimer  # noqa: E402
 
 CONTROLLERS = ("qp", "pinv")
@@ -76,6 +77,7 @@ def bench_size(modules: int, components: int, warmup: int, steps: int) -> dict:
     for name in CONTROLLERS:
         loops[name].ctrl.timer = timers[name]
     total = {name: [] for name in CONTROLLERS}
+    builds = compilations()
     parts = {name: {p: [] for p in PARTS} for name in CONTROLLERS}
     statuses = {name: {} for name in CONTROLLERS}
     n_inside = {name: 0 for name in CONTROLLERS}
@@ -96,7 +98,8 @@ def bench_size(modules: int, components: int, warmup: int, steps: int) -> dict:
                 parts[name][p].append(laps.get(p, 0))
             statuses[name][result.status] = statuses[name].get(result.status, 0) + 1
             n_inside[name] += inside(loop)
-    out = {"modules": modules, "components": components, "steps": steps, "warmup": warmup}
+    out = {"modules": modules, "components": components, "steps": steps, "warmup": warmup,
+           "compilations_while_timing": compilations() - builds}
     for name in CONTROLLERS:
         ctrl = loops[name].ctrl
         out[name] = {

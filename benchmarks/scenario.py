@@ -63,6 +63,7 @@ class Loop:
         self.q = start_configuration(robot)
         self.ctrl.reset(self.q)
         self.ctrl.model = body_mixture(robot, self.q, k, seed)
+        self.ctrl.prepare(max_components=2 * k)  # no compilation inside the timed loop
         self.n = 0
 
     def step(self):

@@ -26,6 +26,13 @@ import numpy as np
 CFLAGS = ("-O1", "-fPIC", "-shared")
 _lock = threading.Lock()
 _warned: set[str] = set()
+_built = [0]  # libraries compiled by this process (not loaded from the cache)
+
+
+def compilations() -> int:
+    """How many libraries this process has compiled so far (loads from the disk cache excluded):
+    a benchmark checks that none happened inside its timed loop."""
+    return _built[0]
 
 
 class Buffered:
@@ -128,3 +135,4 @@ def _build(source: str, compiler: list[str], folder: Path, library: Path) -> Non
         subprocess.run([*compiler, *CFLAGS, str(src), "-o", str(out), "-lm"], check=True,
                        capture_output=True, timeout=600)
         os.replace(out, library)
+    _built[0] += 1

@@ -22,6 +22,7 @@ def test_benchmark_runs_and_writes_json(tmp_path):
     assert {(3, 32), (2, 8)} == sizes
     for r in data["sizes"]:
         assert r["ratio_qp_pinv_median"] > 0
+        assert r["compilations_while_timing"] == 0  # Loop prepares every size it can need
         for name in ("qp", "pinv"):
             assert {"median_us", "p99_us"} <= r[name]["total"].keys()
             assert {"step_function", "model_update"} <= r[name]["parts"].keys()

@@ -177,3 +177,20 @@ def test_the_virtual_machine_gives_the_compiled_numbers(monkeypatch):
     finally:
         stepfunction._compiled.cache_clear()
         os.environ.pop("FLEXOPT_NO_COMPILE", None)
+
+
+def test_prepare_leaves_nothing_to_compile_in_the_loop():
+    rng = np.random.default_rng(2)
+    robot = make_robot(2)
+    ctrl = make_controller("qp", robot)
+    ctrl.prepare(max_components=16)
+    prepared = set(ctrl._compiled._models)
+    before = compiled.compilations()
+    q = robot.initial_configuration()
+    ctrl.reset(q)
+    for q2 in np.linspace(robot.lower[2], robot.upper[2], 25):  # every grid length
+        q[2] = q2
+        ctrl.model = random_mixture(robot, q, rng)  # 2 to 11 components
+        ctrl.step(q, rng.normal(0, 0.02, 3), DT)
+    assert set(ctrl._compiled._models) == prepared  # no size the loop needed was missing
+    assert compiled.compilations() == before

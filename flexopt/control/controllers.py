@@ -65,6 +65,8 @@ class Controller:
     """Base class: the online model of free space and the per-step bookkeeping."""
 
     name = "base"
+    #: Whether the step computes the body targets (the learned model's GMR and LQR).
+    uses_targets = False
 
     def __init__(self, robot: Robot, settings: ControllerSettings | None = None):
         self.robot = robot
@@ -161,17 +163,28 @@ class Controller:
         """Whether the step's numbers come from the compiled step function (settings.compiled)."""
         return self.settings.compiled and not self.settings.infinite_horizon
 
+    def prepare(self, max_components: int = 64) -> None:
+        """Compile now what the compiled step will need for mixtures of up to ``max_components``
+        components (cached on disk: fast after the first time on a machine). Call it before a
+        real-time loop: otherwise a new mixture or grid size compiles (~1 s) at the step that
+        first needs it. A no-op for the numpy path and for controllers without body targets."""
+        if self.compiled and self.uses_targets:
+            self._step_function().prepare(max_components)
+
+    def _step_function(self) -> CompiledStep:
+        if self._compiled is None:
+            self._compiled = CompiledStep(self.robot, self.settings, self.sigma, self.nominal_length)
+        return self._compiled
+
     def _numbers(self, q: np.ndarray, dt: float) -> StepNumbers:
         """The compiled step function at (q, dt) with this step's mixture, kept for the rest of the
         step (its kinematics too, so that every later query of this q is free)."""
         key = (q.tobytes(), dt)
         if self._numbers_of is not None and self._numbers_of[0] == key:
             return self._numbers_of[1]
-        if self._compiled is None:
-            self._compiled = CompiledStep(self.robot, self.settings, self.sigma, self.nominal_length)
         sigma_t = trocar_sigma(self.robot, q)
         m = self.model
-        numbers = self._compiled(q, dt, sigma_t, m.priors, m.means, m.covariances, self.uses_distance)
+        numbers = self._step_function()(q, dt, sigma_t, m.priors, m.means, m.covariances, self.uses_distance)
         if self.timer:
             self.timer.lap("step_function")
         self._numbers_of = (key, numbers)
@@ -219,6 +232,7 @@ class PinvController(Controller):
     no limit handling (the simulator enforces physics). V_i from :mod:`flexopt.control.targets`."""
 
     name = "pinv"
+    uses_targets = True
 
     def _displacements(self, q, dt) -> tuple[np.ndarray, np.ndarray, BodyTargets]:
         t = self._targets(q, dt)
@@ -246,6 +260,7 @@ class ClosestController(PinvController):
     statistical model and no LQR. The same null-space merge as ``pinv``."""
 
     name = "closest"
+    uses_targets = False
 
     def reset(self, q0) -> None:
         super().reset(q0)
@@ -282,8 +297,10 @@ class ClosestController(PinvController):
         delta = desired_distances(self.robot, q, self.sigma, self.nominal_length)
         demos = self._demos[:self._n_demos]
         query = np.column_stack([delta, P])
-        d2 = ((query[:, None, :] - demos[None, :, :]) ** 2).sum(-1)
-        nearest = demos[np.argmin(d2, axis=1), 1:]
+        # |x - d|^2 = |d|^2 - 2 x.d + |x|^2, the last the same for every d: one product per step
+        # instead of an (N, demos, 4) difference array
+        score = np.einsum("ij,ij->i", demos, demos)[None, :] - 2.0 * query @ demos.T
+        nearest = demos[np.argmin(score, axis=1), 1:]
         V = min(self.settings.gain * dt, 1.0) * (nearest - P)
         return J, V, None
 
@@ -295,6 +312,7 @@ class QPController(Controller):
     the tip command scaled (same direction, largest feasible fraction), then a zero command."""
 
     name = "qp"
+    uses_targets = True
 
     def __init__(self, robot: Robot, settings: ControllerSettings | None = None):
         super().__init__(robot, settings)

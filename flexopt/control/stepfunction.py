@@ -383,6 +383,17 @@ class CompiledStep:
             self._models[(k, t)] = model
         return self._models[(k, t)]
 
+    def prepare(self, max_components: int) -> None:
+        """Compile (or load) now every model size that mixtures of up to ``max_components``
+        components can need on this robot, so that no compilation happens inside a control loop
+        (a new size otherwise compiles, about a second, at the step that first needs it)."""
+        robot = self.robot
+        longest = max(robot.upper[2], 0.0) + robot.n_modules * robot.max_length
+        k_max, t_max = capacities(max_components, max(2, int(np.ceil(longest / self.ds)) + 1))
+        for k in sorted({capacities(c, 2)[0] for c in range(1, k_max + 1)}):
+            for t in range(16, t_max + 1, 16):
+                self._model(k, t)
+
     def __call__(self, q: np.ndarray, dt: float, sigma_t: float | None, priors: np.ndarray,
                  means: np.ndarray, covariances: np.ndarray, reverse: bool) -> StepNumbers:
         """The numbers of the step at q (rad, m) over dt (s), with the body at the port at index
