@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import coal
 import numpy as np
 import pytest
 import yaml
@@ -13,7 +14,7 @@ import yaml
 import flexopt
 from flexopt.sim import available_problems, load_problem, problem_from_dict, simulate
 from flexopt.sim.compare import compare, format_table
-from flexopt.sim.geometry import ClearanceModel, Obstacle, point_distance
+from flexopt.sim.geometry import ClearanceModel, Obstacle, _distance, _z_to, point_distance
 from flexopt.sim.metrics import run_metrics, write_run
 from flexopt.sim.surgeon import random_targets, segment_path
 
@@ -101,6 +102,35 @@ def test_branch_and_bound_minimum_equals_all_pairs():
         pts = np.cumsum(rng.normal(0, 0.004, (30, 3)), axis=0) + rng.uniform([-0.02, -0.03, 0.05],
                                                                            [0.1, 0.03, 0.2])
         assert model.minimum(pts) == pytest.approx(model.segments(pts).min(), abs=1e-12)
+
+
+def _elongated_organs(rng) -> tuple[Obstacle, ...]:
+    # long, thin, turned ellipsoids: where a_min / a_max is small the bounds are loosest
+    return tuple(Obstacle(tuple(rng.uniform([-0.02, -0.02, 0.04], [0.02, 0.02, 0.08])),
+                          tuple(rng.uniform([0.004, 0.008, 0.02], [0.01, 0.02, 0.06])),
+                          tuple(rng.uniform(-np.pi, np.pi, 3))) for _ in range(3))
+
+
+def test_pruned_clearances_equal_every_pair_also_in_penetration():
+    rng = np.random.default_rng(1)
+    penetrating = []
+    for _ in range(40):
+        model = ClearanceModel(_elongated_organs(rng), 0.004)
+        pts = np.cumsum(rng.normal(0, 0.003, (25, 3)), axis=0) + rng.uniform([-0.02, -0.02, 0.03],
+                                                                            [0.02, 0.02, 0.08])
+        every_pair = min(_distance(g, t, coal.Capsule(model.radius, float(np.linalg.norm(b - a))),
+                                   coal.Transform3s(_z_to(b - a, float(np.linalg.norm(b - a))), (a + b) / 2))
+                         for a, b in zip(pts[:-1], pts[1:]) for g, t in model._objects)
+        penetrating.append(every_pair < 0)
+        assert model.minimum(pts) == pytest.approx(every_pair, abs=1e-12)
+        assert model.minimum(pts) == pytest.approx(model.segments(pts).min(), abs=1e-12)
+        sphere = coal.Sphere(model.radius)
+        plain = [min(_distance(g, t, sphere, coal.Transform3s(np.eye(3), p)) for g, t in model._objects)
+                 for p in pts]
+        np.testing.assert_array_equal(model.points(pts), plain)
+    assert 5 < sum(penetrating) < 35  # the draw has both cases
+    assert ClearanceModel((), 0.004).points(pts).tolist() == [np.inf] * len(pts)
+    assert model.points(np.zeros((0, 3))).shape == (0,)
 
 
 def test_surgeon_paths_start_and_end_where_they_should():

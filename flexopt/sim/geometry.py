@@ -92,50 +92,90 @@ def _z_to(axis: np.ndarray, length: float) -> np.ndarray:
     return np.eye(3) + k + k @ k / (1 + c)
 
 
+# A request only holds settings and can be shared; a result keeps what earlier calls found and
+# changes the answer of the next one, so each call gets a fresh result.
+_REQUEST = coal.DistanceRequest()
+
+
 def _distance(g1, t1, g2, t2) -> float:
-    return float(coal.distance(g1, t1, g2, t2, coal.DistanceRequest(), coal.DistanceResult()))
+    return float(coal.distance(g1, t1, g2, t2, _REQUEST, coal.DistanceResult()))
 
 
 class ClearanceModel:
-    """Signed clearances between the robot's tube and every organ, by coal (exact ellipsoids)."""
+    """Signed clearances between the robot's tube and every organ, by coal (exact ellipsoids).
+
+    coal is asked only about the capsule-organ (or sphere-organ) pairs that can hold the
+    minimum: the pairs are visited in the order of a cheap lower bound on their distance until
+    the bound passes the best exact distance found. The bounds come from the scaled coordinates
+    u = A^-1 R'(p - c) of an organ (centre c, axes R, semi-axes A): a point whose u has norm
+    rho > 1 is at least a_min (rho - 1) from the ellipsoid (the scaling is 1/a_min-Lipschitz),
+    and one with rho < 1 at most a_max (1 - rho) deep in it. The answers are those of coal on
+    every pair (coal's distance is never below the true one, which the bounds are below).
+    """
+
+    #: Subtracted from every bound (m), against the round-off in computing it.
+    BOUND_SLACK = 1e-9
 
     def __init__(self, obstacles: tuple[Obstacle, ...], radius: float):
         self.obstacles = obstacles
         self.radius = radius
         self._objects = [o.coal_object() for o in obstacles]
-        self._centers = np.array([o.center for o in obstacles]).reshape(-1, 3)
-        self._frames = np.array([o.matrix for o in obstacles]).reshape(-1, 3, 3)
-        self._axes = np.array([o.semi_axes for o in obstacles]).reshape(-1, 3)
+        frames = np.array([o.matrix for o in obstacles]).reshape(-1, 3, 3)
+        axes = np.array([o.semi_axes for o in obstacles]).reshape(-1, 3)
+        centers = np.array([o.center for o in obstacles]).reshape(-1, 3)
+        # u of every organ in one product: u_k = p @ W_k - c_k @ W_k, W_k = R_k A_k^-1
+        scaled = frames / axes[:, None, :]
+        self._scale = np.concatenate(list(scaled), axis=1) if obstacles else np.zeros((3, 0))
+        self._offset = np.einsum("kj,kji->ki", centers, scaled).ravel()
+        self._a_min = axes.min(axis=1)
+        self._a_max = axes.max(axis=1)
+
+    def _scaled(self, points: np.ndarray) -> np.ndarray:
+        """(S, K, 3) scaled coordinates of ``points`` (S, 3) for every organ."""
+        return (points @ self._scale - self._offset).reshape(len(points), -1, 3)
+
+    def _point_bound(self, rho: np.ndarray) -> np.ndarray:
+        """Lower bound (m) on the signed distance from points to the organs, from rho (..., K)."""
+        return np.where(rho >= 1, self._a_min * (rho - 1), self._a_max * (rho - 1)) - self.BOUND_SLACK
 
     def minimum(self, points: np.ndarray) -> float:
         """Smallest signed distance (m) between the tube around the polyline ``points`` (S, 3)
-        and any organ; +inf with fewer than two points or no organs.
+        and any organ; +inf with fewer than two points or no organs: the smallest of
+        :meth:`segments`, for a fraction of the coal calls.
 
-        Exact (coal) but only for the capsule-organ pairs that can hold the minimum: the
-        pairs are visited in the order of a cheap lower bound until the bound passes the best
-        exact distance found. The bound: a point whose scaled coordinates u = A^-1 R'(p - c)
-        have norm rho > 1 is at least a_min (rho - 1) from the ellipsoid (the scaling is
-        1/a_min-Lipschitz), and one with rho < 1 at most a_max (1 - rho) deep in it; less the
-        capsule's half-length and radius.
+        A capsule's bound is its segment's, less the radius. A segment that stays out of the
+        ellipsoid (its nearest point to the centre in u has rho_min > 1) is at least
+        a_min (rho_min - 1) from it. For one that enters it, the bound of its midpoint less its
+        half-length (moving the segment by that much more than the midpoint's depth, along the
+        normal at the nearest surface point, separates it).
         """
         if len(points) < 2 or not self._objects:
             return float("inf")
         a, b = points[:-1], points[1:]
-        mid = (a + b) / 2
+        u = self._scaled(points)
+        ua, du = u[:-1], u[1:] - u[:-1]
+        dd = np.einsum("nki,nki->nk", du, du)
+        t = np.clip(np.divide(-np.einsum("nki,nki->nk", ua, du), dd, out=np.zeros_like(dd), where=dd > 0),
+                    0.0, 1.0)
+        near = ua + t[..., None] * du
+        rho_min = np.sqrt(np.einsum("nki,nki->nk", near, near))
+        um = ua + 0.5 * du
+        rho_mid = np.sqrt(np.einsum("nki,nki->nk", um, um))
         half = np.linalg.norm(b - a, axis=1) / 2
-        local = np.einsum("kji,nkj->nki", self._frames, mid[:, None, :] - self._centers[None])
-        rho = np.linalg.norm(local / self._axes[None], axis=2)
-        scale = np.where(rho >= 1, self._axes.min(axis=1)[None], self._axes.max(axis=1)[None])
-        bound = scale * (rho - 1) - half[:, None] - self.radius
+        bound = np.where(rho_min > 1, self._a_min * (rho_min - 1) - self.BOUND_SLACK,
+                         self._point_bound(rho_mid) - half[:, None]) - self.radius
+        flat = bound.ravel()
+        order = np.argsort(flat)
+        n_obstacles = len(self._objects)
         best = float("inf")
-        for flat in np.argsort(bound, axis=None):
-            i, k = np.unravel_index(flat, bound.shape)
-            if bound[i, k] >= best:
+        for pair, low in zip(order.tolist(), flat[order].tolist()):
+            if low >= best:
                 break
+            i, k = divmod(pair, n_obstacles)
             length = 2 * half[i]
-            tf = coal.Transform3s(_z_to(b[i] - a[i], length), mid[i])
-            g, t = self._objects[k]
-            best = min(best, _distance(g, t, coal.Capsule(self.radius, length), tf))
+            tf = coal.Transform3s(_z_to(b[i] - a[i], length), (a[i] + b[i]) / 2)
+            g, t_obstacle = self._objects[k]
+            best = min(best, _distance(g, t_obstacle, coal.Capsule(self.radius, length), tf))
         return best
 
     def segments(self, points: np.ndarray) -> np.ndarray:
@@ -154,10 +194,23 @@ class ClearanceModel:
         return out
 
     def points(self, points: np.ndarray) -> np.ndarray:
-        """(S,) signed distance (m) of a sphere of the body radius at each point to any organ."""
+        """(S,) signed distance (m) of a sphere of the body radius at each point (S, 3) to any
+        organ (+inf with no organs)."""
+        points = np.asarray(points, float).reshape(-1, 3)
         out = np.full(len(points), np.inf)
+        if not self._objects or not len(points):
+            return out
+        u = self._scaled(points)
+        bound = self._point_bound(np.sqrt(np.einsum("nki,nki->nk", u, u))) - self.radius
+        order = np.argsort(bound, axis=1)
         sphere = coal.Sphere(self.radius)
-        for i, p in enumerate(points):
-            tf = _translation(np.asarray(p, float))
-            out[i] = min((_distance(g, t, sphere, tf) for g, t in self._objects), default=np.inf)
+        for i, (ks, lows) in enumerate(zip(order.tolist(), np.take_along_axis(bound, order, 1).tolist())):
+            tf = _translation(points[i])
+            best = float("inf")
+            for k, low in zip(ks, lows):
+                if low >= best:
+                    break
+                g, t = self._objects[k]
+                best = min(best, _distance(g, t, sphere, tf))
+            out[i] = best
         return out
