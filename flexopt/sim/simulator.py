@@ -9,24 +9,39 @@ until the whole body is out through the trocar. Units: m, rad, s.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, Callable, Mapping
 
+import casadi as ca
 import numpy as np
 
 from ..control import ControllerSettings, make_controller
 from ..control.limits import limit_violation, project_to_limits
 from ..learning import gmr, lqr_track
-from ..robot import Robot
+from ..compiled import Buffered
+from ..robot import Robot, pcc
 from .geometry import ClearanceModel
 from .problem import Problem
 from .surgeon import min_jerk, segment_path, tip_command
+
+
+@lru_cache(maxsize=64)
+def _sample_function(n_modules: int, sigma: tuple[float, ...]) -> ca.Function:
+    """(q, sigma_port) -> (P (3, n) at the fixed body indices ``sigma``, the point at
+    sigma_port): the expressions of Robot.fixed_points and Robot.point, so the same numbers, in
+    one compiled call instead of two (one of them through CasADi's slow generic call path)."""
+    q = ca.SX.sym("q", 3 + 3 * n_modules)
+    s = ca.SX.sym("sigma")
+    points = pcc.build_points_function(n_modules, sigma)(q)
+    return ca.Function("samples", [q, s], [points, pcc.frame_expr(q, s, n_modules)[1]])
 
 
 class BackboneSampler:
     """Backbone samples with a fixed count S (for stacking over time): a stretch of the carrier
     axis from L0 outside the port (or behind the base, when it is outside) up to the base, then
     every module at a fixed number of samples; spacing <= radius / 2, last sample = tip.
-    One buffered compiled call evaluates them with the base, middle and tip points."""
+    One buffered compiled call evaluates them with the base, middle and tip points and the point
+    of the body at the port."""
 
     def __init__(self, robot: Robot):
         self.robot = robot
@@ -43,28 +58,48 @@ class BackboneSampler:
         # Robot.distance_from_trocar), U the fraction of each module before the index
         self._fraction = np.clip(fixed[:, None] - np.arange(m)[None, :], 0.0, 1.0)
         self.size = self.n_shaft + len(self.sigma)
+        self._lengths = robot.length_indices
+        self._module_ends = np.arange(m + 1.0)
+        self._shaft_steps = np.arange(float(self.n_shaft))
+        self._samples = Buffered(_sample_function(m, self._fixed))
 
     def __call__(self, q: np.ndarray) -> "BodySample":
-        robot = self.robot
-        tip_distance = q[2] + q[robot.length_indices].sum()
-        crossing = q[2] < 0 < tip_distance
-        pts = robot.fixed_points(q, self._fixed)
-        port = robot.point(q, float(robot.sigma_at_distance(q, 0.0))) if crossing else np.zeros(3)
-        n = len(self.sigma)
-        s_fixed = q[2] + self._fraction @ q[robot.length_indices]
-        s_body = s_fixed[:n]
-        s_shaft = np.linspace(min(0.0, q[2]) - robot.rest_length, q[2], self.n_shaft + 1)[:-1]
-        shaft = s_shaft[:, None] * robot.carrier_axis(q)[None]
-        points = np.vstack([shaft, pts[:n]])
-        s = np.concatenate([s_shaft, s_body])
-        keep = s >= 0
-        if not np.any(keep):
-            inside = np.zeros((0, 3))
-        elif s[np.argmax(keep)] > 0 and np.argmax(keep) > 0:
-            inside = np.vstack([port, points[keep]])  # start exactly at the port crossing
+        """The body at q, a finite (n_dof,) configuration within the limits (not checked)."""
+        robot, n, n_shaft = self.robot, len(self.sigma), self.n_shaft
+        insertion = q[2]
+        lengths = q[self._lengths]
+        crossing = insertion < 0 < insertion + lengths.sum()
+        # the port's body index, as Robot.sigma_at_distance(q, 0.0)
+        port_sigma = float(np.interp(0.0, insertion + np.concatenate([[0.0], np.cumsum(lengths)]),
+                                     self._module_ends)) if crossing else 0.0
+        pts, port = self._samples(q, port_sigma)
+        pts = pts.reshape(-1, 3)
+        s_fixed = insertion + self._fraction @ lengths
+        # np.linspace(start, insertion, n_shaft + 1)[:-1], by its own arithmetic
+        start = min(0.0, insertion) - robot.rest_length
+        s_shaft = self._shaft_steps * ((insertion - start) / n_shaft) + start
+        points = np.empty((self.size, 3))
+        np.multiply(s_shaft[:, None], _carrier_axis(q), out=points[:n_shaft])
+        points[n_shaft:] = pts[:n]
+        s = np.concatenate([s_shaft, s_fixed[:n]])
+        first = int(np.searchsorted(s, 0.0))  # s increases along the body: s >= 0 from here on
+        if crossing:
+            port = port.copy()
+            trocar_error = float(np.linalg.norm(port))
+        else:  # the rigid shaft crosses the port at the trocar point, or nothing does
+            port, trocar_error = np.zeros(3), 0.0
+        if 0 < first < len(s) and s[first] > 0:
+            inside = np.vstack([port, points[first:]])  # start exactly at the port crossing
         else:
-            inside = points[keep]
-        return BodySample(points, s, inside, pts[n:], s_fixed[n:] >= 0, float(np.linalg.norm(port)))
+            inside = points[first:]
+        return BodySample(points, s, inside, pts[n:].copy(), s_fixed[n:] >= 0, trocar_error)
+
+
+def _carrier_axis(q: np.ndarray) -> np.ndarray:
+    """Robot.carrier_axis(q) without the argument check, by the same operations."""
+    angle = float(np.hypot(q[0], q[1]))
+    sinc = np.sinc(angle / np.pi)
+    return np.array([sinc * q[1], -sinc * q[0], np.cos(angle)])
 
 
 @dataclass
