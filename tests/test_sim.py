@@ -111,26 +111,23 @@ def _elongated_organs(rng) -> tuple[Obstacle, ...]:
                           tuple(rng.uniform(-np.pi, np.pi, 3))) for _ in range(3))
 
 
-def test_pruned_clearances_equal_every_pair_also_in_penetration():
+def test_pruned_minimum_equals_every_pair_also_in_penetration():
     rng = np.random.default_rng(1)
     penetrating = []
-    for _ in range(40):
+    for trial in range(60):
         model = ClearanceModel(_elongated_organs(rng), 0.004)
-        pts = np.cumsum(rng.normal(0, 0.003, (25, 3)), axis=0) + rng.uniform([-0.02, -0.02, 0.03],
-                                                                            [0.02, 0.02, 0.08])
+        n = 2 + trial % 39  # every padded length of the bound functions
+        pts = np.cumsum(rng.normal(0, 0.003, (n, 3)), axis=0) + rng.uniform([-0.02, -0.02, 0.03],
+                                                                           [0.02, 0.02, 0.08])
+        if trial == 0:
+            pts[1] = model.obstacles[0].center  # where the bounds have no plane to offer
         every_pair = min(_distance(g, t, coal.Capsule(model.radius, float(np.linalg.norm(b - a))),
                                    coal.Transform3s(_z_to(b - a, float(np.linalg.norm(b - a))), (a + b) / 2))
                          for a, b in zip(pts[:-1], pts[1:]) for g, t in model._objects)
         penetrating.append(every_pair < 0)
         assert model.minimum(pts) == pytest.approx(every_pair, abs=1e-12)
         assert model.minimum(pts) == pytest.approx(model.segments(pts).min(), abs=1e-12)
-        sphere = coal.Sphere(model.radius)
-        plain = [min(_distance(g, t, sphere, coal.Transform3s(np.eye(3), p)) for g, t in model._objects)
-                 for p in pts]
-        np.testing.assert_array_equal(model.points(pts), plain)
-    assert 5 < sum(penetrating) < 35  # the draw has both cases
-    assert ClearanceModel((), 0.004).points(pts).tolist() == [np.inf] * len(pts)
-    assert model.points(np.zeros((0, 3))).shape == (0,)
+    assert 5 < sum(penetrating) < 55  # the draw has both cases
 
 
 def test_surgeon_paths_start_and_end_where_they_should():

@@ -9,13 +9,17 @@ and an estimate deeper in (5 % off at the centre of a sphere).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
+import casadi as ca
 import coal
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..compiled import Buffered
 from ..errors import ConfigError
 from ..validation import check_keys, real, vector
 
@@ -80,16 +84,18 @@ def _translation(p: np.ndarray) -> coal.Transform3s:
     return tf
 
 
+_EYE = np.eye(3)
+
+
 def _z_to(axis: np.ndarray, length: float) -> np.ndarray:
     """A rotation taking e_z to the direction of ``axis`` (a capsule lies along its local z)."""
     if length < 1e-12:
         return np.eye(3)
-    u = axis / length
-    c = u[2]
+    u0, u1, c = (axis / length).tolist()
     if c < -1 + 1e-12:
         return np.diag([1.0, -1.0, -1.0])
-    k = np.array([[0.0, 0.0, u[0]], [0.0, 0.0, u[1]], [-u[0], -u[1], 0.0]])  # skew(e_z x u)
-    return np.eye(3) + k + k @ k / (1 + c)
+    k = np.array([[0.0, 0.0, u0], [0.0, 0.0, u1], [-u0, -u1, 0.0]])  # skew(e_z x u)
+    return _EYE + k + k @ k / (1 + c)
 
 
 # A request only holds settings and can be shared; a result keeps what earlier calls found and
@@ -101,17 +107,50 @@ def _distance(g1, t1, g2, t2) -> float:
     return float(coal.distance(g1, t1, g2, t2, _REQUEST, coal.DistanceResult()))
 
 
-class ClearanceModel:
-    """Signed clearances between the robot's tube and every organ, by coal (exact ellipsoids).
+#: Polylines are padded to a multiple of this many points, so that a few compiled bound
+#: functions serve every length.
+_BOUND_BLOCK = 8
 
-    coal is asked only about the capsule-organ (or sphere-organ) pairs that can hold the
-    minimum: the pairs are visited in the order of a cheap lower bound on their distance until
-    the bound passes the best exact distance found. The bounds come from the scaled coordinates
-    u = A^-1 R'(p - c) of an organ (centre c, axes R, semi-axes A): a point whose u has norm
-    rho > 1 is at least a_min (rho - 1) from the ellipsoid (the scaling is 1/a_min-Lipschitz),
-    and one with rho < 1 at most a_max (1 - rho) deep in it. The answers are those of coal on
-    every pair (coal's distance is never below the true one, which the bounds are below).
-    """
+
+@lru_cache(maxsize=None)
+def _bound_function(n_organs: int, n_points: int) -> ca.Function:
+    """(P (3, n) points, R (3, 3 K) organ axes, C (3, K) centres, W (3, K) 1 / semi-axes^2,
+    offset) -> (K (n - 1),) lower bounds (m) on the signed distance from each segment between
+    consecutive points to each organ, less offset, organ-minor; -inf where a point is at an
+    organ's centre.
+
+    The bound of a segment is that of a supporting plane of the ellipsoid: E lies behind the
+    tangent plane at any surface point y (outward normal nu), so a segment S has
+    sd(S, E) >= min over S of nu.(p - y) = min over its ends (apart, the plane separates them
+    by that much; overlapping, moving S by that much along nu separates them). The planes
+    tried are those at the radial projections y = x / rho of the two ends, x = R'(p - c) and
+    rho = |x / a|, where nu ~ g = x / a^2 and nu.(x - y) = rho (rho - 1) / |g|: the convexity
+    bound (rho - 1) / |grad rho| of the end itself."""
+    n, k = n_points, n_organs
+    P = ca.SX.sym("P", 3, n)
+    R = ca.SX.sym("R", 3, 3 * k)
+    C = ca.SX.sym("C", 3, k)
+    W = ca.SX.sym("W", 3, k)
+    offset = ca.SX.sym("offset")
+    bounds = [[None] * k for _ in range(n - 1)]
+    for o in range(k):
+        x = [R[:, 3 * o:3 * o + 3].T @ (P[:, j] - C[:, o]) for j in range(n)]
+        g = [x[j] * W[:, o] for j in range(n)]
+        rho = [ca.sqrt(ca.dot(x[j], g[j])) for j in range(n)]
+        norm_g = [ca.norm_2(g[j]) for j in range(n)]
+        plane = [ca.if_else(rho[j] > 1e-6, rho[j] * (rho[j] - 1) / norm_g[j], -ca.inf) for j in range(n)]
+        for j in range(n - 1):
+            dx = x[j + 1] - x[j]
+            from_a = plane[j] + ca.fmin(0, ca.dot(g[j], dx) / norm_g[j])
+            from_b = plane[j + 1] - ca.fmax(0, ca.dot(g[j + 1], dx) / norm_g[j + 1])
+            bounds[j][o] = ca.fmax(ca.if_else(rho[j] > 1e-6, from_a, -ca.inf),
+                                   ca.if_else(rho[j + 1] > 1e-6, from_b, -ca.inf)) - offset
+    flat = [b for row in bounds for b in row]
+    return ca.Function("segment_bounds", [P, R, C, W, offset], [ca.vertcat(ca.SX(0, 1), *flat)])
+
+
+class ClearanceModel:
+    """Signed clearances between the robot's tube and every organ, by coal (exact ellipsoids)."""
 
     #: Subtracted from every bound (m), against the round-off in computing it.
     BOUND_SLACK = 1e-9
@@ -120,62 +159,56 @@ class ClearanceModel:
         self.obstacles = obstacles
         self.radius = radius
         self._objects = [o.coal_object() for o in obstacles]
-        frames = np.array([o.matrix for o in obstacles]).reshape(-1, 3, 3)
         axes = np.array([o.semi_axes for o in obstacles]).reshape(-1, 3)
-        centers = np.array([o.center for o in obstacles]).reshape(-1, 3)
-        # u of every organ in one product: u_k = p @ W_k - c_k @ W_k, W_k = R_k A_k^-1
-        scaled = frames / axes[:, None, :]
-        self._scale = np.concatenate(list(scaled), axis=1) if obstacles else np.zeros((3, 0))
-        self._offset = np.einsum("kj,kji->ki", centers, scaled).ravel()
-        self._a_min = axes.min(axis=1)
-        self._a_max = axes.max(axis=1)
+        # the bound functions' inputs R, C and W (see _bound_function), flat in CasADi's
+        # column-major order
+        self._organs = (np.array([o.matrix.T for o in obstacles]).ravel(),
+                        np.array([o.center for o in obstacles]).ravel(), (1.0 / axes ** 2).ravel())
+        # the bound functions (compiled.Buffered) and their padded point arrays, by length
+        self._bounds: dict[int, tuple[Buffered, np.ndarray]] = {}
 
-    def _scaled(self, points: np.ndarray) -> np.ndarray:
-        """(S, K, 3) scaled coordinates of ``points`` (S, 3) for every organ."""
-        return (points @ self._scale - self._offset).reshape(len(points), -1, 3)
-
-    def _point_bound(self, rho: np.ndarray) -> np.ndarray:
-        """Lower bound (m) on the signed distance from points to the organs, from rho (..., K)."""
-        return np.where(rho >= 1, self._a_min * (rho - 1), self._a_max * (rho - 1)) - self.BOUND_SLACK
+    def _segment_bounds(self, points: np.ndarray) -> np.ndarray:
+        """(S - 1, K) lower bounds (m) on the signed distance from the tube around each
+        segment of ``points`` (S, 3) to each organ (see _bound_function); a view into a buffer
+        that the next call overwrites."""
+        n = len(points)
+        size = -(-n // _BOUND_BLOCK) * _BOUND_BLOCK
+        if size not in self._bounds:
+            self._bounds[size] = (Buffered(_bound_function(len(self._objects), size)), np.empty((size, 3)))
+        fun, padded = self._bounds[size]
+        padded[:n] = points
+        padded[n:] = points[-1]  # zero-length segments, cut off below
+        bound = fun(padded, *self._organs, self.BOUND_SLACK + self.radius)[0]
+        return bound[:(n - 1) * len(self._objects)].reshape(n - 1, -1)
 
     def minimum(self, points: np.ndarray) -> float:
         """Smallest signed distance (m) between the tube around the polyline ``points`` (S, 3)
         and any organ; +inf with fewer than two points or no organs: the smallest of
         :meth:`segments`, for a fraction of the coal calls.
 
-        A capsule's bound is its segment's, less the radius. A segment that stays out of the
-        ellipsoid (its nearest point to the centre in u has rho_min > 1) is at least
-        a_min (rho_min - 1) from it. For one that enters it, the bound of its midpoint less its
-        half-length (moving the segment by that much more than the midpoint's depth, along the
-        normal at the nearest surface point, separates it).
+        Exact (coal) but only for the capsule-organ pairs that can hold the minimum: the
+        pairs are visited in the order of a cheap lower bound until the bound passes the best
+        exact distance found. A pair's bound is that of a supporting plane of the organ
+        (_bound_function) less the body radius; it is below the true distance, and coal's
+        distances are not (separation by GJK from above, penetration depth by EPA from
+        within), so the answer is coal's on every pair.
         """
         if len(points) < 2 or not self._objects:
             return float("inf")
-        a, b = points[:-1], points[1:]
-        u = self._scaled(points)
-        ua, du = u[:-1], u[1:] - u[:-1]
-        dd = np.einsum("nki,nki->nk", du, du)
-        t = np.clip(np.divide(-np.einsum("nki,nki->nk", ua, du), dd, out=np.zeros_like(dd), where=dd > 0),
-                    0.0, 1.0)
-        near = ua + t[..., None] * du
-        rho_min = np.sqrt(np.einsum("nki,nki->nk", near, near))
-        um = ua + 0.5 * du
-        rho_mid = np.sqrt(np.einsum("nki,nki->nk", um, um))
-        half = np.linalg.norm(b - a, axis=1) / 2
-        bound = np.where(rho_min > 1, self._a_min * (rho_min - 1) - self.BOUND_SLACK,
-                         self._point_bound(rho_mid) - half[:, None]) - self.radius
-        flat = bound.ravel()
-        order = np.argsort(flat)
-        n_obstacles = len(self._objects)
+        bound = self._segment_bounds(points).ravel()
+        order = np.argsort(bound)
+        n_organs = len(self._objects)
         best = float("inf")
-        for pair, low in zip(order.tolist(), flat[order].tolist()):
+        for pair, low in zip(order.tolist(), bound[order].tolist()):
             if low >= best:
                 break
-            i, k = divmod(pair, n_obstacles)
-            length = 2 * half[i]
-            tf = coal.Transform3s(_z_to(b[i] - a[i], length), (a[i] + b[i]) / 2)
-            g, t_obstacle = self._objects[k]
-            best = min(best, _distance(g, t_obstacle, coal.Capsule(self.radius, length), tf))
+            i, k = divmod(pair, n_organs)
+            a, b = points[i], points[i + 1]
+            d0, d1, d2 = (b - a).tolist()
+            length = math.sqrt((d0 * d0 + d1 * d1) + d2 * d2)  # as np.linalg.norm(..., axis=1)
+            tf = coal.Transform3s(_z_to(b - a, length), (a + b) / 2)
+            g, t = self._objects[k]
+            best = min(best, _distance(g, t, coal.Capsule(self.radius, length), tf))
         return best
 
     def segments(self, points: np.ndarray) -> np.ndarray:
@@ -194,23 +227,10 @@ class ClearanceModel:
         return out
 
     def points(self, points: np.ndarray) -> np.ndarray:
-        """(S,) signed distance (m) of a sphere of the body radius at each point (S, 3) to any
-        organ (+inf with no organs)."""
-        points = np.asarray(points, float).reshape(-1, 3)
+        """(S,) signed distance (m) of a sphere of the body radius at each point to any organ."""
         out = np.full(len(points), np.inf)
-        if not self._objects or not len(points):
-            return out
-        u = self._scaled(points)
-        bound = self._point_bound(np.sqrt(np.einsum("nki,nki->nk", u, u))) - self.radius
-        order = np.argsort(bound, axis=1)
         sphere = coal.Sphere(self.radius)
-        for i, (ks, lows) in enumerate(zip(order.tolist(), np.take_along_axis(bound, order, 1).tolist())):
-            tf = _translation(points[i])
-            best = float("inf")
-            for k, low in zip(ks, lows):
-                if low >= best:
-                    break
-                g, t = self._objects[k]
-                best = min(best, _distance(g, t, sphere, tf))
-            out[i] = best
+        for i, p in enumerate(points):
+            tf = _translation(np.asarray(p, float))
+            out[i] = min((_distance(g, t, sphere, tf) for g, t in self._objects), default=np.inf)
         return out
