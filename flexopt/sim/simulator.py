@@ -174,6 +174,7 @@ class Simulation:
         self.ctrl.reset(self.q)
         self.clearance = ClearanceModel(problem.obstacles, robot.radius)
         self.sampler = BackboneSampler(robot)
+        self._length_idx, self._bending_idx = robot.length_indices, robot.bending_indices
         self.m = float(robot.n_modules)
         self.tip = robot.point(self.q, self.m)
         self.rows: dict[str, list] = {k: [] for k in self.COLUMNS}
@@ -221,8 +222,8 @@ class Simulation:
                 self._next_segment(self.reference)
             return
         if self._path is None:
-            self._path = (segment_path(segment, self.reference, self.clearance, self.problem.source,
-                                       f"tip_path[{index}]"), None)
+            self._path = (_remember_last(segment_path(segment, self.reference, self.clearance,
+                                                      self.problem.source, f"tip_path[{index}]")), None)
         path, dt = self._path[0], self.problem.dt
         self.advance(path(self.k * dt), path((self.k + 1) * dt), index)
         self.k += 1
@@ -254,17 +255,16 @@ class Simulation:
         self.t += dt
         body = self.sampler(q)
         point_clear = np.full(3, np.nan)
-        if np.any(body.track_inside):
+        if body.track_inside.any():
             point_clear[body.track_inside] = self.clearance.points(body.track[body.track_inside])
         self.tip = body.points[-1]
-        row = dict(t=self.t, q=q.copy(), tip=self.tip, tip_ref=ref_next, backbone=body.points,
-                   backbone_s=body.s, module_lengths=q[robot.length_indices], bending=robot.bending_angles(q),
-                   phase=phase, clearance=self.clearance.minimum(body.inside), point_clearance=point_clear,
-                   trocar_error=body.trocar_error, step_time=step.time_s, limit_request=request,
-                   tip_scaled=step.scaled, trocar_relaxed=step.trocar_relaxed,
-                   tube_slack=step.tube_slack, status=step.status)
-        for key, value in row.items():
-            self.rows[key].append(value)
+        bending = np.hypot(q[self._bending_idx[:, 0]], q[self._bending_idx[:, 1]])  # robot.bending_angles
+        row = (self.t, q.copy(), self.tip, ref_next, body.points, body.s, q[self._length_idx], bending,
+               phase, self.clearance.minimum(body.inside), point_clear, body.trocar_error, step.time_s,
+               request, step.scaled, step.trocar_relaxed, step.tube_slack, step.status)
+        rows = self.rows
+        for key, value in zip(self.COLUMNS, row):
+            rows[key].append(value)
 
     def _begin_retraction(self) -> RetractionState:
         """Align the tip with the learned path (ALIGN s), then drive it back along it until the
@@ -281,7 +281,7 @@ class Simulation:
         """One step of the retraction in progress; its result once it is over, else None."""
         r, dt = self.retraction_state, self.problem.dt
         if self._path is None:
-            path = learned_path(self.robot, self.ctrl, r.q0, r.mixture)
+            path = _remember_last(learned_path(self.robot, self.ctrl, r.q0, r.mixture))
             self._path = (path, path(r.distance0))
         path, goal = self._path
         if r.k < int(round(self.ALIGN / dt)):
@@ -304,6 +304,18 @@ class Simulation:
         self._path = None
         return {"done": bool(done), "success": bool(done and (min_clear is None or min_clear >= 0)),
                 "min_clearance": min_clear, "duration": r.k * dt}
+
+
+def _remember_last(path: Callable[[float], np.ndarray]) -> Callable[[float], np.ndarray]:
+    """``path`` with its last value kept: a step asks for the reference at the start of its
+    interval, which the step before asked for at the end of its own."""
+    last: list[Any] = [None, None]
+
+    def remembered(x: float) -> np.ndarray:
+        if x != last[0]:
+            last[:] = x, path(x)
+        return last[1]
+    return remembered
 
 
 def simulate(problem: Problem, controller: str = "qp",
