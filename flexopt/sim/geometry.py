@@ -159,6 +159,7 @@ class ClearanceModel:
         self.obstacles = obstacles
         self.radius = radius
         self._objects = [o.coal_object() for o in obstacles]
+        self._sphere = coal.Sphere(radius)
         axes = np.array([o.semi_axes for o in obstacles]).reshape(-1, 3)
         # the bound functions' inputs R, C and W (see _bound_function), flat in CasADi's
         # column-major order
@@ -229,8 +230,7 @@ class ClearanceModel:
     def points(self, points: np.ndarray) -> np.ndarray:
         """(S,) signed distance (m) of a sphere of the body radius at each point to any organ."""
         out = np.full(len(points), np.inf)
-        sphere = coal.Sphere(self.radius)
         for i, p in enumerate(points):
             tf = _translation(np.asarray(p, float))
-            out[i] = min((_distance(g, t, sphere, tf) for g, t in self._objects), default=np.inf)
+            out[i] = min([_distance(g, t, self._sphere, tf) for g, t in self._objects], default=np.inf)
         return out

@@ -8,6 +8,7 @@ until the whole body is out through the trocar. Units: m, rad, s.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any, Callable, Mapping
@@ -84,21 +85,28 @@ class BackboneSampler:
         s = np.concatenate([s_shaft, s_fixed[:n]])
         first = int(np.searchsorted(s, 0.0))  # s increases along the body: s >= 0 from here on
         if crossing:
-            port = port.copy()
-            trocar_error = float(np.linalg.norm(port))
+            trocar_error = math.sqrt(port.dot(port))  # np.linalg.norm's own formula
         else:  # the rigid shaft crosses the port at the trocar point, or nothing does
-            port, trocar_error = np.zeros(3), 0.0
-        if 0 < first < len(s) and s[first] > 0:
-            inside = np.vstack([port, points[first:]])  # start exactly at the port crossing
+            port, trocar_error = _ORIGIN, 0.0
+        if 0 < first < len(s) and s[first] > 0:  # start exactly at the port crossing
+            inside = np.empty((len(s) - first + 1, 3))
+            inside[0] = port
+            inside[1:] = points[first:]
         else:
             inside = points[first:]
         return BodySample(points, s, inside, pts[n:].copy(), s_fixed[n:] >= 0, trocar_error)
 
 
+_ORIGIN = np.zeros(3)
+
+
 def _carrier_axis(q: np.ndarray) -> np.ndarray:
-    """Robot.carrier_axis(q) without the argument check, by the same operations."""
+    """Robot.carrier_axis(q) without the argument check, by the same operations (np.sinc's
+    included: it costs more than the rest on a scalar)."""
     angle = float(np.hypot(q[0], q[1]))
-    sinc = np.sinc(angle / np.pi)
+    x = angle / np.pi
+    y = np.pi * (x if x != 0 else 1e-20)
+    sinc = np.sin(y) / y
     return np.array([sinc * q[1], -sinc * q[0], np.cos(angle)])
 
 
