@@ -130,6 +130,18 @@ def test_pruned_minimum_equals_every_pair_also_in_penetration():
     assert 5 < sum(penetrating) < 55  # the draw has both cases
 
 
+def test_clearance_minimum_is_safe_to_share_between_threads():
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(2)
+    model = ClearanceModel(_elongated_organs(rng), 0.004)
+    lines = [np.cumsum(rng.normal(0, 0.003, (n, 3)), axis=0) + [0.0, 0.0, 0.05] for n in range(2, 30)]
+    alone = [model.minimum(p) for p in lines]
+    with ThreadPoolExecutor(4) as pool:
+        shared = list(pool.map(lambda _: [model.minimum(p) for p in lines], range(8)))
+    assert all(r == alone for r in shared)
+
+
 def test_surgeon_paths_start_and_end_where_they_should():
     problem = problem_from_dict(SMALL)
     clearance = ClearanceModel(problem.obstacles, problem.robot.radius)

@@ -10,6 +10,7 @@ and an estimate deeper in (5 % off at the centre of a sphere).
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -165,8 +166,9 @@ class ClearanceModel:
         # column-major order
         self._organs = (np.array([o.matrix.T for o in obstacles]).ravel(),
                         np.array([o.center for o in obstacles]).ravel(), (1.0 / axes ** 2).ravel())
-        # the bound functions (compiled.Buffered) and their padded point arrays, by length
-        self._bounds: dict[int, tuple[Buffered, np.ndarray]] = {}
+        # the bound functions (compiled.Buffered) and their padded point arrays by length, per
+        # thread: buffers are not to be shared
+        self._local = threading.local()
 
     def _segment_bounds(self, points: np.ndarray) -> np.ndarray:
         """(S - 1, K) lower bounds (m) on the signed distance from the tube around each
@@ -174,9 +176,10 @@ class ClearanceModel:
         that the next call overwrites."""
         n = len(points)
         size = -(-n // _BOUND_BLOCK) * _BOUND_BLOCK
-        if size not in self._bounds:
-            self._bounds[size] = (Buffered(_bound_function(len(self._objects), size)), np.empty((size, 3)))
-        fun, padded = self._bounds[size]
+        cache = self._local.__dict__
+        if size not in cache:
+            cache[size] = (Buffered(_bound_function(len(self._objects), size)), np.empty((size, 3)))
+        fun, padded = cache[size]
         padded[:n] = points
         padded[n:] = points[-1]  # zero-length segments, cut off below
         bound = fun(padded, *self._organs, self.BOUND_SLACK + self.radius)[0]

@@ -42,7 +42,7 @@ class BackboneSampler:
     axis from L0 outside the port (or behind the base, when it is outside) up to the base, then
     every module at a fixed number of samples; spacing <= radius / 2, last sample = tip.
     One buffered compiled call evaluates them with the base, middle and tip points and the point
-    of the body at the port."""
+    of the body at the port (its buffers make a sampler one thread's)."""
 
     def __init__(self, robot: Robot):
         self.robot = robot
