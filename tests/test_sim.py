@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import coal
 import numpy as np
 import pytest
 import yaml
@@ -13,7 +14,7 @@ import yaml
 import flexopt
 from flexopt.sim import available_problems, load_problem, problem_from_dict, simulate
 from flexopt.sim.compare import compare, format_table
-from flexopt.sim.geometry import ClearanceModel, Obstacle, point_distance
+from flexopt.sim.geometry import ClearanceModel, Obstacle, _distance, _z_to, point_distance
 from flexopt.sim.metrics import run_metrics, write_run
 from flexopt.sim.surgeon import random_targets, segment_path
 
@@ -101,6 +102,44 @@ def test_branch_and_bound_minimum_equals_all_pairs():
         pts = np.cumsum(rng.normal(0, 0.004, (30, 3)), axis=0) + rng.uniform([-0.02, -0.03, 0.05],
                                                                            [0.1, 0.03, 0.2])
         assert model.minimum(pts) == pytest.approx(model.segments(pts).min(), abs=1e-12)
+
+
+def _elongated_organs(rng) -> tuple[Obstacle, ...]:
+    # long, thin, turned ellipsoids: where a_min / a_max is small the bounds are loosest
+    return tuple(Obstacle(tuple(rng.uniform([-0.02, -0.02, 0.04], [0.02, 0.02, 0.08])),
+                          tuple(rng.uniform([0.004, 0.008, 0.02], [0.01, 0.02, 0.06])),
+                          tuple(rng.uniform(-np.pi, np.pi, 3))) for _ in range(3))
+
+
+def test_pruned_minimum_equals_every_pair_also_in_penetration():
+    rng = np.random.default_rng(1)
+    penetrating = []
+    for trial in range(60):
+        model = ClearanceModel(_elongated_organs(rng), 0.004)
+        n = 2 + trial % 39  # every padded length of the bound functions
+        pts = np.cumsum(rng.normal(0, 0.003, (n, 3)), axis=0) + rng.uniform([-0.02, -0.02, 0.03],
+                                                                           [0.02, 0.02, 0.08])
+        if trial == 0:
+            pts[1] = model.obstacles[0].center  # where the bounds have no plane to offer
+        every_pair = min(_distance(g, t, coal.Capsule(model.radius, float(np.linalg.norm(b - a))),
+                                   coal.Transform3s(_z_to(b - a, float(np.linalg.norm(b - a))), (a + b) / 2))
+                         for a, b in zip(pts[:-1], pts[1:]) for g, t in model._objects)
+        penetrating.append(every_pair < 0)
+        assert model.minimum(pts) == pytest.approx(every_pair, abs=1e-12)
+        assert model.minimum(pts) == pytest.approx(model.segments(pts).min(), abs=1e-12)
+    assert 5 < sum(penetrating) < 55  # the draw has both cases
+
+
+def test_clearance_minimum_is_safe_to_share_between_threads():
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(2)
+    model = ClearanceModel(_elongated_organs(rng), 0.004)
+    lines = [np.cumsum(rng.normal(0, 0.003, (n, 3)), axis=0) + [0.0, 0.0, 0.05] for n in range(2, 30)]
+    alone = [model.minimum(p) for p in lines]
+    with ThreadPoolExecutor(4) as pool:
+        shared = list(pool.map(lambda _: [model.minimum(p) for p in lines], range(8)))
+    assert all(r == alone for r in shared)
 
 
 def test_surgeon_paths_start_and_end_where_they_should():

@@ -9,13 +9,18 @@ and an estimate deeper in (5 % off at the centre of a sphere).
 """
 from __future__ import annotations
 
+import math
+import threading
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
+import casadi as ca
 import coal
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..compiled import Buffered
 from ..errors import ConfigError
 from ..validation import check_keys, real, vector
 
@@ -80,60 +85,132 @@ def _translation(p: np.ndarray) -> coal.Transform3s:
     return tf
 
 
+_EYE = np.eye(3)
+
+
 def _z_to(axis: np.ndarray, length: float) -> np.ndarray:
     """A rotation taking e_z to the direction of ``axis`` (a capsule lies along its local z)."""
     if length < 1e-12:
         return np.eye(3)
-    u = axis / length
-    c = u[2]
+    u0, u1, c = (axis / length).tolist()
     if c < -1 + 1e-12:
         return np.diag([1.0, -1.0, -1.0])
-    k = np.array([[0.0, 0.0, u[0]], [0.0, 0.0, u[1]], [-u[0], -u[1], 0.0]])  # skew(e_z x u)
-    return np.eye(3) + k + k @ k / (1 + c)
+    k = np.array([[0.0, 0.0, u0], [0.0, 0.0, u1], [-u0, -u1, 0.0]])  # skew(e_z x u)
+    return _EYE + k + k @ k / (1 + c)
+
+
+# A request only holds settings and can be shared; a result keeps what earlier calls found and
+# changes the answer of the next one, so each call gets a fresh result.
+_REQUEST = coal.DistanceRequest()
 
 
 def _distance(g1, t1, g2, t2) -> float:
-    return float(coal.distance(g1, t1, g2, t2, coal.DistanceRequest(), coal.DistanceResult()))
+    return float(coal.distance(g1, t1, g2, t2, _REQUEST, coal.DistanceResult()))
+
+
+#: Polylines are padded to a multiple of this many points, so that a few compiled bound
+#: functions serve every length.
+_BOUND_BLOCK = 8
+
+
+@lru_cache(maxsize=None)
+def _bound_function(n_organs: int, n_points: int) -> ca.Function:
+    """(P (3, n) points, R (3, 3 K) organ axes, C (3, K) centres, W (3, K) 1 / semi-axes^2,
+    offset) -> (K (n - 1),) lower bounds (m) on the signed distance from each segment between
+    consecutive points to each organ, less offset, organ-minor; -inf where a point is at an
+    organ's centre.
+
+    The bound of a segment is that of a supporting plane of the ellipsoid: E lies behind the
+    tangent plane at any surface point y (outward normal nu), so a segment S has
+    sd(S, E) >= min over S of nu.(p - y) = min over its ends (apart, the plane separates them
+    by that much; overlapping, moving S by that much along nu separates them). The planes
+    tried are those at the radial projections y = x / rho of the two ends, x = R'(p - c) and
+    rho = |x / a|, where nu ~ g = x / a^2 and nu.(x - y) = rho (rho - 1) / |g|: the convexity
+    bound (rho - 1) / |grad rho| of the end itself."""
+    n, k = n_points, n_organs
+    P = ca.SX.sym("P", 3, n)
+    R = ca.SX.sym("R", 3, 3 * k)
+    C = ca.SX.sym("C", 3, k)
+    W = ca.SX.sym("W", 3, k)
+    offset = ca.SX.sym("offset")
+    bounds = [[None] * k for _ in range(n - 1)]
+    for o in range(k):
+        x = [R[:, 3 * o:3 * o + 3].T @ (P[:, j] - C[:, o]) for j in range(n)]
+        g = [x[j] * W[:, o] for j in range(n)]
+        rho = [ca.sqrt(ca.dot(x[j], g[j])) for j in range(n)]
+        norm_g = [ca.norm_2(g[j]) for j in range(n)]
+        plane = [ca.if_else(rho[j] > 1e-6, rho[j] * (rho[j] - 1) / norm_g[j], -ca.inf) for j in range(n)]
+        for j in range(n - 1):
+            dx = x[j + 1] - x[j]
+            from_a = plane[j] + ca.fmin(0, ca.dot(g[j], dx) / norm_g[j])
+            from_b = plane[j + 1] - ca.fmax(0, ca.dot(g[j + 1], dx) / norm_g[j + 1])
+            bounds[j][o] = ca.fmax(ca.if_else(rho[j] > 1e-6, from_a, -ca.inf),
+                                   ca.if_else(rho[j + 1] > 1e-6, from_b, -ca.inf)) - offset
+    flat = [b for row in bounds for b in row]
+    return ca.Function("segment_bounds", [P, R, C, W, offset], [ca.vertcat(ca.SX(0, 1), *flat)])
 
 
 class ClearanceModel:
     """Signed clearances between the robot's tube and every organ, by coal (exact ellipsoids)."""
 
+    #: Subtracted from every bound (m), against the round-off in computing it.
+    BOUND_SLACK = 1e-9
+
     def __init__(self, obstacles: tuple[Obstacle, ...], radius: float):
         self.obstacles = obstacles
         self.radius = radius
         self._objects = [o.coal_object() for o in obstacles]
-        self._centers = np.array([o.center for o in obstacles]).reshape(-1, 3)
-        self._frames = np.array([o.matrix for o in obstacles]).reshape(-1, 3, 3)
-        self._axes = np.array([o.semi_axes for o in obstacles]).reshape(-1, 3)
+        self._sphere = coal.Sphere(radius)
+        axes = np.array([o.semi_axes for o in obstacles]).reshape(-1, 3)
+        # the bound functions' inputs R, C and W (see _bound_function), flat in CasADi's
+        # column-major order
+        self._organs = (np.array([o.matrix.T for o in obstacles]).ravel(),
+                        np.array([o.center for o in obstacles]).ravel(), (1.0 / axes ** 2).ravel())
+        # the bound functions (compiled.Buffered) and their padded point arrays by length, per
+        # thread: buffers are not to be shared
+        self._local = threading.local()
+
+    def _segment_bounds(self, points: np.ndarray) -> np.ndarray:
+        """(S - 1, K) lower bounds (m) on the signed distance from the tube around each
+        segment of ``points`` (S, 3) to each organ (see _bound_function); a view into a buffer
+        that the next call overwrites."""
+        n = len(points)
+        size = -(-n // _BOUND_BLOCK) * _BOUND_BLOCK
+        cache = self._local.__dict__
+        if size not in cache:
+            cache[size] = (Buffered(_bound_function(len(self._objects), size)), np.empty((size, 3)))
+        fun, padded = cache[size]
+        padded[:n] = points
+        padded[n:] = points[-1]  # zero-length segments, cut off below
+        bound = fun(padded, *self._organs, self.BOUND_SLACK + self.radius)[0]
+        return bound[:(n - 1) * len(self._objects)].reshape(n - 1, -1)
 
     def minimum(self, points: np.ndarray) -> float:
         """Smallest signed distance (m) between the tube around the polyline ``points`` (S, 3)
-        and any organ; +inf with fewer than two points or no organs.
+        and any organ; +inf with fewer than two points or no organs: the smallest of
+        :meth:`segments`, for a fraction of the coal calls.
 
         Exact (coal) but only for the capsule-organ pairs that can hold the minimum: the
         pairs are visited in the order of a cheap lower bound until the bound passes the best
-        exact distance found. The bound: a point whose scaled coordinates u = A^-1 R'(p - c)
-        have norm rho > 1 is at least a_min (rho - 1) from the ellipsoid (the scaling is
-        1/a_min-Lipschitz), and one with rho < 1 at most a_max (1 - rho) deep in it; less the
-        capsule's half-length and radius.
+        exact distance found. A pair's bound is that of a supporting plane of the organ
+        (_bound_function) less the body radius; it is below the true distance, and coal's
+        distances are not (separation by GJK from above, penetration depth by EPA from
+        within), so the answer is coal's on every pair.
         """
         if len(points) < 2 or not self._objects:
             return float("inf")
-        a, b = points[:-1], points[1:]
-        mid = (a + b) / 2
-        half = np.linalg.norm(b - a, axis=1) / 2
-        local = np.einsum("kji,nkj->nki", self._frames, mid[:, None, :] - self._centers[None])
-        rho = np.linalg.norm(local / self._axes[None], axis=2)
-        scale = np.where(rho >= 1, self._axes.min(axis=1)[None], self._axes.max(axis=1)[None])
-        bound = scale * (rho - 1) - half[:, None] - self.radius
+        bound = self._segment_bounds(points).ravel()
+        order = np.argsort(bound)
+        n_organs = len(self._objects)
         best = float("inf")
-        for flat in np.argsort(bound, axis=None):
-            i, k = np.unravel_index(flat, bound.shape)
-            if bound[i, k] >= best:
+        for pair, low in zip(order.tolist(), bound[order].tolist()):
+            if low >= best:
                 break
-            length = 2 * half[i]
-            tf = coal.Transform3s(_z_to(b[i] - a[i], length), mid[i])
+            i, k = divmod(pair, n_organs)
+            a, b = points[i], points[i + 1]
+            d0, d1, d2 = (b - a).tolist()
+            length = math.sqrt((d0 * d0 + d1 * d1) + d2 * d2)  # as np.linalg.norm(..., axis=1)
+            tf = coal.Transform3s(_z_to(b - a, length), (a + b) / 2)
             g, t = self._objects[k]
             best = min(best, _distance(g, t, coal.Capsule(self.radius, length), tf))
         return best
@@ -156,8 +233,7 @@ class ClearanceModel:
     def points(self, points: np.ndarray) -> np.ndarray:
         """(S,) signed distance (m) of a sphere of the body radius at each point to any organ."""
         out = np.full(len(points), np.inf)
-        sphere = coal.Sphere(self.radius)
         for i, p in enumerate(points):
             tf = _translation(np.asarray(p, float))
-            out[i] = min((_distance(g, t, sphere, tf) for g, t in self._objects), default=np.inf)
+            out[i] = min([_distance(g, t, self._sphere, tf) for g, t in self._objects], default=np.inf)
         return out

@@ -8,25 +8,41 @@ until the whole body is out through the trocar. Units: m, rad, s.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, Callable, Mapping
 
+import casadi as ca
 import numpy as np
 
 from ..control import ControllerSettings, make_controller
 from ..control.limits import limit_violation, project_to_limits
 from ..learning import gmr, lqr_track
-from ..robot import Robot
+from ..compiled import Buffered
+from ..robot import Robot, pcc
 from .geometry import ClearanceModel
 from .problem import Problem
 from .surgeon import min_jerk, segment_path, tip_command
+
+
+@lru_cache(maxsize=64)
+def _sample_function(n_modules: int, sigma: tuple[float, ...]) -> ca.Function:
+    """(q, sigma_port) -> (P (3, n) at the fixed body indices ``sigma``, the point at
+    sigma_port): the expressions of Robot.fixed_points and Robot.point, so the same numbers, in
+    one compiled call instead of two (one of them through CasADi's slow generic call path)."""
+    q = ca.SX.sym("q", 3 + 3 * n_modules)
+    s = ca.SX.sym("sigma")
+    points = pcc.build_points_function(n_modules, sigma)(q)
+    return ca.Function("samples", [q, s], [points, pcc.frame_expr(q, s, n_modules)[1]])
 
 
 class BackboneSampler:
     """Backbone samples with a fixed count S (for stacking over time): a stretch of the carrier
     axis from L0 outside the port (or behind the base, when it is outside) up to the base, then
     every module at a fixed number of samples; spacing <= radius / 2, last sample = tip.
-    One buffered compiled call evaluates them with the base, middle and tip points."""
+    One buffered compiled call evaluates them with the base, middle and tip points and the point
+    of the body at the port (its buffers make a sampler one thread's)."""
 
     def __init__(self, robot: Robot):
         self.robot = robot
@@ -43,28 +59,55 @@ class BackboneSampler:
         # Robot.distance_from_trocar), U the fraction of each module before the index
         self._fraction = np.clip(fixed[:, None] - np.arange(m)[None, :], 0.0, 1.0)
         self.size = self.n_shaft + len(self.sigma)
+        self._lengths = robot.length_indices
+        self._module_ends = np.arange(m + 1.0)
+        self._shaft_steps = np.arange(float(self.n_shaft))
+        self._samples = Buffered(_sample_function(m, self._fixed))
 
     def __call__(self, q: np.ndarray) -> "BodySample":
-        robot = self.robot
-        tip_distance = q[2] + q[robot.length_indices].sum()
-        crossing = q[2] < 0 < tip_distance
-        pts = robot.fixed_points(q, self._fixed)
-        port = robot.point(q, float(robot.sigma_at_distance(q, 0.0))) if crossing else np.zeros(3)
-        n = len(self.sigma)
-        s_fixed = q[2] + self._fraction @ q[robot.length_indices]
-        s_body = s_fixed[:n]
-        s_shaft = np.linspace(min(0.0, q[2]) - robot.rest_length, q[2], self.n_shaft + 1)[:-1]
-        shaft = s_shaft[:, None] * robot.carrier_axis(q)[None]
-        points = np.vstack([shaft, pts[:n]])
-        s = np.concatenate([s_shaft, s_body])
-        keep = s >= 0
-        if not np.any(keep):
-            inside = np.zeros((0, 3))
-        elif s[np.argmax(keep)] > 0 and np.argmax(keep) > 0:
-            inside = np.vstack([port, points[keep]])  # start exactly at the port crossing
+        """The body at q, a finite (n_dof,) configuration within the limits (not checked)."""
+        robot, n, n_shaft = self.robot, len(self.sigma), self.n_shaft
+        insertion = q[2]
+        lengths = q[self._lengths]
+        crossing = insertion < 0 < insertion + lengths.sum()
+        # the port's body index, as Robot.sigma_at_distance(q, 0.0)
+        port_sigma = float(np.interp(0.0, insertion + np.concatenate([[0.0], np.cumsum(lengths)]),
+                                     self._module_ends)) if crossing else 0.0
+        pts, port = self._samples(q, port_sigma)
+        pts = pts.reshape(-1, 3)
+        s_fixed = insertion + self._fraction @ lengths
+        # np.linspace(start, insertion, n_shaft + 1)[:-1], by its own arithmetic
+        start = min(0.0, insertion) - robot.rest_length
+        s_shaft = self._shaft_steps * ((insertion - start) / n_shaft) + start
+        points = np.empty((self.size, 3))
+        np.multiply(s_shaft[:, None], _carrier_axis(q), out=points[:n_shaft])
+        points[n_shaft:] = pts[:n]
+        s = np.concatenate([s_shaft, s_fixed[:n]])
+        first = int(np.searchsorted(s, 0.0))  # s increases along the body: s >= 0 from here on
+        if crossing:
+            trocar_error = math.sqrt(port.dot(port))  # np.linalg.norm's own formula
+        else:  # the rigid shaft crosses the port at the trocar point, or nothing does
+            port, trocar_error = _ORIGIN, 0.0
+        if 0 < first < len(s) and s[first] > 0:  # start exactly at the port crossing
+            inside = np.empty((len(s) - first + 1, 3))
+            inside[0] = port
+            inside[1:] = points[first:]
         else:
-            inside = points[keep]
-        return BodySample(points, s, inside, pts[n:], s_fixed[n:] >= 0, float(np.linalg.norm(port)))
+            inside = points[first:]
+        return BodySample(points, s, inside, pts[n:].copy(), s_fixed[n:] >= 0, trocar_error)
+
+
+_ORIGIN = np.zeros(3)
+
+
+def _carrier_axis(q: np.ndarray) -> np.ndarray:
+    """Robot.carrier_axis(q) without the argument check, by the same operations (np.sinc's
+    included: it costs more than the rest on a scalar)."""
+    angle = float(np.hypot(q[0], q[1]))
+    x = angle / np.pi
+    y = np.pi * (x if x != 0 else 1e-20)
+    sinc = np.sin(y) / y
+    return np.array([sinc * q[1], -sinc * q[0], np.cos(angle)])
 
 
 @dataclass
@@ -139,6 +182,7 @@ class Simulation:
         self.ctrl.reset(self.q)
         self.clearance = ClearanceModel(problem.obstacles, robot.radius)
         self.sampler = BackboneSampler(robot)
+        self._length_idx, self._bending_idx = robot.length_indices, robot.bending_indices
         self.m = float(robot.n_modules)
         self.tip = robot.point(self.q, self.m)
         self.rows: dict[str, list] = {k: [] for k in self.COLUMNS}
@@ -186,8 +230,8 @@ class Simulation:
                 self._next_segment(self.reference)
             return
         if self._path is None:
-            self._path = (segment_path(segment, self.reference, self.clearance, self.problem.source,
-                                       f"tip_path[{index}]"), None)
+            self._path = (_remember_last(segment_path(segment, self.reference, self.clearance,
+                                                      self.problem.source, f"tip_path[{index}]")), None)
         path, dt = self._path[0], self.problem.dt
         self.advance(path(self.k * dt), path((self.k + 1) * dt), index)
         self.k += 1
@@ -219,17 +263,16 @@ class Simulation:
         self.t += dt
         body = self.sampler(q)
         point_clear = np.full(3, np.nan)
-        if np.any(body.track_inside):
+        if body.track_inside.any():
             point_clear[body.track_inside] = self.clearance.points(body.track[body.track_inside])
         self.tip = body.points[-1]
-        row = dict(t=self.t, q=q.copy(), tip=self.tip, tip_ref=ref_next, backbone=body.points,
-                   backbone_s=body.s, module_lengths=q[robot.length_indices], bending=robot.bending_angles(q),
-                   phase=phase, clearance=self.clearance.minimum(body.inside), point_clearance=point_clear,
-                   trocar_error=body.trocar_error, step_time=step.time_s, limit_request=request,
-                   tip_scaled=step.scaled, trocar_relaxed=step.trocar_relaxed,
-                   tube_slack=step.tube_slack, status=step.status)
-        for key, value in row.items():
-            self.rows[key].append(value)
+        bending = np.hypot(q[self._bending_idx[:, 0]], q[self._bending_idx[:, 1]])  # robot.bending_angles
+        row = (self.t, q.copy(), self.tip, ref_next, body.points, body.s, q[self._length_idx], bending,
+               phase, self.clearance.minimum(body.inside), point_clear, body.trocar_error, step.time_s,
+               request, step.scaled, step.trocar_relaxed, step.tube_slack, step.status)
+        rows = self.rows
+        for key, value in zip(self.COLUMNS, row):
+            rows[key].append(value)
 
     def _begin_retraction(self) -> RetractionState:
         """Align the tip with the learned path (ALIGN s), then drive it back along it until the
@@ -246,7 +289,7 @@ class Simulation:
         """One step of the retraction in progress; its result once it is over, else None."""
         r, dt = self.retraction_state, self.problem.dt
         if self._path is None:
-            path = learned_path(self.robot, self.ctrl, r.q0, r.mixture)
+            path = _remember_last(learned_path(self.robot, self.ctrl, r.q0, r.mixture))
             self._path = (path, path(r.distance0))
         path, goal = self._path
         if r.k < int(round(self.ALIGN / dt)):
@@ -269,6 +312,18 @@ class Simulation:
         self._path = None
         return {"done": bool(done), "success": bool(done and (min_clear is None or min_clear >= 0)),
                 "min_clearance": min_clear, "duration": r.k * dt}
+
+
+def _remember_last(path: Callable[[float], np.ndarray]) -> Callable[[float], np.ndarray]:
+    """``path`` with its last value kept: a step asks for the reference at the start of its
+    interval, which the step before asked for at the end of its own."""
+    last: list[Any] = [None, None]
+
+    def remembered(x: float) -> np.ndarray:
+        if x != last[0]:
+            last[:] = x, path(x)
+        return last[1]
+    return remembered
 
 
 def simulate(problem: Problem, controller: str = "qp",
