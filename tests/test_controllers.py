@@ -315,3 +315,21 @@ def test_learned_distance_equals_general_gmr():
         tip = robot.point(q, float(robot.n_modules)) + rng.normal(0, 0.05, 3)
         mu, _ = flexopt.gmr(m.priors, m.means, m.covariances, tip[None], [1, 2, 3], [0])
         assert learned_distance(m.priors, m.means, m.covariances, tip) == pytest.approx(mu[0, 0], rel=1e-10, abs=1e-12)
+
+
+def test_trocar_sigma_is_the_body_index_at_the_port():
+    rng = np.random.default_rng(4)
+    from flexopt.control.trocar import trocar_sigma
+    for modules in (2, 3, 5):
+        robot = make_robot(modules)
+        for i in range(400):
+            q = random_configuration(robot, rng, "random")
+            if i % 4 == 0:  # exactly at a module end (or the tip) at the port
+                q[2] = -np.sum(q[robot.length_indices][:rng.integers(1, modules + 1)])
+            tip = robot.distance_from_trocar(q, float(modules))
+            sigma = trocar_sigma(robot, q)
+            if q[2] >= 0 or tip <= 0:
+                assert sigma is None
+            else:
+                assert sigma == pytest.approx(float(robot.sigma_at_distance(q, 0.0)), abs=1e-12)
+                assert robot.distance_from_trocar(q, sigma) == pytest.approx(0.0, abs=1e-12)

@@ -191,13 +191,15 @@ class Controller:
         self._kin = (q.tobytes(), numbers.kinematics, sigma_t)
         return numbers
 
-    def _learn(self, q: np.ndarray) -> None:
-        m = self.robot.n_modules
-        # the tip sample xi = [L_tip, P_tip]: distance as Robot.distance_from_trocar at sigma = M
-        tip = self._kinematics(q)[0].tip
-        xi = np.concatenate([[q[2] + np.ones(m) @ q[self.robot.length_indices]], tip])
+    def _learn(self, q: np.ndarray) -> np.ndarray:
+        """Add the tip sample xi = [L_tip, P_tip] (m) of q to the model; return it."""
+        # the distance as Robot.distance_from_trocar at sigma = M (q[5::3]: the module lengths)
+        xi = np.empty(4)
+        xi[0] = q[2] + q[5::3].sum()
+        xi[1:] = self._kinematics(q)[0].tip
         self.model.update(xi)
         self.steps += 1
+        return xi
 
     def _targets(self, q: np.ndarray, dt: float) -> BodyTargets:
         if self.compiled:
@@ -283,13 +285,12 @@ class ClosestController(PinvController):
             self._n_demos = len(demos)
 
     def _learn(self, q):
-        super()._learn(q)
+        xi = super()._learn(q)
         if self._n_demos == len(self._demos):
             self._demos = np.vstack([self._demos, np.zeros_like(self._demos)])
-        m = float(self.robot.n_modules)
-        self._demos[self._n_demos] = np.concatenate([[self.robot.distance_from_trocar(q, m)],
-                                                     self.robot.point(q, m)])
+        self._demos[self._n_demos] = xi  # the demonstrations are the tip samples
         self._n_demos += 1
+        return xi
 
     def _displacements(self, q, dt):
         kin = self._kinematics(q)[0]

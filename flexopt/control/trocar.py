@@ -34,13 +34,22 @@ class TrocarTask:
 def trocar_sigma(robot: Robot, q: np.ndarray) -> float | None:
     """The body index at the port, or None when no soft body crosses it (the base is inside, so
     the rigid shaft pivots about it, or the tip has not entered yet)."""
-    lengths = q[robot.length_indices]
-    tip = q[2] + np.ones(robot.n_modules) @ lengths  # Robot.distance_from_trocar at sigma = M
-    if q[2] >= 0 or tip <= 0:
+    insertion = q[2]
+    if insertion >= 0:
         return None
-    edges = q[2] + np.concatenate([[0.0], np.cumsum(lengths)])  # as Robot.sigma_at_distance
-    return float(np.interp(0.0, edges, np.arange(robot.n_modules + 1.0)))
-
+    # edges e_m = insertion + L_1 + ... + L_m (as Robot.sigma_at_distance), scanned for the one
+    # past the port, then interpolated as np.interp does: a scalar loop, it runs every step
+    done = 0.0
+    before = insertion
+    for m in range(robot.n_modules):
+        done += q[5 + 3 * m]
+        after = insertion + done
+        if after > 0.0:
+            return float((1.0 / (after - before)) * (0.0 - before) + m)
+        if after == 0.0 and m + 1 < robot.n_modules:  # exactly at an inner module end
+            return float(m + 1)
+        before = after
+    return None
 
 def trocar_task(robot: Robot, q: np.ndarray, kinematics: StepKinematics | None = None
                 ) -> TrocarTask | None:
