@@ -1,13 +1,14 @@
 """Step-latency and memory benchmark of the body controllers (issue 6).
 
-    python benchmarks/run.py [--quick] [--out FILE.json] [--markdown FILE.md]
+    python benchmarks/run.py [--quick] [--sizes 3x32,2x8] [--out FILE.json] [--markdown FILE.md]
 
 For every size (modules M, mixture components K) a ``qp`` and a ``pinv`` loop run the same
 scenario (benchmarks/scenario.py) with their steps interleaved, alternating which goes first, so
 that a noisy machine slows both alike and their ratio holds. After a warm-up, every step is timed
 with time.perf_counter_ns, whole and by part (the controllers' optional StepTimer hook). Then one
 long ``qp`` run records the resident memory. Writes JSON, prints a table, optionally a Markdown
-file with the table and the machine.
+file with the table and the machine. Every compiled size a loop can reach is compiled (or loaded
+from the disk cache) before its timed steps, and the JSON records that none was compiled inside.
 """
 from __future__ import annotations
 
@@ -114,6 +115,23 @@ def bench_size(modules: int, components: int, warmup: int, steps: int) -> dict:
     return out
 
 
+def growth(results: list[dict]) -> dict:
+    """Whether the qp median grows at most linearly: t(M) / t(M_min) <= M / M_min along the M
+    sweep, and t(K) / t(K_min) <= K / K_min along the K sweep (the worst ratio of the two sides
+    is reported; <= 1 is at most linear)."""
+    out = {}
+    for axis, fixed, key in (("modules", ("components", REFERENCE[1]), "M"),
+                             ("components", ("modules", REFERENCE[0]), "K")):
+        sweep = sorted((r[axis], r["qp"]["total"]["median_us"]) for r in results if r[fixed[0]] == fixed[1])
+        if len(sweep) < 2:
+            continue
+        (x0, t0), rest = sweep[0], sweep[1:]
+        worst = max((t / t0) / (x / x0) for x, t in rest)
+        out[f"growth_{key}"] = worst
+        out[f"linear_in_{key}_met"] = worst <= 1.0
+    return out
+
+
 def rss_mb() -> float:
     """Current resident set size, MB (Linux /proc; elsewhere the peak from getrusage)."""
     try:
@@ -200,6 +218,12 @@ def table(result: dict) -> str:
               f"(<= {TARGET_MEDIAN_US:.0f}: {'met' if t['median_met'] else 'NOT met'}), p99 "
               f"{t['qp_p99_us']:.0f} us (<= {TARGET_P99_US:.0f}: {'met' if t['p99_met'] else 'NOT met'}), "
               f"qp/pinv {t['ratio']:.2f} (<= {TARGET_RATIO}: {'met' if t['ratio_met'] else 'NOT met'})."]
+    builds = sum(r["compilations_while_timing"] for r in result["sizes"])
+    lines.append(f"Compilations inside the timed loops: {builds} (every size compiled or loaded beforehand).")
+    for key in ("M", "K"):
+        if f"growth_{key}" in t:
+            lines.append(f"Growth in {key}: worst (t / t_min) / ({key} / {key}_min) = {t[f'growth_{key}']:.2f} "
+                         f"(<= 1 is at most linear: {'met' if t[f'linear_in_{key}_met'] else 'NOT met'}).")
     return "\n".join(lines)
 
 
@@ -229,6 +253,7 @@ def main(argv: list[str] | None = None) -> dict:
                "ratio": ref["ratio_qp_pinv_median"]}
     targets.update(median_met=targets["qp_median_us"] <= TARGET_MEDIAN_US,
                    p99_met=targets["qp_p99_us"] <= TARGET_P99_US, ratio_met=targets["ratio"] <= TARGET_RATIO)
+    targets.update(growth(results))
     out = {"machine": machine(),
            "settings": {"steps": steps, "warmup": warmup, "quick": args.quick, "dt_s": 0.01,
                         "reference": {"modules": REFERENCE[0], "components": REFERENCE[1]}},

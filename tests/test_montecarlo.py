@@ -10,17 +10,23 @@ import flexopt
 from flexopt.robot import load_spec
 from flexopt.sim.geometry import ClearanceModel
 from flexopt.sim.montecarlo import format_summary, mean_ci, montecarlo, wilson
-from flexopt.sim.scenegen import _path_is_clear, random_scene
+from flexopt.sim.scenegen import PATH_MARGIN, random_scene
+from flexopt.sim.surgeon import segment_path
 
 
 @pytest.mark.parametrize("robot", flexopt.available_models())
 def test_random_scenes_are_seeded_and_leave_a_corridor(robot):
     spec = load_spec(robot)
-    for seed in range(5):
+    for seed in list(range(5)) + [119]:  # 119: a random motion grazed an organ before PATH_MARGIN
         a, b = random_scene(spec, seed), random_scene(spec, seed)
         assert a == b
         clearance = ClearanceModel(a.obstacles, spec.radius)
-        assert _path_is_clear(list(a.tip_path), clearance, "t")
+        point = np.zeros(3)
+        for i, segment in enumerate(a.tip_path):  # sampled 5x finer than the generator does
+            trace = segment_path(segment, point, clearance, "t", f"tip_path[{i}]")
+            samples = np.array([trace(t) for t in np.linspace(0.0, segment.duration, 1000)])
+            assert clearance.points(samples).min() >= 0.9 * PATH_MARGIN * spec.radius, (seed, i)
+            point = samples[-1]
         assert all(not o.contains(np.zeros(3), margin=spec.radius) for o in a.obstacles)
     assert random_scene(spec, 0).obstacles != random_scene(spec, 1).obstacles
 
@@ -72,3 +78,14 @@ def test_qp_on_robots_and_scenes_not_in_the_repository(spec):
     assert m["collision_steps"] == 0
     assert m["limit_requests"] == 0
     assert m["tip_error"]["max"] < 1e-3
+
+
+def test_summary_shows_counts_and_no_negative_zero():
+    ci = {"mean": 0.0, "low": -1e-9, "high": 1e-9}
+    result = {"summary": [{"robot": "r", "controller": "qp", "trials": 200, "collision_probability": 0.005,
+                           "collision_probability_ci": wilson(1, 200), "collision_fraction": ci,
+                           "min_clearance": {"mean": 0.005, "low": 0.004, "high": 0.006},
+                           "limit_requests": ci}]}
+    text = format_summary(result)
+    assert "1/200 = 0.5 % [0.1, 2.8]" in text
+    assert "-0" not in text

@@ -89,6 +89,12 @@ def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, j
             "seconds": time.perf_counter() - start, "summary": summary, "runs": runs}
 
 
+def _num(value: float, digits: int) -> str:
+    """value rounded to ``digits``, without a minus sign on a rounded zero."""
+    text = f"{value:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0 else text
+
+
 def format_summary(result: dict[str, Any], markdown: bool = False) -> str:
     """The Monte Carlo table: collision probability with its 95 % interval, means with theirs."""
     head = ("robot", "controller", "runs colliding [95 % CI]", "collision % of steps",
@@ -97,11 +103,13 @@ def format_summary(result: dict[str, Any], markdown: bool = False) -> str:
     for s in result["summary"]:
         lo, hi = s["collision_probability_ci"]
         cf, mc, lr = s["collision_fraction"], s["min_clearance"], s["limit_requests"]
+        hits = round(s["collision_probability"] * s["trials"])
         rows.append((s["robot"], s["controller"],
-                     f"{100 * s['collision_probability']:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]",
-                     f"{100 * cf['mean']:.1f} [{100 * cf['low']:.1f}, {100 * cf['high']:.1f}]",
-                     f"{1e3 * mc['mean']:.1f} [{1e3 * mc['low']:.1f}, {1e3 * mc['high']:.1f}]",
-                     f"{lr['mean']:.0f} [{lr['low']:.0f}, {lr['high']:.0f}]"))
+                     f"{hits}/{s['trials']} = {_num(100 * s['collision_probability'], 1)} % "
+                     f"[{_num(100 * lo, 1)}, {_num(100 * hi, 1)}]",
+                     f"{_num(100 * cf['mean'], 2)} [{_num(100 * cf['low'], 2)}, {_num(100 * cf['high'], 2)}]",
+                     f"{_num(1e3 * mc['mean'], 1)} [{_num(1e3 * mc['low'], 1)}, {_num(1e3 * mc['high'], 1)}]",
+                     f"{_num(lr['mean'], 0)} [{_num(lr['low'], 0)}, {_num(lr['high'], 0)}]"))
     if markdown:
         lines = ["| " + " | ".join(r) + " |" for r in rows]
         lines.insert(1, "|" + "|".join("---" for _ in head) + "|")

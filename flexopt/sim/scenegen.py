@@ -5,7 +5,8 @@ Every scene has the shape that makes body control matter (reference notes §8): 
 little in, explores, then sideways and deep, with an organ on the inside of the corner and one on
 its outside, so that a body cutting the corner meets the inner one. The corridor is kept wide
 enough for the tip: every point of the surgeon's path stays at least one body radius plus a
-random margin from every organ, and no organ comes near the trocar.
+random margin from every organ, and no organ comes near the trocar; the whole tip path, the random
+motions included, keeps at least PATH_MARGIN body radii of clearance (sampled densely).
 """
 from __future__ import annotations
 
@@ -16,6 +17,12 @@ from ..robot import RobotSpec
 from .geometry import ClearanceModel, Obstacle
 from .problem import Problem, Segment
 from .surgeon import segment_path
+
+
+#: Least clearance of the tip's path from every organ, in body radii (beyond the tip's own radius):
+#: a path that grazes an organ leaves the body right behind the tip no room (a 200-scene run
+#: found a random motion 0.4 mm from an organ, and the body 8 mm behind the tip touched it).
+PATH_MARGIN = 0.25
 
 
 def random_scene(spec: RobotSpec, seed: int, dt: float = 0.01, random_motions: int = 3) -> Problem:
@@ -55,7 +62,7 @@ def random_scene(spec: RobotSpec, seed: int, dt: float = 0.01, random_motions: i
         if random_motions:
             path.append(Segment("random", 2.0 * random_motions, count=random_motions, radius=0.5 * r,
                                 seed=int(rng.integers(2 ** 31))))
-        if _path_is_clear(path, clearance, source=f"scene {seed}") and not any(
+        if _path_is_clear(path, clearance, PATH_MARGIN * r, source=f"scene {seed}") and not any(
                 o.contains(np.zeros(3), margin=3 * r) for o in organs):
             return Problem(name=f"random-{spec.name}-{seed}", robot=spec, dt=dt, obstacles=tuple(organs),
                            tip_path=tuple(path), source=f"random scene {seed}",
@@ -63,17 +70,18 @@ def random_scene(spec: RobotSpec, seed: int, dt: float = 0.01, random_motions: i
     raise ConfigError(f"random scene {seed}: no clear layout found for robot {spec.name}")
 
 
-def _path_is_clear(path: list[Segment], clearance: ClearanceModel, source: str) -> bool:
-    """Whether the tip (a sphere of the body radius) keeps clear of every organ along the path."""
+def _path_is_clear(path: list[Segment], clearance: ClearanceModel, margin: float, source: str) -> bool:
+    """Whether the tip (a sphere of the body radius) keeps ``margin`` (m) from every organ along
+    the path, at 200 samples per segment."""
     point = np.zeros(3)
     for i, segment in enumerate(path):
         try:
             trace = segment_path(segment, point, clearance, source, f"tip_path[{i}]")
         except ConfigError:
             return False
-        times = np.linspace(0.0, segment.duration, 80)
+        times = np.linspace(0.0, segment.duration, 200)
         samples = np.array([trace(t) for t in times])
-        if np.any(clearance.points(samples) < 0):
+        if np.any(clearance.points(samples) < margin):
             return False
         point = samples[-1]
     return True
