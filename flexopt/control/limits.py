@@ -8,7 +8,9 @@ Bounds are clipped so that the current configuration is always admissible (refer
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -79,10 +81,10 @@ def limit_names(robot: Robot, sides: int) -> list[str]:
 def limit_violation(robot: Robot, q: np.ndarray) -> float:
     """Largest violation of any hard limit at q (0 inside): box in q's units, circles in rad."""
     # checked by the callers' step; computed directly because it runs several times a step
-    box = max(float(np.max(robot.lower - q)), float(np.max(q - robot.upper)))
-    idx = robot.bending_indices
-    bend = float(np.max(np.hypot(q[idx[:, 0]], q[idx[:, 1]]))) - robot.max_bending
-    tilt = float(np.hypot(q[0], q[1])) - robot.max_pivot
+    # (q[3::3], q[4::3]: every module's theta_x, theta_y, by the layout of q)
+    box = max(float((robot.lower - q).max()), float((q - robot.upper).max()))
+    bend = float(np.hypot(q[3::3], q[4::3]).max()) - robot.max_bending
+    tilt = math.hypot(q[0], q[1]) - robot.max_pivot
     return max(box, bend, tilt, 0.0)
 
 
@@ -102,7 +104,7 @@ def project_to_limits(robot: Robot, q: np.ndarray) -> np.ndarray:
 def active_limits(robot: Robot, q: np.ndarray, dq: np.ndarray, limits: StepLimits,
                   tol: float = 1e-9) -> list[str]:
     """Names of the limits that bind the step dq (bounds at their value, polygon rows at h)."""
-    labels = robot_dof_names(robot)
+    labels = _dof_names(robot.n_modules)
     names = [labels[j] for j in np.flatnonzero((dq <= limits.lb + tol) | (dq >= limits.ub - tol))]
     slack = limits.h - limits.G @ dq
     names += sorted({limits.names[i] for i in np.flatnonzero(slack <= tol)})
@@ -111,7 +113,12 @@ def active_limits(robot: Robot, q: np.ndarray, dq: np.ndarray, limits: StepLimit
 
 def robot_dof_names(robot: Robot) -> list[str]:
     """Names of the coordinates of q."""
+    return list(_dof_names(robot.n_modules))
+
+
+@lru_cache(maxsize=None)
+def _dof_names(n_modules: int) -> tuple[str, ...]:
     names = ["pivot_x", "pivot_y", "insertion"]
-    for m in range(1, robot.n_modules + 1):
+    for m in range(1, n_modules + 1):
         names += [f"theta_x{m}", f"theta_y{m}", f"L{m}"]
-    return names
+    return tuple(names)
