@@ -54,26 +54,23 @@ def _inv3(m: ca.SX) -> tuple[ca.SX, ca.SX]:
                         [cof[2], cof[4], cof[5]]]) / det, det
 
 
-def _component(with_position: bool) -> ca.Function:
+def _component() -> ca.Function:
     """One component's GMR quantities for the input L (GMRModel.from_trusted): log weight, mean
     and whitening of L, regression Sigma^OI (Sigma^I)^-1, mean and conditional covariance of P
-    (its 6 entries); ``with_position``: also, for E[L | P = tip], the log weight and value of
-    the component conditioned on the position (flexopt.control.distance.learned_distance)."""
-    prior, mean, flat = ca.SX.sym("prior"), ca.SX.sym("mean", 4), ca.SX.sym("cov", 16)
+    (its 6 entries); and for E[L | P = tip] the log weight and value of the component conditioned
+    on the position (flexopt.control.distance.learned_distance)."""
+    prior, mean, flat, tip = ca.SX.sym("prior"), ca.SX.sym("mean", 4), ca.SX.sym("cov", 16), ca.SX.sym("tip", 3)
     cov = ca.reshape(flat, 4, 4)
     s_in = cov[0, 0]
     log_w = ca.log(prior) - 0.5 * (ca.log(s_in) + np.log(2 * np.pi))
     cond = [cov[i + 1, j + 1] - cov[i + 1, 0] * cov[j + 1, 0] / s_in for i, j in _SYM6]
-    outs = [log_w, mean[0], 1.0 / ca.sqrt(s_in), cov[1:, 0] / s_in, mean[1:], ca.vertcat(*cond)]
-    ins = [prior, mean, flat]
-    if with_position:
-        tip = ca.SX.sym("tip", 3)
-        inv, det = _inv3(cov[1:, 1:])
-        diff = tip - mean[1:]
-        white = inv @ diff
-        outs += [ca.log(prior) - 0.5 * (ca.log(det) + ca.dot(diff, white)), mean[0] + ca.dot(cov[1:, 0], white)]
-        ins.append(tip)
-    return ca.Function("gmr_component", ins, outs)
+    inv, det = _inv3(cov[1:, 1:])
+    diff = tip - mean[1:]
+    white = inv @ diff
+    return ca.Function("gmr_component", [prior, mean, flat, tip],
+                       [log_w, mean[0], 1.0 / ca.sqrt(s_in), cov[1:, 0] / s_in, mean[1:], ca.vertcat(*cond),
+                        ca.log(prior) - 0.5 * (ca.log(det) + ca.dot(diff, white)),
+                        mean[0] + ca.dot(cov[1:, 0], white)])
 
 
 def _query(k: int) -> ca.Function:
@@ -113,7 +110,7 @@ def model_function(k: int, t: int, n: int) -> ca.Function:
     params = ca.MX.sym("params", 3)
     reg, ell, r_weight = params[0], params[1], params[2]
     n_grid, ds = grid[0], grid[1]
-    log_w, mu_in, whiten, regression, mu_out, cond, lw_pos, value = _component(True).map(
+    log_w, mu_in, whiten, regression, mu_out, cond, lw_pos, value = _component().map(
         k, [False, False, False, True], [False] * 8, {})(priors, means, covs, tip)
     log_w = log_w - ca.log(ca.sum2(priors))
     h = ca.exp(lw_pos - ca.mmax(lw_pos))
