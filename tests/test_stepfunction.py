@@ -194,3 +194,18 @@ def test_prepare_leaves_nothing_to_compile_in_the_loop():
         ctrl.step(q, rng.normal(0, 0.02, 3), DT)
     assert set(ctrl._compiled._models) == prepared  # no size the loop needed was missing
     assert compiled.compilations() == before
+
+
+def test_numbers_follow_the_model_at_an_unchanged_q():
+    """Two steps from the same q: the second uses the model the first one updated; a replaced
+    model is used by the next build."""
+    rng = np.random.default_rng(9)
+    robot = make_robot(3)
+    q = random_configuration(robot, rng, "random")
+    fast, slow = twins("qp", robot, q, rng)
+    v = rng.normal(0, 0.02, 3)
+    for _ in range(3):
+        assert_close(fast.step(q, v, DT).dq, slow.step(q, v, DT).dq, "dq")
+    other = random_mixture(robot, q, rng).to_dict()
+    fast.model, slow.model = OnlineGMM.from_dict(other), OnlineGMM.from_dict(other)
+    assert_same_qp(fast.build(q, v, DT)[0], slow.build(q, v, DT)[0])

@@ -128,6 +128,7 @@ class Controller:
     def step(self, q, tip_velocity, dt: float) -> StepResult:
         """One control step from configuration q for the tip velocity command (m/s) over dt (s)."""
         start = time.perf_counter()
+        self._numbers_of = None  # they depend on the model too, which changed since (or was replaced)
         q, v, dt = self._check_step(q, tip_velocity, dt)
         result = self._step(q, v, dt)
         if not np.all(np.isfinite(result.dq)):  # never emit NaN, whatever happened inside
@@ -178,7 +179,8 @@ class Controller:
 
     def _numbers(self, q: np.ndarray, dt: float) -> StepNumbers:
         """The compiled step function at (q, dt) with this step's mixture, kept for the rest of the
-        step (its kinematics too, so that every later query of this q is free)."""
+        step (its kinematics too, so that every later query of this q is free); step() and build()
+        start without them."""
         key = (q.tobytes(), dt)
         if self._numbers_of is not None and self._numbers_of[0] == key:
             return self._numbers_of[1]
@@ -328,6 +330,7 @@ class QPController(Controller):
     def build(self, q, tip_velocity, dt: float, *, trocar_hard: bool = True, scale_tip: bool = False,
               tip_scale: float = 1.0, targets: BodyTargets | None = None):
         """The QP of this step without solving it (for inspection and tests)."""
+        self._numbers_of = None
         q, v, dt = self._check_step(q, tip_velocity, dt)
         return self._build(q, v, dt, trocar_hard=trocar_hard, scale_tip=scale_tip, tip_scale=tip_scale,
                            targets=targets)
