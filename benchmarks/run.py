@@ -31,15 +31,19 @@ from flexopt.compiled import compilations  # noqa: E402
 from flexopt.control.timing import StepTimer  # noqa: E402
 
 CONTROLLERS = ("qp", "pinv")
+#: The loops a name stands for: a controller and its settings. ``qp_numpy`` (the reference size
+#: only) is qp on the numpy path, to measure what the compiled step buys in the same run.
+VARIANTS = {"qp": ("qp", {}), "pinv": ("pinv", {}), "qp_numpy": ("qp", {"compiled": False})}
 #: The sizes swept: M at K = 32, and K at M = 3 (the reference size is M = 3, K = 32).
 MODULES = (2, 3, 4, 6, 8)
 COMPONENTS = (8, 32, 128, 256)
 REFERENCE = (3, 32)
-#: Parts of a step: the compiled step function (kinematics, GMR, LQR, targets, QP rows; the
-#: default), or the numpy path's kinematics, gmr, lqr, targets (settings.compiled = False).
-PARTS = ("step_function", "kinematics", "gmr", "lqr", "targets", "qp_build", "qp_solve", "pinv", "result",
+#: Parts of a step: kinematics, then GMR and LQR (one compiled call, "gmr_lqr"; the numpy path
+#: times "gmr" and "lqr" apart), the targets and QP rows, the QP build and solve (or the pseudo-
+#: inverses), the result and the model update.
+PARTS = ("kinematics", "gmr_lqr", "gmr", "lqr", "targets", "qp_build", "qp_solve", "pinv", "result",
          "model_update")
-TABLE_PARTS = ("step_function", "qp_build", "qp_solve", "result", "model_update")
+TABLE_PARTS = ("kinematics", "gmr_lqr", "targets", "qp_build", "qp_solve", "result", "model_update")
 #: Targets of issue 6 for the reference size (us) and the qp / pinv ratio of medians.
 TARGET_MEDIAN_US, TARGET_P99_US, TARGET_RATIO = 500.0, 1500.0, 1.5
 
@@ -70,21 +74,22 @@ def inside(loop: Loop) -> bool:
     return bool(q[2] > 0 or robot.distance_from_trocar(q, float(robot.n_modules)) > 0)
 
 
-def bench_size(modules: int, components: int, warmup: int, steps: int) -> dict:
-    """Interleaved qp / pinv loops of one size: per-step totals and parts."""
+def bench_size(modules: int, components: int, warmup: int, steps: int,
+               names: tuple[str, ...] = CONTROLLERS) -> dict:
+    """Interleaved loops of one size (``names`` from VARIANTS): per-step totals and parts."""
     robot = make_robot(modules)
-    loops = {name: Loop(name, robot, components) for name in CONTROLLERS}
-    timers = {name: StepTimer() for name in CONTROLLERS}
-    for name in CONTROLLERS:
+    loops = {name: Loop(VARIANTS[name][0], robot, components, **VARIANTS[name][1]) for name in names}
+    timers = {name: StepTimer() for name in names}
+    for name in names:
         loops[name].ctrl.timer = timers[name]
-    total = {name: [] for name in CONTROLLERS}
+    total = {name: [] for name in names}
     builds = compilations()
-    parts = {name: {p: [] for p in PARTS} for name in CONTROLLERS}
-    statuses = {name: {} for name in CONTROLLERS}
-    n_inside = {name: 0 for name in CONTROLLERS}
+    parts = {name: {p: [] for p in PARTS} for name in names}
+    statuses = {name: {} for name in names}
+    n_inside = {name: 0 for name in names}
     for i in range(warmup + steps):
-        order = CONTROLLERS if i % 2 == 0 else CONTROLLERS[::-1]
-        for name in order:
+        shift = i % len(names)  # which loop goes first turns round
+        for name in names[shift:] + names[:shift]:
             loop, timer = loops[name], timers[name]
             timer.take()
             timer.start()
@@ -101,7 +106,7 @@ def bench_size(modules: int, components: int, warmup: int, steps: int) -> dict:
             n_inside[name] += inside(loop)
     out = {"modules": modules, "components": components, "steps": steps, "warmup": warmup,
            "compilations_while_timing": compilations() - builds}
-    for name in CONTROLLERS:
+    for name in names:
         ctrl = loops[name].ctrl
         out[name] = {
             "total": stats(total[name]),
@@ -112,6 +117,8 @@ def bench_size(modules: int, components: int, warmup: int, steps: int) -> dict:
         }
     out["ratio_qp_pinv_median"] = out["qp"]["total"]["median_us"] / out["pinv"]["total"]["median_us"]
     out["ratio_qp_pinv_p99"] = out["qp"]["total"]["p99_us"] / out["pinv"]["total"]["p99_us"]
+    if "qp_numpy" in out:
+        out["speedup_compiled_median"] = out["qp_numpy"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
     return out
 
 
@@ -199,16 +206,21 @@ def table(result: dict) -> str:
                      f"{pv['total']['p99_us']:.0f} | {r['ratio_qp_pinv_median']:.2f} | "
                      + " | ".join(f"{x:.0f}" for x in med) + " |")
     ref = next(r for r in result["sizes"] if (r["modules"], r["components"]) == REFERENCE)
-    lines += ["", f"Parts at M = {REFERENCE[0]}, K = {REFERENCE[1]} (median / p99, us):", "",
-              "| part | qp | pinv |", "|---|---|---|"]
+    names = [name for name in VARIANTS if name in ref]
+    lines += ["", f"Parts at M = {REFERENCE[0]}, K = {REFERENCE[1]} (median / p99, us; qp_numpy: qp with "
+              "compiled=False, the numpy reference path, interleaved in the same run):", "",
+              "| part | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for p in ("total",) + PARTS:
-        if p != "total" and not any(p in ref[name]["parts"] for name in CONTROLLERS):
+        if p != "total" and not any(p in ref[name]["parts"] for name in names):
             continue
         cells = []
-        for name in CONTROLLERS:
+        for name in names:
             s = ref[name]["total"] if p == "total" else ref[name]["parts"].get(p)
             cells.append(f"{s['median_us']:.1f} / {s['p99_us']:.1f}" if s else "-")
-        lines.append(f"| {p} | {cells[0]} | {cells[1]} |")
+        lines.append(f"| {p} | " + " | ".join(cells) + " |")
+    if "speedup_compiled_median" in ref:
+        lines += ["", f"Compiled step against the numpy path (qp, medians, same run): "
+                  f"{ref['speedup_compiled_median']:.1f}x."]
     mem = result["memory"]
     lines += ["", f"Memory ({mem['steps']} qp steps at M = {mem['modules']}, K = {mem['components']}): "
               f"peak RSS {mem['peak_rss_mb']:.1f} MB, growth {mem['rss_growth_mb_per_10k_steps']:+.3f} "
@@ -243,7 +255,8 @@ def main(argv: list[str] | None = None) -> dict:
     started = time.perf_counter()
     results = []
     for modules, components in sizes(args.sizes):
-        r = bench_size(modules, components, warmup, steps)
+        names = CONTROLLERS + (("qp_numpy",) if (modules, components) == REFERENCE else ())
+        r = bench_size(modules, components, warmup, steps, names)
         results.append(r)
         print(f"M={modules} K={components}: qp {r['qp']['total']['median_us']:.0f} us, "
               f"pinv {r['pinv']['total']['median_us']:.0f} us", file=sys.stderr, flush=True)

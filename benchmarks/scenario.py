@@ -57,9 +57,9 @@ class Loop:
     """One controller driving one simulated robot: q integrated with the returned dq (clamped to
     the hard limits as the hardware would; a no-op for ``qp``, which keeps them itself)."""
 
-    def __init__(self, name: str, robot: flexopt.Robot, k: int, seed: int = 0):
+    def __init__(self, name: str, robot: flexopt.Robot, k: int, seed: int = 0, **settings):
         self.robot = robot
-        self.ctrl = flexopt.make_controller(name, robot)
+        self.ctrl = flexopt.make_controller(name, robot, **settings)
         self.q = start_configuration(robot)
         self.ctrl.reset(self.q)
         self.ctrl.model = body_mixture(robot, self.q, k, seed)

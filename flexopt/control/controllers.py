@@ -186,9 +186,8 @@ class Controller:
             return self._numbers_of[1]
         sigma_t = trocar_sigma(self.robot, q)
         m = self.model
-        numbers = self._step_function()(q, dt, sigma_t, m.priors, m.means, m.covariances, self.uses_distance)
-        if self.timer:
-            self.timer.lap("step_function")
+        numbers = self._step_function()(q, dt, sigma_t, m.priors, m.means, m.covariances, self.uses_distance,
+                                        self.timer)
         self._numbers_of = (key, numbers)
         self._kin = (q.tobytes(), numbers.kinematics, sigma_t)
         return numbers

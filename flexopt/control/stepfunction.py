@@ -37,6 +37,7 @@ from ..robot.robot import StepKinematics
 from .limits import StepLimits, limit_names, rate_bounds
 from .settings import ControllerSettings
 from .targets import GMR_REG, BodyTargets
+from .timing import StepTimer
 from .trocar import TrocarTask
 
 #: Order of the scalar parameters in the input ``params`` of the targets-and-QP function.
@@ -392,10 +393,12 @@ class CompiledStep:
                 self._model(k, t)
 
     def __call__(self, q: np.ndarray, dt: float, sigma_t: float | None, priors: np.ndarray,
-                 means: np.ndarray, covariances: np.ndarray, reverse: bool) -> StepNumbers:
+                 means: np.ndarray, covariances: np.ndarray, reverse: bool,
+                 timer: StepTimer | None = None) -> StepNumbers:
         """The numbers of the step at q (rad, m) over dt (s), with the body at the port at index
         sigma_t (None: no body crosses it) and the mixture (priors, means (K, 4), covariances
-        (K, 4, 4)) of a valid model; ``reverse``: fill the targets' learned_tip_distance."""
+        (K, 4, 4)) of a valid model; ``reverse``: fill the targets' learned_tip_distance;
+        ``timer``: clock the three calls (kinematics, gmr_lqr, targets; each with its inputs)."""
         robot, s = self.robot, self.settings
         n, n_dof = len(self.sigma), robot.n_dof
         tip_distance = float(q[2] + q[self._lengths].sum())
@@ -413,6 +416,8 @@ class CompiledStep:
         kin.args[0][:] = q
         kin.args[1][0] = 0.0 if sigma_t is None else sigma_t
         kin.evaluate()
+        if timer:
+            timer.lap("kinematics")
         ma = model.args
         ma[0][:k_count] = priors
         ma[0][k_count:] = 0.0  # log 0 = -inf: no responsibility
@@ -420,6 +425,8 @@ class CompiledStep:
         ma[2].reshape(k_cap, 16)[:k_count] = covariances.reshape(k_count, 16)
         ma[3][:] = (n_grid, ds)
         model.evaluate()
+        if timer:
+            timer.lap("gmr_lqr")
         targets.args[11][0] = min(s.gain * dt, 1.0)
         if self._rates is None or self._rates[0] != dt:
             self._rates = (dt, rate_bounds(robot, s, dt))
@@ -451,4 +458,7 @@ class CompiledStep:
         limits = StepLimits(o["lb"], o["ub"], o["G"].reshape(-1, n_dof), o["h"], self._names)
         a_ls, b_ls = o["A_ls"].reshape(-1, n_dof), o["b_ls"]
         tube = (o["tube_G"].reshape(n, n_dof), o["tube_h"])
-        return StepNumbers(step_kin, body, trocar, limits, (a_ls, b_ls), (a_ls.T @ a_ls, a_ls.T @ b_ls), tube)
+        numbers = StepNumbers(step_kin, body, trocar, limits, (a_ls, b_ls), (a_ls.T @ a_ls, a_ls.T @ b_ls), tube)
+        if timer:
+            timer.lap("targets")
+        return numbers
