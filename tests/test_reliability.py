@@ -466,3 +466,22 @@ def test_soak_smoke(tmp_path):
     report = json.loads(out.read_text())
     assert report["steps"] == 2000 and report["nan_commands"] == 0 and report["limit_violations"] == 0
     assert report["K"]["final"] <= report["K"]["max"] < 200
+
+
+def test_a_killed_writers_temporary_file_is_cleared_by_the_next_save(tmp_path):
+    """SIGKILL between the temporary file and the rename leaves it behind; the next save removes
+    it, and keeps a temporary file of a writer that is still running."""
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    orphan = tmp_path / f".state.npz.{dead.pid}.{'0' * 32}.tmp"
+    orphan.write_bytes(b"half a checkpoint")
+    alive = tmp_path / f".state.npz.{os.getppid()}.{'1' * 32}.tmp"
+    alive.write_bytes(b"another writer's")
+    other = tmp_path / f".other.npz.{dead.pid}.{'2' * 32}.tmp"
+    other.write_bytes(b"not this file's")
+    robot = flexopt.load_robot("stiff-flop-2")
+    ctrl = make_controller("qp", robot)
+    ctrl.reset(robot.initial_configuration())
+    ctrl.state().save(tmp_path / "state.npz")
+    assert not orphan.exists() and alive.exists() and other.exists()
+    assert ControllerState.load(tmp_path / "state.npz").steps == 0

@@ -13,6 +13,7 @@ half-written one.
 """
 from __future__ import annotations
 
+import glob
 import json
 import os
 import uuid
@@ -98,6 +99,7 @@ def atomic_savez(path: str | Path, arrays: Mapping[str, np.ndarray]) -> Path:
     its old content."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_orphans(path)
     # a unique name in the same folder (os.replace is atomic only within one file system);
     # opened with "x" so that it gets the usual permissions and never clobbers another writer's
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex}.tmp")
@@ -116,6 +118,21 @@ def atomic_savez(path: str | Path, arrays: Mapping[str, np.ndarray]) -> Path:
     finally:
         os.close(dir_fd)
     return path
+
+
+def _remove_orphans(path: Path) -> None:
+    """Remove the temporary files of ``path`` left by writers that no longer run (a process
+    killed between creating its temporary file and the rename); a live writer's are kept."""
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        pid = tmp.name[len(path.name) + 2:].split(".", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            tmp.unlink(missing_ok=True)
+        except OSError:  # alive but another user's (PermissionError), or unknown: keep it
+            continue
 
 
 def load_npz(path: str | Path) -> dict[str, np.ndarray]:
