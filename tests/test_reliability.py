@@ -24,19 +24,13 @@ from flexopt.robot.spec import models_dir
 from flexopt.sim import load_problem
 from flexopt.sim.checkpoint import read_checkpoint
 
+from scenes import short_scene
+
 DT = 0.01
 EVERY = 25
 
 #: A short scene of every segment kind: 792 steps of 20 ms, about 2 s of compute.
-SCENE = {
-    "name": "reliability", "robot": "stiff-flop-2", "dt": 0.02,
-    "obstacles": [{"type": "sphere", "center": [0.06, 0.0, 0.08], "radius": 0.02}],
-    "tip_path": [{"to": [0.0, 0.0, 0.04], "duration": 1.0},
-                 {"explore": {"amplitude": 0.01, "cycles": 1}, "duration": 6.0},
-                 {"random": {"count": 3, "radius": 0.01, "seed": 3}, "duration": 6.0},
-                 {"cut": {"direction": [1, 0, 0], "amplitude": 0.005, "cycles": 1}, "duration": 1.0},
-                 {"retract": {"speed": 0.05}}],
-}
+SCENE = short_scene("reliability", 0.04, (1.0, 6.0, 6.0, 1.0), 3)
 
 
 def drive(ctrl, q, steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

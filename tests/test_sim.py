@@ -18,17 +18,11 @@ from flexopt.sim.geometry import ClearanceModel, Obstacle, _distance, _z_to, poi
 from flexopt.sim.metrics import run_metrics, write_run
 from flexopt.sim.surgeon import random_targets, segment_path
 
+from scenes import short_scene
+
 SHIPPED = ["insertion", "random-motion", "retraction", "obstacle-cutting", "pelvis"]
 
-SMALL = {
-    "name": "small", "robot": "stiff-flop-2", "dt": 0.02,
-    "obstacles": [{"type": "sphere", "center": [0.06, 0.0, 0.08], "radius": 0.02}],
-    "tip_path": [{"to": [0.0, 0.0, 0.04], "duration": 0.6},
-                 {"explore": {"amplitude": 0.01, "cycles": 1}, "duration": 0.6},
-                 {"random": {"count": 2, "radius": 0.01, "seed": 3}, "duration": 0.6},
-                 {"cut": {"direction": [1, 0, 0], "amplitude": 0.005, "cycles": 1}, "duration": 0.4},
-                 {"retract": {"speed": 0.05}}],
-}
+SMALL = short_scene("small", 0.04, (0.6, 0.6, 0.6, 0.4), 2)
 
 
 def test_shipped_problems_load():

@@ -116,7 +116,7 @@ def test_padding_is_exact(monkeypatch):
     loose = step(*args)
     for f in TARGET_FIELDS:
         np.testing.assert_allclose(getattr(loose.targets, f), getattr(tight.targets, f), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(loose.normal[0], tight.normal[0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(loose.rows[0], tight.rows[0], rtol=0, atol=1e-15)
 
 
 def test_capacities_cover_the_sizes():

@@ -30,16 +30,10 @@ from flexopt.viz.scene import SCENE_SIZE
 from flexopt.viz.series import CLEARANCE_SIZE, LENGTHS_SIZE
 from flexopt.viz.shape import learned_shape
 
+from scenes import short_scene
+
 # a short scene that enters, explores, moves at random, cuts and retracts (~300 steps, ~2 s)
-TINY = {
-    "name": "tiny", "robot": "stiff-flop-2", "dt": 0.02,
-    "obstacles": [{"type": "sphere", "center": [0.06, 0.0, 0.08], "radius": 0.02}],
-    "tip_path": [{"to": [0.0, 0.0, 0.09], "duration": 1.0},
-                 {"explore": {"amplitude": 0.01, "cycles": 1}, "duration": 0.6},
-                 {"random": {"count": 2, "radius": 0.01, "seed": 3}, "duration": 0.6},
-                 {"cut": {"direction": [1, 0, 0], "amplitude": 0.005, "cycles": 1}, "duration": 0.4},
-                 {"retract": {"speed": 0.05}}],
-}
+TINY = short_scene("tiny", 0.09, (1.0, 0.6, 0.6, 0.4), 2)
 NO_RETRACT = copy.deepcopy(TINY)
 NO_RETRACT["tip_path"] = NO_RETRACT["tip_path"][:2]
 

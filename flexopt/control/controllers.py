@@ -21,7 +21,7 @@ from ..robot.robot import StepKinematics
 from ..validation import as_array
 from .limits import active_limits, limit_violation, project_to_limits, step_limits
 from .distance import distance_task
-from .qp import build_qp, check_solver, least_squares_rows, normal_equations, solve_qp, tube_rows
+from .qp import build_qp, check_solver, least_squares_rows, solve_qp, tube_rows
 from .settings import ControllerSettings
 from .state import ControllerState
 from .stepfunction import CompiledStep, StepNumbers
@@ -341,16 +341,15 @@ class QPController(Controller):
         if self.compiled:
             numbers = self._numbers(q, dt)
             targets = targets if targets is not None else numbers.targets
-            rows, normal, limits, tube = numbers.rows, numbers.normal, numbers.limits, numbers.tube
+            rows, limits, tube = numbers.rows, numbers.limits, numbers.tube
             trocar = numbers.trocar
         else:
             targets = targets if targets is not None else self._targets(q, dt)
             rows = self._cost_rows(q, dt, targets)
-            normal = normal_equations(rows)
             limits = step_limits(self.robot, q, s, dt)
             tube = tube_rows(targets, s.tube_bound)
             trocar = self._trocar(q)
-        problem = build_qp(rows, normal, self._kinematics(q)[0].tip_jacobian, v * dt, limits, targets, tube,
+        problem = build_qp(rows, self._kinematics(q)[0].tip_jacobian, v * dt, limits, targets, tube,
                            trocar, trocar_hard=trocar_hard, trocar_weight=s.trocar_weight,
                            tube_bound=s.tube_bound, tube_weight=s.tube_weight,
                            length_unit=self.robot.rest_length, scale_tip=scale_tip, tip_scale=tip_scale)

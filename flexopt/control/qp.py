@@ -77,12 +77,6 @@ def least_squares_rows(targets: BodyTargets, n_dof: int, length_idx: np.ndarray,
     return np.vstack(rows), np.concatenate(rhs)
 
 
-def normal_equations(rows: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """(A'A, A'b) of least-squares rows (A, b)."""
-    a, b = rows
-    return a.T @ a, a.T @ b
-
-
 def tube_rows(targets: BodyTargets, tube_bound: float) -> tuple[np.ndarray, np.ndarray]:
     """The linearised tube of every controlled point, (G (N, n_dof), h (N,)) with
     G_i dq <= h_i meaning m_i + g_i' J_i dq <= tube_bound, g_i = dm_i/dP_i = -Sigma_i^-1 e_i / m_i
@@ -92,15 +86,13 @@ def tube_rows(targets: BodyTargets, tube_bound: float) -> tuple[np.ndarray, np.n
     return np.einsum("ni,nij->nj", grad, targets.J), tube_bound - targets.mahalanobis
 
 
-def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], normal: tuple[np.ndarray, np.ndarray],
-             tip_jacobian: np.ndarray, tip_step: np.ndarray, limits: StepLimits, targets: BodyTargets,
+def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], tip_jacobian: np.ndarray, tip_step: np.ndarray, limits: StepLimits, targets: BodyTargets,
              tube: tuple[np.ndarray, np.ndarray], trocar: TrocarTask | None, *,
              trocar_hard: bool, trocar_weight: float, tube_bound: float, tube_weight: float,
              length_unit: float, scale_tip: bool = False, tip_scale: float = 1.0) -> QPProblem:
     """Assemble the QP of one control step (no solving): see the module docstring.
 
-    ``cost_rows`` (A, b) and their ``normal`` equations (A'A, A'b) give the least-squares cost;
-    ``tube`` the tube rows of every controlled point (:func:`tube_rows`), of which those near or
+    ``cost_rows`` (A, b) give the least-squares cost; ``tube`` the tube rows of every controlled point (:func:`tube_rows`), of which those near or
     beyond their bound enter the QP. The least-squares cost is divided by ``length_unit``^2 (m^2;
     the controller passes L0) so that the Hessian is O(1) and the relative weights (trocar, tube)
     are dimensionless: this keeps the problem well conditioned for every backend. ``scale_tip``
@@ -108,7 +100,8 @@ def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], normal: tuple[np.ndarray,
     the rest of the cost, scaled by 1e-6: the first stage of the lexicographic fallback. Otherwise
     the tip row uses ``tip_scale``.
     """
-    ata, atb = normal
+    a_ls, b_ls = cost_rows
+    ata, atb = a_ls.T @ a_ls, a_ls.T @ b_ls
     n = ata.shape[0]
     if trocar is not None and not trocar_hard:
         # the rows sqrt(w) (Jt dq + offset) ~ 0 appended to the cost

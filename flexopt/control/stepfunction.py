@@ -323,7 +323,7 @@ def _compiled(builder, *sizes: int) -> ca.Function:
 class StepNumbers:
     """Everything one evaluation gives, in numpy layouts (copies): the kinematics and targets as
     the numpy path's dataclasses, the trocar task (None when no body crosses the port), the step
-    limits, the least-squares cost (rows A, b in m and their normal equations A'A, A'b) and the
+    limits, the least-squares cost (rows A, b in m) and the
     tube rows of every controlled point (tube_G dq <= tube_h, before the slack)."""
 
     kinematics: StepKinematics
@@ -331,7 +331,6 @@ class StepNumbers:
     trocar: TrocarTask | None
     limits: StepLimits
     rows: tuple[np.ndarray, np.ndarray]
-    normal: tuple[np.ndarray, np.ndarray]
     tube: tuple[np.ndarray, np.ndarray]
 
 
@@ -356,7 +355,7 @@ class CompiledStep:
                       damping=settings.damping, tube_bound=settings.tube_bound,
                       max_pivot=robot.max_pivot, max_bending=robot.max_bending)
         self._kin = Buffered(_compiled(kinematics_function, m, tuple(self.sigma.tolist())))
-        ko = dict(zip(KINEMATICS_OUTPUTS, self._kin.out))
+        self._kin_out = ko = dict(zip(KINEMATICS_OUTPUTS, self._kin.out))
         self._delta, self._tip_distance = np.zeros(n), np.zeros(1)
         self._targets = Buffered(_compiled(targets_function, m, n, settings.polygon_sides), args={
             0: self._kin.args[0], 1: ko["P"], 2: ko["J"], 3: ko["tangent"], 4: ko["axis"],
@@ -371,7 +370,7 @@ class CompiledStep:
 
     def _model(self, k: int, t: int) -> Buffered:
         if (k, t) not in self._models:
-            ko = dict(zip(KINEMATICS_OUTPUTS, self._kin.out))
+            ko = self._kin_out
             ta = self._targets.args  # the model's outputs are the targets' inputs 7 - 10
             model = Buffered(_compiled(model_function, k, t, len(self.sigma)),
                              args={4: self._delta, 5: ko["axis"], 6: ko["tip"]},
@@ -388,9 +387,11 @@ class CompiledStep:
         robot = self.robot
         longest = max(robot.upper[2], 0.0) + robot.n_modules * robot.max_length
         k_max, t_max = capacities(max_components, max(2, int(np.ceil(longest / self.ds)) + 1))
-        for k in sorted({capacities(c, 2)[0] for c in range(1, k_max + 1)}):
+        k = 8
+        while k <= k_max:  # the capacities: 8, 16, ... (capacities())
             for t in range(16, t_max + 1, 16):
                 self._model(k, t)
+            k *= 2
 
     def __call__(self, q: np.ndarray, dt: float, sigma_t: float | None, priors: np.ndarray,
                  means: np.ndarray, covariances: np.ndarray, reverse: bool,
@@ -458,7 +459,7 @@ class CompiledStep:
         limits = StepLimits(o["lb"], o["ub"], o["G"].reshape(-1, n_dof), o["h"], self._names)
         a_ls, b_ls = o["A_ls"].reshape(-1, n_dof), o["b_ls"]
         tube = (o["tube_G"].reshape(n, n_dof), o["tube_h"])
-        numbers = StepNumbers(step_kin, body, trocar, limits, (a_ls, b_ls), (a_ls.T @ a_ls, a_ls.T @ b_ls), tube)
+        numbers = StepNumbers(step_kin, body, trocar, limits, (a_ls, b_ls), tube)
         if timer:
             timer.lap("targets")
         return numbers
