@@ -40,16 +40,20 @@ class Buffered:
     preallocated arrays bound once (about 1 us of overhead per call instead of ~30 us).
 
     ``args`` / ``out``: arrays (float64, contiguous, of the input's or output's number of
-    nonzeros) to bind instead of fresh ones, e.g. one function's output as another's input, so
-    that chained calls copy nothing. The other outputs are views into one block, so that
-    :meth:`snapshot` copies them all at once. Not thread-safe: keep one per thread."""
+    nonzeros) to bind instead of fresh ones, keyed by the input's or output's index or name,
+    e.g. one function's output as another's input, so that chained calls copy nothing. The other
+    outputs are views into one block, so that :meth:`snapshot` copies them all at once.
+    Not thread-safe: keep one per thread."""
 
-    def __init__(self, fun: ca.Function, args: dict[int, np.ndarray] | None = None,
-                 out: dict[int, np.ndarray] | None = None):
+    def __init__(self, fun: ca.Function, args: dict[int | str, np.ndarray] | None = None,
+                 out: dict[int | str, np.ndarray] | None = None):
         self._buf, self._eval = fun.buffer()
-        args, out = args or {}, out or {}
+        self.names_in, self.names_out = fun.name_in(), fun.name_out()
+        args = {self.names_in.index(k) if isinstance(k, str) else k: v for k, v in (args or {}).items()}
+        out = {self.names_out.index(k) if isinstance(k, str) else k: v for k, v in (out or {}).items()}
         self.args = [args[i] if i in args else np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
         own = [i for i in range(fun.n_out()) if i not in out]
+        self._own = set(own)
         self.block = np.zeros(sum(fun.nnz_out(i) for i in own))
         self._slices: list[tuple[int, int]] = []
         self.out = [None] * fun.n_out()
@@ -70,6 +74,14 @@ class Buffered:
             assert arr.dtype == np.float64 and arr.size == fun.nnz_out(i)
             self._buf.set_res(i, memoryview(arr))
 
+    def arg(self, name: str) -> np.ndarray:
+        """The bound array of the input ``name`` (write into it in place)."""
+        return self.args[self.names_in.index(name)]
+
+    def output(self, name: str) -> np.ndarray:
+        """The bound array of the output ``name`` (overwritten by the next evaluation)."""
+        return self.out[self.names_out.index(name)]
+
     def __call__(self, *args) -> list[np.ndarray]:
         """The outputs (column-major, flat; overwritten by the next call) for these inputs."""
         for arr, value in zip(self.args, args):
@@ -81,11 +93,11 @@ class Buffered:
         """Evaluate with the inputs as they are in ``args``."""
         self._eval()
 
-    def snapshot(self) -> list[np.ndarray]:
-        """A copy of the block's outputs (one copy; views into it, in output order; the outputs
-        bound to outside arrays come back empty)."""
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """A copy of the block's outputs by name (one copy; views into it); the outputs bound to
+        outside arrays are left out."""
         block = self.block.copy()
-        return [block[a:b] for a, b in self._slices]
+        return {self.names_out[i]: block[a:b] for i, (a, b) in enumerate(self._slices) if i in self._own}
 
 
 def cache_dir() -> Path:

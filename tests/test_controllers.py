@@ -14,8 +14,7 @@ from scipy.optimize import linprog
 
 import flexopt
 from flexopt.control import ControllerSettings, make_controller
-from flexopt.control.limits import limit_violation, step_limits
-from flexopt.control.trocar import trocar_task
+from flexopt.control.limits import limit_violation
 from flexopt.learning import OnlineGMM
 from flexopt.robot import RobotSpec
 
@@ -70,6 +69,26 @@ def random_mixture(robot, q, rng) -> OnlineGMM:
                                   robot.radius ** 2 * np.eye(4))
 
 
+class Limits:
+    """The hard limits on dq of a step, read off its QP (bounds, polygons and user rows: the
+    rows without a slack)."""
+
+    def __init__(self, problem):
+        n = problem.n_dq
+        keep = np.r_[problem.g_rows["tilt"], problem.g_rows["bending"],
+                     problem.g_rows["user"] if "user" in problem.g_rows else np.zeros(0, int)]
+        self.lb, self.ub = problem.lb[:n], problem.ub[:n]
+        self.G, self.h = problem.G[keep, :n], problem.h[keep]
+
+
+def trocar_rows(ctrl, q, v):
+    """(A, b) of the trocar constraint A dq = b of the step at q, or None when no body crosses
+    the port (checked against finite differences in test_stepfunction)."""
+    problem = ctrl.build(q, v, DT)
+    rows = problem.eq_rows.get("trocar")
+    return None if rows is None else (problem.A[rows, :problem.n_dq], problem.b[rows])
+
+
 def lp_feasible(a_eq, b_eq, limits, margin: float = 1e-7) -> bool:
     """Is there a dq with a_eq dq = b_eq strictly inside the step's linear limits, by ``margin``
     (rad or m)? (independent of the QP). The margin keeps the oracle off the knife edge where
@@ -102,21 +121,23 @@ def test_qp_keeps_hard_limits_and_meets_feasible_tasks(data):
     ctrl.reset(q)
     ctrl.model = random_mixture(robot, q, rng)
     assert limit_violation(robot, q) <= 1e-12
+    mixture = ctrl.model.to_dict()
+    limits = Limits(ctrl.build(q, v, DT))
+    trocar = trocar_rows(ctrl, q, v)
+    ctrl.model = OnlineGMM.from_dict(mixture)  # build() leaves the model as it was; to be sure
     result = ctrl.step(q, v, DT)
     dq = result.dq
     assert np.all(np.isfinite(dq))
     assert limit_violation(robot, q + dq) <= 1e-9
-    limits = step_limits(robot, q, ctrl.settings, DT)
     assert np.all(dq >= limits.lb - 1e-9) and np.all(dq <= limits.ub + 1e-9)  # rate bounds too
     jac = robot.point_jacobian(q, float(robot.n_modules))
     tip_ok = lp_feasible(jac, v * DT, limits)
     if tip_ok:
         assert result.tip_residual <= 1e-9, result.status
         assert not result.scaled
-        task = trocar_task(robot, q)
-        if task is not None and lp_feasible(np.vstack([jac, task.jacobian]),
-                                            np.concatenate([v * DT, -task.offset]), limits):
-            assert task.residual(dq) <= 1e-9
+        if trocar is not None and lp_feasible(np.vstack([jac, trocar[0]]), np.concatenate([v * DT, trocar[1]]),
+                                              limits):
+            assert np.linalg.norm(trocar[0] @ dq - trocar[1]) <= 1e-9
             assert result.status == "optimal"
     else:
         assert result.scaled
@@ -127,16 +148,24 @@ def test_qp_keeps_hard_limits_and_meets_feasible_tasks(data):
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.data())
 def test_every_controller_is_finite_and_qp_recovers(data):
-    robot, q, v, rng = constraint_case(data)
+    robot, q0, v, rng = constraint_case(data)
     for name in ("qp", "pinv", "closest", "ik"):
         ctrl = make_controller(name, robot)
-        ctrl.reset(q)
+        ctrl.reset(q0)
+        q = q0.copy()
         for _ in range(3):
             result = ctrl.step(q, v, DT)
             assert np.all(np.isfinite(result.dq)), name
             if name == "qp":
                 assert limit_violation(robot, q + result.dq) <= 1e-9
                 q = q + result.dq
+        if name == "qp":
+            # recovers: after any of these commands (infeasible ones included), a command that
+            # is feasible (stay) is met exactly again, unscaled, inside every limit
+            result = ctrl.step(q, np.zeros(3), DT)
+            assert result.status in ("optimal", "trocar_relaxed"), result.status
+            assert not result.scaled and result.tip_residual <= 1e-9
+            assert limit_violation(robot, q + result.dq) <= 1e-9
 
 
 def analytic_null_space_solution(a_ls, b_ls, c_eq, d_eq):
@@ -163,7 +192,9 @@ def test_qp_without_active_limits_equals_null_space_least_squares(modules, inser
     ctrl.reset(q)
     ctrl.model = random_mixture(robot, q, rng)
     v = np.array([0.003, -0.002, 0.004])
-    problem, limits, targets = ctrl.build(q, v, DT)
+    problem = ctrl.build(q, v, DT)
+    targets = problem.targets
+    trocar = trocar_rows(ctrl, q, v)
     tip = robot.point(q, float(modules))
     # E[L | P_tip] of the model the step uses (the step itself then learns the tip sample)
     mu_l, _ = flexopt.gmr(ctrl.model.priors, ctrl.model.means, ctrl.model.covariances, tip[None], [1, 2, 3], [0])
@@ -171,9 +202,8 @@ def test_qp_without_active_limits_equals_null_space_least_squares(modules, inser
     assert result.active == [], result.active
     jac = robot.point_jacobian(q, float(modules))
     c_eq, d_eq = jac, v * DT
-    task = trocar_task(robot, q)
-    if task is not None:
-        c_eq, d_eq = np.vstack([jac, task.jacobian]), np.concatenate([d_eq, -task.offset])
+    if trocar is not None:
+        c_eq, d_eq = np.vstack([jac, trocar[0]]), np.concatenate([d_eq, trocar[1]])
     # the cost rebuilt here from the targets, not taken from the QP
     s = ctrl.settings
     d = np.ones(robot.n_dof)
@@ -253,6 +283,12 @@ def test_infeasible_command_is_scaled_in_its_direction():
     jac = robot.point_jacobian(q, 2.0)
     np.testing.assert_allclose(jac @ result.dq, result.tip_scale * v * DT, atol=1e-10)
     assert limit_violation(robot, q + result.dq) == 0.0
+    # what stopped it is named: a coordinate at its rate bound (by its name in the layout)
+    assert result.active and set(result.active) <= set(robot.layout.names) | {"tilt", "bending1", "bending2"}
+    lb, ub = Limits(ctrl.build(q, v, DT)).lb, Limits(ctrl.build(q, v, DT)).ub
+    at_bound = {robot.layout.names[j] for j in range(robot.n_dof)
+                if min(result.dq[j] - lb[j], ub[j] - result.dq[j]) <= 1e-9}
+    assert at_bound and at_bound <= set(result.active)
 
 
 def test_measured_q_outside_limits_is_brought_back():
@@ -264,21 +300,6 @@ def test_measured_q_outside_limits_is_brought_back():
     result = ctrl.step(q, np.array([0, 0, 0.01]), DT)
     assert limit_violation(robot, q + result.dq) <= 1e-12
     assert np.all(np.isfinite(result.dq))
-
-
-def test_targets_pull_toward_the_lqr_curve():
-    robot = make_robot(2)
-    q = robot.initial_configuration()
-    q[2] = 0.02
-    ctrl = make_controller("pinv", robot)
-    ctrl.reset(q)
-    q_off = q.copy()
-    q_off[3] = 0.4  # bend module 1: its points leave the learned straight path
-    t = ctrl.step(q_off, np.zeros(3), DT).targets
-    assert np.all(np.einsum("ni,ni->n", t.V, t.target - t.P) > 0)  # V points to the target
-    assert np.all((t.weight >= 0) & (t.weight <= 1))
-    # the LQR curve starts at the trocar along the carrier axis
-    np.testing.assert_allclose(t.curve[0], 0.0, atol=1e-12)
 
 
 def test_settings_are_validated_and_round_trip():
@@ -304,22 +325,8 @@ def test_step_arguments_are_checked():
         ctrl.step(q, [0, 0, 0], -1.0)
 
 
-def test_learned_distance_equals_general_gmr():
-    from flexopt.control.distance import learned_distance
-
-    rng = np.random.default_rng(5)
-    for _ in range(20):
-        robot = make_robot(int(rng.integers(2, 5)))
-        q = random_configuration(robot, rng, "random")
-        m = random_mixture(robot, q, rng)
-        tip = robot.point(q, float(robot.n_modules)) + rng.normal(0, 0.05, 3)
-        mu, _ = flexopt.gmr(m.priors, m.means, m.covariances, tip[None], [1, 2, 3], [0])
-        assert learned_distance(m.priors, m.means, m.covariances, tip) == pytest.approx(mu[0, 0], rel=1e-10, abs=1e-12)
-
-
 def test_trocar_sigma_is_the_body_index_at_the_port():
     rng = np.random.default_rng(4)
-    from flexopt.control.trocar import trocar_sigma
     for modules in (2, 3, 5):
         robot = make_robot(modules)
         for i in range(400):
@@ -327,7 +334,7 @@ def test_trocar_sigma_is_the_body_index_at_the_port():
             if i % 4 == 0:  # exactly at a module end (or the tip) at the port
                 q[2] = -np.sum(q[robot.length_indices][:rng.integers(1, modules + 1)])
             tip = robot.distance_from_trocar(q, float(modules))
-            sigma = trocar_sigma(robot, q)
+            sigma = robot.layout.trocar_sigma(q)
             if q[2] >= 0 or tip <= 0:
                 assert sigma is None
             else:

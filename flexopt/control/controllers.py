@@ -17,17 +17,16 @@ import numpy as np
 from ..errors import ConfigError, InputError
 from ..learning import OnlineGMM, initial_model
 from ..robot import Robot, RobotSpec
-from ..robot.robot import StepKinematics
 from ..validation import as_array
-from .limits import active_limits, limit_violation, project_to_limits, step_limits
-from .distance import distance_task
-from .qp import build_qp, check_solver, least_squares_rows, solve_qp, tube_rows
+from .limits import UserLimit, active_limits, limit_name, limit_violation, project_to_limits
+from .priorities import FALLBACK, Attempt
+from .qp import QPProblem, build_qp, check_solver, solve_qp
+from .reference import LearnedPath
 from .settings import ControllerSettings
 from .state import ControllerState
 from .stepfunction import CompiledStep, StepNumbers
-from .targets import BodyTargets, body_targets, default_body_points, desired_distances
+from .targets import BodyTargets, default_body_points, desired_distances
 from .timing import StepTimer
-from .trocar import trocar_sigma, trocar_task
 
 
 @dataclass
@@ -38,12 +37,14 @@ class StepResult:
     tip_residual: ||J_tip dq - v dt||, m (first order), against the whole command.
     trocar_residual: distance of the body from the port after dq to first order, m (0 if no soft
         body crosses the port).
-    status: "optimal", "trocar_relaxed", "tip_scaled", "solver_failed" or "unconstrained".
+    status: "optimal", "trocar_relaxed", "tip_scaled", "limits_relaxed", "solver_failed" or
+        "unconstrained" (the attempts of flexopt.control.priorities.FALLBACK).
     tip_scale: the fraction alpha of the tip command that was executed (1 = all of it).
     scaled: whether the tip command had to be scaled to keep the hard limits.
     trocar_relaxed: whether the hard trocar constraint was infeasible and became a penalty.
     tube_slack: largest slack of the variability tube (0 = every point inside its tube).
     active: names of the binding hard limits.
+    relaxed: names of the user limits that had to be relaxed (their rows broken), else empty.
     time_s: wall time of the step, s.
     targets: the body targets used (None for ``ik``).
     """
@@ -57,6 +58,7 @@ class StepResult:
     trocar_relaxed: bool = False
     tube_slack: float = 0.0
     active: list[str] = field(default_factory=list)
+    relaxed: list[str] = field(default_factory=list)
     time_s: float = 0.0
     targets: BodyTargets | None = None
 
@@ -65,11 +67,10 @@ class Controller:
     """Base class: the online model of free space and the per-step bookkeeping."""
 
     name = "base"
-    #: Whether the step computes the body targets (the learned model's GMR and LQR).
-    uses_targets = False
 
     def __init__(self, robot: Robot, settings: ControllerSettings | None = None):
         self.robot = robot
+        self.layout = robot.layout
         self.settings = settings or ControllerSettings()
         s = self.settings
         self.sigma = (np.asarray(s.body_points, float) if s.body_points is not None
@@ -77,9 +78,7 @@ class Controller:
         if np.any(self.sigma > robot.n_modules) or np.any(self.sigma < 0):
             raise ConfigError(f"controller: body_points must lie in [0, {robot.n_modules}], "
                               f"got {list(self.sigma)}")
-        self._sigma_key = tuple(self.sigma.tolist())
-        self._kin: tuple[bytes, StepKinematics, float | None] | None = None
-        self._numbers_of: tuple[tuple[bytes, float], StepNumbers] | None = None
+        self._numbers_of: tuple[bytes, StepNumbers] | None = None
         self._compiled: CompiledStep | None = None
         elong = robot.spec.nominal_elongation if s.nominal_elongation is None else s.nominal_elongation
         self.nominal_length = robot.rest_length * (1.0 + elong)
@@ -112,7 +111,7 @@ class Controller:
                                   f"({theirs!r} != {mine!r})")
         self.model = None if state.model is None else OnlineGMM.from_dict(state.model)
         self.steps = int(state.steps)
-        self._kin = self._numbers_of = None
+        self._numbers_of = None
 
     def _check_step(self, q, tip_velocity, dt) -> tuple[np.ndarray, np.ndarray, float]:
         q = self.robot.check_q(q)
@@ -126,7 +125,8 @@ class Controller:
         return q, v, float(dt)
 
     def step(self, q, tip_velocity, dt: float) -> StepResult:
-        """One control step from configuration q for the tip velocity command (m/s) over dt (s)."""
+        """One control step from configuration q (rad, m) for the tip velocity command (m/s) over
+        dt (s)."""
         start = time.perf_counter()
         self._numbers_of = None  # they depend on the model too, which changed since (or was replaced)
         q, v, dt = self._check_step(q, tip_velocity, dt)
@@ -143,80 +143,66 @@ class Controller:
         result.time_s = time.perf_counter() - start
         return result
 
-    def _kinematics(self, q: np.ndarray) -> tuple[StepKinematics, float | None]:
-        """Everything kinematic of this step at q in one compiled call, and the trocar body index
-        (None: no soft body crosses the port). Kept for the rest of the step, keyed by the bytes
-        of q: the trocar task, the QP and the model update ask for the same q again."""
-        key = q.tobytes()
-        if self._kin is not None and self._kin[0] == key:
-            return self._kin[1], self._kin[2]
-        sigma_t = trocar_sigma(self.robot, q)
-        kin = self.robot.step_kinematics_unchecked(q, self._sigma_key, 0.0 if sigma_t is None else sigma_t)
-        self._kin = (key, kin, sigma_t)
-        return kin, sigma_t
-
-    def _trocar(self, q: np.ndarray):
-        kin, sigma_t = self._kinematics(q)
-        return None if sigma_t is None else trocar_task(self.robot, q, kin)
-
-    @property
-    def compiled(self) -> bool:
-        """Whether the step's numbers come from the compiled step function (settings.compiled)."""
-        return self.settings.compiled and not self.settings.infinite_horizon
-
     def prepare(self, max_components: int = 64) -> None:
-        """Compile now what the compiled step will need for mixtures of up to ``max_components``
+        """Compile now what the step will need for mixtures of up to ``max_components``
         components (cached on disk: fast after the first time on a machine). Call it before a
         real-time loop: otherwise a new mixture or grid size compiles (~1 s) at the step that
-        first needs it. A no-op for the numpy path and for controllers without body targets."""
-        if self.compiled and self.uses_targets:
-            self._step_function().prepare(max_components)
+        first needs it."""
+        self._step_function().prepare(max_components)
 
     def _step_function(self) -> CompiledStep:
         if self._compiled is None:
             self._compiled = CompiledStep(self.robot, self.settings, self.sigma, self.nominal_length)
         return self._compiled
 
-    def _numbers(self, q: np.ndarray, dt: float) -> StepNumbers:
-        """The compiled step function at (q, dt) with this step's mixture, kept for the rest of the
-        step (its kinematics too, so that every later query of this q is free); step() and build()
-        start without them."""
-        key = (q.tobytes(), dt)
-        if self._numbers_of is not None and self._numbers_of[0] == key:
-            return self._numbers_of[1]
-        sigma_t = trocar_sigma(self.robot, q)
+    def _numbers(self, q: np.ndarray, dt: float, tip_step: np.ndarray) -> StepNumbers:
+        """The step function at q with this step's mixture, kept for the rest of the step (the
+        model update asks for the tip again); step() and build() start without them."""
         m = self.model
-        numbers = self._step_function()(q, dt, sigma_t, m.priors, m.means, m.covariances, self.uses_distance,
-                                        self.timer)
-        self._numbers_of = (key, numbers)
-        self._kin = (q.tobytes(), numbers.kinematics, sigma_t)
+        numbers = self._step_function()(q, dt, tip_step, m.priors, m.means, m.covariances, self.timer)
+        self._numbers_of = (q.tobytes(), numbers)
         return numbers
+
+    def _tip(self, q: np.ndarray) -> np.ndarray:
+        """The tip at q (m), from this step's numbers when they are of q."""
+        if self._numbers_of is not None and self._numbers_of[0] == q.tobytes():
+            return self._numbers_of[1].kinematics.tip
+        return self.robot.step_kinematics_unchecked(q, (), 0.0).tip
 
     def _learn(self, q: np.ndarray) -> np.ndarray:
         """Add the tip sample xi = [L_tip, P_tip] (m) of q to the model; return it."""
-        # the distance as Robot.distance_from_trocar at sigma = M (q[5::3]: the module lengths)
         xi = np.empty(4)
-        xi[0] = q[2] + q[5::3].sum()
-        xi[1:] = self._kinematics(q)[0].tip
+        xi[0] = self.layout.tip_distance(q)
+        xi[1:] = self._tip(q)
         self.model.update(xi)
         self.steps += 1
         return xi
 
-    def _targets(self, q: np.ndarray, dt: float) -> BodyTargets:
-        if self.compiled:
-            return self._numbers(q, dt).targets
-        m = self.model
-        return body_targets(self.robot, q, m.priors, m.means, m.covariances, self.settings, dt,
-                            self.sigma, self.nominal_length, timer=self.timer,
-                            kinematics=self._kinematics(q)[0], reverse=self.uses_distance)
-
-    @property
-    def uses_distance(self) -> bool:
-        """Whether the step needs the learned tip distance E[L | P_tip] (the qp's distance task)."""
-        return False
+    def learned_path(self, q, mixture: dict[str, np.ndarray] | None = None) -> LearnedPath:
+        """The learned mean path from the port to the tip's distance at q (paper §6.2): the LQR
+        curve of the model's GMR, as a function of the distance L from the trocar (m) -> point
+        (m); the carrier axis for L < 0. ``mixture``: {gmm_priors, gmm_means, gmm_covariances}
+        to use instead of the controller's model (a retraction keeps the one of its start)."""
+        q = self.robot.check_q(q)
+        if mixture is None:
+            if self.model is None:
+                self.reset(q)
+            m = self.model
+            mixture = {"gmm_priors": m.priors, "gmm_means": m.means, "gmm_covariances": m.covariances}
+        path = self._step_function().learned_path(q, mixture["gmm_priors"], mixture["gmm_means"],
+                                                  mixture["gmm_covariances"])
+        self._numbers_of = None
+        return path
 
     def _step(self, q: np.ndarray, v: np.ndarray, dt: float) -> StepResult:
         raise NotImplementedError
+
+
+def _trocar_residual(numbers: StepNumbers, dq: np.ndarray) -> float:
+    """Distance (m) of the body from the port after dq, to first order (0 if none crosses it)."""
+    if not numbers.crossing:
+        return 0.0
+    return float(np.linalg.norm(numbers.rows["trocar.A"] @ dq - numbers.rows["trocar.b"]))
 
 
 class IKController(Controller):
@@ -225,7 +211,7 @@ class IKController(Controller):
     name = "ik"
 
     def _step(self, q, v, dt):
-        jac = self._kinematics(q)[0].tip_jacobian
+        jac = self.robot.step_kinematics_unchecked(q, (), 0.0).tip_jacobian
         dq = np.linalg.pinv(jac) @ (v * dt)
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="unconstrained")
 
@@ -235,15 +221,15 @@ class PinvController(Controller):
     no limit handling (the simulator enforces physics). V_i from :mod:`flexopt.control.targets`."""
 
     name = "pinv"
-    uses_targets = True
 
-    def _displacements(self, q, dt) -> tuple[np.ndarray, np.ndarray, BodyTargets]:
-        t = self._targets(q, dt)
+    def _displacements(self, q, dt, numbers: StepNumbers) -> tuple[np.ndarray, np.ndarray, BodyTargets | None]:
+        t = numbers.targets
         return t.J, t.V, t
 
     def _step(self, q, v, dt):
-        jacs, disp, targets = self._displacements(q, dt)  # first: the compiled path brings the kinematics
-        jac = self._kinematics(q)[0].tip_jacobian
+        numbers = self._numbers(q, dt, v * dt)
+        jacs, disp, targets = self._displacements(q, dt, numbers)
+        jac = numbers.kinematics.tip_jacobian
         jpinv = np.linalg.pinv(jac)
         null = np.eye(self.robot.n_dof) - jpinv @ jac
         # mean_i (I - J^+ J) J_i^+ V_i, with the points' pseudo-inverses in one batched call
@@ -251,10 +237,8 @@ class PinvController(Controller):
         dq = jpinv @ (v * dt) + dq_null
         if self.timer:
             self.timer.lap("pinv")
-        task = self._trocar(q)
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)),
-                          trocar_residual=task.residual(dq) if task else 0.0,
-                          status="unconstrained", targets=targets)
+                          trocar_residual=_trocar_residual(numbers, dq), status="unconstrained", targets=targets)
 
 
 class ClosestController(PinvController):
@@ -263,7 +247,6 @@ class ClosestController(PinvController):
     statistical model and no LQR. The same null-space merge as ``pinv``."""
 
     name = "closest"
-    uses_targets = False
 
     def reset(self, q0) -> None:
         super().reset(q0)
@@ -293,10 +276,10 @@ class ClosestController(PinvController):
         self._n_demos += 1
         return xi
 
-    def _displacements(self, q, dt):
-        kin = self._kinematics(q)[0]
+    def _displacements(self, q, dt, numbers):
+        kin = numbers.kinematics
         P, J = kin.P, kin.J
-        delta = desired_distances(self.robot, q, self.sigma, self.nominal_length)
+        delta = desired_distances(self.layout, q, self.sigma, self.nominal_length)
         demos = self._demos[:self._n_demos]
         query = np.column_stack([delta, P])
         # |x - d|^2 = |d|^2 - 2 x.d + |x|^2, the last the same for every d: one product per step
@@ -308,120 +291,124 @@ class ClosestController(PinvController):
 
 
 class QPController(Controller):
-    """The prioritized QP (our design): hard tip task, trocar, module length, bending, tilt,
-    insertion and rate limits; body tracking inside the learned variability tube in the null space
-    (see :mod:`flexopt.control.qp`). Fallbacks in order: trocar relaxed to a heavy penalty, then
-    the tip command scaled (same direction, largest feasible fraction), then a zero command."""
+    """The prioritized QP (our design): the tasks and limits of :mod:`flexopt.control.tasks` and
+    :mod:`flexopt.control.limits`, placed by :mod:`flexopt.control.priorities` (hard tip task,
+    trocar, step bounds, tilt and bending, the learned tube, user limits; body tracking in the
+    null space), with its fallback order when the hard level is infeasible.
+
+    ``limits``: user limits, objects with ``inequalities(robot, q, dt) -> (G, h)`` meaning
+    ``G @ dq <= h`` (see :class:`flexopt.control.limits.UserLimit`), enforced as hard rows."""
 
     name = "qp"
-    uses_targets = True
 
-    def __init__(self, robot: Robot, settings: ControllerSettings | None = None):
+    def __init__(self, robot: Robot, settings: ControllerSettings | None = None, limits=()):
         super().__init__(robot, settings)
         check_solver(self.settings.solver)
-        ang = robot.rest_length
-        self._damping_scale = np.array([ang, ang, 1.0] + [ang, ang, 1.0] * robot.n_modules)
+        self.limits: list = []
+        for limit in limits:
+            self.add_limit(limit)
 
-    @property
-    def uses_distance(self) -> bool:
-        return self.settings.distance_weight > 0
+    def add_limit(self, limit) -> None:
+        """Enforce ``limit`` (an object with ``inequalities(robot, q, dt)``) from the next step on."""
+        if not isinstance(limit, UserLimit):
+            raise ConfigError(f"a limit needs a method inequalities(robot, q, dt) -> (G, h); got {limit!r}")
+        self.limits.append(limit)
 
-    def build(self, q, tip_velocity, dt: float, *, trocar_hard: bool = True, scale_tip: bool = False,
-              tip_scale: float = 1.0, targets: BodyTargets | None = None):
-        """The QP of this step without solving it (for inspection and tests)."""
+    def remove_limit(self, limit) -> None:
+        """Stop enforcing ``limit`` (one added before: ConfigError otherwise)."""
+        for i, mine in enumerate(self.limits):
+            if mine is limit:
+                del self.limits[i]
+                return
+        raise ConfigError(f"limit {limit_name(limit)!r} is not one of this controller's limits")
+
+    def _user_rows(self, q: np.ndarray, dt: float) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """Every user limit's rows at q, checked: finite, G (k, n_dof), h (k,)."""
+        out = []
+        for limit in self.limits:
+            name = limit_name(limit)
+            g, h = limit.inequalities(self.robot, q.copy(), dt)
+            g, h = np.atleast_2d(np.asarray(g, float)), np.atleast_1d(np.asarray(h, float))
+            if g.shape != (len(h), self.robot.n_dof) or h.ndim != 1:
+                raise InputError(f"limit {name!r}: inequalities must return G of shape (k, {self.robot.n_dof}) "
+                                 f"and h of shape (k,), got {g.shape} and {h.shape}")
+            if not (np.isfinite(g).all() and np.isfinite(h).all()):
+                raise InputError(f"limit {name!r}: inequalities returned a value that is not finite")
+            out.append((name, g, h))
+        return out
+
+    def build(self, q, tip_velocity, dt: float, attempt: Attempt = FALLBACK[0],
+              tip_scale: float = 1.0) -> QPProblem:
+        """The QP of this step for one attempt of the fallback order, without solving it (for
+        inspection and tests); its ``targets`` are the step's body targets."""
         self._numbers_of = None
         q, v, dt = self._check_step(q, tip_velocity, dt)
-        return self._build(q, v, dt, trocar_hard=trocar_hard, scale_tip=scale_tip, tip_scale=tip_scale,
-                           targets=targets)
+        return self._build(q, self._numbers(q, dt, v * dt), self._user_rows(q, dt), attempt, tip_scale)
 
-    def _build(self, q, v, dt, *, trocar_hard: bool = True, scale_tip: bool = False,
-               tip_scale: float = 1.0, targets: BodyTargets | None = None):
-        """:meth:`build` of checked arguments (the step's own calls)."""
-        s = self.settings
-        if self.compiled:
-            numbers = self._numbers(q, dt)
-            targets = targets if targets is not None else numbers.targets
-            rows, limits, tube = numbers.rows, numbers.limits, numbers.tube
-            trocar = numbers.trocar
-        else:
-            targets = targets if targets is not None else self._targets(q, dt)
-            rows = self._cost_rows(q, dt, targets)
-            limits = step_limits(self.robot, q, s, dt)
-            tube = tube_rows(targets, s.tube_bound)
-            trocar = self._trocar(q)
-        problem = build_qp(rows, self._kinematics(q)[0].tip_jacobian, v * dt, limits, targets, tube,
-                           trocar, trocar_hard=trocar_hard, trocar_weight=s.trocar_weight,
-                           tube_bound=s.tube_bound, tube_weight=s.tube_weight,
-                           length_unit=self.robot.rest_length, scale_tip=scale_tip, tip_scale=tip_scale)
-        return problem, limits, targets
-
-    def _cost_rows(self, q: np.ndarray, dt: float, targets: BodyTargets) -> tuple[np.ndarray, np.ndarray]:
-        """Least-squares rows of the numpy path: body tracking, follow the leader, lengths,
-        damping, then the tip-distance task."""
-        s = self.settings
-        gain_dt = min(s.gain * dt, 1.0)
-        lengths = q[self.robot.length_indices]
-        rows = least_squares_rows(targets, self.robot.n_dof, self.robot.length_indices,
-                                  gain_dt * (self.nominal_length - lengths), s.length_weight,
-                                  self._damping_scale, s.damping, gain_dt, s.lateral_weight)
-        if s.distance_weight > 0:
-            row, dL = distance_task(self.robot, targets, gain_dt)
-            w = np.sqrt(s.distance_weight)
-            rows = (np.vstack([rows[0], w * row]), np.concatenate([rows[1], [w * dL]]))
-        return rows
+    def _build(self, q, numbers: StepNumbers, user, attempt: Attempt, tip_scale: float = 1.0) -> QPProblem:
+        return build_qp(numbers.rows, self._step_function().row_names, crossing=numbers.crossing, attempt=attempt,
+                        settings=self.settings, length_unit=self.robot.rest_length, user=user,
+                        tip_scale=tip_scale, targets=numbers.targets)
 
     def _step(self, q, v, dt):
         timer = self.timer
-        targets = self._targets(q, dt)
-        task = self._numbers(q, dt).trocar if self.compiled else self._trocar(q)
-        if timer and not self.compiled:
-            timer.lap("kinematics")
-        attempts = [dict(trocar_hard=True)] + ([dict(trocar_hard=False)] if task is not None else [])
-        for attempt in attempts:
-            problem, limits, _ = self._build(q, v, dt, targets=targets, **attempt)
+        numbers = self._numbers(q, dt, v * dt)
+        user = self._user_rows(q, dt)
+        for attempt in FALLBACK:
+            if ("trocar" in attempt.relax and not numbers.crossing and not attempt.scale_tip) or \
+                    ("user" in attempt.relax and not user):
+                continue  # relaxes nothing that is there: the same problem as before
+            problem = self._build(q, numbers, user, attempt)
             if timer:
                 timer.lap("qp_build")
             x = solve_qp(problem, self.settings.solver)
             if timer:
                 timer.lap("qp_solve")
-            if x is not None:
-                return self._result(q, v, dt, x, problem, limits, targets, task,
-                                    "optimal" if attempt["trocar_hard"] else "trocar_relaxed")
-        # lexicographic fallback: the largest feasible fraction of the command, then the body
-        stage1, limits, _ = self._build(q, v, dt, targets=targets, trocar_hard=False, scale_tip=True)
-        x1 = solve_qp(stage1, self.settings.solver)
-        if x1 is not None:
-            alpha = float(np.clip(x1[stage1.alpha_index], 0.0, 1.0))
-            # stage 2 a hair inside the largest fraction, so that it is not degenerate
+            if x is None:
+                continue
+            if not attempt.scale_tip:
+                return self._result(q, v, dt, x, problem, numbers, attempt)
+            # lexicographic: the largest feasible fraction, then the body a hair inside it
+            # (so that the second stage is not degenerate)
+            alpha = float(np.clip(x[problem.alpha_index], 0.0, 1.0))
             inside = alpha * (1 - 1e-6)
-            stage2, _, _ = self._build(q, v, dt, targets=targets, trocar_hard=False, tip_scale=inside)
+            stage2 = self._build(q, numbers, user, Attempt(attempt.status, attempt.relax), inside)
             x2 = solve_qp(stage2, self.settings.solver)
             if x2 is not None:
-                return self._result(q, v, dt, x2, stage2, limits, targets, task, "tip_scaled", inside)
-            return self._result(q, v, dt, x1, stage1, limits, targets, task, "tip_scaled", alpha)
+                return self._result(q, v, dt, x2, stage2, numbers, attempt, inside)
+            return self._result(q, v, dt, x, problem, numbers, attempt, alpha)
         # nothing feasible (e.g. q measured outside its limits): step back inside, flagged
         dq = project_to_limits(self.robot, q) - q
-        jac = self._kinematics(q)[0].tip_jacobian
+        jac = numbers.kinematics.tip_jacobian
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="solver_failed",
-                          tip_scale=0.0, scaled=True, targets=targets)
+                          tip_scale=0.0, scaled=True, targets=numbers.targets)
 
-    def _result(self, q, v, dt, x, problem, limits, targets, task, status, alpha=1.0) -> StepResult:
+    def _result(self, q, v, dt, x, problem: QPProblem, numbers: StepNumbers, attempt: Attempt,
+                alpha: float = 1.0) -> StepResult:
         n = problem.n_dq
-        dq = np.clip(x[:n], limits.lb, limits.ub)
+        lb, ub = problem.lb[:n], problem.ub[:n]
+        dq = np.clip(x[:n], lb, ub)
         if limit_violation(self.robot, q + dq) > 1e-12:
             # the inscribed polygons make this unreachable from inside the limits; kept as the
             # last guard of the contract "never emit a command that breaks a hard limit"
             dq = project_to_limits(self.robot, q + dq) - q
-        n_t = len(problem.tube_points)
-        jac = self._kinematics(q)[0].tip_jacobian
+        jac = numbers.kinematics.tip_jacobian
+        blocks = problem.blocks
+        tube = blocks.get("tube")
+        relaxed = []
+        if "user" in blocks:
+            broken = x[blocks["user"]] > 1e-12
+            relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})
+        keep = np.r_[problem.g_rows["tilt"], problem.g_rows["bending"],
+                     problem.g_rows["user"] if "user" in problem.g_rows else np.zeros(0, int)]
         return StepResult(
-            dq=dq,
-            tip_residual=float(np.linalg.norm(jac @ dq - v * dt)),
-            trocar_residual=task.residual(dq) if task else 0.0,
-            status=status, tip_scale=alpha, scaled=status == "tip_scaled",
-            trocar_relaxed=status in ("trocar_relaxed", "tip_scaled") and task is not None,
-            tube_slack=float(np.max(x[n:n + n_t], initial=0.0)),
-            active=active_limits(self.robot, q, dq, limits), targets=targets)
+            dq=dq, tip_residual=float(np.linalg.norm(jac @ dq - v * dt)),
+            trocar_residual=_trocar_residual(numbers, dq), status=attempt.status, tip_scale=alpha,
+            scaled=attempt.scale_tip, trocar_relaxed="trocar" in attempt.relax and numbers.crossing,
+            tube_slack=float(np.max(x[tube], initial=0.0)) if tube else 0.0,
+            active=active_limits(self.layout.names, lb, ub, problem.G[keep, :n], problem.h[keep],
+                                 [problem.g_names[i] for i in keep], dq),
+            relaxed=relaxed, targets=numbers.targets)
 
 
 CONTROLLERS: dict[str, type[Controller]] = {
@@ -429,11 +416,12 @@ CONTROLLERS: dict[str, type[Controller]] = {
 
 
 def make_controller(name: str, robot: Robot, settings: ControllerSettings | dict[str, Any] | None = None,
-                    **overrides: Any) -> Controller:
+                    *, limits=(), **overrides: Any) -> Controller:
     """A controller by name ("qp" default, "pinv", "closest", "ik") for ``robot``.
 
     ``settings`` is a :class:`ControllerSettings` or a mapping of overrides; keyword arguments
     override single fields (validated: unknown names and bad values raise ConfigError).
+    ``limits``: user limits for ``qp`` (see QPController.add_limit).
     """
     if name not in CONTROLLERS:
         raise ConfigError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
@@ -443,6 +431,10 @@ def make_controller(name: str, robot: Robot, settings: ControllerSettings | dict
         merged = dict(settings or {})
         merged.update(overrides)
         settings = ControllerSettings.from_dict(merged)
+    if limits:
+        if name != "qp":
+            raise ConfigError(f"controller {name!r} takes no limits (only qp enforces them)")
+        return QPController(robot, settings, limits)
     return CONTROLLERS[name](robot, settings)
 
 

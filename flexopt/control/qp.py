@@ -1,16 +1,18 @@
-"""The prioritized body QP: built as plain matrices (inspectable, testable), solved by qpsolvers.
+"""The prioritized body QP: stacked from the named rows of the step function (inspectable,
+testable), solved by qpsolvers' backends.
 
-Variables x = [dq (n_dof), t (tube slacks, one per tube row)] and, in the tip-scaling stage, alpha.
+Variables x = [dq (n_dof), slacks of the slacked rows (tube, relaxed user limits), alpha (when
+the tip is scaled)]; :attr:`QPProblem.blocks` names them.
 
-    minimise   ||A dq - b||^2 / L0^2 + tube_weight (sum t + sum t^2) [+ soft trocar rows in A, b]
-    subject to J_tip dq = alpha v dt                   tip task (alpha = 1 unless infeasible)
-               N' (P_t + Jt dq) = 0                    trocar (hard, or a row of A when relaxed)
-               lb <= dq <= ub, G dq <= h               box, rate, bending and tilt limits
+    minimise   sum_k w_k ||A_k dq - b_k||^2 / L0^2 + tube_weight (sum t + sum t^2) [+ relaxed rows]
+    subject to J_tip dq = alpha v dt                   tip task (alpha = 1 unless scaled)
+               N' (P_t + Jt dq) = 0                    trocar (hard, or a penalty when relaxed)
+               lb <= dq <= ub, G dq <= h               step bounds, tilt, bending, user limits
                m_i + g_i' J_i dq <= tube_bound + t_i   linearised Mahalanobis tube, t >= 0
 
-where A, b stack the body tracking rows (paper eq. 11, Algorithm 3, weighted by the covariance
-weight), the follow-the-leader rows, the length task dL ~ gain dt (L_nominal - L) and the damping
-D dq ~ 0 (see least_squares_rows). Units: rows of A in m.
+What goes where is :mod:`flexopt.control.priorities`; this module only stacks. The least-squares
+cost is divided by L0^2 (m^2) so that the Hessian is O(1) and the relative weights are
+dimensionless: this keeps the problem well conditioned for every backend.
 """
 from __future__ import annotations
 
@@ -22,14 +24,19 @@ import qpsolvers
 from scipy import sparse
 
 from ..errors import SolverError
-from .limits import StepLimits
+from .priorities import RELAXED_WEIGHT, SLACKED, Attempt, weight_value
 from .targets import BodyTargets
-from .trocar import TrocarTask
 
 
 @dataclass
 class QPProblem:
-    """min 1/2 x'Px + c'x s.t. Gx <= h, Ax = b, lb <= x <= ub; plus what the rows mean."""
+    """min 1/2 x'Px + c'x s.t. Gx <= h, Ax = b, lb <= x <= ub; plus what the rows mean.
+
+    blocks: slices of x by name ("dq", "tube", "user" slacks, "alpha"); eq_rows and g_rows:
+    slices of the rows of A and G by name ("tip", "trocar"; "tilt", "bending", "tube", "user");
+    g_names: the limit each row of G belongs to; cost_rows: the soft level's stacked rows (A, b)
+    in m; tube_points: the controlled points whose tube row is in; user_names: the user limits'
+    names, one per row of the "user" block; targets: the body targets of the step."""
 
     P: np.ndarray
     c: np.ndarray
@@ -40,128 +47,121 @@ class QPProblem:
     lb: np.ndarray
     ub: np.ndarray
     n_dq: int
-    cost_rows: tuple[np.ndarray, np.ndarray]  # (A_ls, b_ls): the least-squares part of the cost on dq
-    g_names: list[str] = field(default_factory=list)
+    blocks: dict[str, slice]
+    eq_rows: dict[str, slice]
+    g_rows: dict[str, slice]
+    g_names: list[str]
+    cost_rows: tuple[np.ndarray, np.ndarray]
     tube_points: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
-    alpha_index: int | None = None
+    user_names: list[str] = field(default_factory=list)
+    targets: BodyTargets | None = None
+
+    @property
+    def alpha_index(self) -> int | None:
+        """Index of alpha in x, or None when the tip is not scaled."""
+        block = self.blocks.get("alpha")
+        return None if block is None else block.start
 
 
-def least_squares_rows(targets: BodyTargets, n_dof: int, length_idx: np.ndarray, length_task: np.ndarray,
-                       length_weight: float, damping_scale: np.ndarray, damping: float,
-                       gain_dt: float, lateral_weight: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rows (A, b) of ||A dq - b||^2, in m:
-
-    - body tracking, sqrt(w_i) (J_i dq - gain dt e_i): the full pull toward the target outside
-      the learned variability, none inside it (the minimal intervention principle);
-    - follow the leader, sqrt(lateral_weight) (I - t_i t_i') J_i dq ~ 0: inside its tube a body
-      point may slide along its own backbone but not sweep sideways, so the body retraces its
-      path, into the patient as out of it, instead of folding (t_i the unit tangent);
-    - module lengths toward nominal, and damping of D dq.
-    """
-    w = np.sqrt(targets.weight)[:, None, None]
-    rows = [(w * targets.J).reshape(-1, n_dof)]
-    rhs = [(w[:, :, 0] * gain_dt * targets.error).reshape(-1)]
-    if lateral_weight > 0:
-        t = targets.tangent
-        lateral = np.eye(3)[None] - t[:, :, None] * t[:, None, :]
-        rows.append(np.sqrt(lateral_weight) * (lateral @ targets.J).reshape(-1, n_dof))
-        rhs.append(np.zeros(3 * len(t)))
-    if length_weight > 0:
-        sel = np.zeros((len(length_idx), n_dof))
-        sel[np.arange(len(length_idx)), length_idx] = 1.0
-        rows.append(np.sqrt(length_weight) * sel)
-        rhs.append(np.sqrt(length_weight) * length_task)
-    if damping > 0:
-        rows.append(np.sqrt(damping) * np.diag(damping_scale))
-        rhs.append(np.zeros(n_dof))
-    return np.vstack(rows), np.concatenate(rhs)
+def _stack(pieces: list[tuple[str, np.ndarray, np.ndarray]], n: int):
+    """Rows (A, b) stacked from named pieces, with the slice of each name."""
+    slices, start = {}, 0
+    for name, a, _ in pieces:
+        slices[name] = slice(start, start + len(a))
+        start += len(a)
+    if not pieces:
+        return np.zeros((0, n)), np.zeros(0), slices
+    return np.vstack([a for _, a, _ in pieces]), np.concatenate([b for _, _, b in pieces]), slices
 
 
-def tube_rows(targets: BodyTargets, tube_bound: float) -> tuple[np.ndarray, np.ndarray]:
-    """The linearised tube of every controlled point, (G (N, n_dof), h (N,)) with
-    G_i dq <= h_i meaning m_i + g_i' J_i dq <= tube_bound, g_i = dm_i/dP_i = -Sigma_i^-1 e_i / m_i
-    (m_i the Mahalanobis distance of the point from its target, e_i = target - P_i)."""
-    white = np.linalg.solve(targets.covariance, targets.error[..., None])[..., 0]
-    grad = -white / np.maximum(targets.mahalanobis, 1e-300)[:, None]
-    return np.einsum("ni,nij->nj", grad, targets.J), tube_bound - targets.mahalanobis
-
-
-def build_qp(cost_rows: tuple[np.ndarray, np.ndarray], tip_jacobian: np.ndarray, tip_step: np.ndarray, limits: StepLimits, targets: BodyTargets,
-             tube: tuple[np.ndarray, np.ndarray], trocar: TrocarTask | None, *,
-             trocar_hard: bool, trocar_weight: float, tube_bound: float, tube_weight: float,
-             length_unit: float, scale_tip: bool = False, tip_scale: float = 1.0) -> QPProblem:
-    """Assemble the QP of one control step (no solving): see the module docstring.
-
-    ``cost_rows`` (A, b) give the least-squares cost; ``tube`` the tube rows of every controlled point (:func:`tube_rows`), of which those near or
-    beyond their bound enter the QP. The least-squares cost is divided by ``length_unit``^2 (m^2;
-    the controller passes L0) so that the Hessian is O(1) and the relative weights (trocar, tube)
-    are dimensionless: this keeps the problem well conditioned for every backend. ``scale_tip``
-    adds the variable alpha in [0, 1] (J_tip dq = alpha v dt) and makes (1 - alpha)^2 dominate
-    the rest of the cost, scaled by 1e-6: the first stage of the lexicographic fallback. Otherwise
-    the tip row uses ``tip_scale``.
-    """
-    a_ls, b_ls = cost_rows
-    ata, atb = a_ls.T @ a_ls, a_ls.T @ b_ls
-    n = ata.shape[0]
-    if trocar is not None and not trocar_hard:
-        # the rows sqrt(w) (Jt dq + offset) ~ 0 appended to the cost
-        ata = ata + trocar_weight * trocar.jacobian.T @ trocar.jacobian
-        atb = atb - trocar_weight * trocar.jacobian.T @ trocar.offset
-    # tube rows where a point is near or beyond its bound (the linearisation is meaningful there)
-    tube_pts = np.zeros(0, int)
-    if tube_bound > 0:
-        tube_pts = np.flatnonzero((targets.mahalanobis >= 0.5 * tube_bound) & (targets.delta > 0))
-    n_t = len(tube_pts)
-    n_x = n + n_t + (1 if scale_tip else 0)
+def build_qp(rows: dict[str, np.ndarray], row_names: dict[str, list[str]], *, crossing: bool,
+             attempt: Attempt, settings, length_unit: float,
+             user: list[tuple[str, np.ndarray, np.ndarray]] = (), tip_scale: float = 1.0,
+             targets: BodyTargets | None = None) -> QPProblem:
+    """Assemble the QP of one control step from the step function's named ``rows`` (no solving):
+    see the module docstring. ``crossing``: a soft body crosses the port (the trocar rows apply);
+    ``attempt``: what the hard level relaxes and whether the tip is scaled (priorities.FALLBACK);
+    ``user``: the user limits' rows (name, G, h); ``tip_scale``: the executed fraction of the tip
+    command when it is not a variable. The tip-scaling stage adds alpha in [0, 1]
+    (J_tip dq = alpha v dt) and makes (1 - alpha)^2 dominate the rest of the cost, scaled by 1e-6:
+    the first stage of the lexicographic fallback."""
+    n = len(rows["bounds.lb"])
     unit2 = length_unit ** 2
-    g_names = list(limits.names) + [f"tube{i}" for i in tube_pts]
-    if n_x == n:  # the usual step: no slack, no alpha; the limits as they are
-        P, c, G, h = (2.0 / unit2) * ata, (-2.0 / unit2) * atb, limits.G, limits.h
-        a_eq = tip_jacobian.copy()
-    else:
-        P = np.zeros((n_x, n_x))
-        c = np.zeros(n_x)
-        P[:n, :n] = 2.0 / unit2 * ata
-        c[:n] = -2.0 / unit2 * atb
-        P[n:n + n_t, n:n + n_t] = 2.0 * tube_weight * np.eye(n_t)
-        c[n:n + n_t] = tube_weight
-        # inequalities: the limits, then one tube row per point with its slack
-        G = np.zeros((len(limits.h) + n_t, n_x))
-        G[:len(limits.h), :n] = limits.G
-        G[len(limits.h):, :n] = tube[0][tube_pts]
-        G[len(limits.h) + np.arange(n_t), n + np.arange(n_t)] = -1.0
-        h = np.concatenate([limits.h, tube[1][tube_pts]])
-        a_eq = np.zeros((3, n_x))
-        a_eq[:, :n] = tip_jacobian
-    # equalities
-    b_eq = np.zeros(3)
-    alpha_index = None
-    if scale_tip:
-        alpha_index = n_x - 1
-        a_eq[:, alpha_index] = -tip_step
+    a_ls, b_ls = rows["cost.A"], rows["cost.b"]
+    hess, grad = a_ls.T @ a_ls, a_ls.T @ b_ls
+    if crossing and "trocar" in attempt.relax:
+        w = weight_value(RELAXED_WEIGHT["trocar"], settings)
+        a_t, b_t = rows["trocar.A"], rows["trocar.b"]
+        hess, grad = hess + w * a_t.T @ a_t, grad + w * a_t.T @ b_t
+    # inequalities: the polygons, the tube rows near their bound, the user limits
+    pieces = [(name, rows[f"{name}.G"], rows[f"{name}.h"]) for name in ("tilt", "bending")]
+    names = row_names["tilt"] + row_names["bending"]
+    tube_pts = np.flatnonzero(rows["tube.active"] > 0.5)
+    if len(tube_pts):
+        pieces.append(("tube", rows["tube.G"][tube_pts], rows["tube.h"][tube_pts]))
+        names += [f"tube{i}" for i in tube_pts]
+    user_names = [name for name, g, _ in user for _ in range(len(g))]
+    if user_names:
+        pieces.append(("user", np.vstack([g for _, g, _ in user]), np.concatenate([h for _, _, h in user])))
+        names += user_names
+    g_dq, h, g_rows = _stack(pieces, n)
+    # variables: dq, then the slacks of the slacked blocks, then alpha
+    slacked = [("tube", len(tube_pts), weight_value(SLACKED["tube"], settings))]
+    if "user" in attempt.relax and user_names:
+        w = weight_value(RELAXED_WEIGHT["user"], settings)
+        slacked.append(("user", len(user_names), w / length_unit))  # per L0 of the rows
+    blocks, start = {"dq": slice(0, n)}, n
+    for name, count, _ in slacked:
+        if count:
+            blocks[name] = slice(start, start + count)
+            start += count
+    if attempt.scale_tip:
+        blocks["alpha"] = slice(start, start + 1)
+        start += 1
+    n_x = start
+    P, c = np.zeros((n_x, n_x)), np.zeros(n_x)
+    P[:n, :n] = (2.0 / unit2) * hess
+    c[:n] = (-2.0 / unit2) * grad
+    G = np.zeros((len(h), n_x)) if n_x > n else g_dq
+    if n_x > n:
+        G[:, :n] = g_dq
+    lb = np.concatenate([rows["bounds.lb"], np.zeros(n_x - n)])
+    ub = np.concatenate([rows["bounds.ub"], np.full(n_x - n, np.inf)])
+    for name, count, w in slacked:
+        if name in blocks:
+            block, rows_of = blocks[name], g_rows[name]
+            P[block, block] = 2.0 * w * (np.eye(count) if name == "tube" else np.eye(count) / length_unit)
+            c[block] = w
+            G[np.arange(rows_of.start, rows_of.stop), np.arange(block.start, block.stop)] = -1.0
+    # equalities: the tip, then the trocar while it is hard
+    a_tip = np.zeros((3, n_x))
+    a_tip[:, :n] = rows["tip.A"]
+    b_tip = rows["tip.b"]
+    if attempt.scale_tip:
+        alpha = blocks["alpha"].start
+        a_tip[:, alpha] = -b_tip
+        b_tip = np.zeros(3)
         P *= 1e-6
         c *= 1e-6
-        P[alpha_index, alpha_index] = 2.0
-        c[alpha_index] = -2.0
+        P[alpha, alpha], c[alpha] = 2.0, -2.0
+        ub[alpha] = 1.0
     else:
-        b_eq = tip_scale * tip_step
-    if trocar is not None and trocar_hard:
+        b_tip = tip_scale * b_tip
+    eq = [("tip", a_tip, b_tip)]
+    if crossing and "trocar" not in attempt.relax:
         # rows scaled to unit norm: near the base of module 1 the port point barely moves
         # (rows of 1e-7 m/rad), and a solver's tolerance on such a row is no tolerance at all;
         # a row that nothing moves and that holds already (0 = 0) is left out
-        norms = np.linalg.norm(trocar.jacobian, axis=1)
-        keep = (norms > 1e-12) | (np.abs(trocar.offset) > 1e-12)
+        a_t, b_t = rows["trocar.A"], rows["trocar.b"]
+        norms = np.linalg.norm(a_t, axis=1)
+        keep = (norms > 1e-12) | (np.abs(b_t) > 1e-12)
         scale = 1.0 / np.maximum(norms[keep], 1e-12)
-        extra = np.zeros((int(keep.sum()), n_x))
-        extra[:, :n] = scale[:, None] * trocar.jacobian[keep]
-        a_eq = np.vstack([a_eq, extra])
-        b_eq = np.concatenate([b_eq, -scale * trocar.offset[keep]])
-    lb, ub = limits.lb, limits.ub
-    if n_x > n:
-        lb = np.concatenate([lb, np.zeros(n_t), [0.0] if scale_tip else []])
-        ub = np.concatenate([ub, np.full(n_t, np.inf), [1.0] if scale_tip else []])
-    return QPProblem(P, c, G, h, a_eq, b_eq, lb, ub, n, (cost_rows[0], cost_rows[1]), g_names,
-                     tube_pts, alpha_index)
+        a_hard = np.zeros((int(keep.sum()), n_x))
+        a_hard[:, :n] = scale[:, None] * a_t[keep]
+        eq.append(("trocar", a_hard, scale * b_t[keep]))
+    a_eq, b_eq, eq_rows = _stack(eq, n_x)
+    return QPProblem(P, c, G, h, a_eq, b_eq, lb, ub, n, blocks, eq_rows, g_rows, names,
+                     (rows["cost.A"], rows["cost.b"]), tube_pts, user_names, targets)
 
 
 #: Tolerances that make the iterative backends accurate enough for hard limits (reference notes §5).

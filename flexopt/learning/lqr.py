@@ -147,8 +147,10 @@ def _rollout(p: _Problem, feedback: np.ndarray, feedforward: np.ndarray):
 
 
 def dynamics(h, d: int) -> tuple[ca.SX, ca.SX]:
-    """(A, B) of the double integrator in units of the length scale, step h = ds~ (symbolic)."""
-    eye, zero = ca.SX.eye(d), ca.SX.zeros(d, d)
+    """(A, B) of the double integrator in units of the length scale, step h = ds~ (symbolic:
+    CasADi SX or MX, as h)."""
+    kind = ca.MX if isinstance(h, ca.MX) else ca.SX
+    eye, zero = kind.eye(d), kind.zeros(d, d)
     return ca.blockcat([[eye, h * eye], [zero, eye]]), ca.vertcat(0.5 * h * h * eye, h * eye)
 
 

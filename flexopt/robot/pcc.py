@@ -17,6 +17,8 @@ import math
 
 import casadi as ca
 
+from .configuration import Layout
+
 #: Below this w (rad^2) the Taylor series is used: its truncation error there is below 1e-16.
 SERIES_BELOW = 1e-2
 _A_SERIES = [(-1) ** k / math.factorial(2 * k + 1) for k in range(6)]
@@ -61,35 +63,35 @@ def module_transform(theta_x, theta_y, length, u):
     return rot, pos
 
 
-def carrier_transform(q):
+def carrier_transform(q, layout: Layout):
     """(R, p) of the base of module 1 in the trocar frame: the carrier axis is e_z rotated by the
     rotation vector (pivot_x, pivot_y, 0); the base lies on it at signed distance ``insertion``."""
-    rot = rotation(ca.vertcat(q[0], q[1], 0))
-    return rot, q[2] * rot[:, 2]
+    ix, iy = layout.pivot
+    rot = rotation(ca.vertcat(q[ix], q[iy], 0))
+    return rot, q[layout.insertion] * rot[:, 2]
 
 
-def frame_expr(q, sigma, n_modules: int):
+def frame_expr(q, sigma, layout: Layout):
     """Symbolic (R, p) of body index sigma in [0, M] (0 = base of module 1, M = tip).
 
     Module m is taken at u_m = clip(sigma - m, 0, 1): modules before sigma contribute their whole
     arc, those after it the identity, so one expression serves every sigma without branching.
     """
-    rot, pos = carrier_transform(q)
-    for m in range(n_modules):
+    rot, pos = carrier_transform(q, layout)
+    for m in range(layout.n_modules):
         u = ca.fmin(ca.fmax(sigma - m, 0), 1)
-        r_m, p_m = module_transform(q[3 + 3 * m], q[4 + 3 * m], q[5 + 3 * m], u)
+        r_m, p_m = module_transform(*layout.module_coordinates(q, m), u)
         pos = pos + rot @ p_m
         rot = rot @ r_m
     return rot, pos
 
 
-def build_functions(n_modules: int) -> dict[str, ca.Function]:
+def build_functions(layout: Layout) -> dict[str, ca.Function]:
     """CasADi functions of one model size, built once: ``frame`` (q, sigma) -> (R, p) and
     ``point`` (q, sigma) -> (p, dp/dq) with the Jacobian by automatic differentiation."""
-    n_dof = 3 + 3 * n_modules
-    q = ca.SX.sym("q", n_dof)
+    q = ca.SX.sym("q", layout.n_dof)
     sigma = ca.SX.sym("sigma")
-    rot, pos = frame_expr(q, sigma, n_modules)
+    rot, pos = frame_expr(q, sigma, layout)
     return {
         "frame": ca.Function("frame", [q, sigma], [rot, pos], ["q", "sigma"], ["R", "p"]),
         "point": ca.Function("point", [q, sigma], [pos, ca.jacobian(pos, q)],
@@ -104,36 +106,36 @@ def module_stop(sigma: float, n_modules: int) -> tuple[int, float]:
     return m, sigma - m
 
 
-def module_ends(q, n_modules: int) -> list[tuple[ca.SX, ca.SX]]:
+def module_ends(q, layout: Layout) -> list[tuple[ca.SX, ca.SX]]:
     """Frames (R, p) at the base and at the end of every module: the shared part of any set of
     body points (frame_expr's branch-free form costs M module transforms per point)."""
-    rot, pos = carrier_transform(q)
+    rot, pos = carrier_transform(q, layout)
     ends = [(rot, pos)]
-    for m in range(n_modules):
-        r_m, p_m = module_transform(q[3 + 3 * m], q[4 + 3 * m], q[5 + 3 * m], 1.0)
+    for m in range(layout.n_modules):
+        r_m, p_m = module_transform(*layout.module_coordinates(q, m), 1.0)
         pos = pos + rot @ p_m
         rot = rot @ r_m
         ends.append((rot, pos))
     return ends
 
 
-def build_points_function(n_modules: int, sigma: tuple[float, ...]) -> ca.Function:
+def build_points_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Function:
     """Positions only, P (3, n), of the fixed body indices ``sigma`` as a function of q (n_dof,):
     the backbone samples of the simulator, where no Jacobian is needed."""
-    q = ca.SX.sym("q", 3 + 3 * n_modules)
-    ends = module_ends(q, n_modules)
+    q = ca.SX.sym("q", layout.n_dof)
+    ends = module_ends(q, layout)
     cols = []
     for s in sigma:
-        m, u = module_stop(s, n_modules)
+        m, u = module_stop(s, layout.n_modules)
         if u in (0.0, 1.0):
             cols.append(ends[m + int(u)][1])
         else:
             r0, p0 = ends[m]
-            cols.append(p0 + r0 @ module_transform(q[3 + 3 * m], q[4 + 3 * m], q[5 + 3 * m], u)[1])
+            cols.append(p0 + r0 @ module_transform(*layout.module_coordinates(q, m), u)[1])
     return ca.Function("points", [q], [ca.densify(ca.horzcat(ca.SX(3, 0), *cols))], ["q"], ["P"])
 
 
-def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module: int | None) -> ca.Function:
+def build_step_function(layout: Layout, sigma: tuple[float, ...], trocar_module: int | None) -> ca.Function:
     """Everything kinematic that a control step needs, in one compiled function (one call from
     Python costs ~30 us of overhead; through the buffer interface about 1 us).
 
@@ -149,24 +151,24 @@ def build_step_function(n_modules: int, sigma: tuple[float, ...], trocar_module:
     the carrier axis, R_t (3, 3), p_t (3,), J_t (3, n_dof): frame, position and Jacobian of the
     trocar point, T (3, n) the unit tangents at the points.
     """
-    n_dof = 3 + 3 * n_modules
-    q = ca.SX.sym("q", n_dof)
+    n_modules = layout.n_modules
+    q = ca.SX.sym("q", layout.n_dof)
     u_t = ca.SX.sym("u_t")
-    ends = module_ends(q, n_modules)  # frame at the base, then at the end of each module
+    ends = module_ends(q, layout)  # frame at the base, then at the end of each module
     axis = ends[0][0][:, 2]
 
     def at(m: int, u) -> tuple[ca.SX, ca.SX]:
         if not isinstance(u, ca.SX) and u in (0.0, 1.0):
             return ends[m + int(u)]
         r0, p0 = ends[m]
-        r_m, p_m = module_transform(q[3 + 3 * m], q[4 + 3 * m], q[5 + 3 * m], u)
+        r_m, p_m = module_transform(*layout.module_coordinates(q, m), u)
         return r0 @ r_m, p0 + r0 @ p_m
 
     frames = [at(*module_stop(s, n_modules)) for s in sigma]
     points = ca.horzcat(ca.SX(3, 0), *[f[1] for f in frames])
     tangents = ca.horzcat(ca.SX(3, 0), *[f[0][:, 2] for f in frames])
     tip = ends[n_modules][1]
-    rot_t, pos_t = frame_expr(q, u_t, n_modules) if trocar_module is None else at(trocar_module, u_t)
+    rot_t, pos_t = frame_expr(q, u_t, layout) if trocar_module is None else at(trocar_module, u_t)
     every = ca.vertcat(ca.vec(points), tip, pos_t)
     jac = ca.densify(ca.jacobian(every, q))
     n3 = 3 * len(sigma)

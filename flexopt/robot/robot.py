@@ -3,7 +3,8 @@
 Conventions (public contract; SI units):
 - World frame = trocar frame: origin at the trocar point, z axis pointing into the patient.
 - q = [pivot_x, pivot_y, insertion, theta_x1, theta_y1, L1, ..., theta_xM, theta_yM, LM],
-  n_dof = 3 + 3M (rad, rad, m, then rad, rad, m per module).
+  n_dof = 3 + 3M (rad, rad, m, then rad, rad, m per module); its layout is ``Robot.layout``
+  (:class:`flexopt.robot.configuration.Layout`), the only code that indexes q.
 - Body index sigma in [0, M]: 0 = base of module 1, m = end of module m, M = the tip.
 """
 from __future__ import annotations
@@ -20,29 +21,30 @@ from ..errors import InputError
 from ..compiled import Buffered
 from ..validation import as_array
 from . import pcc
+from .configuration import Layout
 from .spec import RobotSpec, load_spec
 
 
 @lru_cache(maxsize=None)
-def _functions(n_modules: int) -> dict[str, ca.Function]:
-    # The kinematics depend only on M (lengths are part of q): build once per size, share by models.
-    return pcc.build_functions(n_modules)
+def _functions(layout: Layout) -> dict[str, ca.Function]:
+    # The kinematics depend only on the layout (lengths are part of q): built once per size.
+    return pcc.build_functions(layout)
 
 
 @lru_cache(maxsize=256)
-def _mapped(n_modules: int, kind: str, count: int) -> ca.Function:
+def _mapped(layout: Layout, kind: str, count: int) -> ca.Function:
     # One call evaluates every body point: CasADi's per-call overhead dominates small functions.
-    return _functions(n_modules)[kind].map(count)
+    return _functions(layout)[kind].map(count)
 
 
 @lru_cache(maxsize=256)
-def _step_function(n_modules: int, sigma: tuple[float, ...], trocar_module: int) -> ca.Function:
-    return pcc.build_step_function(n_modules, sigma, trocar_module)
+def _step_function(layout: Layout, sigma: tuple[float, ...], trocar_module: int) -> ca.Function:
+    return pcc.build_step_function(layout, sigma, trocar_module)
 
 
 @lru_cache(maxsize=64)
-def _points_function(n_modules: int, sigma: tuple[float, ...]) -> ca.Function:
-    return pcc.build_points_function(n_modules, sigma)
+def _points_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Function:
+    return pcc.build_points_function(layout, sigma)
 
 
 @dataclass(frozen=True)
@@ -69,9 +71,9 @@ class StepKinematics:
 class _StepEvaluator:
     """The step function of one body-point set and trocar module, evaluated through buffers."""
 
-    def __init__(self, n_modules: int, sigma: tuple[float, ...], trocar_module: int):
-        self._fun = Buffered(_step_function(n_modules, sigma, trocar_module))
-        self.n, self.n_dof = len(sigma), 3 + 3 * n_modules
+    def __init__(self, layout: Layout, sigma: tuple[float, ...], trocar_module: int):
+        self._fun = Buffered(_step_function(layout, sigma, trocar_module))
+        self.n, self.n_dof = len(sigma), layout.n_dof
 
     def __call__(self, q: np.ndarray, u_t: float) -> StepKinematics:
         n, n_dof = self.n, self.n_dof
@@ -92,26 +94,26 @@ class Robot:
     def __init__(self, spec: RobotSpec):
         self.spec = spec
         self.n_modules: int = spec.modules
-        self.n_dof: int = 3 + 3 * spec.modules
+        #: Where each coordinate of q is (the configuration's layout).
+        self.layout = layout = Layout(spec.modules)
+        self.n_dof: int = layout.n_dof
         self.radius: float = spec.radius
         self.rest_length: float = spec.rest_length
         self.max_length: float = spec.rest_length * (1.0 + spec.max_elongation)
         self.nominal_length: float = spec.rest_length * (1.0 + spec.nominal_elongation)
         self.max_bending: float = spec.max_bending
         self.max_pivot: float = spec.pivot
-        lower = [-spec.pivot, -spec.pivot, spec.insertion[0]]
-        upper = [spec.pivot, spec.pivot, spec.insertion[1]]
-        for _ in range(spec.modules):
-            lower += [-spec.max_bending, -spec.max_bending, spec.rest_length]
-            upper += [spec.max_bending, spec.max_bending, self.max_length]
+        lower, upper = np.empty(layout.n_dof), np.empty(layout.n_dof)
+        lower[list(layout.pivot)], upper[list(layout.pivot)] = -spec.pivot, spec.pivot
+        lower[layout.insertion], upper[layout.insertion] = spec.insertion
+        lower[layout.bending.ravel()], upper[layout.bending.ravel()] = -spec.max_bending, spec.max_bending
+        lower[layout.lengths], upper[layout.lengths] = spec.rest_length, self.max_length
         #: Box limits of q (n_dof,). The bending limit |theta_m| <= max_bending and the tilt limit
         #: |(pivot_x, pivot_y)| <= pivot are not boxes: see bending_angles and pivot_angle.
-        # index arrays are asked for in every control step: built once
-        self._length_idx = 5 + 3 * np.arange(spec.modules)
-        self._bending_idx = np.stack([3 + 3 * np.arange(spec.modules), 4 + 3 * np.arange(spec.modules)], 1)
-        self.lower: np.ndarray = np.array(lower)
-        self.upper: np.ndarray = np.array(upper)
-        self._fun = _functions(spec.modules)
+        self.lower: np.ndarray = lower
+        self.upper: np.ndarray = upper
+        self._length_idx, self._bending_idx = layout.lengths, layout.bending
+        self._fun = _functions(layout)
         # the evaluators own preallocated buffers: one set per thread
         self._local = threading.local()
 
@@ -152,8 +154,8 @@ class Robot:
         """The paper's start: straight modules at nominal length, tip exactly at the trocar, body
         outside (insertion = -M L_nominal), carrier along the trocar axis."""
         q = np.zeros(self.n_dof)
-        q[self.length_indices] = self.nominal_length
-        q[2] = -self.n_modules * self.nominal_length
+        q[self.layout.lengths] = self.nominal_length
+        q[self.layout.insertion] = -self.n_modules * self.nominal_length
         return q
 
     def module_lengths(self, q) -> np.ndarray:
@@ -168,7 +170,7 @@ class Robot:
     def pivot_angle(self, q) -> float:
         """Tilt of the carrier axis from the trocar axis, |(pivot_x, pivot_y)|, rad."""
         q = self.check_q(q)
-        return float(np.hypot(q[0], q[1]))
+        return float(np.hypot(*q[list(self.layout.pivot)]))
 
     def within_limits(self, q, tol: float = 0.0) -> bool:
         """Whether q satisfies every hard limit (box, bending, tilt) within ``tol``."""
@@ -182,7 +184,7 @@ class Robot:
         """Position (m) of body index sigma: (3,) for a scalar sigma, (n, 3) for an array."""
         q = self.check_q(q)
         s, scalar = self._sigma(sigma)
-        p, _ = _mapped(self.n_modules, "point", s.size)(q, s[None, :])
+        p, _ = _mapped(self.layout, "point", s.size)(q, s[None, :])
         p = np.asarray(p).T
         return p[0] if scalar else p
 
@@ -191,7 +193,7 @@ class Robot:
         of q: m/rad for angles, dimensionless for lengths)."""
         q = self.check_q(q)
         s, scalar = self._sigma(sigma)
-        _, jac = _mapped(self.n_modules, "point", s.size)(q, s[None, :])
+        _, jac = _mapped(self.layout, "point", s.size)(q, s[None, :])
         jac = np.asarray(jac).reshape(3, s.size, self.n_dof).transpose(1, 0, 2)
         return jac[0] if scalar else jac
 
@@ -199,7 +201,7 @@ class Robot:
         """Both of the above for an array of sigma in one compiled call: ((n, 3), (n, 3, n_dof))."""
         q = self.check_q(q)
         s, _ = self._sigma(sigma)
-        p, jac = _mapped(self.n_modules, "point", s.size)(q, s[None, :])
+        p, jac = _mapped(self.layout, "point", s.size)(q, s[None, :])
         return np.asarray(p).T, np.asarray(jac).reshape(3, s.size, self.n_dof).transpose(1, 0, 2)
 
     def step_kinematics(self, q, sigma, trocar_sigma: float = 0.0) -> StepKinematics:
@@ -221,7 +223,7 @@ class Robot:
         cache = self._local.__dict__
         evaluator = cache.get(key)
         if evaluator is None:  # built once per body-point set and trocar module (~30 ms)
-            evaluator = cache[key] = _StepEvaluator(self.n_modules, *key)
+            evaluator = cache[key] = _StepEvaluator(self.layout, *key)
         return evaluator(q, u)
 
     def fixed_points(self, q: np.ndarray, sigma: tuple[float, ...]) -> np.ndarray:
@@ -232,7 +234,7 @@ class Robot:
         key = ("points", sigma)
         evaluator = cache.get(key)
         if evaluator is None:
-            evaluator = cache[key] = Buffered(_points_function(self.n_modules, sigma))
+            evaluator = cache[key] = Buffered(_points_function(self.layout, sigma))
         return evaluator(q)[0].reshape(len(sigma), 3).copy()
 
     def frame(self, q, sigma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -248,18 +250,17 @@ class Robot:
         """Unit vector (3,) of the carrier axis in the trocar frame: e_z rotated by the rotation
         vector w = (pivot_x, pivot_y, 0), which is (sinc|w| w_y, -sinc|w| w_x, cos|w|) (the third
         column of the exponential map, in closed form: no compiled call needed)."""
-        q = self.check_q(q)
-        angle = float(np.hypot(q[0], q[1]))
+        wx, wy = self.check_q(q)[list(self.layout.pivot)]
+        angle = float(np.hypot(wx, wy))
         sinc = np.sinc(angle / np.pi)  # sin(angle) / angle, 1 at 0
-        return np.array([sinc * q[1], -sinc * q[0], np.cos(angle)])
+        return np.array([sinc * wy, -sinc * wx, np.cos(angle)])
 
     def distance_from_trocar(self, q, sigma) -> np.ndarray | float:
         """Signed distance (m) from the trocar along the manipulator to body index sigma: insertion
         plus arc length from the base; negative outside the patient. The paper's L (§4.1)."""
         q = self.check_q(q)
         s, scalar = self._sigma(sigma)
-        u = np.clip(s[:, None] - np.arange(self.n_modules)[None, :], 0.0, 1.0)
-        d = q[2] + u @ q[self.length_indices]
+        d = self.layout.distance(q, s)
         return float(d[0]) if scalar else d
 
     def sigma_at_distance(self, q, distance) -> np.ndarray | float:
@@ -267,7 +268,7 @@ class Robot:
         distance from the trocar is ``distance`` (m), clipped to [0, M]."""
         q = self.check_q(q)
         d = np.atleast_1d(np.asarray(distance, dtype=float))
-        edges = q[2] + np.concatenate([[0.0], np.cumsum(q[self.length_indices])])
+        edges = q[self.layout.insertion] + np.concatenate([[0.0], np.cumsum(q[self.layout.lengths])])
         sigma = np.interp(d, edges, np.arange(self.n_modules + 1.0))
         return float(sigma[0]) if np.ndim(distance) == 0 else sigma
 
@@ -289,9 +290,10 @@ class Robot:
         sigma = np.concatenate(sig)
         points = self.point(q, sigma)
         s = self.distance_from_trocar(q, sigma)
-        if q[2] > 0:
-            n = int(np.ceil(q[2] / spacing))
-            t = np.linspace(0.0, q[2], n + 1)[:-1]
+        insertion = q[self.layout.insertion]
+        if insertion > 0:
+            n = int(np.ceil(insertion / spacing))
+            t = np.linspace(0.0, insertion, n + 1)[:-1]
             points = np.vstack([t[:, None] * self.carrier_axis(q)[None, :], points])
             s = np.concatenate([t, s])
         return points, s

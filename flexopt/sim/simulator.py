@@ -3,8 +3,8 @@
 Physics: q is integrated with the controller's dq, and a module cannot exceed its limits, so a
 command beyond them is clamped (and counted). The controller never sees the organs; only the
 surgeon and the metrics do. Retraction (paper §6.2) is automatic: the tip is brought onto the
-learned mean path (GMR of the controller's model, smoothed by the LQR) and driven back along it
-until the whole body is out through the trocar. Units: m, rad, s.
+learned mean path (the controller's, Controller.learned_path) and driven back along it until the
+whole body is out through the trocar. Units: m, rad, s.
 """
 from __future__ import annotations
 
@@ -18,23 +18,23 @@ import numpy as np
 
 from ..control import ControllerSettings, make_controller
 from ..control.limits import limit_violation, project_to_limits
-from ..learning import gmr, lqr_track
 from ..compiled import Buffered
 from ..robot import Robot, pcc
+from ..robot.configuration import Layout
 from .geometry import ClearanceModel
 from .problem import Problem
 from .surgeon import min_jerk, segment_path, tip_command
 
 
 @lru_cache(maxsize=64)
-def _sample_function(n_modules: int, sigma: tuple[float, ...]) -> ca.Function:
+def _sample_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Function:
     """(q, sigma_port) -> (P (3, n) at the fixed body indices ``sigma``, the point at
     sigma_port): the expressions of Robot.fixed_points and Robot.point, so the same numbers, in
     one compiled call instead of two (one of them through CasADi's slow generic call path)."""
-    q = ca.SX.sym("q", 3 + 3 * n_modules)
+    q = ca.SX.sym("q", layout.n_dof)
     s = ca.SX.sym("sigma")
-    points = pcc.build_points_function(n_modules, sigma)(q)
-    return ca.Function("samples", [q, s], [points, pcc.frame_expr(q, s, n_modules)[1]])
+    points = pcc.build_points_function(layout, sigma)(q)
+    return ca.Function("samples", [q, s], [points, pcc.frame_expr(q, s, layout)[1]])
 
 
 class BackboneSampler:
@@ -47,7 +47,8 @@ class BackboneSampler:
     def __init__(self, robot: Robot):
         self.robot = robot
         spacing = robot.radius / 2
-        ins_max = max(robot.upper[2], 0.0)
+        self.layout = layout = robot.layout
+        ins_max = max(robot.upper[layout.insertion], 0.0)
         self.n_shaft = int(np.ceil((ins_max + robot.rest_length) / spacing)) + 1
         self.n_module = int(np.ceil(robot.max_length / spacing))
         m = robot.n_modules
@@ -59,15 +60,15 @@ class BackboneSampler:
         # Robot.distance_from_trocar), U the fraction of each module before the index
         self._fraction = np.clip(fixed[:, None] - np.arange(m)[None, :], 0.0, 1.0)
         self.size = self.n_shaft + len(self.sigma)
-        self._lengths = robot.length_indices
+        self._lengths = layout.lengths
         self._module_ends = np.arange(m + 1.0)
         self._shaft_steps = np.arange(float(self.n_shaft))
-        self._samples = Buffered(_sample_function(m, self._fixed))
+        self._samples = Buffered(_sample_function(layout, self._fixed))
 
     def __call__(self, q: np.ndarray) -> "BodySample":
         """The body at q, a finite (n_dof,) configuration within the limits (not checked)."""
         robot, n, n_shaft = self.robot, len(self.sigma), self.n_shaft
-        insertion = q[2]
+        insertion = q[self.layout.insertion]
         lengths = q[self._lengths]
         crossing = insertion < 0 < insertion + lengths.sum()
         # the port's body index, as Robot.sigma_at_distance(q, 0.0)
@@ -80,7 +81,7 @@ class BackboneSampler:
         start = min(0.0, insertion) - robot.rest_length
         s_shaft = self._shaft_steps * ((insertion - start) / n_shaft) + start
         points = np.empty((self.size, 3))
-        np.multiply(s_shaft[:, None], _carrier_axis(q), out=points[:n_shaft])
+        np.multiply(s_shaft[:, None], _carrier_axis(*q[list(self.layout.pivot)]), out=points[:n_shaft])
         points[n_shaft:] = pts[:n]
         s = np.concatenate([s_shaft, s_fixed[:n]])
         first = int(np.searchsorted(s, 0.0))  # s increases along the body: s >= 0 from here on
@@ -100,14 +101,14 @@ class BackboneSampler:
 _ORIGIN = np.zeros(3)
 
 
-def _carrier_axis(q: np.ndarray) -> np.ndarray:
-    """Robot.carrier_axis(q) without the argument check, by the same operations (np.sinc's
-    included: it costs more than the rest on a scalar)."""
-    angle = float(np.hypot(q[0], q[1]))
+def _carrier_axis(wx: float, wy: float) -> np.ndarray:
+    """Robot.carrier_axis for the tilt (wx, wy) without the argument check, by the same
+    operations (np.sinc's included: it costs more than the rest on a scalar)."""
+    angle = float(np.hypot(wx, wy))
     x = angle / np.pi
     y = np.pi * (x if x != 0 else 1e-20)
     sinc = np.sin(y) / y
-    return np.array([sinc * q[1], -sinc * q[0], np.cos(angle)])
+    return np.array([sinc * wy, -sinc * wx, np.cos(angle)])
 
 
 @dataclass
@@ -182,7 +183,7 @@ class Simulation:
         self.ctrl.reset(self.q)
         self.clearance = ClearanceModel(problem.obstacles, robot.radius)
         self.sampler = BackboneSampler(robot)
-        self._length_idx, self._bending_idx = robot.length_indices, robot.bending_indices
+        self._length_idx, self._bending_idx = robot.layout.lengths, robot.layout.bending
         self.m = float(robot.n_modules)
         self.tip = robot.point(self.q, self.m)
         self.rows: dict[str, list] = {k: [] for k in self.COLUMNS}
@@ -289,7 +290,7 @@ class Simulation:
         """One step of the retraction in progress; its result once it is over, else None."""
         r, dt = self.retraction_state, self.problem.dt
         if self._path is None:
-            path = _remember_last(learned_path(self.robot, self.ctrl, r.q0, r.mixture))
+            path = _remember_last(self.ctrl.learned_path(r.q0, r.mixture))
             self._path = (path, path(r.distance0))
         path, goal = self._path
         if r.k < int(round(self.ALIGN / dt)):
@@ -337,22 +338,3 @@ def mixture_arrays(model) -> dict[str, np.ndarray]:
     """{gmm_priors, gmm_means, gmm_covariances} of an OnlineGMM (copies; m, m^2), as run files
     store them."""
     return {"gmm_priors": model.priors, "gmm_means": model.means, "gmm_covariances": model.covariances}
-
-
-def learned_path(robot: Robot, ctrl, q: np.ndarray, mixture: Mapping[str, np.ndarray]):
-    """The learned mean path from the port to the tip's distance at q: GMR of ``mixture``
-    ({gmm_priors, gmm_means, gmm_covariances}), smoothed by the LQR with the controller's
-    settings (paper §6.2). Returns a function of the distance L (m) -> point (m); for L < 0 the
-    carrier axis outside the port."""
-    tip_distance = robot.distance_from_trocar(q, float(robot.n_modules))
-    axis = robot.carrier_axis(q)
-    if tip_distance <= 0:
-        return lambda L: L * axis
-    ds = ctrl.settings.ds or robot.rest_length / 5
-    n = max(2, int(np.ceil(tip_distance / ds)) + 1)
-    grid = np.linspace(0.0, tip_distance, n)
-    mu, sigma = gmr(mixture["gmm_priors"], mixture["gmm_means"], mixture["gmm_covariances"], grid,
-                    [0], [1, 2, 3])
-    curve = lqr_track(mu, sigma, grid[1], R=ctrl.settings.R, x0=np.concatenate([np.zeros(3), axis]),
-                      length_scale=robot.rest_length)
-    return lambda L: curve.at(L) if L >= 0 else L * axis

@@ -1,0 +1,132 @@
+"""The symbols that every task and limit is written in, named once.
+
+A :class:`StepContext` is handed to each task's and limit's symbolic definition while the step
+function is built (:mod:`flexopt.control.stepfunction`). It hands out CasADi symbols by name: q,
+the kinematics of the controlled points, the tip and the body at the port (outputs of the
+kinematics function), the learned reference at the points (outputs of the model function,
+:mod:`flexopt.control.reference`), per-step numbers (the desired distances, gain dt) and
+parameters (settings and robot constants). Each name becomes one input of the compiled
+function, bound by that name to the array that holds it: no positional glue. Derived
+quantities shared by several definitions (the body targets) are built once here.
+
+Matrices travel row-major: an (r, c) matrix is stored as CasADi's column-major (c, r) transpose,
+so that numpy reads it with a plain reshape(r, c). Units: SI (m, rad, s).
+"""
+from __future__ import annotations
+
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from ..robot.configuration import Layout
+
+
+class StepContext:
+    """Named symbols of one step of a robot with ``layout`` and controlled body indices ``sigma``."""
+
+    def __init__(self, layout: Layout, sigma: tuple[float, ...]):
+        self.layout = layout
+        self.sigma = tuple(sigma)
+        self.n_points = len(self.sigma)
+        self.n_dof = layout.n_dof
+        self._inputs: dict[str, ca.SX] = {}
+        self._views: dict[str, ca.SX] = {}
+        self.q = self.input("q", self.n_dof)
+
+    # -- declaring inputs ------------------------------------------------------------------
+    def input(self, name: str, rows: int, cols: int = 1) -> ca.SX:
+        """The input ``name`` of shape (rows, cols) (created at its first use)."""
+        if name not in self._views:
+            sym = ca.SX.sym(name, cols, rows) if cols > 1 else ca.SX.sym(name, rows)
+            self._inputs[name] = sym
+            self._views[name] = sym.T if cols > 1 else sym
+        view = self._views[name]
+        assert view.shape == (rows, cols), (name, view.shape, rows, cols)
+        return view
+
+    def param(self, name: str) -> ca.SX:
+        """A scalar parameter (a setting, a robot constant or a per-step number) by name."""
+        return self.input(name, 1)
+
+    @property
+    def inputs(self) -> dict[str, ca.SX]:
+        """The inputs declared so far, in order (the compiled function's inputs)."""
+        return dict(self._inputs)
+
+    # -- kinematics (outputs of the kinematics function) -----------------------------------
+    @property
+    def P(self) -> ca.SX:
+        """(3, N) positions of the controlled points, m."""
+        return self.input("P", self.n_points, 3).T
+
+    def J(self, i: int) -> ca.SX:
+        """(3, n_dof) Jacobian of controlled point i, m per unit of q."""
+        return self.input("J", 3 * self.n_points, self.n_dof)[3 * i:3 * i + 3, :]
+
+    @property
+    def tangent(self) -> ca.SX:
+        """(3, N) unit backbone tangents at the controlled points."""
+        return self.input("tangent", self.n_points, 3).T
+
+    @property
+    def J_tip(self) -> ca.SX:
+        """(3, n_dof) Jacobian of the tip, m per unit of q."""
+        return self.input("J_tip", 3, self.n_dof)
+
+    @property
+    def axis(self) -> ca.SX:
+        """(3,) unit carrier axis."""
+        return self.input("axis", 3)
+
+    # -- per-step numbers ------------------------------------------------------------------
+    @property
+    def delta(self) -> ca.SX:
+        """(N,) desired distances of the controlled points from the trocar (Algorithm 3), m."""
+        return self.input("delta", self.n_points)
+
+    @property
+    def tip_distance(self) -> ca.SX:
+        """The tip's signed distance from the trocar along the manipulator, m."""
+        return self.param("L_tip")
+
+    @property
+    def gain_dt(self) -> ca.SX:
+        """min(gain dt, 1): the fraction of a displacement applied in one step."""
+        return self.param("gain_dt")
+
+    # -- the learned reference (outputs of the model function) -----------------------------
+    @property
+    def on_curve(self) -> ca.SX:
+        """(3, N) the LQR curve at the points' desired distances, m."""
+        return self.input("on_curve", self.n_points, 3).T
+
+    def reference_covariance(self, i: int) -> tuple[ca.SX, ca.SX]:
+        """GMR covariance (3, 3) m^2 at point i's desired distance, and its inverse."""
+        sig = self.input("sig", self.n_points, 9)
+        prec = self.input("prec", self.n_points, 9)
+        return ca.reshape(sig[i, :], 3, 3), ca.reshape(prec[i, :], 3, 3)
+
+    @property
+    def learned_distance(self) -> ca.SX:
+        """E[L | P_tip]: the distance at which the demonstrated tip passed where it is now, m."""
+        return self.param("learned")
+
+    # -- shared derived quantities ---------------------------------------------------------
+    @cached_property
+    def body(self):
+        """The body targets of Algorithm 3 at every controlled point (targets.BodyTargetTerms)."""
+        from .targets import body_target_terms
+
+        return body_target_terms(self)
+
+
+def row_major(expr: ca.SX) -> ca.SX:
+    """``expr`` laid out so that numpy reads it with reshape(rows, cols) (dense)."""
+    return ca.densify(expr.T if expr.shape[1] > 1 else expr)
+
+
+def unpack(values: dict[str, np.ndarray], shapes: dict[str, tuple[int, int]]) -> dict[str, np.ndarray]:
+    """Flat outputs by name as numpy arrays of their shapes (vectors stay 1-D)."""
+    return {name: (arr.reshape(shapes[name]) if shapes[name][1] > 1 else arr)
+            for name, arr in values.items() if name in shapes}

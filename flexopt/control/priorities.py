@@ -1,0 +1,53 @@
+"""The priorities of the body QP as data: what is hard, what is soft and with which weight, and
+what gives way, in which order, when the hard level is infeasible.
+
+Read top to bottom, this is the controller (paper §5.1 with our QP, reference notes §5, §8):
+
+- HARD: the tip task (the surgeon's command, exact), the trocar (the body at the port stays on
+  it), the step bounds (box and rates of every coordinate), the tilt and bending polygons, the
+  learned tube (each row with a penalised slack: SLACKED), and every user limit.
+- SOFT: least squares in the null space of the hard level, weights named by the settings they
+  come from (a number is a fixed weight). Rows are in metres; the QP divides them by L0^2.
+- FALLBACK: the attempts in order; the first that the solver answers is the step. Each names
+  what it relaxes to a heavy penalty (RELAXED_WEIGHT), and whether the tip command is scaled
+  (J_tip dq = alpha v dt, the largest feasible alpha in [0, 1]: a two-stage lexicographic QP that
+  keeps the direction of the surgeon's command). If none is answered, the controller steps back
+  inside the limits and reports ``solver_failed``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: Hard equalities (tasks met exactly) and hard inequalities (limits), by name.
+HARD_EQUALITIES = ("tip", "trocar")
+HARD_LIMITS = ("bounds", "tilt", "bending", "tube", "user")
+#: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic).
+SLACKED = {"tube": "tube_weight"}
+#: Soft tasks and their weights (a setting's name, or a number), in the order they are stacked.
+SOFT = (("body", 1.0), ("follow_the_leader", "lateral_weight"), ("lengths", "length_weight"),
+        ("damping", "damping"), ("tip_distance", "distance_weight"))
+#: Weight of what an attempt relaxes: a setting's name, or a number (user limits: per unit of
+#: their rows measured in L0, linear and quadratic).
+RELAXED_WEIGHT = {"trocar": "trocar_weight", "user": 1e6}
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One try at the step: its status if it succeeds, what it relaxes, whether it scales the tip."""
+
+    status: str
+    relax: tuple[str, ...] = ()
+    scale_tip: bool = False
+
+
+FALLBACK = (
+    Attempt("optimal"),
+    Attempt("trocar_relaxed", relax=("trocar",)),
+    Attempt("tip_scaled", relax=("trocar",), scale_tip=True),
+    Attempt("limits_relaxed", relax=("trocar", "user"), scale_tip=True),
+)
+
+
+def weight_value(weight: str | float, settings) -> float:
+    """A weight of this table as a number: a setting's value, or the number itself."""
+    return float(getattr(settings, weight)) if isinstance(weight, str) else float(weight)

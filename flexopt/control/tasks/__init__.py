@@ -1,0 +1,11 @@
+"""Tasks of the body QP, one concept a module: each is a residual linear in dq, written once in
+CasADi (:class:`Task`). The built-ins, in the order the cost stacks them."""
+from .base import Task
+from .body import BodyTrackingTask, FollowTheLeaderTask
+from .posture import DampingTask, ModuleLengthTask
+from .tip import TipTask
+from .tip_distance import TipDistanceTask
+from .trocar import TrocarTask
+
+__all__ = ["BodyTrackingTask", "DampingTask", "FollowTheLeaderTask", "ModuleLengthTask", "Task",
+           "TipDistanceTask", "TipTask", "TrocarTask"]

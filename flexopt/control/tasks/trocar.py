@@ -1,0 +1,29 @@
+"""The trocar constraint: while part of the soft body is outside, the body passes through the port.
+
+The body point at distance 0 from the trocar (along the manipulator) is at body index sigma_t(q);
+as q moves, the material point there changes too, so its velocity is
+    d/dq P(q, sigma_t(q)) = J(sigma_t) - t (d distance / d q),
+with t the unit tangent there (the arc length per unit sigma is L_m). Only its two components
+normal to the tangent are constrained: along the tangent the point slides through the port by
+definition. Rows N' (J_t - t d distance/dq) dq = -N' P_t, m (N the two normals of the frame at
+sigma_t). An equality of the hard level, relaxed to a heavy penalty when infeasible
+(:mod:`flexopt.control.priorities`). Absent while no soft body crosses the port
+(Layout.trocar_sigma is None): then the rigid shaft pivots about it by construction.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from .base import Task
+
+
+class TrocarTask(Task):
+    """Keep the body at the port on the trocar point (2 rows, m)."""
+
+    name = "trocar"
+
+    def rows(self, ctx):
+        rot = ctx.input("R_t", 3, 3)
+        moving = ctx.input("J_t", 3, ctx.n_dof) - rot[:, 2] @ ca.horzcat(*ctx.layout.distance_row(ctx.param("sigma_t")))
+        normals = rot[:, :2]
+        return normals.T @ moving, -normals.T @ ctx.input("p_t", 3)

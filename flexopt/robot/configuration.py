@@ -1,0 +1,134 @@
+"""The layout of the configuration vector q: the one place that knows where each coordinate is.
+
+q = [carrier coordinates, then (theta_x, theta_y, L) per module]. The carrier part is named, so
+that a carrier with other joints (a 7-joint arm) changes this object only: tasks and limits ask
+for ``layout.lengths`` or ``layout.module(m)``, never for ``q[5 + 3 m]``. Today's carrier is the
+ideal one of the paper's simulator: a pivot about the trocar point (pivot_x, pivot_y, rad) and an
+insertion along the carrier axis (m). Every accessor works on numpy arrays and on CasADi
+symbols alike. Units: rad and m.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+#: Coordinates of the ideal carrier, in their order in q.
+IDEAL_CARRIER = ("pivot_x", "pivot_y", "insertion")
+#: Coordinates of one module, in their order in q (rad, rad, m).
+MODULE_COORDINATES = ("theta_x", "theta_y", "L")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Named slices of q for a robot of ``n_modules`` modules on the ideal carrier."""
+
+    n_modules: int
+    carrier: tuple[str, ...] = IDEAL_CARRIER
+
+    @property
+    def n_carrier(self) -> int:
+        """Number of carrier coordinates at the start of q."""
+        return len(self.carrier)
+
+    @property
+    def n_dof(self) -> int:
+        """Length of q."""
+        return self.n_carrier + 3 * self.n_modules
+
+    # -- indices ---------------------------------------------------------------------------
+    @cached_property
+    def pivot(self) -> tuple[int, int]:
+        """Indices of the carrier tilt (pivot_x, pivot_y), rad: a rotation vector about the port."""
+        return self.carrier.index("pivot_x"), self.carrier.index("pivot_y")
+
+    @cached_property
+    def insertion(self) -> int:
+        """Index of the insertion: the signed position of the base of module 1 along the carrier
+        axis, m (negative while the base is outside the patient)."""
+        return self.carrier.index("insertion")
+
+    def module(self, m: int) -> slice:
+        """Slice of module m's (theta_x, theta_y, L) in q (m from 0)."""
+        start = self.n_carrier + 3 * m
+        return slice(start, start + 3)
+
+    @cached_property
+    def lengths(self) -> np.ndarray:
+        """(M,) indices of the module lengths L_m (m)."""
+        return self.n_carrier + 2 + 3 * np.arange(self.n_modules)
+
+    @cached_property
+    def bending(self) -> np.ndarray:
+        """(M, 2) indices of each module's bending vector (theta_x, theta_y), rad."""
+        first = self.n_carrier + 3 * np.arange(self.n_modules)
+        return np.stack([first, first + 1], 1)
+
+    @cached_property
+    def angles(self) -> np.ndarray:
+        """Indices of every angle of q (pivot and bending, rad): the coordinates that a length
+        scale turns into metres (damping, reporting)."""
+        return np.sort(np.concatenate([list(self.pivot), self.bending.ravel()]))
+
+    @cached_property
+    def names(self) -> tuple[str, ...]:
+        """Names of the coordinates of q: the carrier's, then theta_x1, theta_y1, L1, ..."""
+        return self.carrier + tuple(f"{c}{m + 1}" for m in range(self.n_modules) for c in MODULE_COORDINATES)
+
+    # -- values (numpy arrays or CasADi symbols) ---------------------------------------------
+    def module_coordinates(self, q, m: int):
+        """(theta_x, theta_y, L) of module m."""
+        s = self.module(m)
+        return q[s.start], q[s.start + 1], q[s.start + 2]
+
+    def tip_distance(self, q):
+        """Signed distance of the tip from the trocar along the manipulator (the paper's L of a
+        tip sample, §5.1): insertion plus every module length, m."""
+        if isinstance(q, np.ndarray):
+            return float(q[self.insertion] + q[self.lengths].sum())
+        total = q[self.insertion]
+        for index in self.lengths:
+            total = total + q[int(index)]
+        return total
+
+    def distance_row(self, sigma) -> list:
+        """d distance(sigma) / dq as a list of n_dof entries (numbers, or CasADi expressions for
+        a symbolic sigma): 1 on the insertion, the fraction clip(sigma - m, 0, 1) of each module
+        on its length. ``distance(q, sigma) = distance_row(sigma) . q`` exactly."""
+        row: list = [0.0] * self.n_dof
+        row[self.insertion] = 1.0
+        for m, index in enumerate(self.lengths):
+            if isinstance(sigma, (int, float)):
+                row[int(index)] = float(min(max(sigma - m, 0.0), 1.0))
+            else:
+                import casadi as ca
+
+                row[int(index)] = ca.fmin(ca.fmax(sigma - m, 0), 1)
+        return row
+
+    def distance(self, q: np.ndarray, sigma) -> np.ndarray:
+        """Signed distance (m) from the trocar along the manipulator to body indices sigma
+        (array), numerically: insertion plus the arc length from the base."""
+        s = np.atleast_1d(np.asarray(sigma, float))
+        fraction = np.clip(s[:, None] - np.arange(self.n_modules)[None, :], 0.0, 1.0)
+        return q[self.insertion] + fraction @ q[self.lengths]
+
+    def trocar_sigma(self, q: np.ndarray) -> float | None:
+        """The body index of the body at the port (distance 0), or None when no soft body crosses
+        it (the base is inside, so the rigid shaft pivots about the port, or the tip has not
+        entered yet). Module ends e_m = insertion + L_1 + ... + L_m are scanned for the first one
+        past the port, then interpolated as np.interp does (a scalar loop: it runs every step)."""
+        insertion = q[self.insertion]
+        if insertion >= 0:
+            return None
+        done, before = 0.0, insertion
+        for m, index in enumerate(self.lengths):
+            done += q[index]
+            after = insertion + done
+            if after > 0.0:
+                return float((1.0 / (after - before)) * (0.0 - before) + m)
+            if after == 0.0 and m + 1 < self.n_modules:  # exactly at an inner module end
+                return float(m + 1)
+            before = after
+        return None
