@@ -31,19 +31,19 @@ from flexopt.compiled import compilations  # noqa: E402
 from flexopt.control.timing import StepTimer  # noqa: E402
 
 CONTROLLERS = ("qp", "pinv")
-#: The loops a name stands for: a controller and its settings. ``qp_numpy`` (the reference size
-#: only) is qp on the numpy path, to measure what the compiled step buys in the same run.
-VARIANTS = {"qp": ("qp", {}), "pinv": ("pinv", {}), "qp_numpy": ("qp", {"compiled": False})}
+#: The loops a name stands for: a controller and its settings. ``qp_vm`` (the reference size
+#: only) is qp with the same step functions run by CasADi's virtual machine instead of as C, to
+#: measure what the compilation buys in the same run.
+VARIANTS = {"qp": ("qp", {}), "pinv": ("pinv", {}), "qp_vm": ("qp", {"compiled": False})}
 #: The sizes swept: M at K = 32, and K at M = 3 (the reference size is M = 3, K = 32).
 MODULES = (2, 3, 4, 6, 8)
 COMPONENTS = (8, 32, 128, 256)
 REFERENCE = (3, 32)
-#: Parts of a step: kinematics, then GMR and LQR (one compiled call, "gmr_lqr"; the numpy path
-#: times "gmr" and "lqr" apart), the targets and QP rows, the QP build and solve (or the pseudo-
-#: inverses), the result and the model update.
-PARTS = ("kinematics", "gmr_lqr", "gmr", "lqr", "targets", "qp_build", "qp_solve", "pinv", "result",
-         "model_update")
-TABLE_PARTS = ("kinematics", "gmr_lqr", "targets", "qp_build", "qp_solve", "result", "model_update")
+#: Parts of a step: the kinematics and the learned reference (GMR and LQR: "model"), the tasks
+#: and limits ("tasks"), the QP build and solve (or the pseudo-inverses), the result and the
+#: model update.
+PARTS = ("model", "tasks", "qp_build", "qp_solve", "pinv", "result", "model_update")
+TABLE_PARTS = ("model", "tasks", "qp_build", "qp_solve", "result", "model_update")
 #: Targets of issue 6 for the reference size (us) and the qp / pinv ratio of medians.
 TARGET_MEDIAN_US, TARGET_P99_US, TARGET_RATIO = 500.0, 1500.0, 1.5
 
@@ -71,7 +71,7 @@ def stats(ns: list[int] | np.ndarray) -> dict[str, float]:
 def inside(loop: Loop) -> bool:
     """Whether the robot is inside the patient: base inside, or the trocar constraint active."""
     robot, q = loop.robot, loop.q
-    return bool(q[2] > 0 or robot.distance_from_trocar(q, float(robot.n_modules)) > 0)
+    return bool(q[robot.layout.insertion] > 0 or robot.layout.tip_distance(q) > 0)
 
 
 def bench_size(modules: int, components: int, warmup: int, steps: int,
@@ -117,8 +117,8 @@ def bench_size(modules: int, components: int, warmup: int, steps: int,
         }
     out["ratio_qp_pinv_median"] = out["qp"]["total"]["median_us"] / out["pinv"]["total"]["median_us"]
     out["ratio_qp_pinv_p99"] = out["qp"]["total"]["p99_us"] / out["pinv"]["total"]["p99_us"]
-    if "qp_numpy" in out:
-        out["speedup_compiled_median"] = out["qp_numpy"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
+    if "qp_vm" in out:
+        out["speedup_compiled_median"] = out["qp_vm"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
     return out
 
 
@@ -207,8 +207,8 @@ def table(result: dict) -> str:
                      + " | ".join(f"{x:.0f}" for x in med) + " |")
     ref = next(r for r in result["sizes"] if (r["modules"], r["components"]) == REFERENCE)
     names = [name for name in VARIANTS if name in ref]
-    lines += ["", f"Parts at M = {REFERENCE[0]}, K = {REFERENCE[1]} (median / p99, us; qp_numpy: qp with "
-              "compiled=False, the numpy reference path, interleaved in the same run):", "",
+    lines += ["", f"Parts at M = {REFERENCE[0]}, K = {REFERENCE[1]} (median / p99, us; qp_vm: qp with "
+              "compiled=False, the same functions in CasADi's virtual machine, interleaved in the same run):", "",
               "| part | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for p in ("total",) + PARTS:
         if p != "total" and not any(p in ref[name]["parts"] for name in names):
@@ -219,7 +219,7 @@ def table(result: dict) -> str:
             cells.append(f"{s['median_us']:.1f} / {s['p99_us']:.1f}" if s else "-")
         lines.append(f"| {p} | " + " | ".join(cells) + " |")
     if "speedup_compiled_median" in ref:
-        lines += ["", f"Compiled step against the numpy path (qp, medians, same run): "
+        lines += ["", f"Compiled step against the virtual machine (qp, medians, same run): "
                   f"{ref['speedup_compiled_median']:.1f}x."]
     mem = result["memory"]
     lines += ["", f"Memory ({mem['steps']} qp steps at M = {mem['modules']}, K = {mem['components']}): "
@@ -255,7 +255,7 @@ def main(argv: list[str] | None = None) -> dict:
     started = time.perf_counter()
     results = []
     for modules, components in sizes(args.sizes):
-        names = CONTROLLERS + (("qp_numpy",) if (modules, components) == REFERENCE else ())
+        names = CONTROLLERS + (("qp_vm",) if (modules, components) == REFERENCE else ())
         r = bench_size(modules, components, warmup, steps, names)
         results.append(r)
         print(f"M={modules} K={components}: qp {r['qp']['total']['median_us']:.0f} us, "

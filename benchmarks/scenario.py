@@ -29,7 +29,7 @@ def make_robot(modules: int) -> flexopt.Robot:
 def start_configuration(robot: flexopt.Robot) -> np.ndarray:
     """Straight, nominal lengths, INSERTED of the body inside (base outside: trocar active)."""
     q = robot.initial_configuration()
-    q[2] *= 1.0 - INSERTED
+    q[robot.layout.insertion] *= 1.0 - INSERTED
     return q
 
 

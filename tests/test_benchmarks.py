@@ -25,10 +25,10 @@ def test_benchmark_runs_and_writes_json(tmp_path):
         assert r["compilations_while_timing"] == 0  # Loop prepares every size it can need
         for name in ("qp", "pinv"):
             assert {"median_us", "p99_us"} <= r[name]["total"].keys()
-            assert {"kinematics", "gmr_lqr", "targets", "model_update"} <= r[name]["parts"].keys()
+            assert {"model", "tasks", "model_update"} <= r[name]["parts"].keys()
         assert "qp_solve" in r["qp"]["parts"] and "pinv" in r["pinv"]["parts"]
     ref = next(r for r in data["sizes"] if (r["modules"], r["components"]) == (3, 32))
-    assert {"gmr", "lqr", "targets"} <= ref["qp_numpy"]["parts"].keys()  # the numpy path, same run
+    assert {"model", "tasks", "qp_build", "qp_solve"} <= ref["qp_vm"]["parts"].keys()  # the VM, same run
     assert ref["speedup_compiled_median"] > 0
     assert {"peak_rss_mb", "rss_growth_mb_per_10k_steps"} <= data["memory"].keys()
     assert "| M | K |" in md.read_text()

@@ -178,21 +178,32 @@ class Controller:
         self.steps += 1
         return xi
 
+    def _mixture(self, q: np.ndarray, mixture: dict[str, np.ndarray] | None) -> tuple[np.ndarray, ...]:
+        """(priors, means, covariances) of ``mixture`` ({gmm_priors, gmm_means, gmm_covariances},
+        as run files store them), or of the controller's model (started at q if it has none)."""
+        if mixture is not None:
+            return mixture["gmm_priors"], mixture["gmm_means"], mixture["gmm_covariances"]
+        if self.model is None:
+            self.reset(q)
+        return self.model.priors, self.model.means, self.model.covariances
+
     def learned_path(self, q, mixture: dict[str, np.ndarray] | None = None) -> LearnedPath:
         """The learned mean path from the port to the tip's distance at q (paper §6.2): the LQR
         curve of the model's GMR, as a function of the distance L from the trocar (m) -> point
         (m); the carrier axis for L < 0. ``mixture``: {gmm_priors, gmm_means, gmm_covariances}
         to use instead of the controller's model (a retraction keeps the one of its start)."""
         q = self.robot.check_q(q)
-        if mixture is None:
-            if self.model is None:
-                self.reset(q)
-            m = self.model
-            mixture = {"gmm_priors": m.priors, "gmm_means": m.means, "gmm_covariances": m.covariances}
-        path = self._step_function().learned_path(q, mixture["gmm_priors"], mixture["gmm_means"],
-                                                  mixture["gmm_covariances"])
+        path = self._step_function().learned_path(q, *self._mixture(q, mixture))
         self._numbers_of = None
         return path
+
+    def body_targets(self, q, dt: float = 0.01, mixture: dict[str, np.ndarray] | None = None) -> BodyTargets:
+        """The body targets of Algorithm 3 at q (rad, m) with the model, or with ``mixture``
+        (as in :meth:`learned_path`); ``dt`` (s) scales the displacements V only."""
+        q = self.robot.check_q(q)
+        numbers = self._step_function()(q, dt, np.zeros(3), *self._mixture(q, mixture))
+        self._numbers_of = None
+        return numbers.targets
 
     def _step(self, q: np.ndarray, v: np.ndarray, dt: float) -> StepResult:
         raise NotImplementedError

@@ -1,13 +1,13 @@
 """The learned body shape of a saved run: GMR mean path, LQR curve and attractor points, computed
-with the library (flexopt.control.targets.body_targets, the controllers' own Algorithm 3) from the
-final mixture and the configuration of RunData.shape_step()."""
+with the library (Controller.body_targets, the controllers' own Algorithm 3) from the final
+mixture and the configuration of RunData.shape_step()."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.targets import body_targets, default_body_points
+from ..control import make_controller
 from ..robot import Robot
 from .run import RunData
 
@@ -31,14 +31,8 @@ def learned_shape(run: RunData, step: int | None = None) -> LearnedShape:
     step = run.shape_step() if step is None else step
     robot = Robot(run.spec)
     q = run.arrays["q"][step]
-    s = run.settings
-    sigma = (np.asarray(s.body_points, float) if s.body_points is not None
-             else default_body_points(robot.n_modules))
-    elong = run.spec.nominal_elongation if s.nominal_elongation is None else s.nominal_elongation
-    a = run.arrays
-    dt = float(np.median(np.diff(a["t"]))) if len(a["t"]) > 1 else 0.01  # only scales V, unused here
-    bt = body_targets(robot, q, a["gmm_priors"], a["gmm_means"], a["gmm_covariances"], s, dt, sigma,
-                      robot.rest_length * (1.0 + elong))
+    bt = make_controller("pinv", robot, run.settings).body_targets(q, mixture=run.arrays)
+    sigma = bt.sigma
     if len(bt.curve_s) < 2:
         empty = np.zeros((0, 3))
         return LearnedShape(empty, empty, empty, sigma[:0], step)
