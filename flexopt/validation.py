@@ -5,6 +5,7 @@ is refused with ``<source>: <field> must be ..., got <value>`` and never half-lo
 """
 from __future__ import annotations
 
+import difflib
 import math
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -50,8 +51,16 @@ def check_keys(source: str, data: Mapping[str, Any], required: Iterable[str], op
             raise ConfigError(f"{source}: {prefix}{key} is missing (required)")
     for key in data:
         if key not in allowed:
-            raise ConfigError(f"{source}: {prefix}{shown_key(key)} is not a known field "
-                              f"(allowed: {', '.join(sorted(allowed))})")
+            raise unknown_key(source, f"{prefix}{shown_key(key)}", key, allowed)
+
+
+def unknown_key(source: str, shown: str, key: Any, allowed: Iterable[str]) -> ConfigError:
+    """The error for an unknown key: ``<source>: <key>: unknown key; did you mean <closest>?``
+    (difflib's closest valid name), or the list of the valid names when none is close."""
+    allowed = sorted(allowed)
+    close = difflib.get_close_matches(str(key), allowed, n=1) if isinstance(key, str) else []
+    hint = f"did you mean {close[0]}?" if close else f"known: {', '.join(allowed)}"
+    return ConfigError(f"{source}: {shown}: unknown key; {hint}")
 
 
 def real(source: str, field: str, value: Any, *, gt: float | None = None, ge: float | None = None,

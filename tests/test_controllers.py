@@ -286,7 +286,7 @@ def test_settings_are_validated_and_round_trip():
     assert ControllerSettings.from_dict(s.to_dict()) == s
     with pytest.raises(flexopt.ConfigError, match="R must be > 0, got -1"):
         ControllerSettings.from_dict({"R": -1})
-    with pytest.raises(flexopt.ConfigError, match="gains is not a controller setting"):
+    with pytest.raises(flexopt.ConfigError, match=r"gains: unknown key; did you mean gain\?"):
         ControllerSettings.from_dict({"gains": 1})
     with pytest.raises(flexopt.ConfigError, match="unknown controller 'foo'"):
         make_controller("foo", make_robot(2))

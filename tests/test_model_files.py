@@ -34,7 +34,7 @@ def test_spec_round_trip():
     ("insertion", [0.3, -0.3], "insertion[1] must be > 0.3, got -0.3"),
     ("insertion", 0.3, "insertion must be a list [min, max] in m, got 0.3"),
     ("pivot", float("nan"), "pivot must be finite, got nan"),
-    ("colour", "red", "colour is not a known field"),
+    ("colour", "red", "colour: unknown key; known: "),
 ])
 def test_bad_field_names_file_field_value(tmp_path, field, value, message):
     data = dict(GOOD, **{field: value})

@@ -41,9 +41,9 @@ def write(tmp_path: Path, data: dict) -> Path:
 @pytest.mark.parametrize("change, message", [
     (lambda d: d.update(dt=-1), "dt must be > 0, got -1"),
     (lambda d: d.pop("obstacles"), "obstacles is missing"),
-    (lambda d: d.update(colour=1), "colour is not a known field"),
-    (lambda d: d["tip_path"][0].update({"a\nb": 1}), "tip_path[0].'a\\nb' is not a known field"),  # one line
-    (lambda d: d.update(controller={"x\ny": 1}), "'x\\ny' is not a controller setting"),
+    (lambda d: d.update(colour=1), "colour: unknown key; known: "),
+    (lambda d: d["tip_path"][0].update({"a\nb": 1}), "tip_path[0].'a\\nb': unknown key"),  # one line
+    (lambda d: d.update(controller={"x\ny": 1}), "'x\\ny': unknown key"),
     (lambda d: d["obstacles"].append({"type": "cube"}), "obstacles[1].type must be ellipsoid or sphere, got 'cube'"),
     (lambda d: d["obstacles"].append({"type": "sphere", "center": [0, 0, 0.01], "radius": 0.02}),
      "obstacles[1] covers the trocar"),

@@ -76,7 +76,7 @@ class Controller:
                       else default_body_points(robot.n_modules))
         if np.any(self.sigma > robot.n_modules) or np.any(self.sigma < 0):
             raise ConfigError(f"controller: body_points must lie in [0, {robot.n_modules}], "
-                              f"got {list(self.sigma)}")
+                              f"got {self.sigma.tolist()}")
         self._sigma_key = tuple(self.sigma.tolist())
         self._kin: tuple[bytes, StepKinematics, float | None] | None = None
         self._numbers_of: tuple[tuple[bytes, float], StepNumbers] | None = None

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from ..errors import ConfigError
-from ..validation import integer, real, shown_key
+from ..validation import integer, real, shown_key, unknown_key
 
 SOLVERS = ("daqp", "osqp", "quadprog", "piqp", "clarabel", "proxqp", "highs", "cvxopt", "ecos",
            "scs", "qpalm", "qpoases", "gurobi", "mosek", "hpipm", "qpswift", "kvxopt", "sip", "jaxopt_osqp")
@@ -91,8 +91,7 @@ class ControllerSettings:
         values: dict[str, Any] = {}
         for key, value in data.items():
             if key not in names:
-                raise ConfigError(f"{source}: {shown_key(key)} is not a controller setting "
-                                  f"(known: {', '.join(sorted(names))})")
+                raise unknown_key(source, shown_key(key), key, names)
             values[key] = _check(source, key, value)
         return cls(**values)
 

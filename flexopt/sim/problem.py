@@ -189,7 +189,7 @@ def _segment(source: str, where: str, data: Any) -> Segment:
         check_keys(source, body, ("direction", "amplitude", "cycles"), (), prefix=p)
         direction = vector(source, p + "direction", body["direction"], 3)
         if np.linalg.norm(direction) == 0:
-            raise ConfigError(f"{source}: {p}direction must not be zero, got {list(direction)}")
+            raise ConfigError(f"{source}: {p}direction must not be zero, got {direction.tolist()}")
         return Segment(kind, duration, direction=tuple(direction / np.linalg.norm(direction)),
                        amplitude=real(source, p + "amplitude", body["amplitude"], gt=0),
                        cycles=real(source, p + "cycles", body["cycles"], gt=0))
