@@ -17,6 +17,9 @@ from ..validation import check_keys, integer, read_yaml, real
 REQUIRED = ("name", "modules", "rest_length", "radius", "max_elongation", "max_bending",
             "nominal_elongation", "insertion", "pivot")
 OPTIONAL = ("description",)
+#: Module counts a model file may have: the range the controllers are built and tested for
+#: (README, "Robot models"; one module has no body to control, more than 8 are untested).
+MODULES = (2, 8)
 
 
 @dataclass(frozen=True)
@@ -64,9 +67,9 @@ class RobotSpec:
         description = data.get("description", "")
         if not isinstance(description, str):
             raise ConfigError(f"{source}: description must be a string, got {description!r}")
-        return cls(
+        spec = cls(
             name=name,
-            modules=integer(source, "modules", data["modules"], ge=1, le=64),
+            modules=integer(source, "modules", data["modules"], ge=MODULES[0], le=MODULES[1]),
             rest_length=real(source, "rest_length", data["rest_length"], gt=0),
             radius=real(source, "radius", data["radius"], gt=0),
             max_elongation=max_elong,
@@ -77,6 +80,17 @@ class RobotSpec:
             pivot=real(source, "pivot", data["pivot"], ge=0, lt=3.141592653589793 / 2),
             description=description,
         )
+        # the paper's start (Robot.initial_configuration): tip at the trocar, body outside, so
+        # the base sits at -M L_nominal, which the carrier must reach
+        start = -spec.modules * spec.rest_length * (1 + spec.nominal_elongation)
+        if start < lo - 1e-12:
+            raise ConfigError(f"{source}: insertion[0] must be <= {start:.4g} m (the body, {spec.modules} modules "
+                              f"at nominal length, starts outside the patient with its tip at the trocar), "
+                              f"got {lo:g}")
+        if start > hi + 1e-12:
+            raise ConfigError(f"{source}: insertion[1] must be >= {start:.4g} m (the start: the body outside, "
+                              f"tip at the trocar), got {hi:g}")
+        return spec
 
     def to_dict(self) -> dict[str, Any]:
         """The model-file mapping of this spec (``from_dict(to_dict())`` is the identity)."""
