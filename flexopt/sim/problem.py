@@ -23,6 +23,9 @@ from .geometry import Obstacle, obstacle_from_dict
 SEGMENT_KINDS = ("to", "explore", "random", "cut", "retract")
 #: Most control steps in one segment (a longer one is a typo in duration or dt, not a scene).
 MAX_SEGMENT_STEPS = 10_000_000
+#: Largest angle (rad) a joint may turn in one control step at its rate bound: a step
+#: linearises the kinematics, whose first-order error grows as angle^2 / 2 (2 % at 0.2 rad).
+MAX_STEP_ANGLE = 0.2
 
 
 @dataclass(frozen=True)
@@ -143,12 +146,42 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
     controller = data.get("controller") or {}
     if not isinstance(controller, dict):
         raise ConfigError(f"{source}: controller must be a mapping of settings, got {controller!r}")
-    ControllerSettings.from_dict(controller, source=f"{source}: controller")
+    settings = ControllerSettings.from_dict(controller, source=f"{source}: controller")
     description = data.get("description", "")
     if not isinstance(description, str):
         raise ConfigError(f"{source}: description must be a string, got {description!r}")
     gain = real(source, "feedback_gain", data.get("feedback_gain", 10.0), gt=0)
+    check_period(source, dt, gain, settings)
     return Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source)
+
+
+def period_bound(feedback_gain: float, settings: ControllerSettings) -> tuple[float, str]:
+    """The largest sensible control period (s) and why, the smallest of:
+
+    - 1 / feedback_gain and 1 / gain: the surgeon's feedback and the controller's pull toward
+      its targets correct ``gain dt`` of their error per step; above 1 the discrete loop
+      overshoots, above 2 it diverges (dt = 0.5 s with 10/s left the tip 264 mm off);
+    - MAX_STEP_ANGLE / bending_rate and / pivot_rate: the step's linearised kinematics hold
+      while no joint turns more than MAX_STEP_ANGLE rad in one step.
+    """
+    reasons = [
+        (1 / feedback_gain, f"the surgeon's feedback_gain {feedback_gain:g}/s x dt must be <= 1 or its "
+                            f"correction overshoots"),
+        (1 / settings.gain, f"the controller's gain {settings.gain:g}/s x dt must be <= 1 or its "
+                            f"correction overshoots"),
+        (MAX_STEP_ANGLE / settings.bending_rate, f"bending_rate {settings.bending_rate:g} rad/s x dt must be "
+                                                 f"<= {MAX_STEP_ANGLE:g} rad for the step's linearisation"),
+        (MAX_STEP_ANGLE / settings.pivot_rate, f"pivot_rate {settings.pivot_rate:g} rad/s x dt must be "
+                                               f"<= {MAX_STEP_ANGLE:g} rad for the step's linearisation"),
+    ]
+    return min(reasons, key=lambda r: r[0])
+
+
+def check_period(source: str, dt: float, feedback_gain: float, settings: ControllerSettings) -> None:
+    """Refuse a control period above :func:`period_bound`, in one line saying why."""
+    bound, why = period_bound(feedback_gain, settings)
+    if dt > bound * (1 + 1e-12):
+        raise ConfigError(f"{source}: dt must be <= {bound:.3g} s, got {dt:g}: {why}")
 
 
 def _segment(source: str, where: str, data: Any) -> Segment:
