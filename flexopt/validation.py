@@ -43,15 +43,15 @@ def shown_key(key: Any) -> str:
 
 def check_keys(source: str, data: Mapping[str, Any], required: Iterable[str], optional: Iterable[str],
                prefix: str = "") -> None:
-    """Refuse missing required keys and unknown keys (a typo must not be silently ignored)."""
+    """Refuse unknown keys (a typo must not be silently ignored), then missing required keys."""
     required = list(required)
     allowed = set(required) | set(optional)
+    for key in data:  # first: a mistyped key is why a required one is missing
+        if key not in allowed:
+            raise unknown_key(source, f"{prefix}{shown_key(key)}", key, allowed)
     for key in required:
         if key not in data:
             raise ConfigError(f"{source}: {prefix}{key} is missing (required)")
-    for key in data:
-        if key not in allowed:
-            raise unknown_key(source, f"{prefix}{shown_key(key)}", key, allowed)
 
 
 def unknown_key(source: str, shown: str, key: Any, allowed: Iterable[str]) -> ConfigError:

@@ -27,7 +27,7 @@ def test_spec_round_trip():
 
 @pytest.mark.parametrize("field, value, message", [
     ("rest_length", -1, "rest_length must be > 0, got -1"),
-    ("modules", 0, "modules must be >= 1, got 0"),
+    ("modules", 0, "modules must be >= 2, got 0"),
     ("modules", 2.5, "modules must be an integer, got 2.5"),
     ("radius", "big", "radius must be a number, got 'big'"),
     ("nominal_elongation", 0.9, "nominal_elongation must be <= 0.8, got 0.9"),

@@ -152,7 +152,11 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
         raise ConfigError(f"{source}: description must be a string, got {description!r}")
     gain = real(source, "feedback_gain", data.get("feedback_gain", 10.0), gt=0)
     check_period(source, dt, gain, settings)
-    return Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source)
+    problem = Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source)
+    from .surgeon import check_tip_path  # the surgeon's module imports this one
+
+    check_tip_path(problem)
+    return problem
 
 
 def period_bound(feedback_gain: float, settings: ControllerSettings) -> tuple[float, str]:

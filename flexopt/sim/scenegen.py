@@ -16,7 +16,7 @@ from ..errors import ConfigError
 from ..robot import RobotSpec
 from .geometry import ClearanceModel, Obstacle
 from .problem import Problem, Segment
-from .surgeon import segment_path
+from .surgeon import tip_trace
 
 
 #: Least clearance of the tip's path from every organ, in body radii (beyond the tip's own radius):
@@ -73,15 +73,8 @@ def random_scene(spec: RobotSpec, seed: int, dt: float = 0.01, random_motions: i
 def _path_is_clear(path: list[Segment], clearance: ClearanceModel, margin: float, source: str) -> bool:
     """Whether the tip (a sphere of the body radius) keeps ``margin`` (m) from every organ along
     the path, at 200 samples per segment."""
-    point = np.zeros(3)
-    for i, segment in enumerate(path):
-        try:
-            trace = segment_path(segment, point, clearance, source, f"tip_path[{i}]")
-        except ConfigError:
-            return False
-        times = np.linspace(0.0, segment.duration, 200)
-        samples = np.array([trace(t) for t in times])
-        if np.any(clearance.points(samples) < margin):
-            return False
-        point = samples[-1]
-    return True
+    try:
+        return all(np.all(clearance.points(samples) >= margin)
+                   for _, _, samples in tip_trace(path, clearance, source, count=200))
+    except ConfigError:
+        return False

@@ -6,14 +6,14 @@ controller does not. Units: m, s.
 """
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from ..errors import ConfigError
-from .geometry import ClearanceModel
-from .problem import Segment
+from .geometry import ClearanceModel, point_distance
+from .problem import Problem, Segment
 
 
 def min_jerk(tau: np.ndarray | float) -> np.ndarray | float:
@@ -90,6 +90,60 @@ def random_targets(segment: Segment, start: np.ndarray, clearance: ClearanceMode
             raise ConfigError(f"{source}: {where}.random: found no tip target {k + 1} clear of the "
                               f"organs within radius {segment.radius:g} m of {np.round(start, 4).tolist()}")
     return np.array(points)
+
+
+def tip_trace(tip_path: Sequence[Segment], clearance: ClearanceModel, source: str, dt: float | None = None,
+              count: int = 200) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """The surgeon's tip reference segment by segment, from the trocar: (index, times (n,) s into
+    the segment, points (n, 3) m), sampled at every control step k dt (as the simulator asks for
+    it) or, without ``dt``, at ``count`` evenly spaced times. Random segments draw their seeded
+    targets as a run does; the retraction (driven by the simulator) ends the trace."""
+    point = np.zeros(3)  # Robot.initial_configuration: the tip at the trocar
+    for i, segment in enumerate(tip_path):
+        if segment.kind == "retract":
+            return
+        trace = segment_path(segment, point, clearance, source, f"tip_path[{i}]")
+        if dt is None:
+            times = np.linspace(0.0, segment.duration, count)
+        else:
+            times = np.arange(max(1, int(round(segment.duration / dt))) + 1) * dt
+        samples = np.array([trace(t) for t in times])
+        yield i, times, samples
+        point = samples[-1]
+
+
+def check_tip_path(problem: Problem) -> None:
+    """Refuse (ConfigError, one line) a tip path that takes the tip, a sphere of the body radius,
+    into an organ at any control step, naming the segment, the organ and the first time."""
+    clearance = ClearanceModel(problem.obstacles, problem.robot.radius)
+    _check_random_radius(problem, 0, np.zeros(3))
+    for i, times, samples in tip_trace(problem.tip_path, clearance, problem.source, problem.dt):
+        depth = clearance.points(samples)
+        inside = np.flatnonzero(depth < 0)
+        if inside.size:
+            j = int(inside[0])
+            organ = int(np.argmin([point_distance(o, samples[j]) for o in problem.obstacles]))
+            raise ConfigError(
+                f"{problem.source}: tip_path[{i}] ({problem.tip_path[i].kind}) takes the tip into "
+                f"obstacles[{organ}] at t = {times[j]:.2f} s into the segment, "
+                f"{-1e3 * depth[j]:.1f} mm deep (the tip is a sphere of the body radius, "
+                f"{1e3 * problem.robot.radius:g} mm): move its targets clear of the organs")
+        _check_random_radius(problem, i + 1, samples[-1])  # before the trace draws its targets
+
+
+def _check_random_radius(problem: Problem, index: int, start: np.ndarray) -> None:
+    """A random segment's targets stay in the free space around its start: its radius must not
+    exceed the distance from the start to the nearest organ (beyond it the targets lie past the
+    organs, where the tip can go round them but the body behind it cannot)."""
+    if index >= len(problem.tip_path) or problem.tip_path[index].kind != "random" or not problem.obstacles:
+        return
+    radius = problem.tip_path[index].radius
+    free = [point_distance(o, start) for o in problem.obstacles]
+    organ = int(np.argmin(free))
+    if radius > free[organ]:
+        raise ConfigError(f"{problem.source}: tip_path[{index}].random.radius {radius:g} m is larger than "
+                          f"the free space around its start {np.round(start, 4).tolist()} ({free[organ]:.3g} m "
+                          f"to obstacles[{organ}]): its targets would lie beyond the organs")
 
 
 def tip_command(reference_now: np.ndarray, reference_next: np.ndarray, tip: np.ndarray, dt: float,

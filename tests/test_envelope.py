@@ -1,0 +1,121 @@
+"""Issue 17: outside the shipped envelope, say so. Bad input is refused before any work, in one
+line (CLI exit status 2); the command line behaves as users expect."""
+from __future__ import annotations
+
+import copy
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+import flexopt
+from flexopt.cli import main
+from flexopt.robot import RobotSpec
+from flexopt.sim import load_problem, problem_from_dict
+from flexopt.sim.problem import available_problems
+from flexopt.sim.surgeon import check_tip_path
+
+SHIPPED = Path(__file__).parents[1] / "problems"
+
+
+def shipped(name: str) -> dict:
+    return yaml.safe_load((SHIPPED / f"{name}.yaml").read_text())
+
+
+def write(tmp_path: Path, data: dict, name: str = "p.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def refused(capsys, argv: list[str]) -> str:
+    """Run the CLI, expect exit status 2 and one line on stderr; return that line."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("flexopt: error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+    return err.strip()
+
+
+# ----------------------------------------------------------------------------- tip path
+@pytest.mark.parametrize("name", available_problems())
+def test_every_shipped_problem_passes_the_checks(name):
+    problem = load_problem(name)
+    for trial in range(5):  # compare --trials 5 reseeds the random phases by the trial
+        check_tip_path(problem.with_seed_offset(trial))
+
+
+def test_a_straight_move_through_an_organ_is_refused(tmp_path, capsys):
+    data = shipped("obstacle-cutting")
+    data["tip_path"][2] = {"to": [0.0, 0.0, 0.23], "duration": 12.0}  # straight through the sphere
+    err = refused(capsys, ["run", str(write(tmp_path, data)), "--out", str(tmp_path / "r")])
+    assert "tip_path[2] (to) takes the tip into obstacles[0] at t = 3.79 s into the segment" in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_random_radius_beyond_the_free_space_is_refused(tmp_path, capsys):
+    data = shipped("random-motion")
+    data["tip_path"][3]["random"]["radius"] = 0.2
+    err = refused(capsys, ["run", str(write(tmp_path, data)), "--out", str(tmp_path / "r")])
+    assert "tip_path[3].random.radius 0.2 m is larger than the free space around its start" in err
+    assert "to obstacles[1]" in err
+
+
+# ----------------------------------------------------------------------------- control period
+def test_a_control_period_beyond_the_bound_is_refused_saying_why(tmp_path, capsys):
+    data = dict(shipped("insertion"), dt=0.5)
+    err = refused(capsys, ["run", str(write(tmp_path, data))])
+    assert "dt must be <= 0.05 s, got 0.5: bending_rate 4 rad/s x dt must be <= 0.2 rad" in err
+    # the gains bind when the rates are lower
+    data = dict(data, dt=0.2, feedback_gain=20.0, controller={"bending_rate": 0.1, "pivot_rate": 0.1})
+    with pytest.raises(flexopt.ConfigError, match=r"dt must be <= 0.05 s, got 0.2: the surgeon's feedback_gain 20/s"):
+        problem_from_dict(data)
+    problem_from_dict(dict(data, dt=0.05))
+
+
+# ----------------------------------------------------------------------------- robot models
+MODEL = {"name": "m", "modules": 9, "rest_length": 0.025, "radius": 0.01, "max_elongation": 0.8,
+         "max_bending": 3.14, "nominal_elongation": 0.4, "insertion": [-0.3, 0.3], "pivot": 0.6}
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"modules": 9}, "modules must be <= 8, got 9"),
+    ({"modules": 1}, "modules must be >= 2, got 1"),
+    ({"modules": 8, "rest_length": 0.03},
+     "insertion[0] must be <= -0.336 m (the body, 8 modules at nominal length, starts outside"),
+    ({"modules": 2, "insertion": [-0.3, -0.2]}, "insertion[1] must be >= -0.07 m"),
+])
+def test_models_outside_the_envelope_are_refused(tmp_path, capsys, change, message):
+    path = write(tmp_path, dict(MODEL, **change), "m.yaml")
+    assert message in refused(capsys, ["robot", str(path)])
+
+
+def test_the_largest_model_in_the_envelope_starts_outside_with_its_tip_at_the_trocar(tmp_path):
+    spec = RobotSpec.from_dict(dict(MODEL, modules=8))
+    robot = flexopt.Robot(spec)
+    q = robot.initial_configuration()
+    assert robot.within_limits(q)
+    assert abs(robot.point(q, 8.0)).max() < 1e-12
+
+
+# ----------------------------------------------------------------------------- messages
+def test_a_mistyped_key_names_the_closest_valid_one(tmp_path, capsys):
+    data = shipped("insertion")
+    data["obstacls"] = data.pop("obstacles")
+    assert "obstacls: unknown key; did you mean obstacles?" in refused(capsys, ["run", str(write(tmp_path, data))])
+    with pytest.raises(flexopt.ConfigError, match=r"rest_lenght: unknown key; did you mean rest_length\?"):
+        RobotSpec.from_dict({**{k: v for k, v in MODEL.items() if k != "rest_length"},
+                             "rest_length": 0.02, "rest_lenght": 0.02})
+    with pytest.raises(flexopt.ConfigError, match=r"insertion_rat: unknown key; did you mean insertion_rate\?"):
+        flexopt.ControllerSettings.from_dict({"insertion_rat": 1})
+
+
+def test_numbers_in_messages_print_as_numbers(tmp_path, capsys):
+    data = shipped("insertion")
+    data["tip_path"].append({"cut": {"direction": [0, 0, 0], "amplitude": 0.01, "cycles": 1}, "duration": 1.0})
+    err = refused(capsys, ["run", str(write(tmp_path, data))])
+    assert "direction must not be zero, got [0.0, 0.0, 0.0]" in err and "np." not in err
+    with pytest.raises(flexopt.ConfigError) as exc:
+        flexopt.make_controller("qp", flexopt.load_robot("stiff-flop-2"), body_points=[0.5, 7.0])
+    assert str(exc.value).endswith("got [0.5, 7.0]")
