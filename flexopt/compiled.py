@@ -12,9 +12,12 @@ from __future__ import annotations
 import hashlib
 import os
 import shlex
+import signal
 import subprocess
+import sys
 import tempfile
 import threading
+import time
 import warnings
 from pathlib import Path
 
@@ -27,6 +30,25 @@ CFLAGS = ("-O1", "-fPIC", "-shared")
 _lock = threading.Lock()
 _warned: set[str] = set()
 _built = [0]  # libraries compiled by this process (not loaded from the cache)
+#: Crude compile time (s) of C source of n bytes: ESTIMATE[0] (n / 100 kB) ** ESTIMATE[1], a
+#: least-squares fit in log-log of the step functions of 2, 4 and 8 modules (74-690 kB: 0.4-15 s
+#: with cc -O1 on the 2-core development machine; the largest took twice the fit).
+ESTIMATE = (0.55, 1.36)
+#: A compile expected to take longer than this (s) says so on stderr before it starts, and
+#: how long it has been running every PROGRESS_EVERY s.
+ANNOUNCE = 3.0
+PROGRESS_EVERY = 10.0
+#: Longest a compile may take (s).
+TIMEOUT = 600.0
+
+
+class CompileKilled(RuntimeError):
+    """The C compiler was stopped by a signal (not a missing or failing compiler)."""
+
+
+def compile_estimate(source_bytes: int) -> float:
+    """The crude compile time (s) of ``source_bytes`` of generated C (see ESTIMATE)."""
+    return ESTIMATE[0] * (source_bytes / 1e5) ** ESTIMATE[1]
 
 
 def compilations() -> int:
@@ -113,26 +135,73 @@ def compile_c(fun: ca.Function) -> ca.Function:
     with _lock:
         if not library.exists():
             try:
-                _build(source, compiler, folder, library)
+                _build(source, compiler, folder, library, fun.name())
+            except CompileKilled as exc:  # not a missing compiler: say what happened, cache nothing
+                warnings.warn(f"flexopt: compiling {fun.name()}: {exc}; running it in CasADi's virtual "
+                              "machine (slower) in this process", RuntimeWarning, stacklevel=2)
+                return fun
             except (OSError, subprocess.SubprocessError) as exc:
                 if fun.name() not in _warned:
                     _warned.add(fun.name())
-                    warnings.warn(f"flexopt: compiling {fun.name()} failed ({exc}); running it in "
-                                  "CasADi's virtual machine (slower). Install a C compiler or set CC.",
-                                  RuntimeWarning, stacklevel=2)
+                    hint = ("Install a C compiler or set CC." if isinstance(exc, FileNotFoundError)
+                            else "Check the compiler ($CC or cc).")
+                    warnings.warn(f"flexopt: compiling {fun.name()} failed ({_reason(exc)}); running it in "
+                                  f"CasADi's virtual machine (slower). {hint}", RuntimeWarning, stacklevel=2)
                 return fun
     return ca.external(fun.name(), str(library))
 
 
-def _build(source: str, compiler: list[str], folder: Path, library: Path) -> None:
+def _reason(exc: BaseException) -> str:
+    """One line on why a compile failed: the compiler's first error line when it gave one."""
+    if isinstance(exc, subprocess.CalledProcessError) and exc.stderr:
+        lines = [line for line in exc.stderr.decode(errors="replace").splitlines() if "error" in line]
+        return f"exit status {exc.returncode}: {(lines or ['?'])[0].strip()}"
+    return str(exc)
+
+
+def _build(source: str, compiler: list[str], folder: Path, library: Path, name: str = "f") -> None:
     """Compile into a temporary file beside the target, then rename: concurrent processes (joblib
-    workers) never load a half-written library, and the last rename wins with identical bytes."""
+    workers) never load a half-written library, and the last rename wins with identical bytes.
+
+    A compile expected to take more than ANNOUNCE s prints its estimate and its progress on
+    stderr. Ctrl-C stops it: KeyboardInterrupt propagates (the compiler, in the same process group,
+    gets the SIGINT too; when it dies of it, or of SIGINT sent to this process alone, the
+    compiler is stopped and KeyboardInterrupt raised). Another signal raises CompileKilled."""
     folder.mkdir(parents=True, exist_ok=True)
+    estimate = compile_estimate(len(source))
+    announce = estimate > ANNOUNCE
+    if announce:
+        print(f"flexopt: compiling {name} ({len(source) / 1e3:.0f} kB of C), about {estimate:.0f} s "
+              f"(once per machine; Ctrl-C stops it)", file=sys.stderr, flush=True)
+    start = time.monotonic()
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         src = Path(tmp) / "f.c"
         src.write_text(source)
         out = Path(tmp) / "f.so"
-        subprocess.run([*compiler, *CFLAGS, str(src), "-o", str(out), "-lm"], check=True,
-                       capture_output=True, timeout=600)
+        args = [*compiler, *CFLAGS, str(src), "-o", str(out), "-lm"]
+        with subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
+            try:
+                while True:
+                    try:
+                        _, err = proc.communicate(timeout=PROGRESS_EVERY)
+                        break
+                    except subprocess.TimeoutExpired:
+                        elapsed = time.monotonic() - start
+                        if elapsed > TIMEOUT:
+                            raise subprocess.TimeoutExpired(args, TIMEOUT) from None
+                        if announce:
+                            print(f"flexopt: compiling {name}: {elapsed:.0f} s", file=sys.stderr, flush=True)
+            except BaseException:  # KeyboardInterrupt, timeout: do not leave the compiler running
+                proc.kill()
+                proc.wait()
+                raise
+        if proc.returncode == -signal.SIGINT:
+            raise KeyboardInterrupt
+        if proc.returncode < 0:
+            raise CompileKilled(f"the compiler was killed by signal {signal.Signals(-proc.returncode).name}")
+        if proc.returncode:
+            raise subprocess.CalledProcessError(proc.returncode, args, stderr=err)
         os.replace(out, library)
     _built[0] += 1
+    if announce:
+        print(f"flexopt: compiled {name} in {time.monotonic() - start:.1f} s", file=sys.stderr, flush=True)

@@ -119,3 +119,66 @@ def test_numbers_in_messages_print_as_numbers(tmp_path, capsys):
     with pytest.raises(flexopt.ConfigError) as exc:
         flexopt.make_controller("qp", flexopt.load_robot("stiff-flop-2"), body_points=[0.5, 7.0])
     assert str(exc.value).endswith("got [0.5, 7.0]")
+
+
+# ----------------------------------------------------------------------------- compiling
+def square(name: str):
+    import casadi as ca
+
+    x = ca.SX.sym("x", 2)
+    return ca.Function(name, [x], [x * x])
+
+
+def test_a_killed_compiler_is_not_reported_as_a_missing_one(tmp_path, monkeypatch):
+    from flexopt import compiled
+
+    monkeypatch.setenv("FLEXOPT_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", "sh -c 'kill -KILL $$' sh")
+    with pytest.warns(RuntimeWarning) as caught:
+        f = square("flexopt_test_killed")
+        assert compiled.compile_c(f) is f
+    message = str(caught[0].message)
+    assert "killed by signal SIGKILL" in message and "Install a C compiler" not in message
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    with pytest.warns(RuntimeWarning, match="Install a C compiler or set CC"):
+        compiled.compile_c(square("flexopt_test_missing"))
+    monkeypatch.setenv("CC", "sh -c 'kill -INT $$' sh")  # Ctrl-C reaches the compiler too
+    with pytest.raises(KeyboardInterrupt):
+        compiled.compile_c(square("flexopt_test_interrupted"))
+    assert not list(tmp_path.glob("*.so"))
+
+
+def test_ctrl_c_stops_a_long_compile_and_propagates(tmp_path):
+    script = ("import casadi as ca, flexopt.compiled as c\n"
+              "x = ca.SX.sym('x')\n"
+              "try:\n"
+              "    c.compile_c(ca.Function('flexopt_test_slow', [x], [x]))\n"
+              "except KeyboardInterrupt:\n"
+              "    print('interrupted')\n")
+    env = dict(__import__("os").environ, FLEXOPT_CACHE=str(tmp_path), CC="sh -c 'sleep 30' sh")
+    proc = subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE, text=True)
+    import signal
+    import time
+
+    time.sleep(2.0)  # imports done, the compiler sleeping
+    start = time.monotonic()
+    proc.send_signal(signal.SIGINT)  # to flexopt alone: it stops the compiler itself
+    out, _ = proc.communicate(timeout=20)
+    assert out.strip() == "interrupted" and time.monotonic() - start < 10
+    assert not list(tmp_path.glob("*.so"))
+
+
+def test_a_long_compile_prints_its_estimate_and_progress(tmp_path, monkeypatch, capsys):
+    from flexopt import compiled
+
+    # the fit: the largest step function of the envelope (8 modules) is announced, the smallest not
+    assert compiled.compile_estimate(690_000) > compiled.ANNOUNCE > compiled.compile_estimate(74_000)
+    monkeypatch.setenv("FLEXOPT_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", "sh -c 'sleep 0.4; exec cc \"$@\"' sh")
+    monkeypatch.setattr(compiled, "ANNOUNCE", 0.0)
+    monkeypatch.setattr(compiled, "PROGRESS_EVERY", 0.1)
+    compiled.compile_c(square("flexopt_test_announced"))
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("flexopt: compiling flexopt_test_announced (") and "about" in err[0]
+    assert err[1].startswith("flexopt: compiling flexopt_test_announced: ")
+    assert err[-1].startswith("flexopt: compiled flexopt_test_announced in ")
