@@ -112,19 +112,16 @@ def available_models() -> list[str]:
 
 
 def resolve_model_path(name_or_path: str | Path, relative_to: Path | None = None) -> Path:
-    """A shipped model name or a path (relative to ``relative_to`` if given) -> existing file path."""
+    """A shipped model name (which must exist) or a path (relative to ``relative_to`` if given) -> its file."""
     text = str(name_or_path)
-    candidates = []
     if text.endswith((".yaml", ".yml")) or "/" in text or "\\" in text:
         path = Path(text)
         if not path.is_absolute() and relative_to is not None:
             path = relative_to / path
-        candidates.append(path)
-    else:
-        candidates.append(models_dir() / f"{text}.yaml")
-    for path in candidates:
-        if path.is_file():
-            return path
+        return path  # a path: read_yaml reports a missing file or a folder as such
+    path = models_dir() / f"{text}.yaml"
+    if path.is_file():
+        return path
     raise ConfigError(f"unknown robot model {text!r}: give a path to a model file or one of "
                       f"{', '.join(available_models())}")
 
