@@ -12,8 +12,9 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test]"
 	touch $@
 
+# --force: each run replaces the previous result in runs/insertion-compare/
 run: $(VENV)/.installed
-	$(VENV)/bin/flexopt compare insertion --jobs 2
+	$(VENV)/bin/flexopt compare insertion --jobs 2 --force
 
 # headless Chromium, for the test that renders the HTML view (Debian's package; needs root)
 chromium:

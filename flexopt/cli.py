@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
@@ -42,7 +43,11 @@ def _parse_value(text: str) -> Any:
 
 
 def _settings(pairs: Sequence[str], sweep: bool) -> dict[str, Any]:
-    """--set key=value (or key=v1,v2,... to sweep) into a mapping of controller settings."""
+    """--set key=value (or key=v1,v2,... to sweep) into a mapping of controller settings, each
+    value validated here so that a bad one is blamed on the command line (``--set R=abc: ...``),
+    not on the problem file."""
+    from .control import ControllerSettings
+
     out: dict[str, Any] = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
@@ -52,7 +57,25 @@ def _settings(pairs: Sequence[str], sweep: bool) -> dict[str, Any]:
             out[key] = [_parse_value(v) for v in value.split(",")]
         else:
             out[key] = [_parse_value(value)] if sweep else _parse_value(value)
+        for v in out[key] if sweep else [out[key]]:
+            ControllerSettings.from_dict({key: v}, source=f"--set {pair}")
     return out
+
+
+def _check_envelope(problem: Any, variants: Sequence[dict[str, Any]], trials: int = 1) -> None:
+    """What load_problem checks with the problem's own settings and seeds, with the --set
+    variants (the control period) and every trial's seeds (the random tip motions)."""
+    from .control import ControllerSettings
+    from .sim.problem import check_period
+    from .sim.surgeon import check_tip_path
+
+    for v in variants:
+        if v:
+            settings = ControllerSettings.from_dict({**problem.controller, **v})
+            shown = " ".join(f"--set {k}={x}" for k, x in v.items())
+            check_period(f"{problem.source} with {shown}", problem.dt, problem.feedback_gain, settings)
+    for trial in range(1, trials):
+        check_tip_path(problem.with_seed_offset(trial))
 
 
 def _summary(metrics: dict[str, Any]) -> str:
@@ -80,26 +103,46 @@ def _summary(metrics: dict[str, Any]) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from . import outputs
     from .sim import Simulation, load_problem
-    from .sim.checkpoint import CHECKPOINT, resume, save_checkpoint
+    from .sim.checkpoint import CHECKPOINT, read_checkpoint, resume, save_checkpoint
     from .sim.metrics import write_run
+    from .sim.problem import problem_path
 
-    problem = load_problem(args.problem)
     if args.checkpoint_every < 0:
         raise ConfigError(f"--checkpoint-every must be >= 0 steps, got {args.checkpoint_every}")
     overrides = _settings(args.set, sweep=False)
-    out = Path(args.out or args.resume or f"runs/{problem.name}-{args.controller}")
+    started: dict[str, Any] = {}
     if args.resume:
-        sim = resume(Path(args.resume) / CHECKPOINT, problem, args.controller, overrides)
+        started = read_checkpoint(Path(args.resume) / CHECKPOINT)[0].get("run") or {}
+    if args.problem is None:
+        if not args.resume:
+            raise ConfigError("run: name a problem (or --resume DIR to continue a run)")
+        if "problem_file" not in started:
+            raise ConfigError(f"{args.resume}/{CHECKPOINT}: does not record its problem file (written by an "
+                              f"older flexopt); name the problem: flexopt run PROBLEM --resume {args.resume}")
+        args.problem = started["problem_file"]
+    controller = args.controller or started.get("controller") or "qp"
+    if args.resume and not args.set:
+        overrides = dict(started.get("overrides") or {})
+    problem = load_problem(args.problem)
+    _check_envelope(problem, [overrides])
+    out = Path(args.out or args.resume or f"runs/{problem.name}-{controller}")
+    if not args.resume or (args.out and Path(args.out).resolve() != Path(args.resume).resolve()):
+        outputs.prepare(out, "run", args.force)
+    run_info = {"problem_file": str(problem_path(args.problem).resolve()), "controller": controller,
+                "overrides": overrides}
+    if args.resume:
+        sim = resume(Path(args.resume) / CHECKPOINT, problem, controller, overrides)
         print(f"resumed {args.resume}/{CHECKPOINT} at step {sim.steps}")
     else:
-        sim = Simulation(problem, args.controller, overrides)
+        sim = Simulation(problem, controller, overrides)
     checkpoint = out / CHECKPOINT
     every = args.checkpoint_every
 
     def on_step(s: Simulation) -> None:
         if every and s.steps % every == 0:
-            save_checkpoint(s, checkpoint)
+            save_checkpoint(s, checkpoint, run_info)
         if stop.signal is not None:
             raise _Stopped()
 
@@ -109,11 +152,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
             record = sim.run(on_step)
     except _Stopped:
         # stopped between two steps: the state is whole, so the checkpoint loses no step
-        save_checkpoint(sim, checkpoint)
+        save_checkpoint(sim, checkpoint, run_info)
         print(f"flexopt: stopped by signal {stop.signal} at step {sim.steps}; {checkpoint} written; "
               f"continue with --resume {out}", file=sys.stderr)
         return 128 + stop.signal
-    save_checkpoint(sim, checkpoint)
+    except KeyboardInterrupt:  # inside a step (a compile stopped by Ctrl-C): no checkpoint of it
+        last = f"the last checkpoint is {checkpoint}; continue with --resume {out}" if checkpoint.exists() \
+            else "no checkpoint was written yet"
+        print(f"flexopt: interrupted in step {sim.steps + 1}; {last}", file=sys.stderr)
+        return 130
+    save_checkpoint(sim, checkpoint, run_info)
     metrics = write_run(record, out)
     print(_summary(metrics))
     print(f"  written           {out}/trajectory.npz, {out}/metrics.json, {checkpoint}")
@@ -161,6 +209,7 @@ def _controllers(text: str) -> list[str]:
 
 
 def _cmd_montecarlo(args: argparse.Namespace) -> None:
+    from . import outputs
     from .robot import available_models, load_spec
     from .sim.montecarlo import format_summary, montecarlo, write_montecarlo
 
@@ -169,8 +218,9 @@ def _cmd_montecarlo(args: argparse.Namespace) -> None:
         load_spec(r)  # an unknown model fails here, in one line, before any work
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
-    result = montecarlo(robots, _controllers(args.controllers), args.trials, args.jobs)
-    out = Path(args.out or "runs/montecarlo")
+    controllers = _controllers(args.controllers)
+    out = outputs.prepare(Path(args.out or "runs/montecarlo"), "montecarlo", args.force)
+    result = montecarlo(robots, controllers, args.trials, args.jobs)
     write_montecarlo(result, out)
     print(f"{args.trials} random scenes per robot, {result['seconds']:.0f} s")
     print(format_summary(result))
@@ -178,17 +228,19 @@ def _cmd_montecarlo(args: argparse.Namespace) -> None:
 
 
 def _cmd_compare(args: argparse.Namespace) -> None:
+    from . import outputs
     from .sim import load_problem
-    from .sim.compare import compare, format_table, write_comparison
+    from .sim.compare import compare, format_table, variants, write_comparison
 
     problem = load_problem(args.problem)
     controllers = _controllers(args.controllers)
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
-    out = Path(args.out or f"runs/{problem.name}-compare")
+    sweeps = _settings(args.set, sweep=True)
+    _check_envelope(problem, variants(sweeps), args.trials)
+    out = outputs.prepare(Path(args.out or f"runs/{problem.name}-compare"), "compare", args.force)
     runs = None if args.no_plot else out / "runs"
-    result = compare(problem, controllers, args.trials, _settings(args.set, sweep=True), args.jobs,
-                     runs_dir=runs, phase=args.phase)
+    result = compare(problem, controllers, args.trials, sweeps, args.jobs, runs_dir=runs, phase=args.phase)
     write_comparison(result, out)
     scope = f", phase {args.phase}" if args.phase else ""
     print(f"{problem.name}: {args.trials} trial(s) per controller{scope}")
@@ -217,51 +269,126 @@ def _cmd_plot(args: argparse.Namespace) -> None:
           spec=spec)
 
 
+def _first_line(text: str, width: int = 90) -> str:
+    """The first sentence of ``text``, cut to ``width`` characters."""
+    line = " ".join(text.split()).split(". ")[0].rstrip(".")
+    return line if len(line) <= width else line[:width - 3].rstrip() + "..."
+
+
+def _cmd_list(args: argparse.Namespace) -> None:
+    if args.what == "problems":
+        from .sim.problem import available_problems, problem_path, read_yaml
+
+        for name in available_problems():
+            data = read_yaml(problem_path(name))
+            print(f"{name:18} {data.get('robot', '?'):14} {_first_line(str(data.get('description', '')))}")
+    elif args.what == "robots":
+        from .robot import available_models, load_spec
+
+        for name in available_models():
+            spec = load_spec(name)
+            print(f"{name:14} {spec.modules} modules, L0 {spec.rest_length * 1e3:g} mm, radius "
+                  f"{spec.radius * 1e3:g} mm")
+    elif args.what == "settings":
+        import dataclasses
+
+        from .control import ControllerSettings
+
+        for f in dataclasses.fields(ControllerSettings):
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            print(f"{f.name:18} {default}")
+    else:
+        from .control import CONTROLLERS
+
+        for name, cls in CONTROLLERS.items():
+            print(f"{name:8} {_first_line(cls.__doc__ or '')}")
+
+
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Options show their default, unless it is None (the help says what happens then) or a flag's."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        if action.default is None or action.default is False or action.default == []:
+            return action.help or ""
+        return super()._get_help_string(action)
+
+
+DESCRIPTION = """\
+Learned, constraint-aware body control for flexible surgical robots. A simulated surgeon moves
+the tip of a soft multi-module robot inserted through a trocar; flexopt learns online where the
+body may go and drives the body there without breaking a hard limit. Run a controller on a scene,
+compare controllers, run random scenes, and draw the results."""
+
+EPILOG = """\
+Scenes and robot models: flexopt list problems, flexopt list robots (or a path to a YAML file).
+Bad input is refused in one line on stderr with exit status 2. See README.md."""
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="flexopt", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("robot", help="print the kinematics of a robot model at its initial configuration")
+    from . import __version__
+
+    parser = argparse.ArgumentParser(prog="flexopt", description=DESCRIPTION, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"flexopt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def command(name: str, help: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help, description=help[0].upper() + help[1:] + ".", formatter_class=_Help)
+
+    p = command("robot", "print the kinematics of a robot model at its initial configuration")
     p.add_argument("model", help="a model name from models/ or a path to a model file")
     p.set_defaults(func=_cmd_robot)
-    p = sub.add_parser("run", help="run a controller on a scene; print and write its results")
-    p.add_argument("problem", help="a problem name from problems/ or a path to a problem file")
-    p.add_argument("--controller", default="qp", help="qp (default), pinv, closest or ik")
-    p.add_argument("--out", help="output folder (default runs/PROBLEM-CONTROLLER)")
+    p = command("run", "run a controller on a scene; print and write its results")
+    p.add_argument("problem", nargs="?",
+                   help="a problem name from problems/ or a path to a problem file (with --resume: "
+                        "the checkpoint's own, unless given)")
+    p.add_argument("--controller", help="qp, pinv, closest or ik (default: qp; with --resume: the checkpoint's)")
+    p.add_argument("--out", help="output folder (default: runs/PROBLEM-CONTROLLER; with --resume: DIR)")
+    p.add_argument("--force", action="store_true",
+                   help="replace a previous run in the output folder (its data and figures are removed first)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a controller setting (repeatable)")
+                   help="override a controller setting (repeatable; flexopt list settings)")
     p.add_argument("--checkpoint-every", type=int, default=100, metavar="N",
-                   help="write OUT/checkpoint.npz every N steps (default 100; 0: only at exit)")
+                   help="write OUT/checkpoint.npz every N steps (0: only at exit)")
     p.add_argument("--resume", metavar="DIR",
-                   help="continue the run from DIR/checkpoint.npz (same problem, controller and --set); "
-                        "results go to DIR unless --out is given")
+                   help="continue the run from DIR/checkpoint.npz, with its problem, controller and "
+                        "--set unless given; results go to DIR unless --out is given")
     p.add_argument("--plot", action="store_true", help="write the figures of flexopt plot into the output folder")
     p.set_defaults(func=_cmd_run)
-    p = sub.add_parser("compare", help="run several controllers on the same scene and seeds")
+    p = command("compare", "run several controllers on the same scene and seeds")
     p.add_argument("problem", help="a problem name from problems/ or a path to a problem file")
-    p.add_argument("--controllers", default="qp,pinv,closest,ik")
+    p.add_argument("--controllers", default="qp,pinv,closest,ik", help="comma-separated controllers")
     p.add_argument("--trials", type=int, default=1, help="seeds of the random phases per controller")
-    p.add_argument("--phase", help="summarise one phase only, e.g. 3-random (names as in metrics.json)")
+    p.add_argument("--phase", help="summarise one phase only, e.g. 3-random (names as in metrics.json; "
+                                   "default: the whole runs)")
     p.add_argument("--jobs", type=int, default=1, help="parallel processes (joblib; -1 = all cores)")
-    p.add_argument("--out", help="output folder (default runs/PROBLEM-compare)")
+    p.add_argument("--out", help="output folder (default: runs/PROBLEM-compare)")
+    p.add_argument("--force", action="store_true",
+                   help="replace a previous comparison in the output folder (its files and figures are removed first)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2",
                    help="sweep a controller setting over values (repeatable)")
     p.add_argument("--no-plot", action="store_true",
                    help="skip the side-by-side figures and the trial-0 runs kept for them (OUT/runs/)")
     p.set_defaults(func=_cmd_compare)
-    p = sub.add_parser("montecarlo", help="every controller on the same seeded random scenes, in parallel")
+    p = command("montecarlo", "every controller on the same seeded random scenes, in parallel")
     p.add_argument("--trials", type=int, default=20, help="random scenes per robot")
     p.add_argument("--robots", help="comma-separated model names (default: every shipped model)")
-    p.add_argument("--controllers", default="qp,pinv,closest,ik")
-    p.add_argument("--jobs", type=int, default=-1, help="parallel processes (joblib; default all cores)")
-    p.add_argument("--out", help="output folder (default runs/montecarlo)")
+    p.add_argument("--controllers", default="qp,pinv,closest,ik", help="comma-separated controllers")
+    p.add_argument("--jobs", type=int, default=-1, help="parallel processes (joblib; -1 = all cores)")
+    p.add_argument("--out", help="output folder (default: runs/montecarlo)")
+    p.add_argument("--force", action="store_true", help="replace a previous result in the output folder")
     p.set_defaults(func=_cmd_montecarlo)
-    p = sub.add_parser("plot", help="figures of a saved run: PNGs, view.html, optionally a GIF")
+    p = command("plot", "figures of a saved run: PNGs, view.html, optionally a GIF")
     p.add_argument("run_dir", help="a run folder (trajectory.npz, metrics.json)")
     p.add_argument("--out", help="output folder (default: the run folder)")
     p.add_argument("--animate", action="store_true", help="also write animation.gif (slower: ~10 s)")
     p.add_argument("--no-html", action="store_true", help="skip view.html (self-contained, ~5-8 MB)")
-    p.add_argument("--model", help="a robot model name or file to use instead of the one the run recorded")
+    p.add_argument("--model", help="a robot model name or file to use instead of the one the run recorded "
+                                   "(default: the recorded one)")
     p.set_defaults(func=_cmd_plot)
+    p = command("list", "list the shipped problems or robot models, the controller settings or the controllers")
+    p.add_argument("what", choices=("problems", "robots", "settings", "controllers"), help="what to list")
+    p.set_defaults(func=_cmd_list)
     return parser
 
 
@@ -273,6 +400,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FlexoptError as exc:
         print(f"flexopt: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("flexopt: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # the reader (e.g. head) has gone: end quietly; stdout points at /dev/null so that the
+        # interpreter's final flush does not fail again
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, as a shell reports a process ended by it
 
 
 if __name__ == "__main__":

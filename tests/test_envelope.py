@@ -2,7 +2,7 @@
 line (CLI exit status 2); the command line behaves as users expect."""
 from __future__ import annotations
 
-import copy
+import argparse
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 import flexopt
-from flexopt.cli import main
+from flexopt.cli import build_parser, main
 from flexopt.robot import RobotSpec
 from flexopt.sim import load_problem, problem_from_dict
 from flexopt.sim.problem import available_problems
@@ -182,3 +182,122 @@ def test_a_long_compile_prints_its_estimate_and_progress(tmp_path, monkeypatch, 
     assert err[0].startswith("flexopt: compiling flexopt_test_announced (") and "about" in err[0]
     assert err[1].startswith("flexopt: compiling flexopt_test_announced: ")
     assert err[-1].startswith("flexopt: compiled flexopt_test_announced in ")
+
+
+# ----------------------------------------------------------------------------- output folders
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """A 2-second scene (a few hundred steps of ik) and its file."""
+    from scenes import short_scene
+
+    root = tmp_path_factory.mktemp("small")
+    return write(root, short_scene("small", 0.04, (0.6, 0.6, 0.6, 0.4), 2), "small.yaml")
+
+
+def test_a_previous_run_is_not_overwritten_without_force(small, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the default folder: runs/small-ik
+    assert main(["run", str(small), "--controller", "ik", "--plot"]) == 0
+    folder = tmp_path / "runs" / "small-ik"
+    assert (folder / "scene.png").exists()
+    capsys.readouterr()
+    err = refused(capsys, ["run", str(small), "--controller", "ik"])
+    assert "runs/small-ik already holds a previous run" in err and "--force" in err
+    (folder / "notes.txt").write_text("mine")
+    assert main(["run", str(small), "--controller", "ik", "--force"]) == 0
+    # the new data, and no figure of the old run beside it; the user's own file stays
+    assert (folder / "metrics.json").exists() and not (folder / "scene.png").exists()
+    assert (folder / "notes.txt").read_text() == "mine"
+
+
+def test_compare_and_montecarlo_refuse_a_previous_result_without_force(small, tmp_path, capsys):
+    out = tmp_path / "c"
+    argv = ["compare", str(small), "--controllers", "ik", "--out", str(out), "--no-plot"]
+    assert main(argv) == 0
+    stale = out / "runs" / "ik"
+    stale.mkdir(parents=True)
+    (stale / "metrics.json").write_text("{}")
+    (out / "compare_scene.png").write_text("old figure")
+    capsys.readouterr()
+    assert "already holds a previous compare (comparison.json" in refused(capsys, argv)
+    assert main(argv + ["--force"]) == 0
+    assert (out / "comparison.json").exists() and not (out / "compare_scene.png").exists()
+    assert not (out / "runs").exists()
+    mc = tmp_path / "mc"
+    mc.mkdir()
+    (mc / "montecarlo.json").write_text("{}")
+    err = refused(capsys, ["montecarlo", "--trials", "1", "--robots", "surgical-4", "--out", str(mc)])
+    assert "already holds a previous montecarlo" in err
+
+
+def test_the_output_names_are_those_the_commands_write():
+    from flexopt import outputs
+    from flexopt.viz import comparison, plot
+
+    assert {plot.SCENE, plot.CLEARANCE, plot.LENGTHS, plot.RETRACTION, plot.VIEW, plot.ANIMATION} <= set(outputs.RUN)
+    assert {comparison.COMPARE_SCENE, comparison.COMPARE_CLEARANCE, comparison.COMPARE_LENGTHS} <= set(outputs.COMPARE)
+
+
+# ----------------------------------------------------------------------------- resume
+def test_resume_needs_only_the_folder_and_names_differing_settings(small, tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["run", str(small), "--out", str(out), "--set", "R=0.01", "--checkpoint-every", "20"]) == 0
+    capsys.readouterr()
+    assert main(["run", "--resume", str(out)]) == 0  # problem, controller and --set from the checkpoint
+    assert "resumed" in capsys.readouterr().out
+    err = refused(capsys, ["run", "--resume", str(out), "--set", "R=0.1"])
+    assert err.endswith("was written with other controller settings (R: 0.01 vs 0.1; checkpoint vs now)")
+    assert "run: name a problem" in refused(capsys, ["run"])
+
+
+# ----------------------------------------------------------------------------- command line
+def test_set_values_are_blamed_on_the_command_line(small, tmp_path, capsys):
+    err = refused(capsys, ["run", str(small), "--set", "R=abc", "--out", str(tmp_path / "r")])
+    assert err == "flexopt: error: --set R=abc: R must be a number, got 'abc'"
+    err = refused(capsys, ["compare", str(small), "--set", "R=1,abc", "--out", str(tmp_path / "c")])
+    assert err == "flexopt: error: --set R=1,abc: R must be a number, got 'abc'"
+    err = refused(capsys, ["run", str(small), "--set", "gian=3", "--out", str(tmp_path / "r")])
+    assert err.endswith("--set gian=3: gian: unknown key; did you mean gain?")
+    err = refused(capsys, ["run", str(small), "--set", "bending_rate=100", "--out", str(tmp_path / "r")])
+    assert "with --set bending_rate=100: dt must be <= 0.002 s" in err
+    assert not (tmp_path / "r").exists() and not (tmp_path / "c").exists()
+
+
+def test_a_missing_path_is_a_missing_file(tmp_path, capsys):
+    missing = tmp_path / "nope.yaml"
+    assert refused(capsys, ["robot", str(missing)]).endswith(f"{missing}: cannot be read (No such file or directory)")
+    data = dict(shipped("insertion"), robot="../nope.yaml")
+    assert "nope.yaml: cannot be read (No such file or directory)" in refused(capsys, ["run", str(write(tmp_path, data))])
+
+
+def test_version_help_and_list(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"flexopt {flexopt.__version__}"
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    assert "simulated surgeon" in text and "montecarlo" in text and "The ``flexopt`` command line" not in text
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    for name, parser in sub.choices.items():
+        text = parser.format_help()
+        for action in parser._actions:
+            assert action.help, (name, action.dest)  # every option says what it does
+            if action.default not in (None, False, [], argparse.SUPPRESS):
+                assert f"(default: {action.default})" in " ".join(text.split()), (name, action.dest)
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    assert "(default: 100)" in capsys.readouterr().out
+    expected = {"problems": available_problems(), "robots": flexopt.available_models(),
+                "controllers": ["qp", "pinv", "closest", "ik"], "settings": ["lam", "R", "solver"]}
+    for what, names in expected.items():
+        assert main(["list", what]) == 0
+        listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
+        assert set(names) <= set(listed), (what, listed)
+
+
+def test_output_into_a_closed_pipe_ends_quietly():
+    for command in ("list settings", "robot stiff-flop-2"):
+        for reader, lines in (("head -1", 1), ("head -n 0", 0)):  # head -n 0: closed before any write
+            proc = subprocess.run(f"{sys.executable} -m flexopt {command} | {reader}", shell=True,
+                                  capture_output=True, text=True)
+            assert proc.stdout.count("\n") == lines and proc.stderr == "", proc.stderr

@@ -21,6 +21,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..control import ControllerSettings
 from ..control.state import ControllerState, atomic_savez, load_npz
 from ..errors import ConfigError
 from .problem import Problem
@@ -40,12 +41,16 @@ def fingerprint(problem: Problem) -> str:
     return hashlib.sha256(repr(dataclasses.replace(problem, source="")).encode()).hexdigest()
 
 
-def checkpoint_arrays(sim: Simulation, chunks: list[list[Any]]) -> dict[str, np.ndarray]:
+def checkpoint_arrays(sim: Simulation, chunks: list[list[Any]],
+                      run: Mapping[str, Any] | None = None) -> dict[str, np.ndarray]:
     """Everything ``sim`` needs to continue but its rows, as arrays; ``chunks`` lists the row
-    chunk files [first row, end row, file name] that hold its rows (see the module docstring)."""
+    chunk files [first row, end row, file name] that hold its rows (see the module docstring).
+    ``run``: what started it (JSON: the problem file, the --set overrides), so that
+    ``flexopt run --resume DIR`` needs nothing else."""
     meta = {"version": VERSION, "problem": fingerprint(sim.problem), "controller": sim.controller_name,
             "steps": sim.steps, "segment": sim.segment, "k": sim.k, "chunks": chunks,
-            "retraction": sim.retraction, "retracting": sim.retraction_state is not None}
+            "retraction": sim.retraction, "retracting": sim.retraction_state is not None,
+            "run": dict(run or {})}
     out: dict[str, np.ndarray] = {"meta": np.array(json.dumps(meta)), "q": sim.q, "tip": sim.tip,
                                   "reference": np.asarray(sim.reference, float), "t": np.array(sim.t)}
     out.update(sim.ctrl.state().to_arrays(prefix="ctrl."))
@@ -65,16 +70,17 @@ def _rows(sim: Simulation, first: int, end: int) -> dict[str, np.ndarray]:
             for key, values in sim.rows.items()}
 
 
-def save_checkpoint(sim: Simulation, path: str | Path) -> Path:
+def save_checkpoint(sim: Simulation, path: str | Path, run: Mapping[str, Any] | None = None) -> Path:
     """Write the checkpoint of ``sim`` atomically to ``path`` (.npz), after a chunk file with
-    the rows recorded since its previous checkpoint (``sim.row_chunks``, which this extends)."""
+    the rows recorded since its previous checkpoint (``sim.row_chunks``, which this extends);
+    ``run`` as in :func:`checkpoint_arrays`."""
     path = Path(path)
     first = sim.row_chunks[-1][1] if sim.row_chunks else 0
     if sim.steps > first:
         name = f"{path.stem}.rows/{first:09d}.npz"
         atomic_savez(path.parent / name, _rows(sim, first, sim.steps))
         sim.row_chunks.append([first, sim.steps, name])
-    return atomic_savez(path, checkpoint_arrays(sim, sim.row_chunks))
+    return atomic_savez(path, checkpoint_arrays(sim, sim.row_chunks, run))
 
 
 def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -90,6 +96,10 @@ def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndar
     return meta, data
 
 
+def _shown(value: Any) -> str:
+    return "null" if value is None else json.dumps(value) if isinstance(value, (list, bool)) else str(value)
+
+
 def resume(path: str | Path, problem: Problem, controller: str = "qp",
            overrides: Mapping[str, Any] | None = None) -> Simulation:
     """The simulation of ``problem`` continued from the checkpoint at ``path``; refused (ConfigError
@@ -99,6 +109,13 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
         raise ConfigError(f"{path}: was written for another scene than {problem.source}")
     if meta["controller"] != controller:
         raise ConfigError(f"{path}: was written by controller {meta['controller']!r}, not {controller!r}")
+    saved = ControllerState.from_arrays(data, prefix="ctrl.", source=str(path)).settings
+    now = ControllerSettings.from_dict({**problem.controller, **dict(overrides or {})},
+                                       source=f"{problem.source}: controller").to_dict()
+    differ = [f"{key}: {_shown(saved.get(key))} vs {_shown(now[key])}" for key in now if saved.get(key) != now[key]]
+    if differ:
+        raise ConfigError(f"{path}: was written with other controller settings ({', '.join(differ)}; "
+                          f"checkpoint vs now)")
     sim = Simulation(problem, controller, overrides)
     try:
         sim.ctrl.restore(ControllerState.from_arrays(data, prefix="ctrl.", source=str(path)))

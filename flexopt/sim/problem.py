@@ -84,8 +84,8 @@ def available_problems() -> list[str]:
     return sorted(p.stem for p in problems_dir().glob("*.yaml"))
 
 
-def load_problem(name_or_path: str | Path) -> Problem:
-    """A shipped problem name or a path to a problem file, validated."""
+def problem_path(name_or_path: str | Path) -> Path:
+    """The file of a shipped problem name, or the path given (a name has no "/" and no .yaml)."""
     text = str(name_or_path)
     path = Path(text)
     if not (text.endswith((".yaml", ".yml")) or "/" in text):
@@ -93,6 +93,12 @@ def load_problem(name_or_path: str | Path) -> Problem:
         if not path.is_file():
             raise ConfigError(f"unknown problem {text!r}: give a path to a problem file or one of "
                               f"{', '.join(available_problems())}")
+    return path
+
+
+def load_problem(name_or_path: str | Path) -> Problem:
+    """A shipped problem name or a path to a problem file, validated."""
+    path = problem_path(name_or_path)
     shown = f"problems/{path.name}" if path.parent.resolve() == problems_dir().resolve() else str(path)
     return problem_from_dict(read_yaml(path), source=shown, base=path.parent)
 
