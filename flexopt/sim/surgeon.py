@@ -92,12 +92,17 @@ def random_targets(segment: Segment, start: np.ndarray, clearance: ClearanceMode
     return np.array(points)
 
 
+#: Most samples tip_trace takes of one segment at its control steps (more steps: evenly spaced).
+MAX_TRACE_SAMPLES = 20_000
+
+
 def tip_trace(tip_path: Sequence[Segment], clearance: ClearanceModel, source: str, dt: float | None = None,
               count: int = 200) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """The surgeon's tip reference segment by segment, from the trocar: (index, times (n,) s into
     the segment, points (n, 3) m), sampled at every control step k dt (as the simulator asks for
-    it) or, without ``dt``, at ``count`` evenly spaced times. Random segments draw their seeded
-    targets as a run does; the retraction (driven by the simulator) ends the trace."""
+    it; a segment of more than MAX_TRACE_SAMPLES steps at that many evenly spaced times) or,
+    without ``dt``, at ``count`` evenly spaced times. Random segments draw their seeded targets
+    as a run does; the retraction (driven by the simulator) ends the trace."""
     point = np.zeros(3)  # Robot.initial_configuration: the tip at the trocar
     for i, segment in enumerate(tip_path):
         if segment.kind == "retract":
@@ -106,7 +111,9 @@ def tip_trace(tip_path: Sequence[Segment], clearance: ClearanceModel, source: st
         if dt is None:
             times = np.linspace(0.0, segment.duration, count)
         else:
-            times = np.arange(max(1, int(round(segment.duration / dt))) + 1) * dt
+            steps = max(1, int(round(segment.duration / dt)))
+            times = (np.arange(steps + 1) * dt if steps <= MAX_TRACE_SAMPLES
+                     else np.linspace(0.0, steps * dt, MAX_TRACE_SAMPLES + 1))
         samples = np.array([trace(t) for t in times])
         yield i, times, samples
         point = samples[-1]
