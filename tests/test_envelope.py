@@ -301,3 +301,18 @@ def test_output_into_a_closed_pipe_ends_quietly():
             proc = subprocess.run(f"{sys.executable} -m flexopt {command} | {reader}", shell=True,
                                   capture_output=True, text=True)
             assert proc.stdout.count("\n") == lines and proc.stderr == "", proc.stderr
+
+
+def test_ctrl_c_during_a_compile_inside_a_run_ends_it_saying_so(small, tmp_path):
+    import os
+    import signal
+    import time
+
+    env = dict(os.environ, FLEXOPT_CACHE=str(tmp_path / "cache"), CC="sh -c 'sleep 30' sh")
+    proc = subprocess.Popen([sys.executable, "-m", "flexopt", "run", str(small), "--out", str(tmp_path / "r")],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    time.sleep(4.0)  # in the first step, compiling
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the whole process group
+    _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 130 and err == "flexopt: interrupted in step 1; no checkpoint was written yet\n", err
