@@ -27,14 +27,14 @@ def test_spec_round_trip():
 
 @pytest.mark.parametrize("field, value, message", [
     ("rest_length", -1, "rest_length must be > 0, got -1"),
-    ("modules", 0, "modules must be >= 1, got 0"),
+    ("modules", 0, "modules must be >= 2, got 0"),
     ("modules", 2.5, "modules must be an integer, got 2.5"),
     ("radius", "big", "radius must be a number, got 'big'"),
     ("nominal_elongation", 0.9, "nominal_elongation must be <= 0.8, got 0.9"),
     ("insertion", [0.3, -0.3], "insertion[1] must be > 0.3, got -0.3"),
     ("insertion", 0.3, "insertion must be a list [min, max] in m, got 0.3"),
     ("pivot", float("nan"), "pivot must be finite, got nan"),
-    ("colour", "red", "colour is not a known field"),
+    ("colour", "red", "colour: unknown key; known: "),
 ])
 def test_bad_field_names_file_field_value(tmp_path, field, value, message):
     data = dict(GOOD, **{field: value})

@@ -77,7 +77,7 @@ class Controller:
                       else default_body_points(robot.n_modules))
         if np.any(self.sigma > robot.n_modules) or np.any(self.sigma < 0):
             raise ConfigError(f"controller: body_points must lie in [0, {robot.n_modules}], "
-                              f"got {list(self.sigma)}")
+                              f"got {self.sigma.tolist()}")
         self._numbers_of: tuple[bytes, StepNumbers] | None = None
         self._compiled: CompiledStep | None = None
         elong = robot.spec.nominal_elongation if s.nominal_elongation is None else s.nominal_elongation
