@@ -169,7 +169,8 @@ def _cmd_montecarlo(args: argparse.Namespace) -> None:
         load_spec(r)  # an unknown model fails here, in one line, before any work
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
-    result = montecarlo(robots, _controllers(args.controllers), args.trials, args.jobs)
+    result = montecarlo(robots, _controllers(args.controllers), args.trials, args.jobs,
+                        scheduler=args.scheduler)
     out = Path(args.out or "runs/montecarlo")
     write_montecarlo(result, out)
     print(f"{args.trials} random scenes per robot, {result['seconds']:.0f} s")
@@ -254,6 +255,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controllers", default="qp,pinv,closest,ik")
     p.add_argument("--jobs", type=int, default=-1, help="parallel processes (joblib; default all cores)")
     p.add_argument("--out", help="output folder (default runs/montecarlo)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the trials on a Dask cluster: its scheduler's address (tcp://HOST:8786), "
+                        "or 'local' for a LocalCluster of --jobs workers here; same seeds, same result")
     p.set_defaults(func=_cmd_montecarlo)
     p = sub.add_parser("plot", help="figures of a saved run: PNGs, view.html, optionally a GIF")
     p.add_argument("run_dir", help="a run folder (trajectory.npz, metrics.json)")

@@ -1,7 +1,9 @@
 """Monte Carlo over random scenes: every controller on the same seeded scenes, in parallel.
 
-Trials run as independent joblib tasks (one scene x one controller each), so joblib's other
-backends (dask, ray) distribute them unchanged (``joblib.parallel_config(backend=...)``).
+Trials run as independent tasks (one scene x one controller each): joblib processes on this
+machine, or the workers of a Dask cluster (``scheduler``: an address such as tcp://host:8786, or
+"local" for a LocalCluster here). A task depends only on (robot, seed, controller), so every
+backend gives the same runs in the same order.
 Results carry 95 % confidence intervals: Wilson's for the probability that a run collides,
 Student's t for the means.
 """
@@ -11,15 +13,20 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 from scipy import stats
 
+from ..errors import ConfigError
 from ..robot import load_spec
 from .metrics import run_metrics
 from .scenegen import random_scene
 from .simulator import simulate
+
+
+#: Seconds to wait for a Dask scheduler to answer before giving up.
+CONNECT_TIMEOUT = 30
 
 
 def _trial(robot: str, seed: int, controller: str) -> dict[str, Any]:
@@ -54,18 +61,54 @@ def mean_ci(values: Sequence[float]) -> dict[str, float]:
     return {"mean": mean, "low": mean - half, "high": mean + half}
 
 
-def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, jobs: int = -1,
-               progress: bool = True) -> dict[str, Any]:
-    """``trials`` seeded random scenes per robot (seeds 0 .. trials - 1), every controller on
-    each; returns the runs and a summary per (robot, controller)."""
+def _local(tasks: list[tuple[str, int, str]], jobs: int) -> Iterator[tuple[int, dict[str, Any]]]:
+    """(task index, result) of every task, run by joblib processes on this machine."""
     from joblib import Parallel, delayed
 
+    yield from enumerate(Parallel(n_jobs=jobs, return_as="generator")(delayed(_trial)(*t) for t in tasks))
+
+
+def _cluster(tasks: list[tuple[str, int, str]], scheduler: str, jobs: int
+             ) -> Iterator[tuple[int, dict[str, Any]]]:
+    """(task index, result) of every task, as the workers of the Dask cluster at ``scheduler``
+    finish them ("local": a LocalCluster of ``jobs`` one-thread worker processes here)."""
+    import os
+
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler == "local":
+        workers = jobs if jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + jobs)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+    try:
+        try:
+            client = Client(cluster if cluster is not None else scheduler,
+                            timeout=CONNECT_TIMEOUT)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"--scheduler: cannot reach a Dask scheduler at {scheduler!r} ({exc})") from None
+        with client:
+            futures = client.map(_trial, *zip(*tasks), pure=False)
+            index = {f.key: i for i, f in enumerate(futures)}
+            for future, result in as_completed(futures, with_results=True):
+                yield index[future.key], result
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, jobs: int = -1,
+               progress: bool = True, scheduler: str | None = None) -> dict[str, Any]:
+    """``trials`` seeded random scenes per robot (seeds 0 .. trials - 1), every controller on
+    each; returns the runs and a summary per (robot, controller). ``scheduler``: run them on a
+    Dask cluster (an address, or "local" for a LocalCluster of ``jobs`` workers) instead of
+    ``jobs`` joblib processes; the result is the same (``seconds`` aside)."""
     tasks = [(r, s, c) for r in robots for s in range(trials) for c in controllers]
     start = time.perf_counter()
-    runs = []
-    for done, result in enumerate(Parallel(n_jobs=jobs, return_as="generator")(
-            delayed(_trial)(*t) for t in tasks), start=1):
-        runs.append(result)
+    results: list[dict[str, Any] | None] = [None] * len(tasks)
+    source = _local(tasks, jobs) if scheduler is None else _cluster(tasks, scheduler, jobs)
+    for done, (i, result) in enumerate(source, start=1):
+        results[i] = result
         if progress:
             elapsed = time.perf_counter() - start
             eta = elapsed / done * (len(tasks) - done)
@@ -73,6 +116,7 @@ def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, j
                   file=sys.stderr, flush=True)
     if progress:
         print(file=sys.stderr)
+    runs = [r for r in results if r is not None]
     summary = []
     for robot in robots:
         for c in controllers:
@@ -86,7 +130,7 @@ def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, j
                 "limit_requests": mean_ci([x["limit_requests"] for x in rs]),
             })
     return {"robots": list(robots), "controllers": list(controllers), "trials": trials,
-            "seconds": time.perf_counter() - start, "summary": summary, "runs": runs}
+            "scheduler": scheduler, "seconds": time.perf_counter() - start, "summary": summary, "runs": runs}
 
 
 def _num(value: float, digits: int) -> str:
