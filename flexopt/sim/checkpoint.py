@@ -23,6 +23,7 @@ import numpy as np
 
 from ..control.state import ControllerState, atomic_savez, load_npz
 from ..errors import ConfigError
+from .history import pack_history, unpack_history
 from .problem import Problem
 from .simulator import RetractionState, Simulation
 
@@ -49,6 +50,7 @@ def checkpoint_arrays(sim: Simulation, chunks: list[list[Any]]) -> dict[str, np.
     out: dict[str, np.ndarray] = {"meta": np.array(json.dumps(meta)), "q": sim.q, "tip": sim.tip,
                                   "reference": np.asarray(sim.reference, float), "t": np.array(sim.t)}
     out.update(sim.ctrl.state().to_arrays(prefix="ctrl."))
+    out.update(pack_history(sim.mixture_history))
     r = sim.retraction_state
     if r is not None:
         for key in _RETRACTION_ARRAYS:
@@ -113,6 +115,7 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
         sim.retraction = dict(meta["retraction"])
         sim.rows = {key: [] for key in Simulation.COLUMNS}
         sim.row_chunks = [list(c) for c in meta["chunks"]]
+        sim.mixture_history = unpack_history(data) or sim.mixture_history  # older files: the initial one
         for first, end, name in meta["chunks"]:
             chunk = load_npz(Path(path).parent / name)
             if len(chunk["t"]) != end - first:

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from .history import pack_history
 from .simulator import RunRecord
 
 
@@ -91,7 +92,7 @@ def write_run(record: RunRecord, out_dir: str | Path) -> dict[str, Any]:
         status=a["status"], obstacles=np.array(json.dumps([o.to_dict() for o in record.problem.obstacles])),
         robot=np.array(json.dumps(record.problem.robot.to_dict())),
         settings=np.array(json.dumps(record.settings.to_dict())),
-        **record.final_mixture)
+        **record.final_mixture, **pack_history(record.mixture_history))
     metrics = run_metrics(record)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics

@@ -136,6 +136,8 @@ class RunRecord:
     settings: ControllerSettings
     final_mixture: dict[str, np.ndarray]
     retraction: dict[str, Any] = field(default_factory=dict)
+    #: (steps taken, mixture) snapshots of the controller's model (flexopt.sim.history)
+    mixture_history: list = field(default_factory=list)
 
 
 @dataclass
@@ -169,6 +171,8 @@ class Simulation:
                "tip_scaled", "trocar_relaxed", "tube_slack", "status")
     #: Duration (s) of the retraction's first phase, which brings the tip onto the learned path.
     ALIGN = 1.0
+    #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
+    HISTORY_EVERY = 100
 
     def __init__(self, problem: Problem, controller: str = "qp",
                  overrides: Mapping[str, Any] | None = None):
@@ -195,6 +199,7 @@ class Simulation:
         #: [first row, end row, file name] of the row chunks its checkpoints wrote so far
         #: (flexopt.sim.checkpoint): a checkpoint writes only the rows after the last one
         self.row_chunks: list[list[Any]] = []
+        self.mixture_history: list = [(0, mixture_arrays(self.ctrl.model))]
         # the current segment's reference path (and the retraction's goal), rebuilt on demand
         self._path: tuple[Callable[[float], np.ndarray], np.ndarray | None] | None = None
 
@@ -239,6 +244,8 @@ class Simulation:
             self._next_segment(path(self.k * dt))
 
     def _next_segment(self, reference: np.ndarray) -> None:
+        if self.mixture_history[-1][0] != self.steps:  # the mixture at the phase's end
+            self.mixture_history.append((self.steps, mixture_arrays(self.ctrl.model)))
         self.segment += 1
         self.k = 0
         self.reference = reference
@@ -250,7 +257,7 @@ class Simulation:
         arrays["status"] = np.asarray(self.rows["status"], dtype="U16")
         phase_names = [f"{i}-{s.kind}" for i, s in enumerate(self.problem.tip_path)]
         return RunRecord(arrays, phase_names, self.problem, self.controller_name, self.settings,
-                         mixture_arrays(self.ctrl.model), self.retraction)
+                         mixture_arrays(self.ctrl.model), self.retraction, list(self.mixture_history))
 
     def advance(self, ref_now: np.ndarray, ref_next: np.ndarray, phase: int) -> None:
         """One control step toward the reference, the physics, and the record of it."""
@@ -273,6 +280,8 @@ class Simulation:
         rows = self.rows
         for key, value in zip(self.COLUMNS, row):
             rows[key].append(value)
+        if self.steps % self.HISTORY_EVERY == 0:
+            self.mixture_history.append((self.steps, mixture_arrays(self.ctrl.model)))
 
     def _begin_retraction(self) -> RetractionState:
         """Align the tip with the learned path (ALIGN s), then drive it back along it until the
