@@ -218,6 +218,14 @@ def _cmd_plot(args: argparse.Namespace) -> None:
           spec=spec)
 
 
+def _cmd_export(args: argparse.Namespace) -> None:
+    from .sim.export import export_csv
+
+    if not args.csv:
+        raise ConfigError("export: name a format (--csv)")
+    print(f"written {export_csv(args.run_dir, args.out)}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flexopt", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -262,10 +270,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plot", help="figures of a saved run: PNGs, view.html, optionally a GIF")
     p.add_argument("run_dir", help="a run folder (trajectory.npz, metrics.json)")
     p.add_argument("--out", help="output folder (default: the run folder)")
-    p.add_argument("--animate", action="store_true", help="also write animation.gif (slower: ~10 s)")
+    p.add_argument("--animate", action="store_true",
+                   help="also write animation.gif and animation.mp4 (slower: ~10 s each)")
     p.add_argument("--no-html", action="store_true", help="skip view.html (self-contained, ~5-8 MB)")
     p.add_argument("--model", help="a robot model name or file to use instead of the one the run recorded")
     p.set_defaults(func=_cmd_plot)
+    p = sub.add_parser("export", help="a saved run's per-step table as CSV (columns: flexopt/sim/export.py, README)")
+    p.add_argument("run_dir", help="a run folder (trajectory.npz)")
+    p.add_argument("--csv", action="store_true", help="write CSV (the only format so far)")
+    p.add_argument("--out", help="output file (default RUN_DIR/trajectory.csv)")
+    p.set_defaults(func=_cmd_export)
     return parser
 
 

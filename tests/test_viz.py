@@ -25,10 +25,19 @@ from flexopt.sim.metrics import write_run
 from flexopt.viz import load_run, plot_comparison, plot_run
 from flexopt.viz.animation import GIF_SIZE, write_gif
 from flexopt.viz.comparison import COMPARE_CLEARANCE, COMPARE_LENGTHS, COMPARE_SCENE, LEGEND_WIDTH, PANEL_HEIGHT, PANEL_WIDTH
-from flexopt.viz.plot import CLEARANCE, LENGTHS, RETRACTION, SCENE, VIEW
+from flexopt.viz.plot import ANIMATION, CLEARANCE, HISTORY, LENGTHS, RETRACTION, SCENE, VIDEO, VIEW
 from flexopt.viz.scene import SCENE_SIZE
 from flexopt.viz.series import CLEARANCE_SIZE, LENGTHS_SIZE
 from flexopt.viz.shape import learned_shape
+from flexopt.viz import animation
+from flexopt.viz.history import LEGEND_WIDTH as HISTORY_LEGEND, PANEL_HEIGHT as HISTORY_HEIGHT
+from flexopt.viz.history import PANEL_WIDTH as HISTORY_WIDTH, history_snapshots
+from flexopt.learning import initial_model
+from flexopt.robot import Robot
+from flexopt.sim import Simulation
+from flexopt.sim.export import csv_columns
+
+HISTORY_PANEL = (HISTORY_WIDTH, HISTORY_HEIGHT, HISTORY_LEGEND)
 
 from scenes import short_scene
 
@@ -67,7 +76,7 @@ def assert_picture(path: Path, size: tuple[int, int] | None = None) -> np.ndarra
 
 
 @pytest.mark.parametrize("name, size", [(SCENE, SCENE_SIZE), (CLEARANCE, CLEARANCE_SIZE),
-                                        (LENGTHS, LENGTHS_SIZE), (RETRACTION, SCENE_SIZE)])
+                                        (LENGTHS, LENGTHS_SIZE), (RETRACTION, SCENE_SIZE), (HISTORY, None)])
 def test_each_figure_exists_at_its_size_and_is_not_blank(plotted, name, size):
     assert_picture(plotted / name, size)
 
@@ -85,7 +94,7 @@ def test_learned_shape_uses_the_last_configuration_before_retraction(run_dir):
 def test_no_retraction_figure_without_a_retract_phase(tmp_path):
     write_run(simulate(problem_from_dict(NO_RETRACT), "ik"), tmp_path / "run")
     written = plot_run(tmp_path / "run", tmp_path / "fig", html=False)
-    assert sorted(p.name for p in written) == sorted([SCENE, CLEARANCE, LENGTHS])
+    assert sorted(p.name for p in written) == sorted([SCENE, CLEARANCE, LENGTHS, HISTORY])
 
 
 def test_gif_has_several_frames(run_dir, tmp_path):
@@ -142,7 +151,7 @@ def test_compare_keeps_trial_zero_and_draws_the_controllers_side_by_side(tmp_pat
 
 def test_cli_plot_run_plot_and_compare_no_plot(run_dir, tmp_path):
     assert main(["plot", str(run_dir), "--out", str(tmp_path / "p"), "--no-html"]) == 0
-    assert {p.name for p in (tmp_path / "p").iterdir()} == {SCENE, CLEARANCE, LENGTHS, RETRACTION}
+    assert {p.name for p in (tmp_path / "p").iterdir()} == {SCENE, CLEARANCE, LENGTHS, RETRACTION, HISTORY}
     problem = tmp_path / "tiny.yaml"
     problem.write_text(yaml.safe_dump(NO_RETRACT))
     assert main(["run", str(problem), "--controller", "ik", "--out", str(tmp_path / "r"), "--plot"]) == 0
@@ -162,3 +171,76 @@ def test_a_run_carries_its_robot_and_settings(run_dir, tmp_path):
     np.savez(tmp_path / "trajectory.npz", **arrays)
     with pytest.raises(ConfigError, match="has no robot"):
         load_run(tmp_path)
+
+
+def test_the_run_records_the_mixture_history(run_dir):
+    run = load_run(run_dir)
+    history = run.mixture_history
+    steps = [s for s, _ in history]
+    a = run.arrays
+    ends = [int(np.flatnonzero(a["phase"] == i)[-1]) + 1 for i in range(len(run.phase_names))]
+    every = Simulation.HISTORY_EVERY
+    assert steps == sorted(set([0] + ends + list(range(every, len(a["t"]) + 1, every))))
+    # the first snapshot is Algorithm 2's model from the initial backbone; the last is the final mixture
+    robot = Robot(run.spec)
+    std = run.settings.sample_std or robot.radius / 2
+    first = initial_model(robot, robot.initial_configuration(), lam=run.settings.lam, sigma_hat=std ** 2 * np.eye(4))
+    np.testing.assert_array_equal(history[0][1]["gmm_means"], first.means)
+    for key in ("gmm_priors", "gmm_means", "gmm_covariances"):
+        np.testing.assert_array_equal(history[-1][1][key], a[key])
+    sizes = [len(m["gmm_priors"]) for _, m in history]
+    assert sizes == sorted(sizes) and sizes[-1] > sizes[0]  # DP-means only adds components
+    picked = history_snapshots(run)
+    assert picked[0] == 0 and steps[picked[-1]] <= run.shape_step() + 1 and len(picked) <= 4
+
+
+def test_history_figure_has_one_panel_per_snapshot(plotted, run_dir):
+    n = len(history_snapshots(load_run(run_dir)))
+    assert n >= 3
+    assert_picture(plotted / HISTORY, (HISTORY_PANEL[0] * n + HISTORY_PANEL[2], HISTORY_PANEL[1]))
+
+
+def test_animate_writes_gif_and_mp4(run_dir, tmp_path, monkeypatch, capsys):
+    pytest.importorskip("imageio_ffmpeg")
+    import imageio_ffmpeg
+
+    monkeypatch.setattr(animation, "FRAMES", 5)
+    monkeypatch.setattr(animation, "FPS", 5)
+    written = plot_run(run_dir, tmp_path, html=False, animate=True)
+    assert {ANIMATION, VIDEO} <= {p.name for p in written}
+    video = tmp_path / VIDEO
+    assert video.read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(video))
+    assert frames == 5 and seconds == pytest.approx(1.0)
+    # without an encoder: the GIF only, and one line saying why
+    monkeypatch.setattr(animation, "ffmpeg_exe", lambda: None)
+    written = plot_run(run_dir, tmp_path / "no-mp4", html=False, animate=True)
+    assert ANIMATION in {p.name for p in written} and VIDEO not in {p.name for p in written}
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"flexopt: {VIDEO} skipped: no MP4 encoder (pip install imageio-ffmpeg)"]
+
+
+def test_export_csv_has_the_documented_columns_and_one_row_per_step(run_dir, tmp_path):
+    import csv
+
+    out = tmp_path / "table.csv"
+    assert main(["export", str(run_dir), "--csv", "--out", str(out)]) == 0
+    with open(out, newline="") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], rows[1:]
+    assert header == csv_columns(2)
+    with np.load(run_dir / "trajectory.npz") as data:
+        a = {k: data[k] for k in data.files}
+    assert len(body) == len(a["t"])
+    col = {name: [r[i] for r in body] for i, name in enumerate(header)}
+    # the numbers read back are the saved floats, exactly; empty where a point is still outside
+    np.testing.assert_array_equal(np.array(col["t"], float), a["t"])
+    np.testing.assert_array_equal(np.array(col["q_L2"], float), a["q"][:, 8])
+    np.testing.assert_array_equal(np.array(col["tip_z"], float), a["tip"][:, 2])
+    base = np.array([float(x) if x else np.nan for x in col["clearance_base"]])
+    np.testing.assert_array_equal(base, a["point_clearance"][:, 0])
+    assert "" in col["clearance_base"] and np.isnan(a["point_clearance"][0, 0])
+    assert col["phase_name"][0] == "0-to" and col["status"][0] == str(a["status"][0])
+    assert set(col["limit_request"]) <= {"0", "1"}
+    assert main(["export", str(run_dir)]) == 2
+    assert main(["export", str(tmp_path / "nothing"), "--csv"]) == 2

@@ -1,11 +1,14 @@
 """An animation of a run: the 3D scene with the body moving, written as a GIF by matplotlib's
-PillowWriter (pillow comes with matplotlib)."""
+PillowWriter (pillow comes with matplotlib) and as an MP4 (H.264) by its FFMpegWriter with the
+ffmpeg binary of the ``imageio-ffmpeg`` package (or one on PATH)."""
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
-from matplotlib.animation import FuncAnimation, PillowWriter
+import matplotlib
+from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
 from .canvas import MM, new_figure
 from .run import RunData
@@ -16,9 +19,41 @@ FRAMES = 60
 FPS = 10
 
 
-def write_gif(run: RunData, path: Path, frames: int = FRAMES, fps: int = FPS) -> Path:
+def ffmpeg_exe() -> str | None:
+    """The ffmpeg binary to encode MP4 with: imageio-ffmpeg's, else one on PATH, else None."""
+    try:
+        import imageio_ffmpeg
+
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except (ImportError, RuntimeError):
+        return shutil.which("ffmpeg")
+
+
+def write_gif(run: RunData, path: Path, frames: int | None = None, fps: int | None = None) -> Path:
     """``frames`` evenly spaced saved steps (fewer if the run is shorter), ``fps`` frames per
-    second: organs, trocar, the tip's path so far and the body tube at that step."""
+    second (defaults FRAMES, FPS): organs, trocar, the tip's path so far and the body tube at that
+    step."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    animation(run, frames or FRAMES).save(path, writer=PillowWriter(fps=fps or FPS))
+    return path
+
+
+def write_mp4(run: RunData, path: Path, frames: int | None = None, fps: int | None = None,
+              exe: str | None = None) -> Path:
+    """The frames of write_gif as an H.264 MP4 (yuv420p: plays in browsers and common players),
+    encoded by ``exe`` (default ffmpeg_exe()). Raises RuntimeError when there is no encoder."""
+    exe = exe or ffmpeg_exe()
+    if exe is None:
+        raise RuntimeError("no MP4 encoder: pip install imageio-ffmpeg (or put ffmpeg on PATH)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with matplotlib.rc_context({"animation.ffmpeg_path": exe}):
+        animation(run, frames or FRAMES).save(path, writer=FFMpegWriter(
+            fps=fps or FPS, codec="libx264", extra_args=["-pix_fmt", "yuv420p"]))
+    return path
+
+
+def animation(run: RunData, frames: int = FRAMES) -> FuncAnimation:
+    """The animation of write_gif and write_mp4 (not yet written)."""
     a = run.arrays
     radius = float(a["radius"])
     steps = np.unique(np.linspace(0, len(a["t"]) - 1, min(frames, len(a["t"]))).round().astype(int))
@@ -48,6 +83,4 @@ def write_gif(run: RunData, path: Path, frames: int = FRAMES, fps: int = FPS) ->
         label.set_text(f"t = {a['t'][k]:.2f} s, phase {run.phase_names[int(a['phase'][k])]}")
         return [trace, label, *drawn]
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    FuncAnimation(fig, update, frames=len(steps), blit=False).save(path, writer=PillowWriter(fps=fps))
-    return path
+    return FuncAnimation(fig, update, frames=len(steps), blit=False)

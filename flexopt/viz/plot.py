@@ -1,6 +1,7 @@
 """Everything ``flexopt plot`` writes for one saved run."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -10,11 +11,13 @@ from .canvas import save_png
 from .run import load_run
 from .scene import scene_figure
 from .series import clearance_figure, lengths_figure
+from .history import history_figure
 from .retraction import retraction_figure
 from .shape import learned_shape
 
 SCENE, CLEARANCE, LENGTHS, RETRACTION = "scene.png", "clearance.png", "length_ratio.png", "retraction.png"
-ANIMATION, VIEW = "animation.gif", "view.html"
+HISTORY = "mixture_history.png"
+ANIMATION, VIDEO, VIEW = "animation.gif", "animation.mp4", "view.html"
 
 
 def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, *, html: bool = True,
@@ -22,7 +25,9 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, *, html: bo
              settings: ControllerSettings | Mapping[str, Any] | None = None) -> list[Path]:
     """Write the figures of the run in ``run_dir`` into ``out_dir`` (default: the run folder):
     scene.png, clearance.png, length_ratio.png, retraction.png (runs with a retract phase),
-    view.html (``html``) and animation.gif (``animate``). Returns the written paths."""
+    mixture_history.png (runs that recorded it),
+    view.html (``html``), animation.gif and animation.mp4 (``animate``; without an MP4 encoder a
+    one-line note on stderr says why there is no MP4). Returns the written paths."""
     run = load_run(run_dir, spec, settings)
     out = Path(out_dir) if out_dir is not None else run.path
     shape = learned_shape(run)
@@ -31,12 +36,19 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, *, html: bo
                save_png(lengths_figure(run), out / LENGTHS)]
     if run.retract_phase is not None:
         written.append(save_png(retraction_figure(run, shape), out / RETRACTION))
+    if run.mixture_history:
+        written.append(save_png(history_figure(run), out / HISTORY))
     if html:
         from .html import write_view
 
         written.append(write_view(run, out / VIEW, shape))
     if animate:
-        from .animation import write_gif
+        from .animation import ffmpeg_exe, write_gif, write_mp4
 
         written.append(write_gif(run, out / ANIMATION))
+        exe = ffmpeg_exe()
+        if exe is None:
+            print(f"flexopt: {VIDEO} skipped: no MP4 encoder (pip install imageio-ffmpeg)", file=sys.stderr)
+        else:
+            written.append(write_mp4(run, out / VIDEO, exe=exe))
     return written

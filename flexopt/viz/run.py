@@ -17,6 +17,7 @@ from ..control import ControllerSettings
 from ..errors import ConfigError
 from ..robot import RobotSpec
 from ..sim.geometry import Obstacle
+from ..sim.history import unpack_history
 
 RETRACT_SUFFIX = "-retract"
 
@@ -53,6 +54,12 @@ class RunData:
         t, phase = self.arrays["t"], self.arrays["phase"]
         return [(name, float(t[phase == i][0]), float(t[phase == i][-1]))
                 for i, name in enumerate(self.phase_names) if np.any(phase == i)]
+
+    @property
+    def mixture_history(self) -> list:
+        """[(steps taken, {gmm_priors, gmm_means, gmm_covariances})] snapshots of the controller's
+        mixture (flexopt.sim.history); [] for a run file written before they were recorded."""
+        return unpack_history(self.arrays)
 
     def shape_step(self) -> int:
         """The step whose configuration the learned-shape overlays use: the last one, or with a

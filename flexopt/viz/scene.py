@@ -82,16 +82,21 @@ class SceneAxes:
         if label:
             self.handles.append(Patch(color=colour, label=label))
 
-    def mixture(self, means: np.ndarray, covariances: np.ndarray) -> None:
+    def mixture(self, means: np.ndarray, covariances: np.ndarray, label: str | None = None) -> None:
         """1-sigma ellipsoids of the position block [x, y, z] of each component (means (K, 4),
-        covariances (K, 4, 4) over [L, x, y, z], m and m^2)."""
+        covariances (K, 4, 4) over [L, x, y, z], m and m^2); the legend entry says how many lie
+        outside the patient (z < 0) and why."""
         for mu, cov in zip(means, covariances):
             x, y, z = ellipsoid(mu[1:4] * MM, covariance_axes(cov[1:4, 1:4]) * MM, n=18)
             self.ax.plot_wireframe(x, y, z, color=MIXTURE_COLOUR, alpha=0.45, linewidth=0.6)
             self.include(x, y, z)
         if len(means):
-            self.handles.append(Line2D([], [], color=MIXTURE_COLOUR, lw=1,
-                                       label=f"mixture, 1 sigma ({len(means)} components)"))
+            label = label or f"mixture, 1 sigma ({len(means)} components)"
+            outside = int(np.sum(np.asarray(means)[:, 3] < 0))
+            if outside:  # a reader asks why the learned free space reaches outside the patient
+                label += (f";\n{outside} outside the patient (z < 0): the initial\nmodel, from the body "
+                          "before it entered (Alg. 2)")
+            self.handles.append(Line2D([], [], color=MIXTURE_COLOUR, lw=1, label=label))
 
     def shape(self, shape: LearnedShape) -> None:
         if not len(shape.curve):
