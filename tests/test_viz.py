@@ -244,3 +244,48 @@ def test_export_csv_has_the_documented_columns_and_one_row_per_step(run_dir, tmp
     assert set(col["limit_request"]) <= {"0", "1"}
     assert main(["export", str(run_dir)]) == 2
     assert main(["export", str(tmp_path / "nothing"), "--csv"]) == 2
+
+
+def test_what_a_reader_stumbled_on(run_dir):
+    from matplotlib.colors import to_rgb
+
+    from flexopt.viz.comparison import compare_clearance_figure
+    from flexopt.viz.html import view_figure
+    from flexopt.viz.scene import scene_figure
+    from flexopt.viz.series import CONTACT_STYLE, clearance_figure
+
+    run = load_run(run_dir)
+    # compare: no run drawn in the red of the limits, the contact line neutral and in the legend
+    fig = compare_clearance_figure({"a": run, "b": run, "c": run, "d": run})
+    data = [line for ax in fig.axes for line in ax.get_lines() if len(line.get_xdata()) > 2]
+    assert len({line.get_color() for line in data}) == 4
+    for line in data:
+        r, g, b = to_rgb(line.get_color())
+        assert not (r > 0.7 and g < 0.3 and b < 0.3), line.get_color()
+    zeros = [line for ax in fig.axes for line in ax.get_lines() if np.all(np.asarray(line.get_ydata()) == 0)]
+    assert zeros and all(to_rgb(z.get_color()) == to_rgb(CONTACT_STYLE["color"]) for z in zeros)
+    assert "contact (0 mm)" in [t.get_text() for t in fig.legends[0].get_texts()]
+    # late curves say when their point enters the patient
+    labels = [t.get_text() for t in clearance_figure(run).legends[0].get_texts()]
+    pc = run.arrays["point_clearance"]
+    assert np.isnan(pc[:, 0]).all()
+    assert "base point (sigma = 0), never inside" in labels  # the short run's base stays outside
+    entered = np.flatnonzero(np.isfinite(pc[:, 1]))[0]
+    assert entered > 0 and f"middle point (sigma = 1), inside from t = {run.arrays['t'][entered]:.2f} s" in labels
+    # outside components explained; a handful of ticks per 3D axis
+    fig = scene_figure(run)
+    assert any("outside the patient (z < 0)" in t.get_text() for t in fig.legends[0].get_texts())
+    ax = fig.axes[0]
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        lo, hi = sorted(axis.get_view_interval())
+        assert 2 <= sum(lo <= t <= hi for t in axis.get_majorticklocs()) <= 8
+    # the HTML view: axes ranges hold every drawn point, aspect from the data, camera backed off
+    view = view_figure(run)
+    scene = view.layout.scene
+    assert scene.aspectmode == "data"
+    pts = np.vstack([np.column_stack([np.ravel(c) for c in (t.x, t.y, t.z)]) for t in view.data if t.x is not None])
+    for axis, column in zip((scene.xaxis, scene.yaxis, scene.zaxis), pts.T):
+        assert axis.range[0] <= column.min() and column.max() <= axis.range[1]
+    span = np.array([a.range[1] - a.range[0] for a in (scene.xaxis, scene.yaxis, scene.zaxis)])
+    eye = np.array([scene.camera.eye.x, scene.camera.eye.y, scene.camera.eye.z])
+    assert np.linalg.norm(eye) >= 1.25 * np.sqrt(3) * 0.8 * np.max(span / np.prod(span) ** (1 / 3)) - 1e-9

@@ -7,18 +7,26 @@ from typing import Any, Mapping
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from ..robot import RobotSpec
 from ..sim.compare import run_dir_name
 from .canvas import MM, new_figure, save_png
 from .run import RunData, load_run
 from .scene import LQR_COLOUR, SceneAxes, draw_bodies
-from .series import POINT_NAMES, shade_phases
+from .series import CONTACT_STYLE, OUTSIDE_NOTE, POINT_NAMES, shade_phases
 from .shape import learned_shape
 
 COMPARE_SCENE, COMPARE_CLEARANCE, COMPARE_LENGTHS = "compare_scene.png", "compare_clearance.png", "compare_length_ratio.png"
 PANEL_WIDTH, PANEL_HEIGHT, LEGEND_WIDTH = 420, 560, 230
 SERIES_SIZE = (1100, 700)
+#: one colour per compared run: matplotlib's tab10 without its red (limits and contact lines
+#: are drawn in red or black) and its grey
+RUN_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22")
+
+
+def run_colour(i: int) -> str:
+    return RUN_COLOURS[i % len(RUN_COLOURS)]
 
 
 def compare_scene_figure(runs: dict[str, RunData], instants: int = 4) -> Figure:
@@ -54,18 +62,22 @@ def compare_clearance_figure(runs: dict[str, RunData]) -> Figure:
     first = next(iter(runs.values()))
     for j, ax in enumerate(axes):
         shade_phases(ax, first)
-        for label, run in runs.items():
+        for i, (label, run) in enumerate(runs.items()):
             a = run.arrays
             y = a["point_clearance"][:, j] if j < 3 else np.where(np.isfinite(a["clearance"]), a["clearance"], np.nan)
-            ax.plot(a["t"], y * MM, lw=1.3, label=label)
-        ax.axhline(0.0, color="#c00000", lw=1)
+            ax.plot(a["t"], y * MM, lw=1.3, color=run_colour(i), label=label)
+        ax.axhline(0.0, **CONTACT_STYLE)
         ax.set_xlim(0.0, max(float(r.arrays["t"][-1]) for r in runs.values()))
-        ax.set_title(f"{POINT_NAMES[j]} point" if j < 3 else "whole body (minimum)", pad=14, fontsize=10)
+        ax.set_title(f"{POINT_NAMES[j]} point" + (" (from when it enters the patient)" if j < 2 else "")
+                     if j < 3 else "whole body (minimum)", pad=14, fontsize=10)
         ax.set_xlabel("time [s]")
         ax.set_ylabel("clearance [mm]")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper right")
-    fig.suptitle(f"{first.metrics.get('problem', '')}: clearance to the nearest organ (red: contact)")
+    handles = [Line2D([], [], color=run_colour(i), lw=1.3, label=label) for i, label in enumerate(runs)]
+    handles.append(Line2D([], [], **CONTACT_STYLE, label="contact (0 mm)"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
+    fig.suptitle(f"{first.metrics.get('problem', '')}: clearance to the nearest organ. {OUTSIDE_NOTE}",
+                 fontsize=10)
     return fig
 
 
@@ -80,10 +92,10 @@ def compare_lengths_figure(runs: dict[str, RunData]) -> Figure:
     for m in range(pairs):
         ax = fig.add_subplot(pairs, 1, m + 1)
         shade_phases(ax, first)
-        for label, run in runs.items():
+        for i, (label, run) in enumerate(runs.items()):
             L = run.arrays["module_lengths"]
             y = L[:, m + 1] / L[:, m] if spec.modules > 1 else L[:, 0] * MM
-            ax.plot(run.arrays["t"], y, lw=1.3, label=label)
+            ax.plot(run.arrays["t"], y, lw=1.3, color=run_colour(i), label=label)
         bounds = (spec.rest_length / top, top / spec.rest_length) if spec.modules > 1 else (
             spec.rest_length * MM, top * MM)
         for b in bounds:

@@ -54,7 +54,6 @@ def history_figure(run: RunData, panels: int = PANELS) -> Figure:
         if step:
             sa.path(a["tip"][:step], "k", "tip path so far", lw=0.8, ls=":")
         sa.mixture(mixture["gmm_means"], mixture["gmm_covariances"], label="mixture, 1 sigma")
-        sa.ax.locator_params(nbins=4)
         axes.append(sa)
     pooled = np.vstack([sa.extent() for sa in axes])
     for sa in axes:

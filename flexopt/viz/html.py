@@ -16,6 +16,14 @@ from .shape import LearnedShape, learned_shape
 #: slider positions at most: every saved step would make a file of tens of MB
 MAX_FRAMES = 120
 BODY_COLOUR = "#6a51a3"
+#: the camera looks from the matplotlib figures' side (elevation 18 deg, azimuth -62 deg) at
+#: plotly's default distance (|(1.25, 1.25, 1.25)|), times the scene box's longest side
+CAMERA_DIRECTION = np.array([np.cos(np.radians(18)) * np.cos(np.radians(-62)),
+                             np.cos(np.radians(18)) * np.sin(np.radians(-62)), np.sin(np.radians(18))])
+CAMERA_DISTANCE = 1.25 * np.sqrt(3)
+#: the share of the longest side the distance grows by (seen from the side, a tall box shows its
+#: height but not its diagonal; measured on the shipped scenes in headless Chromium)
+CAMERA_FIT = 0.8
 
 
 def _flat(colour: str) -> list:
@@ -86,9 +94,15 @@ def view_figure(run: RunData, shape: LearnedShape | None = None):
     lo, hi = every.min(axis=0), every.max(axis=0)
     pad = 0.05 * float(np.max(hi - lo))
     lo, hi = lo - pad, hi + pad
+    # aspectmode "data" scales the box by span / geometric mean of the spans; the camera backs
+    # off by the longest side so that a tall scene fits the view instead of being cropped
     span = hi - lo
-    slider = dict(active=len(steps) - 1, currentvalue=dict(prefix="t = ", suffix=" s"), pad=dict(t=30),
-                  x=0.12, len=0.88,
+    longest = float(np.max(span / np.prod(span) ** (1 / 3)))
+    eye = CAMERA_DIRECTION * CAMERA_DISTANCE * max(1.0, CAMERA_FIT * longest)
+    # 120 time labels under the slider overlap: hidden (transparent); the current time shows above it
+    slider = dict(active=len(steps) - 1, pad=dict(t=30), x=0.12, len=0.88,
+                  currentvalue=dict(prefix="t = ", suffix=" s", xanchor="right", font=dict(size=14, color="black")),
+                  font=dict(color="rgba(0,0,0,0)"), minorticklen=0,
                   steps=[dict(method="animate", label=f"{a['t'][k]:.2f}",
                               args=[[str(k)], dict(mode="immediate", frame=dict(duration=0, redraw=True),
                                                    transition=dict(duration=0))]) for k in steps])
@@ -98,11 +112,13 @@ def view_figure(run: RunData, shape: LearnedShape | None = None):
                               args=[None, dict(frame=dict(duration=60, redraw=True), fromcurrent=True)]),
                          dict(label="pause", method="animate",
                               args=[[None], dict(mode="immediate", frame=dict(duration=0, redraw=False))])])
+    ticks = [max(2, int(round(8 * share))) for share in span / span.max()]  # fewer on the short sides
     fig.update_layout(
         title=f"{run.title} (lengths in mm; drag the slider to move in time)",
-        scene=dict(xaxis=dict(title="x [mm]", range=[lo[0], hi[0]]), yaxis=dict(title="y [mm]", range=[lo[1], hi[1]]),
-                   zaxis=dict(title="z, into the patient [mm]", range=[lo[2], hi[2]]),
-                   aspectmode="manual", aspectratio=dict(x=1.0, y=span[1] / span[0], z=span[2] / span[0])),
+        scene=dict(xaxis=dict(title="x [mm]", range=[lo[0], hi[0]], nticks=ticks[0]),
+                   yaxis=dict(title="y [mm]", range=[lo[1], hi[1]], nticks=ticks[1]),
+                   zaxis=dict(title="z, into the patient [mm]", range=[lo[2], hi[2]], nticks=ticks[2]),
+                   aspectmode="data", camera=dict(eye=dict(x=eye[0], y=eye[1], z=eye[2]))),
         sliders=[slider], updatemenus=[play], margin=dict(l=0, r=0, t=40, b=0),
         legend=dict(x=0.0, y=1.0, bgcolor="rgba(255,255,255,0.8)"), paper_bgcolor="white")
     return fig

@@ -10,6 +10,7 @@ from matplotlib import colormaps
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import MaxNLocator
 
 from ..sim.geometry import Obstacle
 from .canvas import MM, new_figure
@@ -133,6 +134,10 @@ class SceneAxes:
         self.ax.set_ylim(lo[1], hi[1])
         self.ax.set_zlim(lo[2], hi[2])
         self.ax.set_box_aspect(tuple(hi - lo))
+        # ticks by the side's share of the largest: short sides of a tall scene stay legible
+        span = hi - lo
+        for axis, share in zip((self.ax.xaxis, self.ax.yaxis, self.ax.zaxis), span / span.max()):
+            axis.set_major_locator(MaxNLocator(nbins=max(2, int(round(7 * share))), steps=[1, 2, 2.5, 5, 10]))
 
     def legend(self) -> None:
         """The legend outside the axes, on the right of the figure (room kept by the layout)."""

@@ -14,6 +14,11 @@ LENGTHS_SIZE = (1000, 700)
 POINT_NAMES = ("base", "middle", "tip")
 POINT_COLOURS = ("#1b9e77", "#7570b3", "#d95f02")
 PHASE_SHADES = ("#f2f2f2", "#dde6f0")
+#: the zero line (contact) in a neutral style: red is a data colour in some figures
+CONTACT_STYLE = dict(color="0.15", lw=1.1, ls="-")
+#: why the base and middle curves start late (a reader stumbles on it otherwise)
+OUTSIDE_NOTE = "A point's curve starts when it enters the patient: outside, it has no clearance."
+OUTSIDE_NOTE_SHORT = "a point's curve starts when it\nenters the patient (no clearance\noutside)"
 
 
 def shade_phases(ax: Axes, run: RunData) -> None:
@@ -33,16 +38,20 @@ def clearance_figure(run: RunData) -> Figure:
     shade_phases(ax, run)
     sig = a["point_clearance_sigma"]
     for j, (name, colour) in enumerate(zip(POINT_NAMES, POINT_COLOURS)):
-        ax.plot(a["t"], a["point_clearance"][:, j] * MM, color=colour, lw=1.6,
-                label=f"{name} point (sigma = {sig[j]:g})")
+        y = a["point_clearance"][:, j]
+        inside = np.flatnonzero(np.isfinite(y))
+        when = (", never inside" if not inside.size else "" if inside[0] == 0
+                else f", inside from t = {a['t'][inside[0]]:.2f} s")
+        ax.plot(a["t"], y * MM, color=colour, lw=1.6, label=f"{name} point (sigma = {sig[j]:g}){when}")
     body = np.where(np.isfinite(a["clearance"]), a["clearance"], np.nan) * MM
     ax.plot(a["t"], body, color="k", lw=1, ls="--", label="whole body (minimum)")
-    ax.axhline(0.0, color="#c00000", lw=1, label="contact")
+    ax.axhline(0.0, **CONTACT_STYLE, label="contact (0 mm)")
     ax.set_xlim(a["t"][0], a["t"][-1])
     ax.set_xlabel("time [s]")
     ax.set_ylabel("clearance to the nearest organ [mm]")
     ax.set_title(f"{run.title}: clearance", pad=16)
-    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    # beside the axes (inside, it hid the late curves), with why some curves start late
+    fig.legend(loc="outside right upper", fontsize=8, title=OUTSIDE_NOTE_SHORT, title_fontsize=8)
     ax.grid(alpha=0.3)
     return fig
 
