@@ -270,8 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plot", help="figures of a saved run: PNGs, view.html, optionally a GIF")
     p.add_argument("run_dir", help="a run folder (trajectory.npz, metrics.json)")
     p.add_argument("--out", help="output folder (default: the run folder)")
-    p.add_argument("--animate", action="store_true",
-                   help="also write animation.gif and animation.mp4 (slower: ~10 s each)")
+    p.add_argument("--animate", action="store_true", help="also write animation.gif (slower: ~10 s)")
     p.add_argument("--no-html", action="store_true", help="skip view.html (self-contained, ~5-8 MB)")
     p.add_argument("--model", help="a robot model name or file to use instead of the one the run recorded")
     p.set_defaults(func=_cmd_plot)

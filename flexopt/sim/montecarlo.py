@@ -79,7 +79,7 @@ def _cluster(tasks: list[tuple[str, int, str]], scheduler: str, jobs: int
     cluster = None
     if scheduler == "local":
         workers = jobs if jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + jobs)
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None)
     try:
         try:

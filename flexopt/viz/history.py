@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from .canvas import MM, new_figure
+from .canvas import new_figure
 from .run import RunData
 from .scene import SceneAxes, instant_colours
 
