@@ -220,7 +220,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> None:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
     controllers = _controllers(args.controllers)
     out = outputs.prepare(Path(args.out or "runs/montecarlo"), "montecarlo", args.force)
-    result = montecarlo(robots, controllers, args.trials, args.jobs)
+    result = montecarlo(robots, controllers, args.trials, args.jobs, scheduler=args.scheduler)
     write_montecarlo(result, out)
     print(f"{args.trials} random scenes per robot, {result['seconds']:.0f} s")
     print(format_summary(result))
@@ -324,6 +324,14 @@ Scenes and robot models: flexopt list problems, flexopt list robots (or a path t
 Bad input is refused in one line on stderr with exit status 2. See README.md."""
 
 
+def _cmd_export(args: argparse.Namespace) -> None:
+    from .sim.export import export_csv
+
+    if not args.csv:
+        raise ConfigError("export: name a format (--csv)")
+    print(f"written {export_csv(args.run_dir, args.out)}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -377,11 +385,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=-1, help="parallel processes (joblib; -1 = all cores)")
     p.add_argument("--out", help="output folder (default: runs/montecarlo)")
     p.add_argument("--force", action="store_true", help="replace a previous result in the output folder")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the trials on a Dask cluster: its scheduler's address (tcp://HOST:8786), "
+                        "or 'local' for a LocalCluster of --jobs workers here; same seeds, same result")
     p.set_defaults(func=_cmd_montecarlo)
     p = command("plot", "figures of a saved run: PNGs, view.html, optionally a GIF")
     p.add_argument("run_dir", help="a run folder (trajectory.npz, metrics.json)")
     p.add_argument("--out", help="output folder (default: the run folder)")
-    p.add_argument("--animate", action="store_true", help="also write animation.gif (slower: ~10 s)")
+    p.add_argument("--animate", action="store_true", help="also write animation.gif and animation.mp4 (slower: ~10 s)")
     p.add_argument("--no-html", action="store_true", help="skip view.html (self-contained, ~5-8 MB)")
     p.add_argument("--model", help="a robot model name or file to use instead of the one the run recorded "
                                    "(default: the recorded one)")
@@ -389,6 +400,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("list", "list the shipped problems or robot models, the controller settings or the controllers")
     p.add_argument("what", choices=("problems", "robots", "settings", "controllers"), help="what to list")
     p.set_defaults(func=_cmd_list)
+    p = command("export", "a saved run's per-step table as CSV (columns: flexopt/sim/export.py, README)")
+    p.add_argument("run_dir", help="a run folder (trajectory.npz)")
+    p.add_argument("--csv", action="store_true", help="write CSV (the only format so far)")
+    p.add_argument("--out", help="output file (default RUN_DIR/trajectory.csv)")
+    p.set_defaults(func=_cmd_export)
     return parser
 
 
