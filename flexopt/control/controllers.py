@@ -357,9 +357,10 @@ class QPController(Controller):
         return self._build(q, self._numbers(q, dt, v * dt), self._user_rows(q, dt), attempt, tip_scale)
 
     def _build(self, q, numbers: StepNumbers, user, attempt: Attempt, tip_scale: float = 1.0) -> QPProblem:
-        return build_qp(numbers.rows, self._step_function().row_names, crossing=numbers.crossing, attempt=attempt,
+        step = self._step_function()
+        return build_qp(numbers.rows, step.row_names, crossing=numbers.crossing, attempt=attempt,
                         settings=self.settings, length_unit=self.robot.rest_length, user=user,
-                        tip_scale=tip_scale, targets=numbers.targets)
+                        tip_scale=tip_scale, targets=numbers.targets, cost_blocks=step.cost_blocks)
 
     def _step(self, q, v, dt):
         timer = self.timer

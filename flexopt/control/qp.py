@@ -36,7 +36,8 @@ class QPProblem:
     slices of the rows of A and G by name ("tip", "trocar"; "tilt", "bending", "tube", "user");
     g_names: the limit each row of G belongs to; cost_rows: the soft level's stacked rows (A, b)
     in m; tube_points: the controlled points whose tube row is in; user_names: the user limits'
-    names, one per row of the "user" block; targets: the body targets of the step."""
+    names, one per row of the "user" block; targets: the body targets of the step; cost_blocks:
+    the rows of each soft task in cost_rows (by the names of priorities.SOFT)."""
 
     P: np.ndarray
     c: np.ndarray
@@ -55,6 +56,7 @@ class QPProblem:
     tube_points: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     user_names: list[str] = field(default_factory=list)
     targets: BodyTargets | None = None
+    cost_blocks: dict[str, slice] = field(default_factory=dict)
 
     @property
     def alpha_index(self) -> int | None:
@@ -77,7 +79,7 @@ def _stack(pieces: list[tuple[str, np.ndarray, np.ndarray]], n: int):
 def build_qp(rows: dict[str, np.ndarray], row_names: dict[str, list[str]], *, crossing: bool,
              attempt: Attempt, settings, length_unit: float,
              user: list[tuple[str, np.ndarray, np.ndarray]] = (), tip_scale: float = 1.0,
-             targets: BodyTargets | None = None) -> QPProblem:
+             targets: BodyTargets | None = None, cost_blocks: dict[str, slice] | None = None) -> QPProblem:
     """Assemble the QP of one control step from the step function's named ``rows`` (no solving):
     see the module docstring. ``crossing``: a soft body crosses the port (the trocar rows apply);
     ``attempt``: what the hard level relaxes and whether the tip is scaled (priorities.FALLBACK);
@@ -161,7 +163,7 @@ def build_qp(rows: dict[str, np.ndarray], row_names: dict[str, list[str]], *, cr
         eq.append(("trocar", a_hard, scale * b_t[keep]))
     a_eq, b_eq, eq_rows = _stack(eq, n_x)
     return QPProblem(P, c, G, h, a_eq, b_eq, lb, ub, n, blocks, eq_rows, g_rows, names,
-                     (rows["cost.A"], rows["cost.b"]), tube_pts, user_names, targets)
+                     (rows["cost.A"], rows["cost.b"]), tube_pts, user_names, targets, dict(cost_blocks or {}))
 
 
 #: Tolerances that make the iterative backends accurate enough for hard limits (reference notes §5).

@@ -165,7 +165,7 @@ class CompiledStep:
         key = tuple(self.sigma.tolist())
         self._kin = kin = Buffered(_compiled(kinematics_function(layout, key), self._c))
         tasks = tasks_function(layout, key, settings.polygon_sides)
-        self._shapes, self.row_names = tasks.shapes, tasks.row_names
+        self._shapes, self.row_names, self.cost_blocks = tasks.shapes, tasks.row_names, tasks.cost_blocks
         fun = _compiled(tasks.function, self._c)
         shared = {name: np.zeros(fun.nnz_in(fun.index_in(name))) for name in ("on_curve", "sig", "prec", "learned")}
         self._delta = np.zeros(len(self.sigma))
