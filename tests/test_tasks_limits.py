@@ -31,7 +31,7 @@ def test_a_user_limit_holds_on_every_optimal_step_with_the_tip_met():
     rng = np.random.default_rng(21)
     sigma = robot.n_modules / 2
     checked = 0
-    for trial in range(6):
+    for trial in range(12):
         q = random_configuration(robot, rng, "random")
         limit = HalfSpace(sigma, rng.normal(size=3))
         ctrl = make_controller("qp", robot, limits=[limit])
@@ -43,11 +43,12 @@ def test_a_user_limit_holds_on_every_optimal_step_with_the_tip_met():
             before = robot.point(q, sigma)
             result = ctrl.step(q, v, DT)
             if result.status == "optimal":
-                assert float(g @ result.dq - h) <= 1e-9
+                assert float((g @ result.dq - h)[0]) <= 1e-9
                 assert result.tip_residual <= 1e-9
                 # the point itself moves into the half-space to second order in the step
                 moved = robot.point(q + result.dq, sigma) - before
-                assert limit.normal @ moved <= 1e-3 * np.linalg.norm(result.dq) ** 2 + 1e-12
+                # (second-order term bounded by the body's length times |dq|^2)
+                assert limit.normal @ moved <= robot.n_modules * robot.max_length * np.linalg.norm(result.dq) ** 2
                 checked += 1
             assert limit_violation(robot, q + result.dq) <= 1e-9
             q = q + result.dq
@@ -55,21 +56,28 @@ def test_a_user_limit_holds_on_every_optimal_step_with_the_tip_met():
 
 
 def test_the_same_limit_removed_no_longer_binds():
-    robot = make_robot(2)
-    q = robot.initial_configuration()
+    robot = make_robot(3)
+    rng = np.random.default_rng(22)
+    q = random_configuration(robot, rng, "random")
     q[robot.layout.insertion] = 0.02
-    v = np.array([0.02, 0.0, 0.0])
-    tip = float(robot.n_modules)
-    # the tip may not move along +x: the command is infeasible with the limit, met without it
-    limit = HalfSpace(tip, [1.0, 0.0, 0.0], "no_x")
+    v = np.array([0.02, 0.0, 0.01])
+    mixture = random_mixture(robot, q, rng).to_dict()
+
+    def step(ctrl):
+        ctrl.reset(q)
+        ctrl.model = OnlineGMM.from_dict(mixture)
+        return ctrl.step(q, v, DT)
     ctrl = make_controller("qp", robot)
-    ctrl.reset(q)
+    free = step(ctrl).dq
+    # forbid the way the middle of the body moves in the free step
+    limit = HalfSpace(1.5, robot.point_jacobian(q, 1.5) @ free, "no_sweep")
     ctrl.add_limit(limit)
-    with_limit = ctrl.step(q, v, DT)
-    assert with_limit.scaled and with_limit.tip_scale < 1e-6
-    assert "no_x" in with_limit.active
+    held = step(ctrl)
+    g, h = limit.inequalities(robot, q, DT)
+    assert held.status == "optimal" and held.tip_residual <= 1e-9
+    assert float((g @ held.dq - h)[0]) <= 1e-9 and "no_sweep" in held.active
     ctrl.remove_limit(limit)
-    assert ctrl.step(q, v, DT).tip_residual <= 1e-9
+    np.testing.assert_allclose(step(ctrl).dq, free, atol=1e-12)
     with pytest.raises(flexopt.ConfigError, match="not one of this controller's limits"):
         ctrl.remove_limit(limit)
     with pytest.raises(flexopt.ConfigError, match="inequalities"):

@@ -147,6 +147,9 @@ def build_qp(rows: dict[str, np.ndarray], row_names: dict[str, list[str]], *, cr
         c *= 1e-6
         P[alpha, alpha], c[alpha] = 2.0, -2.0
         ub[alpha] = 1.0
+        if "user" in blocks:  # breaking a user limit costs more than scaling the tip: not scaled
+            P[blocks["user"], blocks["user"]] *= 1e6
+            c[blocks["user"]] *= 1e6
     else:
         b_tip = tip_scale * b_tip
     eq = [("tip", a_tip, b_tip)]
