@@ -269,41 +269,6 @@ def _cmd_plot(args: argparse.Namespace) -> None:
           spec=spec)
 
 
-def _first_line(text: str, width: int = 90) -> str:
-    """The first sentence of ``text``, cut to ``width`` characters."""
-    line = " ".join(text.split()).split(". ")[0].rstrip(".")
-    return line if len(line) <= width else line[:width - 3].rstrip() + "..."
-
-
-def _cmd_list(args: argparse.Namespace) -> None:
-    if args.what == "problems":
-        from .sim.problem import available_problems, problem_path, read_yaml
-
-        for name in available_problems():
-            data = read_yaml(problem_path(name))
-            print(f"{name:18} {data.get('robot', '?'):14} {_first_line(str(data.get('description', '')))}")
-    elif args.what == "robots":
-        from .robot import available_models, load_spec
-
-        for name in available_models():
-            spec = load_spec(name)
-            print(f"{name:14} {spec.modules} modules, L0 {spec.rest_length * 1e3:g} mm, radius "
-                  f"{spec.radius * 1e3:g} mm")
-    elif args.what == "settings":
-        import dataclasses
-
-        from .control import ControllerSettings
-
-        for f in dataclasses.fields(ControllerSettings):
-            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-            print(f"{f.name:18} {default}")
-    else:
-        from .control import CONTROLLERS
-
-        for name, cls in CONTROLLERS.items():
-            print(f"{name:8} {_first_line(cls.__doc__ or '')}")
-
-
 class _Help(argparse.ArgumentDefaultsHelpFormatter):
     """Options show their default, unless it is None (the help says what happens then) or a flag's."""
 
@@ -322,6 +287,12 @@ compare controllers, run random scenes, and draw the results."""
 EPILOG = """\
 Scenes and robot models: flexopt list problems, flexopt list robots (or a path to a YAML file).
 Bad input is refused in one line on stderr with exit status 2. See README.md."""
+
+
+def _cmd_list(args: argparse.Namespace) -> None:
+    from .listing import print_listing
+
+    print_listing(args.what)
 
 
 def _cmd_export(args: argparse.Namespace) -> None:

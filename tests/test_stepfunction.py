@@ -8,7 +8,6 @@ definitions of Algorithm 3 written out here.
 """
 from __future__ import annotations
 
-import os
 import warnings
 
 import casadi as ca

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import copy
+import os
 import shutil
 import subprocess
 import tempfile
@@ -115,10 +116,14 @@ def test_view_html_is_self_contained(plotted):
 
 
 def chromium() -> str:
+    """The browser, or a skip (with its reason) when it is absent and cannot be installed here
+    (not root); as root (CI, `make test` installs it) its absence is a failure."""
     exe = shutil.which("chromium") or shutil.which("chromium-browser")
     if exe is None:
-        pytest.fail("chromium is not installed: the HTML view test needs it "
-                    "(Debian: apt-get update && apt-get install -y chromium)")
+        how = "(Debian: apt-get update && apt-get install -y chromium; `make test` does it as root)"
+        if os.geteuid() != 0:
+            pytest.skip(f"chromium is not installed and this user cannot install it {how}")
+        pytest.fail(f"chromium is not installed: the HTML view test needs it {how}")
     return exe
 
 
@@ -289,3 +294,13 @@ def test_what_a_reader_stumbled_on(run_dir):
     span = np.array([a.range[1] - a.range[0] for a in (scene.xaxis, scene.yaxis, scene.zaxis)])
     eye = np.array([scene.camera.eye.x, scene.camera.eye.y, scene.camera.eye.z])
     assert np.linalg.norm(eye) >= 1.25 * np.sqrt(3) * 0.8 * np.max(span / np.prod(span) ** (1 / 3)) - 1e-9
+
+
+def test_a_missing_browser_skips_for_a_user_and_fails_for_root(monkeypatch):
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    monkeypatch.setattr(os, "geteuid", lambda: 1000)
+    with pytest.raises(pytest.skip.Exception, match="cannot install it"):
+        chromium()
+    monkeypatch.setattr(os, "geteuid", lambda: 0)
+    with pytest.raises(pytest.fail.Exception, match="chromium is not installed"):
+        chromium()

@@ -1,0 +1,214 @@
+"""The controller interface: the online model of free space, the step's bookkeeping and the
+step result, shared by every controller (``qp`` in :mod:`.controllers`, the paper's baselines in
+:mod:`.baselines`).
+
+A controller knows the robot, its configuration and the tip commands it received; never the
+organs (paper §1): what it knows of free space it learned from the tip. Every ``step`` adds the
+current tip sample xi = [L_tip, P_tip] to the controller's online model (Algorithm 3, last line).
+Units: q in rad and m, tip velocity in m/s, dt in s, dq per step in q's units.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError, InputError
+from ..learning import OnlineGMM, initial_model
+from ..robot import Robot
+from ..validation import as_array
+from .limits import project_to_limits
+from .reference import LearnedPath
+from .settings import ControllerSettings
+from .state import ControllerState
+from .stepfunction import CompiledStep, StepNumbers
+from .targets import BodyTargets, default_body_points
+from .timing import StepTimer
+
+
+@dataclass
+class StepResult:
+    """One control step.
+
+    dq: (n_dof,) configuration step to apply (rad and m).
+    tip_residual: ||J_tip dq - v dt||, m (first order), against the whole command.
+    trocar_residual: distance of the body from the port after dq to first order, m (0 if no soft
+        body crosses the port).
+    status: "optimal", "trocar_relaxed", "tip_scaled", "limits_relaxed", "solver_failed" or
+        "unconstrained" (the attempts of flexopt.control.priorities.FALLBACK).
+    tip_scale: the fraction alpha of the tip command that was executed (1 = all of it).
+    scaled: whether the tip command had to be scaled to keep the hard limits.
+    trocar_relaxed: whether the hard trocar constraint was infeasible and became a penalty.
+    tube_slack: largest slack of the variability tube (0 = every point inside its tube).
+    active: names of the binding hard limits.
+    relaxed: names of the user limits that had to be relaxed (their rows broken), else empty.
+    time_s: wall time of the step, s.
+    targets: the body targets used (None for ``ik``).
+    """
+
+    dq: np.ndarray
+    tip_residual: float
+    trocar_residual: float = 0.0
+    status: str = "optimal"
+    tip_scale: float = 1.0
+    scaled: bool = False
+    trocar_relaxed: bool = False
+    tube_slack: float = 0.0
+    active: list[str] = field(default_factory=list)
+    relaxed: list[str] = field(default_factory=list)
+    time_s: float = 0.0
+    targets: BodyTargets | None = None
+
+
+class Controller:
+    """Base class: the online model of free space and the per-step bookkeeping."""
+
+    name = "base"
+
+    def __init__(self, robot: Robot, settings: ControllerSettings | None = None):
+        self.robot = robot
+        self.layout = robot.layout
+        self.settings = settings or ControllerSettings()
+        s = self.settings
+        self.sigma = (np.asarray(s.body_points, float) if s.body_points is not None
+                      else default_body_points(robot.n_modules))
+        if np.any(self.sigma > robot.n_modules) or np.any(self.sigma < 0):
+            raise ConfigError(f"controller: body_points must lie in [0, {robot.n_modules}], "
+                              f"got {self.sigma.tolist()}")
+        self._numbers_of: tuple[bytes, StepNumbers] | None = None
+        self._compiled: CompiledStep | None = None
+        elong = robot.spec.nominal_elongation if s.nominal_elongation is None else s.nominal_elongation
+        self.nominal_length = robot.rest_length * (1.0 + elong)
+        self.model: OnlineGMM | None = None
+        self.steps = 0
+        #: Optional clock of the parts of each step (see :mod:`flexopt.control.timing`).
+        self.timer: StepTimer | None = None
+
+    def reset(self, q0) -> None:
+        """Initialise the online model from the robot's backbone at q0 (Algorithm 2)."""
+        q0 = self.robot.check_q(q0, "q0")
+        std = self.settings.sample_std or self.robot.radius / 2
+        self.model = initial_model(self.robot, q0, lam=self.settings.lam, sigma_hat=std ** 2 * np.eye(4),
+                                   exact_counts=self.settings.exact_counts)
+        self.steps = 0
+
+    def state(self) -> ControllerState:
+        """Everything that changes per step, as plain data (copies): see ControllerState."""
+        return ControllerState(self.name, self.robot.spec.to_dict(), self.settings.to_dict(), self.steps,
+                               None if self.model is None else self.model.to_dict())
+
+    def restore(self, state: ControllerState) -> None:
+        """Continue from ``state`` (from :meth:`state` of a controller of the same name, robot and
+        settings): the commands that follow are bit-identical to those of the saved controller."""
+        for what, mine, theirs in (("controller", self.name, state.controller),
+                                   ("robot", self.robot.spec.to_dict(), state.robot),
+                                   ("settings", self.settings.to_dict(), state.settings)):
+            if mine != theirs:
+                raise ConfigError(f"controller state: {what} differs from this controller's "
+                                  f"({theirs!r} != {mine!r})")
+        self.model = None if state.model is None else OnlineGMM.from_dict(state.model)
+        self.steps = int(state.steps)
+        self._numbers_of = None
+
+    def _check_step(self, q, tip_velocity, dt) -> tuple[np.ndarray, np.ndarray, float]:
+        q = self.robot.check_q(q)
+        v = as_array("tip_velocity", tip_velocity, (3,))
+        if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+            raise InputError(f"dt must be a positive number of seconds, got {dt!r}")
+        if self.model is None or self.model.n_components == 0:
+            # no model yet, or an empty one (restored or assigned): start from the backbone as
+            # Algorithm 2 does; the body targets need at least one component
+            self.reset(q)
+        return q, v, float(dt)
+
+    def step(self, q, tip_velocity, dt: float) -> StepResult:
+        """One control step from configuration q (rad, m) for the tip velocity command (m/s) over
+        dt (s)."""
+        start = time.perf_counter()
+        self._numbers_of = None  # they depend on the model too, which changed since (or was replaced)
+        q, v, dt = self._check_step(q, tip_velocity, dt)
+        result = self._step(q, v, dt)
+        if not np.all(np.isfinite(result.dq)):  # never emit NaN, whatever happened inside
+            # the safe command: stay, or step back inside when q was measured outside its limits
+            result = StepResult(project_to_limits(self.robot, q) - q, float(np.linalg.norm(v * dt)),
+                                status="solver_failed", tip_scale=0.0, scaled=True)
+        if self.timer:
+            self.timer.lap("result")
+        self._learn(q)
+        if self.timer:
+            self.timer.lap("model_update")
+        result.time_s = time.perf_counter() - start
+        return result
+
+    def prepare(self, max_components: int = 64) -> None:
+        """Compile now what the step will need for mixtures of up to ``max_components``
+        components (cached on disk: fast after the first time on a machine). Call it before a
+        real-time loop: otherwise a new mixture or grid size compiles (~1 s) at the step that
+        first needs it."""
+        self._step_function().prepare(max_components)
+
+    def _step_function(self) -> CompiledStep:
+        if self._compiled is None:
+            self._compiled = CompiledStep(self.robot, self.settings, self.sigma, self.nominal_length)
+        return self._compiled
+
+    def _numbers(self, q: np.ndarray, dt: float, tip_step: np.ndarray) -> StepNumbers:
+        """The step function at q with this step's mixture, kept for the rest of the step (the
+        model update asks for the tip again); step() and build() start without them."""
+        m = self.model
+        numbers = self._step_function()(q, dt, tip_step, m.priors, m.means, m.covariances, self.timer)
+        self._numbers_of = (q.tobytes(), numbers)
+        return numbers
+
+    def _tip(self, q: np.ndarray) -> np.ndarray:
+        """The tip at q (m), from this step's numbers when they are of q."""
+        if self._numbers_of is not None and self._numbers_of[0] == q.tobytes():
+            return self._numbers_of[1].kinematics.tip
+        return self.robot.step_kinematics_unchecked(q, (), 0.0).tip
+
+    def _learn(self, q: np.ndarray) -> np.ndarray:
+        """Add the tip sample xi = [L_tip, P_tip] (m) of q to the model; return it."""
+        xi = np.empty(4)
+        xi[0] = self.layout.tip_distance(q)
+        xi[1:] = self._tip(q)
+        self.model.update(xi)
+        self.steps += 1
+        return xi
+
+    def _mixture(self, q: np.ndarray, mixture: dict[str, np.ndarray] | None) -> tuple[np.ndarray, ...]:
+        """(priors, means, covariances) of ``mixture`` ({gmm_priors, gmm_means, gmm_covariances},
+        as run files store them), or of the controller's model (started at q if it has none)."""
+        if mixture is not None:
+            return mixture["gmm_priors"], mixture["gmm_means"], mixture["gmm_covariances"]
+        if self.model is None:
+            self.reset(q)
+        return self.model.priors, self.model.means, self.model.covariances
+
+    def learned_path(self, q, mixture: dict[str, np.ndarray] | None = None) -> LearnedPath:
+        """The learned mean path from the port to the tip's distance at q (paper §6.2): the LQR
+        curve of the model's GMR, as a function of the distance L from the trocar (m) -> point
+        (m); the carrier axis for L < 0. ``mixture``: {gmm_priors, gmm_means, gmm_covariances}
+        to use instead of the controller's model (a retraction keeps the one of its start)."""
+        q = self.robot.check_q(q)
+        path = self._step_function().learned_path(q, *self._mixture(q, mixture))
+        self._numbers_of = None
+        return path
+
+    def body_targets(self, q, dt: float = 0.01, mixture: dict[str, np.ndarray] | None = None) -> BodyTargets:
+        """The body targets of Algorithm 3 at q (rad, m) with the model, or with ``mixture``
+        (as in :meth:`learned_path`); ``dt`` (s) scales the displacements V only."""
+        q = self.robot.check_q(q)
+        numbers = self._step_function()(q, dt, np.zeros(3), *self._mixture(q, mixture))
+        self._numbers_of = None
+        return numbers.targets
+
+    def _step(self, q: np.ndarray, v: np.ndarray, dt: float) -> StepResult:
+        raise NotImplementedError
+
+
+def trocar_residual(numbers: StepNumbers, dq: np.ndarray) -> float:
+    """Distance (m) of the body from the port after dq, to first order (0 if none crosses it)."""
+    if not numbers.crossing:
+        return 0.0
+    return float(np.linalg.norm(numbers.rows["trocar.A"] @ dq - numbers.rows["trocar.b"]))
