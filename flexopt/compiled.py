@@ -89,6 +89,7 @@ class Buffered:
             self.out[i] = self.block[start:stop]
             self._slices.append((start, stop))
             start = stop
+        self._own_slices = [(self.names_out[i], a, b) for i, (a, b) in enumerate(self._slices) if i in self._own]
         for i, arr in enumerate(self.args):
             assert arr.dtype == np.float64 and arr.size == fun.nnz_in(i) and arr.flags.c_contiguous
             self._buf.set_arg(i, memoryview(arr))
@@ -119,7 +120,7 @@ class Buffered:
         """A copy of the block's outputs by name (one copy; views into it); the outputs bound to
         outside arrays are left out."""
         block = self.block.copy()
-        return {self.names_out[i]: block[a:b] for i, (a, b) in enumerate(self._slices) if i in self._own}
+        return {name: block[a:b] for name, a, b in self._own_slices}
 
 
 def cache_dir() -> Path:

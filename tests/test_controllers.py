@@ -75,8 +75,7 @@ class Limits:
 
     def __init__(self, problem):
         n = problem.n_dq
-        keep = np.r_[problem.g_rows["tilt"], problem.g_rows["bending"],
-                     problem.g_rows["user"] if "user" in problem.g_rows else np.zeros(0, int)]
+        keep = problem.hard_rows
         self.lb, self.ub = problem.lb[:n], problem.ub[:n]
         self.G, self.h = problem.G[keep, :n], problem.h[keep]
 

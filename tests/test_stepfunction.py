@@ -166,19 +166,20 @@ def test_polygons_are_inscribed_and_admit_the_current_value():
     sides = 16
     for mode in ("random", "limits", "straight"):
         q = random_configuration(robot, rng, mode)
-        rows = numbers(controller("qp", robot, q, rng, polygon_sides=sides), q, np.zeros(3)).rows
+        problem = controller("qp", robot, q, rng, polygon_sides=sides).build(q, np.zeros(3), DT)
         for name, pairs, radius in (("tilt", [robot.layout.pivot], robot.max_pivot),
                                     ("bending", robot.layout.bending, robot.max_bending)):
-            g, h = rows[f"{name}.G"], rows[f"{name}.h"]
+            block = problem.g_rows[name]
+            g, h = problem.G[block, :problem.n_dq], problem.h[block]
             assert np.all(h >= 0)  # dq = 0 is admissible
             for k, (ix, iy) in enumerate(pairs):
-                block = slice(k * sides, (k + 1) * sides)
-                normals = g[block][:, [ix, iy]]
+                side = slice(k * sides, (k + 1) * sides)
+                normals = g[side][:, [ix, iy]]
                 np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-12)
                 # the polygon's vertices (where two sides meet) lie on the circle
                 for a in range(sides):
                     b = (a + 1) % sides
-                    vertex = np.linalg.solve(normals[[a, b]], (h[block] + normals @ q[[ix, iy]])[[a, b]])
+                    vertex = np.linalg.solve(normals[[a, b]], (h[side] + normals @ q[[ix, iy]])[[a, b]])
                     assert np.linalg.norm(vertex) == pytest.approx(radius, rel=1e-9)
 
 

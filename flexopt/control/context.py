@@ -14,6 +14,7 @@ so that numpy reads it with a plain reshape(r, c). Units: SI (m, rad, s).
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from functools import cached_property
 
 import casadi as ca
@@ -126,7 +127,22 @@ def row_major(expr: ca.SX) -> ca.SX:
     return ca.densify(expr.T if expr.shape[1] > 1 else expr)
 
 
-def unpack(values: dict[str, np.ndarray], shapes: dict[str, tuple[int, int]]) -> dict[str, np.ndarray]:
-    """Flat outputs by name as numpy arrays of their shapes (vectors stay 1-D)."""
-    return {name: (arr.reshape(shapes[name]) if shapes[name][1] > 1 else arr)
-            for name, arr in values.items() if name in shapes}
+class Outputs(Mapping):
+    """A function's flat outputs by name, read as numpy arrays of their shapes (vectors stay
+    1-D), each reshaped when first asked for: a step reads a few of them."""
+
+    def __init__(self, values: dict[str, np.ndarray], shapes: dict[str, tuple[int, int]]):
+        self._values, self._shapes, self._read = values, shapes, {}
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        arr = self._read.get(name)
+        if arr is None:
+            arr, shape = self._values[name], self._shapes[name]
+            arr = self._read[name] = arr.reshape(shape) if shape[1] > 1 else arr
+        return arr
+
+    def __iter__(self):
+        return iter(self._shapes)
+
+    def __len__(self) -> int:
+        return len(self._shapes)

@@ -84,10 +84,9 @@ class QPController(Controller):
         return self._build(q, self._numbers(q, dt, v * dt), self._user_rows(q, dt), attempt, tip_scale)
 
     def _build(self, q, numbers: StepNumbers, user, attempt: Attempt, tip_scale: float = 1.0) -> QPProblem:
-        step = self._step_function()
-        return build_qp(numbers.rows, step.row_names, crossing=numbers.crossing, attempt=attempt,
+        return build_qp(numbers.rows, self._step_function().row_layout, crossing=numbers.crossing, attempt=attempt,
                         settings=self.settings, length_unit=self.robot.rest_length, user=user,
-                        tip_scale=tip_scale, targets=numbers.targets, cost_blocks=step.cost_blocks)
+                        tip_scale=tip_scale, targets=numbers.targets)
 
     def _step(self, q, v, dt):
         timer = self.timer
@@ -138,15 +137,14 @@ class QPController(Controller):
         if "user" in blocks:
             broken = x[blocks["user"]] > 1e-12
             relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})
-        keep = np.r_[problem.g_rows["tilt"], problem.g_rows["bending"],
-                     problem.g_rows["user"] if "user" in problem.g_rows else np.zeros(0, int)]
+        keep = problem.hard_rows
         return StepResult(
             dq=dq, tip_residual=float(np.linalg.norm(jac @ dq - v * dt)),
             trocar_residual=trocar_residual(numbers, dq), status=attempt.status, tip_scale=alpha,
             scaled=attempt.scale_tip, trocar_relaxed="trocar" in attempt.relax and numbers.crossing,
             tube_slack=float(np.max(x[tube], initial=0.0)) if tube else 0.0,
             active=active_limits(self.layout.names, lb, ub, problem.G[keep, :n], problem.h[keep],
-                                 [problem.g_names[i] for i in keep], dq),
+                                 problem.g_names[keep], dq),
             relaxed=relaxed, targets=numbers.targets)
 
 

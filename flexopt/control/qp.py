@@ -17,6 +17,7 @@ dimensionless: this keeps the problem well conditioned for every backend.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,6 +60,12 @@ class QPProblem:
     cost_blocks: dict[str, slice] = field(default_factory=dict)
 
     @property
+    def hard_rows(self) -> slice:
+        """The rows of G without a slack (the polygons and the user limits): a leading block."""
+        tube = self.g_rows.get("tube")
+        return slice(0, len(self.h) if tube is None else tube.start)
+
+    @property
     def alpha_index(self) -> int | None:
         """Index of alpha in x, or None when the tip is not scaled."""
         block = self.blocks.get("alpha")
@@ -76,12 +83,23 @@ def _stack(pieces: list[tuple[str, np.ndarray, np.ndarray]], n: int):
     return np.vstack([a for _, a, _ in pieces]), np.concatenate([b for _, _, b in pieces]), slices
 
 
-def build_qp(rows: dict[str, np.ndarray], row_names: dict[str, list[str]], *, crossing: bool,
-             attempt: Attempt, settings, length_unit: float,
-             user: list[tuple[str, np.ndarray, np.ndarray]] = (), tip_scale: float = 1.0,
-             targets: BodyTargets | None = None, cost_blocks: dict[str, slice] | None = None) -> QPProblem:
+def _widen(a: np.ndarray, cols: int, rows: int | None = None) -> np.ndarray:
+    """``a`` padded with zeros to ``cols`` columns (and ``rows`` rows; a vector to ``cols``)."""
+    if a.ndim == 1:
+        out = np.zeros(cols)
+        out[:len(a)] = a
+        return out
+    out = np.zeros((rows or a.shape[0], cols))
+    out[:a.shape[0], :a.shape[1]] = a
+    return out
+
+
+def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt: Attempt, settings,
+             length_unit: float, user: list[tuple[str, np.ndarray, np.ndarray]] = (),
+             tip_scale: float = 1.0, targets: BodyTargets | None = None) -> QPProblem:
     """Assemble the QP of one control step from the step function's named ``rows`` (no solving):
-    see the module docstring. ``crossing``: a soft body crosses the port (the trocar rows apply);
+    see the module docstring. ``layout``: where the stacked rows come from (stepfunction.RowLayout);
+    ``crossing``: a soft body crosses the port (the trocar rows apply);
     ``attempt``: what the hard level relaxes and whether the tip is scaled (priorities.FALLBACK);
     ``user``: the user limits' rows (name, G, h); ``tip_scale``: the executed fraction of the tip
     command when it is not a variable. The tip-scaling stage adds alpha in [0, 1]
@@ -95,25 +113,29 @@ def build_qp(rows: dict[str, np.ndarray], row_names: dict[str, list[str]], *, cr
         w = weight_value(RELAXED_WEIGHT["trocar"], settings)
         a_t, b_t = rows["trocar.A"], rows["trocar.b"]
         hess, grad = hess + w * a_t.T @ a_t, grad + w * a_t.T @ b_t
-    # inequalities: the polygons, the tube rows near their bound, the user limits
-    pieces = [(name, rows[f"{name}.G"], rows[f"{name}.h"]) for name in ("tilt", "bending")]
-    names = row_names["tilt"] + row_names["bending"]
-    tube_pts = np.flatnonzero(rows["tube.active"] > 0.5)
-    if len(tube_pts):
-        pieces.append(("tube", rows["tube.G"][tube_pts], rows["tube.h"][tube_pts]))
-        names += [f"tube{i}" for i in tube_pts]
+    # inequalities: the polygons and the user limits (the hard rows), then the tube rows near
+    # their bound (slacked, last: the hard rows are then a leading block of G)
+    pieces = [("hard", rows["hard.G"], rows["hard.h"])]
+    names = list(layout.hard_names)
     user_names = [name for name, g, _ in user for _ in range(len(g))]
     if user_names:
         pieces.append(("user", np.vstack([g for _, g, _ in user]), np.concatenate([h for _, _, h in user])))
         names += user_names
+    tube_pts = np.flatnonzero(rows["tube.active"] > 0.5)
+    if len(tube_pts):
+        pieces.append(("tube", rows["tube.G"][tube_pts], rows["tube.h"][tube_pts]))
+        names += [f"tube{i}" for i in tube_pts]
     g_dq, h, g_rows = _stack(pieces, n)
+    del g_rows["hard"]
+    g_rows.update(layout.hard_blocks)  # the built-in limits within it, by name
     # variables: dq, then the slacks of the slacked blocks, then alpha
-    slacked = [("tube", len(tube_pts), weight_value(SLACKED["tube"], settings))]
+    slacked = [("tube", len(tube_pts), weight_value(SLACKED["tube"], settings), 1.0)]
     if "user" in attempt.relax and user_names:
-        w = weight_value(RELAXED_WEIGHT["user"], settings)
-        slacked.append(("user", len(user_names), w / length_unit))  # per L0 of the rows
+        w = weight_value(RELAXED_WEIGHT["user"], settings) / length_unit  # per L0 of the rows
+        # breaking a user limit costs more than scaling the tip: exempt from the 1e-6 below
+        slacked.append(("user", len(user_names), w * (1e6 if attempt.scale_tip else 1.0), length_unit))
     blocks, start = {"dq": slice(0, n)}, n
-    for name, count, _ in slacked:
+    for name, count, _, _ in slacked:
         if count:
             blocks[name] = slice(start, start + count)
             start += count
@@ -121,35 +143,31 @@ def build_qp(rows: dict[str, np.ndarray], row_names: dict[str, list[str]], *, cr
         blocks["alpha"] = slice(start, start + 1)
         start += 1
     n_x = start
-    P, c = np.zeros((n_x, n_x)), np.zeros(n_x)
-    P[:n, :n] = (2.0 / unit2) * hess
-    c[:n] = (-2.0 / unit2) * grad
-    G = np.zeros((len(h), n_x)) if n_x > n else g_dq
-    if n_x > n:
-        G[:, :n] = g_dq
-    lb = np.concatenate([rows["bounds.lb"], np.zeros(n_x - n)])
-    ub = np.concatenate([rows["bounds.ub"], np.full(n_x - n, np.inf)])
-    for name, count, w in slacked:
+    P, c = (2.0 / unit2) * hess, (-2.0 / unit2) * grad
+    lb, ub, G, a_tip = rows["bounds.lb"], rows["bounds.ub"], g_dq, rows["tip.A"]
+    if n_x > n:  # room for the slacks and alpha
+        P, c, G, a_tip = _widen(P, n_x, n_x), _widen(c, n_x), _widen(G, n_x), _widen(a_tip, n_x)
+        lb = np.concatenate([lb, np.zeros(n_x - n)])
+        ub = np.concatenate([ub, np.full(n_x - n, np.inf)])
+    for name, count, w, unit in slacked:
         if name in blocks:
             block, rows_of = blocks[name], g_rows[name]
-            P[block, block] = 2.0 * w * (np.eye(count) if name == "tube" else np.eye(count) / length_unit)
+            P[block, block] = (2.0 * w / unit) * np.eye(count)
             c[block] = w
             G[np.arange(rows_of.start, rows_of.stop), np.arange(block.start, block.stop)] = -1.0
     # equalities: the tip, then the trocar while it is hard
-    a_tip = np.zeros((3, n_x))
-    a_tip[:, :n] = rows["tip.A"]
     b_tip = rows["tip.b"]
     if attempt.scale_tip:
         alpha = blocks["alpha"].start
         a_tip[:, alpha] = -b_tip
         b_tip = np.zeros(3)
-        P *= 1e-6
-        c *= 1e-6
+        scaled = np.ones(n_x, bool)
+        if "user" in blocks:
+            scaled[blocks["user"]] = False
+        P[np.ix_(scaled, scaled)] *= 1e-6
+        c[scaled] *= 1e-6
         P[alpha, alpha], c[alpha] = 2.0, -2.0
         ub[alpha] = 1.0
-        if "user" in blocks:  # breaking a user limit costs more than scaling the tip: not scaled
-            P[blocks["user"], blocks["user"]] *= 1e6
-            c[blocks["user"]] *= 1e6
     else:
         b_tip = tip_scale * b_tip
     eq = [("tip", a_tip, b_tip)]
@@ -157,16 +175,14 @@ def build_qp(rows: dict[str, np.ndarray], row_names: dict[str, list[str]], *, cr
         # rows scaled to unit norm: near the base of module 1 the port point barely moves
         # (rows of 1e-7 m/rad), and a solver's tolerance on such a row is no tolerance at all;
         # a row that nothing moves and that holds already (0 = 0) is left out
-        a_t, b_t = rows["trocar.A"], rows["trocar.b"]
-        norms = np.linalg.norm(a_t, axis=1)
-        keep = (norms > 1e-12) | (np.abs(b_t) > 1e-12)
-        scale = 1.0 / np.maximum(norms[keep], 1e-12)
-        a_hard = np.zeros((int(keep.sum()), n_x))
-        a_hard[:, :n] = scale[:, None] * a_t[keep]
-        eq.append(("trocar", a_hard, scale * b_t[keep]))
+        a_t, b_t = rows["trocar.A_unit"], rows["trocar.b_unit"]
+        if rows["trocar.norms"].min() <= 1e-12:
+            keep = (rows["trocar.norms"] > 1e-12) | (np.abs(rows["trocar.b"]) > 1e-12)
+            a_t, b_t = a_t[keep], b_t[keep]
+        eq.append(("trocar", _widen(a_t, n_x) if n_x > n else a_t, b_t))
     a_eq, b_eq, eq_rows = _stack(eq, n_x)
     return QPProblem(P, c, G, h, a_eq, b_eq, lb, ub, n, blocks, eq_rows, g_rows, names,
-                     (rows["cost.A"], rows["cost.b"]), tube_pts, user_names, targets, dict(cost_blocks or {}))
+                     (rows["cost.A"], rows["cost.b"]), tube_pts, user_names, targets, dict(layout.cost_blocks))
 
 
 #: Tolerances that make the iterative backends accurate enough for hard limits (reference notes §5).

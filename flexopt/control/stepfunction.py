@@ -32,7 +32,7 @@ from ..robot import Robot, pcc
 from ..robot.configuration import Layout
 from ..robot.robot import StepKinematics
 from . import priorities
-from .context import StepContext, row_major, unpack
+from .context import Outputs, StepContext, row_major
 from .limits import BendingLimit, StepBounds, TiltLimit, TubeLimit, rate_bounds
 from .reference import GMR_REG, LearnedPath, model_function
 from .settings import ControllerSettings
@@ -68,13 +68,23 @@ def limits_of(sides: int) -> tuple:
 
 
 @dataclass(frozen=True)
+class RowLayout:
+    """Where the rows of the tasks function's stacked outputs come from: the label of each row of
+    ``hard.G`` (the built-in limits without a slack), the rows of each such limit, and the rows of
+    each soft task in ``cost.A``."""
+
+    hard_names: list[str]
+    hard_blocks: dict[str, slice]
+    cost_blocks: dict[str, slice]
+
+
+@dataclass(frozen=True)
 class TasksFunction:
-    """The compiled tasks-and-limits function, the shapes of its outputs and each limit's row names."""
+    """The compiled tasks-and-limits function, the shapes of its outputs and its row layout."""
 
     function: ca.Function
     shapes: dict[str, tuple[int, int]]
-    row_names: dict[str, list[str]]
-    cost_blocks: dict[str, slice]
+    layout: RowLayout
 
 
 @lru_cache(maxsize=64)
@@ -99,12 +109,25 @@ def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int) -> Task
     # the normal equations are formed in numpy (build_qp): as CasADi expressions they made the
     # generated C 4x slower to compile for a run time that numpy's BLAS already gives
     out["cost.A"], out["cost.b"] = ca.vertcat(*soft_a), ca.vertcat(*soft_b)
+    # trocar rows scaled to unit norm (build_qp: a solver's tolerance on a row of 1e-7 m/rad is no
+    # tolerance at all), with the norms for the rows that nothing moves
+    a_t, b_t = tasks["trocar"]
+    norms = ca.vertcat(*[ca.norm_2(a_t[i, :]) for i in range(a_t.shape[0])])
+    unit = 1.0 / ca.fmax(norms, 1e-12)
+    out["trocar.norms"], out["trocar.A_unit"], out["trocar.b_unit"] = norms, ca.diag(unit) @ a_t, unit * b_t
     out["bounds.lb"], out["bounds.ub"] = StepBounds().bounds(ctx)
-    row_names = {}
+    # the hard rows of every built-in limit stacked (hard.G dq <= hard.h), then the tube apart
+    hard_names, hard_blocks, hard_g, hard_h = [], {}, [], []
     for limit in limits_of(sides):
         g, h = limit.rows(ctx)
-        out[f"{limit.name}.G"], out[f"{limit.name}.h"] = g, h
-        row_names[limit.name] = limit.labels(layout, g.shape[0])
+        if limit.name in priorities.SLACKED:
+            out[f"{limit.name}.G"], out[f"{limit.name}.h"] = g, h
+        else:
+            hard_blocks[limit.name] = slice(len(hard_names), len(hard_names) + g.shape[0])
+            hard_names += limit.labels(layout, g.shape[0])
+            hard_g.append(g)
+            hard_h.append(h)
+    out["hard.G"], out["hard.h"] = ca.vertcat(*hard_g), ca.vertcat(*hard_h)
     out["tube.active"] = TubeLimit().active(ctx)
     body = ctx.body
     out.update({"target": ca.horzcat(*body.target), "covariance": ca.horzcat(*[ca.vec(c) for c in body.covariance]),
@@ -120,7 +143,7 @@ def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int) -> Task
     inputs = ctx.inputs
     fun = ca.Function("flexopt_tasks", list(inputs.values()), [ca.densify(v) for v in out.values()],
                       list(inputs), list(out))
-    return TasksFunction(fun, shapes, row_names, cost_blocks)
+    return TasksFunction(fun, shapes, RowLayout(hard_names, hard_blocks, cost_blocks))
 
 
 def capacities(n_components: int, n_grid: int) -> tuple[int, int]:
@@ -141,7 +164,7 @@ class StepNumbers:
     and whether a soft body crosses the port (else the trocar rows do not apply)."""
 
     kinematics: StepKinematics
-    rows: dict[str, np.ndarray]
+    rows: Outputs
     targets: BodyTargets
     crossing: bool
 
@@ -165,7 +188,7 @@ class CompiledStep:
         key = tuple(self.sigma.tolist())
         self._kin = kin = Buffered(_compiled(kinematics_function(layout, key), self._c))
         tasks = tasks_function(layout, key, settings.polygon_sides)
-        self._shapes, self.row_names, self.cost_blocks = tasks.shapes, tasks.row_names, tasks.cost_blocks
+        self._shapes, self.row_layout = tasks.shapes, tasks.layout
         fun = _compiled(tasks.function, self._c)
         shared = {name: np.zeros(fun.nnz_in(fun.index_in(name))) for name in ("on_curve", "sig", "prec", "learned")}
         self._delta = np.zeros(len(self.sigma))
@@ -183,6 +206,7 @@ class CompiledStep:
                 raise AssertionError(f"tasks function input {name!r} has no source")
         self._models: dict[tuple[int, int], Buffered] = {}
         self._rates: tuple[float, np.ndarray] | None = None
+        self._crossing = False
 
     def _model(self, k: int, t: int) -> Buffered:
         if (k, t) not in self._models:
@@ -229,6 +253,7 @@ class CompiledStep:
         kin = self._kin
         kin.args[0][:] = q
         sigma_t = self.layout.trocar_sigma(q)
+        self._crossing = sigma_t is not None
         kin.args[1][0] = 0.0 if sigma_t is None else sigma_t
         kin.evaluate()
         ma = model.args
@@ -267,12 +292,12 @@ class CompiledStep:
         P, J, tangent = ko["P"].reshape(n, 3), ko["J"].reshape(n, 3, n_dof), ko["tangent"].reshape(n, 3)
         step_kin = StepKinematics(P, J, ko["tip"], ko["J_tip"].reshape(3, n_dof), ko["axis"],
                                   ko["R_t"].reshape(3, 3), ko["p_t"], ko["J_t"].reshape(3, n_dof), tangent)
-        rows = unpack(self._tasks.snapshot(), self._shapes)
+        rows = Outputs(self._tasks.snapshot(), self._shapes)
         curve_s, curve, mean_path = self._curve(model, n_grid, active, tip_distance)
         targets = BodyTargets(self.sigma, self._delta.copy(), P, J, rows["target"], rows["covariance"].reshape(n, 3, 3),
                               rows["error"], rows["mahalanobis"], rows["weight"], rows["V"], curve_s, curve["curve"],
                               mean_path, tangent, tip_distance, float(self._shared["learned"][0]))
-        return StepNumbers(step_kin, rows, targets, self.layout.trocar_sigma(self._kin.args[0]) is not None)
+        return StepNumbers(step_kin, rows, targets, self._crossing)
 
     @staticmethod
     def _curve(model: Buffered, n_grid: int, active: bool, tip_distance: float):
