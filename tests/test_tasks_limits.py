@@ -244,3 +244,26 @@ def test_the_fallback_order_is_the_priorities_table():
     assert all("trocar" in a.relax for a in priorities.FALLBACK[1:])
     soft = dict(priorities.SOFT)
     assert soft["follow_the_leader"] == "lateral_weight" and soft["body"] == 1.0
+
+
+def test_a_built_in_limit_is_also_a_user_limit_with_the_same_rows():
+    from flexopt.control.limits import BendingLimit, TiltLimit, TubeLimit
+
+    robot = make_robot(3)
+    rng = np.random.default_rng(71)
+    q = random_configuration(robot, rng, "limits")
+    ctrl = make_controller("qp", robot)
+    ctrl.reset(q)
+    problem = ctrl.build(q, np.zeros(3), DT)
+    for limit in (TiltLimit(16), BendingLimit(16)):
+        g, h = limit.inequalities(robot, q, DT)
+        block = problem.g_rows[limit.name]
+        np.testing.assert_allclose(g, problem.G[block, :problem.n_dq], atol=1e-15)
+        np.testing.assert_allclose(h, problem.h[block], atol=1e-15)
+    # passed as a user limit it changes nothing: the same rows twice
+    twice = make_controller("qp", robot, limits=[TiltLimit(16)])
+    twice.reset(q)
+    v = np.array([0.01, 0.02, 0.0])
+    np.testing.assert_allclose(twice.step(q, v, DT).dq, ctrl.step(q, v, DT).dq, atol=1e-12)
+    with pytest.raises(flexopt.ConfigError, match="limit 'tube' needs the step's"):
+        TubeLimit().inequalities(robot, q, DT)

@@ -42,7 +42,7 @@ def _component() -> ca.Function:
     """One component's GMR quantities for the input L (GMRModel.from_trusted): log weight, mean
     and whitening of L, regression Sigma^OI (Sigma^I)^-1, mean and conditional covariance of P
     (its 6 entries); and for E[L | P = tip] the log weight and value of the component conditioned
-    on the position (flexopt.control.distance.learned_distance)."""
+    on the position (the tip-distance task, flexopt.control.tasks.tip_distance)."""
     prior, mean, flat, tip = ca.SX.sym("prior"), ca.SX.sym("mean", 4), ca.SX.sym("cov", 16), ca.SX.sym("tip", 3)
     cov = ca.reshape(flat, 4, 4)
     s_in = cov[0, 0]

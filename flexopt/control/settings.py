@@ -51,10 +51,10 @@ class ControllerSettings:
         polygon_sides: sides of the inscribed polygons that linearise the bending and tilt limits.
         solver: qpsolvers backend ("daqp" default; "osqp", "quadprog", "piqp", "clarabel", ...).
     Evaluation (``qp`` and ``pinv``):
-        compiled: compute each step's numbers (kinematics, GMR, LQR, targets, QP matrices) with one
-            compiled CasADi function (flexopt.control.stepfunction; C code cached on disk, ~1 s to
-            compile a new size once per machine); False: the numpy reference path. Both give the
-            same steps up to rounding; ``infinite_horizon`` always takes the numpy path.
+        compiled: run the step's CasADi functions (kinematics, GMR, LQR, tasks and limits:
+            flexopt.control.stepfunction) as generated C, cached on disk (~1 s to compile a new
+            size once per machine); False: the same functions in CasADi's virtual machine
+            (slower, no compiler needed). Both give the same steps up to rounding.
     Step bounds (every controller that handles limits): largest rates, per second.
         pivot_rate (rad/s), insertion_rate (m/s), bending_rate (rad/s), length_rate (m/s).
     """

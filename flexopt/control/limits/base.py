@@ -19,6 +19,8 @@ from typing import Protocol, runtime_checkable
 import casadi as ca
 import numpy as np
 
+from ...errors import ConfigError
+
 
 class Limit:
     """A built-in limit: ``name``, ``rows(ctx) -> (G, h)`` symbolic in a StepContext, and the
@@ -31,6 +33,24 @@ class Limit:
 
     def labels(self, layout, n_rows: int) -> list[str]:
         return [self.name] * n_rows
+
+    def inequalities(self, robot, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The same rows as numbers at q, as a user limit gives them (the extension point's
+        signature): for the limits that need q and the robot's constants only; one that needs
+        the learned model (the tube) raises ConfigError."""
+        from ..context import StepContext
+
+        ctx = StepContext(robot.layout, ())
+        g, h = self.rows(ctx)
+        constants = {"q": q, "max_pivot": robot.max_pivot, "max_bending": robot.max_bending,
+                     "radius": robot.radius, "length_scale": robot.rest_length}
+        missing = [name for name in ctx.inputs if name not in constants]
+        if missing:
+            raise ConfigError(f"limit {self.name!r} needs the step's {', '.join(missing)}: it is a "
+                              "limit of the controller's step, not of q alone")
+        fun = ca.Function(self.name, list(ctx.inputs.values()), [ca.densify(g), ca.densify(h)])
+        out = fun(*[constants[name] for name in ctx.inputs])
+        return np.asarray(out[0]), np.asarray(out[1]).ravel()
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
