@@ -238,14 +238,17 @@ def test_pinv_equals_algorithm_3():
     v = np.array([0.01, 0.0, 0.02])
     result = ctrl.step(q, v, DT)
     t = result.targets
-    jac = robot.point_jacobian(q, 3.0)
-    # null-space projector from an orthonormal basis, pseudo-inverses by least squares
+    np.testing.assert_allclose(result.dq, algorithm_3(robot.point_jacobian(q, 3.0), v * DT, t.J, t.V), atol=1e-12)
+
+
+def algorithm_3(jac, tip_step, point_jacobians, displacements):
+    """dq = J^+ v dt + mean_i (I - J^+ J) J_i^+ V_i written out independently: the null-space
+    projector from an orthonormal basis, the pseudo-inverses by least squares."""
     _, sv, vt = np.linalg.svd(jac)
     basis = vt[np.sum(sv > 1e-12):].T
     proj = basis @ basis.T
-    terms = [proj @ np.linalg.lstsq(t.J[i], t.V[i], rcond=None)[0] for i in range(len(t.sigma))]
-    expected = np.linalg.lstsq(jac, v * DT, rcond=None)[0] + np.mean(terms, axis=0)
-    np.testing.assert_allclose(result.dq, expected, atol=1e-12)
+    terms = [proj @ np.linalg.lstsq(j, d, rcond=None)[0] for j, d in zip(point_jacobians, displacements)]
+    return np.linalg.lstsq(jac, tip_step, rcond=None)[0] + np.mean(terms, axis=0)
 
 
 BACKENDS = [s for s in ("daqp", "osqp", "quadprog", "piqp", "clarabel", "proxqp")

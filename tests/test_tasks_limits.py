@@ -12,7 +12,7 @@ from flexopt.control import make_controller, priorities
 from flexopt.control.limits import limit_violation
 from flexopt.learning import OnlineGMM
 
-from test_controllers import DT, Limits, make_robot, random_configuration, random_mixture
+from test_controllers import DT, Limits, algorithm_3, make_robot, random_configuration, random_mixture
 
 
 class HalfSpace:
@@ -213,11 +213,7 @@ def test_closest_attracts_each_point_to_the_nearest_demonstration():
     query = np.column_stack([delta, P])
     nearest = demos[np.argmin(((query[:, None, :] - demos[None, :, :]) ** 2).sum(-1), axis=1), 1:]
     V = min(ctrl.settings.gain * DT, 1.0) * (nearest - P)
-    jac = robot.point_jacobian(q, float(robot.n_modules))
-    _, sv, vt = np.linalg.svd(jac)
-    basis = vt[np.sum(sv > 1e-12):].T
-    terms = [basis @ basis.T @ np.linalg.lstsq(J[i], V[i], rcond=None)[0] for i in range(len(sigma))]
-    expected = np.linalg.lstsq(jac, v * DT, rcond=None)[0] + np.mean(terms, axis=0)
+    expected = algorithm_3(robot.point_jacobian(q, float(robot.n_modules)), v * DT, J, V)
     np.testing.assert_allclose(result.dq, expected, atol=1e-12)
 
 
