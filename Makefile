@@ -20,7 +20,7 @@ run: $(VENV)/.installed
 chromium:
 	@command -v chromium >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
 
-# the whole suite: 4 min 53 s on the shared 2-core development machine (compiled step functions cached)
+# the whole suite: about 4 min on the 2-core development machine (241 s in a fresh clone, empty compile cache)
 test: $(VENV)/.installed chromium
 	$(VENV)/bin/pytest
 
