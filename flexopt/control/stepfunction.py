@@ -119,6 +119,7 @@ def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int) -> Task
     # the hard rows of every built-in limit stacked (hard.G dq <= hard.h), then the tube apart
     hard_names, hard_blocks, hard_g, hard_h = [], {}, [], []
     for limit in limits_of(sides):
+        assert limit.name in priorities.HARD_LIMITS, f"{limit.name} has no place in the priorities"
         g, h = limit.rows(ctx)
         if limit.name in priorities.SLACKED:
             out[f"{limit.name}.G"], out[f"{limit.name}.h"] = g, h
