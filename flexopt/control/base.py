@@ -65,6 +65,8 @@ class Controller:
     """Base class: the online model of free space and the per-step bookkeeping."""
 
     name = "base"
+    #: Whether the step needs the learned reference (GMR and LQR of the online model).
+    uses_reference = True
 
     def __init__(self, robot: Robot, settings: ControllerSettings | None = None):
         self.robot = robot
@@ -157,7 +159,8 @@ class Controller:
         """The step function at q with this step's mixture, kept for the rest of the step (the
         model update asks for the tip again); step() and build() start without them."""
         m = self.model
-        numbers = self._step_function()(q, dt, tip_step, m.priors, m.means, m.covariances, self.timer)
+        numbers = self._step_function()(q, dt, tip_step, m.priors, m.means, m.covariances, self.timer,
+                                        reference=self.uses_reference)
         self._numbers_of = (q.tobytes(), numbers)
         return numbers
 

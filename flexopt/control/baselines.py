@@ -55,6 +55,7 @@ class ClosestController(PinvController):
     statistical model and no LQR. The same null-space merge as ``pinv``."""
 
     name = "closest"
+    uses_reference = False  # its targets are demonstrations, not the model's regression
 
     def reset(self, q0) -> None:
         super().reset(q0)

@@ -161,12 +161,14 @@ def _compiled(fun: ca.Function, compile_to_c: bool) -> ca.Function:
 @dataclass
 class StepNumbers:
     """Everything one evaluation gives (copies): the kinematics, the named outputs of the tasks
-    function in numpy shapes (``rows``: e.g. rows["tip.A"], rows["bending.G"]), the body targets,
-    and whether a soft body crosses the port (else the trocar rows do not apply)."""
+    function in numpy shapes (``rows``: e.g. rows["tip.A"], rows["bending.G"]), the body targets
+    (None when the step was evaluated without the learned reference: then the rows that depend on
+    it are stale, the others hold), and whether a soft body crosses the port (else the trocar rows
+    do not apply)."""
 
     kinematics: StepKinematics
     rows: Outputs
-    targets: BodyTargets
+    targets: BodyTargets | None
     crossing: bool
 
 
@@ -242,21 +244,24 @@ class CompiledStep:
         n_grid = max(2, int(np.ceil(tip_distance / self.ds)) + 1) if active else 2
         return n_grid, (tip_distance / (n_grid - 1) if active else self.ds), active
 
-    def _evaluate_model(self, q: np.ndarray, priors, means, covariances,
-                        whole_path: bool = False) -> tuple[Buffered, int, float, bool, float]:
-        """The kinematics and the reference at q (rad, m) with this mixture."""
+    def _evaluate_model(self, q: np.ndarray, priors, means, covariances, whole_path: bool = False,
+                        reference: bool = True) -> tuple[Buffered | None, int, bool, float]:
+        """The kinematics and (``reference``) the learned reference at q (rad, m) with this
+        mixture: (the model function evaluated or None, grid points, grid used, tip distance)."""
         tip_distance = self.layout.tip_distance(q)
         np.subtract(tip_distance, self._offsets, out=self._delta)
         n_grid, ds, active = self._grid(tip_distance, whole_path)
-        k_count = len(priors)
-        k_cap, t_cap = capacities(k_count, n_grid)
-        model = self._model(k_cap, t_cap)
         kin = self._kin
         kin.args[0][:] = q
         sigma_t = self.layout.trocar_sigma(q)
         self._crossing = sigma_t is not None
         kin.args[1][0] = 0.0 if sigma_t is None else sigma_t
         kin.evaluate()
+        if not reference:
+            return None, n_grid, active, tip_distance
+        k_count = len(priors)
+        k_cap, t_cap = capacities(k_count, n_grid)
+        model = self._model(k_cap, t_cap)
         ma = model.args
         ma[0][:k_count] = priors
         ma[0][k_count:] = 0.0  # log 0 = -inf: no responsibility
@@ -264,14 +269,18 @@ class CompiledStep:
         ma[2].reshape(k_cap, 16)[:k_count] = covariances.reshape(k_count, 16)
         ma[3][:] = (n_grid, ds)
         model.evaluate()
-        return model, n_grid, ds, active, tip_distance
+        return model, n_grid, active, tip_distance
 
     def __call__(self, q: np.ndarray, dt: float, tip_step: np.ndarray, priors: np.ndarray,
-                 means: np.ndarray, covariances: np.ndarray, timer: StepTimer | None = None) -> StepNumbers:
+                 means: np.ndarray, covariances: np.ndarray, timer: StepTimer | None = None,
+                 reference: bool = True) -> StepNumbers:
         """The numbers of the step at q (rad, m) over dt (s) for the tip step v dt (m), with the
         mixture (priors, means (K, 4), covariances (K, 4, 4)) of a valid model; ``timer``: clock
-        the parts (kinematics and reference as "model", then "tasks")."""
-        model, n_grid, ds, active, tip_distance = self._evaluate_model(q, priors, means, covariances)
+        the parts (kinematics and reference as "model", then "tasks"); ``reference=False``: skip
+        the learned reference (GMR, LQR), for a controller that uses the kinematics and the
+        trocar rows only."""
+        model, n_grid, active, tip_distance = self._evaluate_model(q, priors, means, covariances,
+                                                                   reference=reference)
         if timer:
             timer.lap("model")
         tasks = self._tasks
@@ -287,13 +296,15 @@ class CompiledStep:
             timer.lap("tasks")
         return numbers
 
-    def _numbers(self, model: Buffered, n_grid: int, active: bool, tip_distance: float) -> StepNumbers:
+    def _numbers(self, model: Buffered | None, n_grid: int, active: bool, tip_distance: float) -> StepNumbers:
         n, n_dof = len(self.sigma), self.layout.n_dof
         ko = self._kin.snapshot()
         P, J, tangent = ko["P"].reshape(n, 3), ko["J"].reshape(n, 3, n_dof), ko["tangent"].reshape(n, 3)
         step_kin = StepKinematics(P, J, ko["tip"], ko["J_tip"].reshape(3, n_dof), ko["axis"],
                                   ko["R_t"].reshape(3, 3), ko["p_t"], ko["J_t"].reshape(3, n_dof), tangent)
         rows = Outputs(self._tasks.snapshot(), self._shapes)
+        if model is None:
+            return StepNumbers(step_kin, rows, None, self._crossing)
         curve_s, curve, mean_path = self._curve(model, n_grid, active, tip_distance)
         targets = BodyTargets(self.sigma, self._delta.copy(), P, J, rows["target"], rows["covariance"].reshape(n, 3, 3),
                               rows["error"], rows["mahalanobis"], rows["weight"], rows["V"], curve_s, curve["curve"],
@@ -318,7 +329,7 @@ class CompiledStep:
                      covariances: np.ndarray) -> LearnedPath:
         """The learned mean path (paper §6.2) from the port to the tip's distance at q, for the
         mixture given: the reference's LQR curve, as a function of the distance (m) -> point (m)."""
-        model, n_grid, _, _, tip_distance = self._evaluate_model(q, priors, means, covariances, whole_path=True)
+        model, n_grid, _, tip_distance = self._evaluate_model(q, priors, means, covariances, whole_path=True)
         axis = self._kin.output("axis").copy()
         if tip_distance <= 0:
             return LearnedPath(None, axis)
