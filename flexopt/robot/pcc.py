@@ -10,12 +10,19 @@ exponential of a twist with angular part u (-theta_y, theta_x, 0) and linear par
 A and B are entire functions of w, evaluated from their Taylor series below ``SERIES_BELOW`` and in
 closed form (on a guarded argument) above it, so values *and* automatic derivatives are finite and
 exact at the straight pose, where the bending sensitivity is not zero.
+
+On an arm carrier (:mod:`flexopt.robot.arm`) the functions take one more input, ``carrier``: the
+arm's flange pose and Jacobian as numbers (Pinocchio has no CasADi bindings in its pip wheel).
+The soft part stays symbolic; the Jacobian columns of the arm's joints are those of a point
+rigidly attached to the flange, J_v - [p - p_flange]x J_w (:func:`carrier_columns`).
 """
 from __future__ import annotations
 
 import math
 
 import casadi as ca
+
+from dataclasses import dataclass
 
 from .configuration import Layout
 
@@ -63,21 +70,67 @@ def module_transform(theta_x, theta_y, length, u):
     return rot, pos
 
 
-def carrier_transform(q, layout: Layout):
+@dataclass(frozen=True)
+class CarrierSymbols:
+    """The arm's input unpacked (:meth:`flexopt.robot.arm.Arm.carrier_vector`): flange rotation R
+    (3, 3) and origin p (3,) in the trocar frame, its Jacobian J (6, n) (linear rows first), the
+    watched points' heights z (k,) and their Jacobians Jz (k, n)."""
+
+    R: ca.SX
+    p: ca.SX
+    J: ca.SX
+    z: ca.SX
+    Jz: ca.SX
+
+
+def carrier_input(layout: Layout) -> list[ca.SX]:
+    """The extra input of the functions of ``layout``: [] on the ideal carrier, [carrier] on an arm."""
+    return [] if layout.arm is None else [ca.SX.sym("carrier", layout.arm.carrier_size)]
+
+
+def unpack_carrier(carrier: ca.SX, layout: Layout) -> CarrierSymbols:
+    """The parts of the arm's input vector (column-major matrices, as Arm.carrier_vector packs them)."""
+    n, k = layout.arm.n_joints, layout.arm.n_watched
+    j0, z0 = 12 + 6 * n, 12 + 7 * n
+    return CarrierSymbols(ca.reshape(carrier[0:9], 3, 3), carrier[9:12], ca.reshape(carrier[12:j0], 6, n),
+                          carrier[j0:j0 + k], ca.reshape(carrier[j0 + k:j0 + k + k * n], k, n))
+
+
+def carrier_transform(q, layout: Layout, carrier=None):
     """(R, p) of the base of module 1 in the trocar frame: the carrier axis is e_z rotated by the
-    rotation vector (pivot_x, pivot_y, 0); the base lies on it at signed distance ``insertion``."""
+    rotation vector (pivot_x, pivot_y, 0); the base lies on it at signed distance ``insertion``.
+    On an arm: the flange's frame, moved by shaft_length along its z axis."""
+    if layout.arm is not None:
+        arm = unpack_carrier(carrier, layout)
+        return arm.R, arm.p + layout.arm.shaft_length * arm.R[:, 2]
     ix, iy = layout.pivot
     rot = rotation(ca.vertcat(q[ix], q[iy], 0))
     return rot, q[layout.insertion] * rot[:, 2]
 
 
-def frame_expr(q, sigma, layout: Layout):
+def carrier_columns(points, layout: Layout, carrier) -> ca.SX:
+    """(3 k, n_dof) the arm's Jacobian columns of k points (stacked (3 k,), m) rigidly carried by
+    the flange, J_v - [p_i - p_flange]x J_w, and zeros on the modules' coordinates (their columns
+    come from automatic differentiation)."""
+    arm = unpack_carrier(carrier, layout)
+    blocks = [arm.J[:3, :] - ca.skew(points[3 * i:3 * i + 3] - arm.p) @ arm.J[3:, :]
+              for i in range(points.shape[0] // 3)]
+    return ca.horzcat(ca.vertcat(*blocks), ca.SX.zeros(points.shape[0], layout.n_dof - layout.n_carrier))
+
+
+def point_jacobian(points, q, layout: Layout, carrier=None) -> ca.SX:
+    """d points / dq (dense, (3 k, n_dof)): AD on the modules' coordinates, plus the arm's columns."""
+    jac = ca.densify(ca.jacobian(points, q))
+    return jac if layout.arm is None else jac + carrier_columns(points, layout, carrier)
+
+
+def frame_expr(q, sigma, layout: Layout, carrier=None):
     """Symbolic (R, p) of body index sigma in [0, M] (0 = base of module 1, M = tip).
 
     Module m is taken at u_m = clip(sigma - m, 0, 1): modules before sigma contribute their whole
     arc, those after it the identity, so one expression serves every sigma without branching.
     """
-    rot, pos = carrier_transform(q, layout)
+    rot, pos = carrier_transform(q, layout, carrier)
     for m in range(layout.n_modules):
         u = ca.fmin(ca.fmax(sigma - m, 0), 1)
         r_m, p_m = module_transform(*layout.module_coordinates(q, m), u)
@@ -88,14 +141,17 @@ def frame_expr(q, sigma, layout: Layout):
 
 def build_functions(layout: Layout) -> dict[str, ca.Function]:
     """CasADi functions of one model size, built once: ``frame`` (q, sigma) -> (R, p) and
-    ``point`` (q, sigma) -> (p, dp/dq) with the Jacobian by automatic differentiation."""
+    ``point`` (q, sigma) -> (p, dp/dq) with the Jacobian by automatic differentiation (on an
+    arm, both take the carrier input last)."""
     q = ca.SX.sym("q", layout.n_dof)
     sigma = ca.SX.sym("sigma")
-    rot, pos = frame_expr(q, sigma, layout)
+    extra = carrier_input(layout)
+    rot, pos = frame_expr(q, sigma, layout, *extra)
+    jac = ca.jacobian(pos, q) if layout.arm is None else point_jacobian(pos, q, layout, *extra)
+    names = ["q", "sigma"] + ["carrier"] * len(extra)
     return {
-        "frame": ca.Function("frame", [q, sigma], [rot, pos], ["q", "sigma"], ["R", "p"]),
-        "point": ca.Function("point", [q, sigma], [pos, ca.jacobian(pos, q)],
-                             ["q", "sigma"], ["p", "J"]),
+        "frame": ca.Function("frame", [q, sigma, *extra], [rot, pos], names, ["R", "p"]),
+        "point": ca.Function("point", [q, sigma, *extra], [pos, jac], names, ["p", "J"]),
     }
 
 
@@ -106,10 +162,10 @@ def module_stop(sigma: float, n_modules: int) -> tuple[int, float]:
     return m, sigma - m
 
 
-def module_ends(q, layout: Layout) -> list[tuple[ca.SX, ca.SX]]:
+def module_ends(q, layout: Layout, carrier=None) -> list[tuple[ca.SX, ca.SX]]:
     """Frames (R, p) at the base and at the end of every module: the shared part of any set of
     body points (frame_expr's branch-free form costs M module transforms per point)."""
-    rot, pos = carrier_transform(q, layout)
+    rot, pos = carrier_transform(q, layout, carrier)
     ends = [(rot, pos)]
     for m in range(layout.n_modules):
         r_m, p_m = module_transform(*layout.module_coordinates(q, m), 1.0)
@@ -121,9 +177,10 @@ def module_ends(q, layout: Layout) -> list[tuple[ca.SX, ca.SX]]:
 
 def build_points_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Function:
     """Positions only, P (3, n), of the fixed body indices ``sigma`` as a function of q (n_dof,):
-    the backbone samples of the simulator, where no Jacobian is needed."""
+    the backbone samples of the simulator, where no Jacobian is needed (on an arm: (q, carrier))."""
     q = ca.SX.sym("q", layout.n_dof)
-    ends = module_ends(q, layout)
+    extra = carrier_input(layout)
+    ends = module_ends(q, layout, *extra)
     cols = []
     for s in sigma:
         m, u = module_stop(s, layout.n_modules)
@@ -132,7 +189,8 @@ def build_points_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Functi
         else:
             r0, p0 = ends[m]
             cols.append(p0 + r0 @ module_transform(*layout.module_coordinates(q, m), u)[1])
-    return ca.Function("points", [q], [ca.densify(ca.horzcat(ca.SX(3, 0), *cols))], ["q"], ["P"])
+    return ca.Function("points", [q, *extra], [ca.densify(ca.horzcat(ca.SX(3, 0), *cols))],
+                       ["q"] + ["carrier"] * len(extra), ["P"])
 
 
 def build_step_function(layout: Layout, sigma: tuple[float, ...], trocar_module: int | None) -> ca.Function:
@@ -144,9 +202,12 @@ def build_step_function(layout: Layout, sigma: tuple[float, ...], trocar_module:
     before every point are computed once and shared, instead of once per point (frame_expr's
     branch-free form costs M module transforms per point). The values are those of frame_expr.
     ``trocar_module=None``: u_t is the trocar point's body index in [0, M] (frame_expr's form for
-    that point alone), so one function serves every module.
+    that point alone), so one function serves every module. On an arm with
+    ``trocar_module=None``, a negative u_t asks for the point of the shaft's line nearest the
+    trocar instead (frame: the flange's): no soft body crosses the port, and the remote centre
+    of motion is the constraint there.
 
-    Inputs: q (n_dof,), u_t (1,). Outputs (CasADi column-major): P (3, n) positions (m), J (3 n,
+    Inputs: q (n_dof,), u_t (1,), and on an arm the carrier (last). Outputs (CasADi column-major): P (3, n) positions (m), J (3 n,
     n_dof) their Jacobian (rows 3 i .. 3 i + 2 for point i), tip (3,), J_tip (3, n_dof), axis (3,)
     the carrier axis, R_t (3, 3), p_t (3,), J_t (3, n_dof): frame, position and Jacobian of the
     trocar point, T (3, n) the unit tangents at the points.
@@ -154,7 +215,8 @@ def build_step_function(layout: Layout, sigma: tuple[float, ...], trocar_module:
     n_modules = layout.n_modules
     q = ca.SX.sym("q", layout.n_dof)
     u_t = ca.SX.sym("u_t")
-    ends = module_ends(q, layout)  # frame at the base, then at the end of each module
+    extra = carrier_input(layout)
+    ends = module_ends(q, layout, *extra)  # frame at the base, then at the end of each module
     axis = ends[0][0][:, 2]
 
     def at(m: int, u) -> tuple[ca.SX, ca.SX]:
@@ -168,12 +230,19 @@ def build_step_function(layout: Layout, sigma: tuple[float, ...], trocar_module:
     points = ca.horzcat(ca.SX(3, 0), *[f[1] for f in frames])
     tangents = ca.horzcat(ca.SX(3, 0), *[f[0][:, 2] for f in frames])
     tip = ends[n_modules][1]
-    rot_t, pos_t = frame_expr(q, u_t, layout) if trocar_module is None else at(trocar_module, u_t)
+    rot_t, pos_t = frame_expr(q, u_t, layout, *extra) if trocar_module is None else at(trocar_module, u_t)
+    if layout.arm is not None and trocar_module is None:
+        arm = unpack_carrier(extra[0], layout)
+        z = arm.R[:, 2]
+        on_shaft = u_t < 0
+        rot_t = ca.if_else(on_shaft, arm.R, rot_t)
+        pos_t = ca.if_else(on_shaft, arm.p - (arm.p.T @ z) * z, pos_t)
     every = ca.vertcat(ca.vec(points), tip, pos_t)
-    jac = ca.densify(ca.jacobian(every, q))
+    jac = point_jacobian(every, q, layout, *extra)
     n3 = 3 * len(sigma)
-    return ca.Function("step_kinematics", [q, u_t],
+    return ca.Function("step_kinematics", [q, u_t, *extra],
                        [ca.densify(points), jac[:n3, :], ca.densify(tip), jac[n3:n3 + 3, :],
                         ca.densify(axis), ca.densify(rot_t), ca.densify(pos_t), jac[n3 + 3:, :],
                         ca.densify(tangents)],
-                       ["q", "u_t"], ["P", "J", "tip", "J_tip", "axis", "R_t", "p_t", "J_t", "T"])
+                       ["q", "u_t"] + ["carrier"] * len(extra),
+                       ["P", "J", "tip", "J_tip", "axis", "R_t", "p_t", "J_t", "T"])

@@ -4,7 +4,8 @@ Conventions (public contract; SI units):
 - World frame = trocar frame: origin at the trocar point, z axis pointing into the patient.
 - q = [pivot_x, pivot_y, insertion, theta_x1, theta_y1, L1, ..., theta_xM, theta_yM, LM],
   n_dof = 3 + 3M (rad, rad, m, then rad, rad, m per module); its layout is ``Robot.layout``
-  (:class:`flexopt.robot.configuration.Layout`), the only code that indexes q.
+  (:class:`flexopt.robot.configuration.Layout`), the only code that indexes q. A model with a
+  ``carrier:`` arm has q = [arm joints, then the modules'] (``Robot.arm``, :mod:`.arm`).
 - Body index sigma in [0, M]: 0 = base of module 1, m = end of module m, M = the tip.
 """
 from __future__ import annotations
@@ -21,6 +22,7 @@ from ..errors import InputError
 from ..compiled import Buffered
 from ..validation import as_array
 from . import pcc
+from .arm import Arm, load_arm
 from .configuration import Layout
 from .spec import RobotSpec, load_spec
 
@@ -75,9 +77,9 @@ class _StepEvaluator:
         self._fun = Buffered(_step_function(layout, sigma, trocar_module))
         self.n, self.n_dof = len(sigma), layout.n_dof
 
-    def __call__(self, q: np.ndarray, u_t: float) -> StepKinematics:
+    def __call__(self, q: np.ndarray, u_t: float, *carrier: np.ndarray) -> StepKinematics:
         n, n_dof = self.n, self.n_dof
-        p, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = self._fun(q, u_t)
+        p, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = self._fun(q, u_t, *carrier)
         return StepKinematics(p.reshape(n, 3).copy(), jac.reshape(n_dof, n, 3).transpose(1, 2, 0).copy(),
                               tip.copy(), jac_tip.reshape(n_dof, 3).T.copy(), axis.copy(),
                               rot_t.reshape(3, 3).T.copy(), p_t.copy(), jac_t.reshape(n_dof, 3).T.copy(),
@@ -94,18 +96,24 @@ class Robot:
     def __init__(self, spec: RobotSpec):
         self.spec = spec
         self.n_modules: int = spec.modules
+        #: The carrier arm (None: the ideal pivot and insertion).
+        self.arm: Arm | None = None if spec.carrier is None else load_arm(spec.carrier)
         #: Where each coordinate of q is (the configuration's layout).
-        self.layout = layout = Layout(spec.modules)
+        self.layout = layout = Layout(spec.modules) if self.arm is None else Layout.on_arm(spec.modules, self.arm)
         self.n_dof: int = layout.n_dof
         self.radius: float = spec.radius
         self.rest_length: float = spec.rest_length
         self.max_length: float = spec.rest_length * (1.0 + spec.max_elongation)
         self.nominal_length: float = spec.rest_length * (1.0 + spec.nominal_elongation)
         self.max_bending: float = spec.max_bending
-        self.max_pivot: float = spec.pivot
         lower, upper = np.empty(layout.n_dof), np.empty(layout.n_dof)
-        lower[list(layout.pivot)], upper[list(layout.pivot)] = -spec.pivot, spec.pivot
-        lower[layout.insertion], upper[layout.insertion] = spec.insertion
+        if self.arm is None:
+            self.max_pivot: float = spec.pivot
+            lower[list(layout.pivot)], upper[list(layout.pivot)] = -spec.pivot, spec.pivot
+            lower[layout.insertion], upper[layout.insertion] = spec.insertion
+        else:  # the URDF's joint limits; the arm's joints tilt the shaft (no pivot)
+            self.max_pivot = 0.0
+            lower[layout.arm_joints], upper[layout.arm_joints] = self.arm.lower, self.arm.upper
         lower[layout.bending.ravel()], upper[layout.bending.ravel()] = -spec.max_bending, spec.max_bending
         lower[layout.lengths], upper[layout.lengths] = spec.rest_length, self.max_length
         #: Box limits of q (n_dof,). The bending limit |theta_m| <= max_bending and the tilt limit
@@ -123,6 +131,19 @@ class Robot:
     @property
     def name(self) -> str:
         return self.spec.name
+
+    @property
+    def max_insertion(self) -> float:
+        """The farthest the base of module 1 goes into the patient, m: the insertion's upper
+        bound, or on an arm the shaft's length (the flange stays outside)."""
+        return self.upper[self.layout.insertion] if self.arm is None else self.arm.shaft_length
+
+    def carrier_inputs(self, q: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The extra inputs of the compiled kinematics at q: none on the ideal carrier, the
+        arm's carrier vector (Arm.carrier_vector, from Pinocchio) on an arm."""
+        if self.arm is None:
+            return ()
+        return (self.arm.carrier_vector(q[:self.layout.n_carrier]),)
 
     # -- indices into q ---------------------------------------------------------------------
     @property
@@ -152,10 +173,14 @@ class Robot:
     # -- configurations ---------------------------------------------------------------------
     def initial_configuration(self) -> np.ndarray:
         """The paper's start: straight modules at nominal length, tip exactly at the trocar, body
-        outside (insertion = -M L_nominal), carrier along the trocar axis."""
+        outside (insertion = -M L_nominal), carrier along the trocar axis (an arm: found by
+        Arm.initial_joints from its home pose)."""
         q = np.zeros(self.n_dof)
         q[self.layout.lengths] = self.nominal_length
-        q[self.layout.insertion] = -self.n_modules * self.nominal_length
+        if self.arm is None:
+            q[self.layout.insertion] = -self.n_modules * self.nominal_length
+        else:
+            q[self.layout.arm_joints] = _initial_joints(self.arm, self.n_modules * self.nominal_length)
         return q
 
     def module_lengths(self, q) -> np.ndarray:
@@ -168,9 +193,10 @@ class Robot:
         return np.hypot(q[self._bending_idx[:, 0]], q[self._bending_idx[:, 1]])
 
     def pivot_angle(self, q) -> float:
-        """Tilt of the carrier axis from the trocar axis, |(pivot_x, pivot_y)|, rad."""
+        """Tilt of the carrier axis from the trocar axis, |(pivot_x, pivot_y)|, rad (0 on an arm,
+        whose joint limits are boxes)."""
         q = self.check_q(q)
-        return float(np.hypot(*q[list(self.layout.pivot)]))
+        return float(np.hypot(*q[list(self.layout.pivot)])) if self.arm is None else 0.0
 
     def within_limits(self, q, tol: float = 0.0) -> bool:
         """Whether q satisfies every hard limit (box, bending, tilt) within ``tol``."""
@@ -184,7 +210,7 @@ class Robot:
         """Position (m) of body index sigma: (3,) for a scalar sigma, (n, 3) for an array."""
         q = self.check_q(q)
         s, scalar = self._sigma(sigma)
-        p, _ = _mapped(self.layout, "point", s.size)(q, s[None, :])
+        p, _ = _mapped(self.layout, "point", s.size)(q, s[None, :], *self.carrier_inputs(q))
         p = np.asarray(p).T
         return p[0] if scalar else p
 
@@ -193,7 +219,7 @@ class Robot:
         of q: m/rad for angles, dimensionless for lengths)."""
         q = self.check_q(q)
         s, scalar = self._sigma(sigma)
-        _, jac = _mapped(self.layout, "point", s.size)(q, s[None, :])
+        _, jac = _mapped(self.layout, "point", s.size)(q, s[None, :], *self.carrier_inputs(q))
         jac = np.asarray(jac).reshape(3, s.size, self.n_dof).transpose(1, 0, 2)
         return jac[0] if scalar else jac
 
@@ -201,7 +227,7 @@ class Robot:
         """Both of the above for an array of sigma in one compiled call: ((n, 3), (n, 3, n_dof))."""
         q = self.check_q(q)
         s, _ = self._sigma(sigma)
-        p, jac = _mapped(self.layout, "point", s.size)(q, s[None, :])
+        p, jac = _mapped(self.layout, "point", s.size)(q, s[None, :], *self.carrier_inputs(q))
         return np.asarray(p).T, np.asarray(jac).reshape(3, s.size, self.n_dof).transpose(1, 0, 2)
 
     def step_kinematics(self, q, sigma, trocar_sigma: float = 0.0) -> StepKinematics:
@@ -224,7 +250,7 @@ class Robot:
         evaluator = cache.get(key)
         if evaluator is None:  # built once per body-point set and trocar module (~30 ms)
             evaluator = cache[key] = _StepEvaluator(self.layout, *key)
-        return evaluator(q, u)
+        return evaluator(q, u, *self.carrier_inputs(q))
 
     def fixed_points(self, q: np.ndarray, sigma: tuple[float, ...]) -> np.ndarray:
         """(n, 3) positions (m) of a fixed tuple of body indices, for loops that ask for the same
@@ -235,7 +261,7 @@ class Robot:
         evaluator = cache.get(key)
         if evaluator is None:
             evaluator = cache[key] = Buffered(_points_function(self.layout, sigma))
-        return evaluator(q)[0].reshape(len(sigma), 3).copy()
+        return evaluator(q, *self.carrier_inputs(q))[0].reshape(len(sigma), 3).copy()
 
     def frame(self, q, sigma: float) -> tuple[np.ndarray, np.ndarray]:
         """(R (3, 3), p (3,)) of the backbone frame at body index sigma; R[:, 2] is the tangent."""
@@ -243,14 +269,18 @@ class Robot:
         s, scalar = self._sigma(sigma)
         if not scalar:
             raise InputError(f"sigma must be a scalar for frame(), got shape {s.shape}")
-        rot, pos = self._fun["frame"](q, s[0])
+        rot, pos = self._fun["frame"](q, s[0], *self.carrier_inputs(q))
         return np.asarray(rot), np.asarray(pos).ravel()
 
     def carrier_axis(self, q) -> np.ndarray:
         """Unit vector (3,) of the carrier axis in the trocar frame: e_z rotated by the rotation
         vector w = (pivot_x, pivot_y, 0), which is (sinc|w| w_y, -sinc|w| w_x, cos|w|) (the third
-        column of the exponential map, in closed form: no compiled call needed)."""
-        wx, wy = self.check_q(q)[list(self.layout.pivot)]
+        column of the exponential map, in closed form: no compiled call needed). On an arm: the
+        flange's z axis, along which the shaft runs."""
+        q = self.check_q(q)
+        if self.arm is not None:
+            return self.arm.frames(q[self.layout.arm_joints]).R[:, 2].copy()
+        wx, wy = q[list(self.layout.pivot)]
         angle = float(np.hypot(wx, wy))
         sinc = np.sinc(angle / np.pi)  # sin(angle) / angle, 1 at 0
         return np.array([sinc * wy, -sinc * wx, np.cos(angle)])
@@ -268,7 +298,7 @@ class Robot:
         distance from the trocar is ``distance`` (m), clipped to [0, M]."""
         q = self.check_q(q)
         d = np.atleast_1d(np.asarray(distance, dtype=float))
-        edges = q[self.layout.insertion] + np.concatenate([[0.0], np.cumsum(q[self.layout.lengths])])
+        edges = self.layout.insertion_of(q) + np.concatenate([[0.0], np.cumsum(q[self.layout.lengths])])
         sigma = np.interp(d, edges, np.arange(self.n_modules + 1.0))
         return float(sigma[0]) if np.ndim(distance) == 0 else sigma
 
@@ -290,13 +320,22 @@ class Robot:
         sigma = np.concatenate(sig)
         points = self.point(q, sigma)
         s = self.distance_from_trocar(q, sigma)
-        insertion = q[self.layout.insertion]
+        insertion = self.layout.insertion_of(q)
         if insertion > 0:
             n = int(np.ceil(insertion / spacing))
             t = np.linspace(0.0, insertion, n + 1)[:-1]
-            points = np.vstack([t[:, None] * self.carrier_axis(q)[None, :], points])
+            axis = self.carrier_axis(q)[None, :]
+            # on an arm the shaft need not pass exactly through the port: from the base back
+            shaft = t[:, None] * axis if self.arm is None else points[0] + (t - insertion)[:, None] * axis
+            points = np.vstack([shaft, points])
             s = np.concatenate([t, s])
         return points, s
+
+
+@lru_cache(maxsize=16)
+def _initial_joints(arm: Arm, base_distance: float) -> np.ndarray:
+    # the search takes a few ms; a model is checked once when loaded (RobotSpec), so it succeeds
+    return arm.initial_joints(base_distance)
 
 
 def load_robot(name_or_path: str | Path | RobotSpec) -> Robot:

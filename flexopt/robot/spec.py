@@ -13,10 +13,14 @@ from typing import Any, Mapping
 from ..data import shipped_dir
 from ..errors import ConfigError
 from ..validation import check_keys, integer, read_yaml, real
+from .arm import CarrierSpec, load_arm
 
 REQUIRED = ("name", "modules", "rest_length", "radius", "max_elongation", "max_bending",
             "nominal_elongation", "insertion", "pivot")
-OPTIONAL = ("description",)
+OPTIONAL = ("description", "carrier")
+#: Fields of the ideal carrier, which a model with a carrier arm does not have (its joints move
+#: the shaft, within the URDF's limits).
+IDEAL_CARRIER_FIELDS = ("insertion", "pivot")
 #: Module counts a model file may have: the range the controllers are built and tested for
 #: (README, "Robot models"; one module has no body to control, more than 8 are untested).
 MODULES = (2, 8)
@@ -35,9 +39,11 @@ class RobotSpec:
         max_bending: largest bending angle |theta| of one module, rad.
         nominal_elongation: the desired length is L0 (1 + nominal_elongation) (paper §5: 40 %).
         insertion: (min, max) signed position of the base of module 1 along the carrier axis, m
-            (negative: outside the patient).
-        pivot: largest tilt of the carrier axis about the trocar point, rad.
+            (negative: outside the patient); None with a carrier arm.
+        pivot: largest tilt of the carrier axis about the trocar point, rad; None with an arm.
         description: free text.
+        carrier: the arm that holds the shaft (:class:`flexopt.robot.arm.CarrierSpec`), or None
+            for the ideal pivot and insertion.
     """
 
     name: str
@@ -47,23 +53,30 @@ class RobotSpec:
     max_elongation: float
     max_bending: float
     nominal_elongation: float
-    insertion: tuple[float, float]
-    pivot: float
+    insertion: tuple[float, float] | None
+    pivot: float | None
     description: str = ""
+    carrier: CarrierSpec | None = None
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], source: str = "<robot>") -> "RobotSpec":
-        """Validate a mapping of model fields; raise ConfigError naming source, field and value."""
-        check_keys(source, data, REQUIRED, OPTIONAL)
+    def from_dict(cls, data: Mapping[str, Any], source: str = "<robot>",
+                  relative_to: Path | None = None) -> "RobotSpec":
+        """Validate a mapping of model fields; raise ConfigError naming source, field and value
+        (a URDF path of ``carrier.arm`` is relative to ``relative_to``). A carrier arm that
+        cannot put the shaft on the trocar axis at the start is refused here."""
+        on_arm = isinstance(data, Mapping) and "carrier" in data
+        if on_arm:
+            for key in IDEAL_CARRIER_FIELDS:
+                if key in data:
+                    raise ConfigError(f"{source}: {key}: not a field of a model with a carrier arm (the arm's "
+                                      "joints move the shaft, within the URDF's limits)")
+        required = [k for k in REQUIRED if not (on_arm and k in IDEAL_CARRIER_FIELDS)]
+        check_keys(source, data, required, OPTIONAL)
         name = data["name"]
         if not isinstance(name, str) or not name:
             raise ConfigError(f"{source}: name must be a non-empty string, got {name!r}")
         max_elong = real(source, "max_elongation", data["max_elongation"], gt=0)
-        ins = data["insertion"]
-        if not isinstance(ins, (list, tuple)) or len(ins) != 2:
-            raise ConfigError(f"{source}: insertion must be a list [min, max] in m, got {ins!r}")
-        lo = real(source, "insertion[0]", ins[0])
-        hi = real(source, "insertion[1]", ins[1], gt=lo)
+        ins = None if on_arm else _range(source, data["insertion"])
         description = data.get("description", "")
         if not isinstance(description, str):
             raise ConfigError(f"{source}: description must be a string, got {description!r}")
@@ -76,13 +89,18 @@ class RobotSpec:
             max_bending=real(source, "max_bending", data["max_bending"], gt=0, le=2 * 3.141592653589793),
             nominal_elongation=real(source, "nominal_elongation", data["nominal_elongation"], ge=0,
                                     le=max_elong),
-            insertion=(lo, hi),
-            pivot=real(source, "pivot", data["pivot"], ge=0, lt=3.141592653589793 / 2),
+            insertion=ins,
+            pivot=None if on_arm else real(source, "pivot", data["pivot"], ge=0, lt=3.141592653589793 / 2),
             description=description,
+            carrier=CarrierSpec.from_dict(data["carrier"], source, relative_to) if on_arm else None,
         )
         # the paper's start (Robot.initial_configuration): tip at the trocar, body outside, so
         # the base sits at -M L_nominal, which the carrier must reach
         start = -spec.modules * spec.rest_length * (1 + spec.nominal_elongation)
+        if on_arm:
+            load_arm(spec.carrier, source).initial_joints(-start, source)
+            return spec
+        lo, hi = ins
         if start < lo - 1e-12:
             raise ConfigError(f"{source}: insertion[0] must be <= {start:.4g} m (the body, {spec.modules} modules "
                               f"at nominal length, starts outside the patient with its tip at the trocar), "
@@ -95,10 +113,23 @@ class RobotSpec:
     def to_dict(self) -> dict[str, Any]:
         """The model-file mapping of this spec (``from_dict(to_dict())`` is the identity)."""
         d = dataclasses.asdict(self)
-        d["insertion"] = list(self.insertion)
+        if self.carrier is None:
+            d["insertion"] = list(self.insertion)
+            del d["carrier"]
+        else:
+            d["carrier"] = self.carrier.to_dict()
+            del d["insertion"], d["pivot"]
         if not d["description"]:
             del d["description"]
         return d
+
+
+def _range(source: str, ins: Any) -> tuple[float, float]:
+    """The insertion range [min, max] (m) of the ideal carrier."""
+    if not isinstance(ins, (list, tuple)) or len(ins) != 2:
+        raise ConfigError(f"{source}: insertion must be a list [min, max] in m, got {ins!r}")
+    lo = real(source, "insertion[0]", ins[0])
+    return lo, real(source, "insertion[1]", ins[1], gt=lo)
 
 
 def models_dir() -> Path:
@@ -129,7 +160,7 @@ def resolve_model_path(name_or_path: str | Path, relative_to: Path | None = None
 def load_spec(name_or_path: str | Path, relative_to: Path | None = None) -> RobotSpec:
     """Load and validate a model file by shipped name or path."""
     path = resolve_model_path(name_or_path, relative_to)
-    return RobotSpec.from_dict(read_yaml(path), source=_display(path))
+    return RobotSpec.from_dict(read_yaml(path), source=_display(path), relative_to=path.parent)
 
 
 def _display(path: Path) -> str:

@@ -1,0 +1,313 @@
+"""A rigid arm that carries the soft robot: a URDF arm through Pinocchio (reference notes §11).
+
+The arm holds a rigid shaft along the z axis of its flange frame; the first module starts at the
+shaft's far end, ``shaft_length`` from the flange. Its joints are the carrier coordinates of q
+(:class:`flexopt.robot.configuration.Layout`). The pip wheel of Pinocchio has no CasADi
+bindings, so the arm is evaluated here, numerically, and enters the compiled soft-arm functions
+as one input vector (:meth:`Arm.carrier_vector`): flange pose and 6 x n Jacobian, plus the height
+and height Jacobian of the watched link points that must stay outside the patient.
+
+Frames: everything is returned in the trocar frame (origin at the port, z into the patient); the
+arm's base sits at ``base`` in it. Jacobians are Pinocchio's LOCAL_WORLD_ALIGNED ones: linear
+velocity of the frame's origin and angular velocity, both in trocar-frame axes (m/rad, 1).
+"""
+from __future__ import annotations
+
+import importlib.metadata
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..validation import check_keys, real, vector
+
+#: URDFs shipped by example-robot-data, by the name a model file gives (reference notes §11).
+ARMS = {
+    "panda": "panda_description/urdf/panda.urdf",
+    "ur3": "ur_description/urdf/ur3_robot.urdf",
+    "ur5": "ur_description/urdf/ur5_robot.urdf",
+    "ur10": "ur_description/urdf/ur10_robot.urdf",
+    "xarm7": "xarm_description/urdf/xarm7.urdf",
+    "kinova": "kinova_description/robots/kinova.urdf",
+    "z1": "z1_description/urdf/z1.urdf",
+}
+#: Joint origins at the end of the chain watched by the outside-the-patient rule, besides the
+#: flange: the wrist (the last three joints), the part of the arm that comes near the port.
+WATCHED_JOINTS = 3
+#: The initial pose is searched to this residual (m, and rad on the shaft direction).
+IK_TOLERANCE = 1e-10
+
+
+def urdf_root() -> Path:
+    """The robots folder of the installed example-robot-data (URDFs only, no Python loaders: the
+    loaders package pins an older release; the files are found through the distribution)."""
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        raise ConfigError("example-robot-data is not installed (pip install example-robot-data)") from None
+    return Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
+
+
+def _rotation(rpy: np.ndarray) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll), the URDF convention (rad)."""
+    import pinocchio as pin
+
+    return np.asarray(pin.rpy.rpyToMatrix(*rpy))
+
+
+@dataclass(frozen=True)
+class CarrierSpec:
+    """The ``carrier:`` section of a model file (SI units).
+
+    arm: a name of :data:`ARMS` or a path to a URDF (resolved; relative paths from the model file).
+    flange: the frame that holds the shaft; the shaft runs along its z axis.
+    base_position (m), base_rotation (roll, pitch, yaw; rad): the arm's base in the trocar frame.
+    shaft_length: rigid shaft from the flange to the first module, m.
+    home: joint angles (rad) to start the initial-pose search from; None = the middle of the limits.
+    """
+
+    arm: str
+    flange: str
+    base_position: tuple[float, float, float]
+    base_rotation: tuple[float, float, float]
+    shaft_length: float
+    home: tuple[float, ...] | None = None
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str, relative_to: Path | None = None) -> "CarrierSpec":
+        """Validate the mapping; ConfigError naming ``source`` and the field (``carrier.x``)."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{source}: carrier must be a mapping (arm, flange, base, shaft_length), got {data!r}")
+        check_keys(source, data, ("arm", "flange", "base", "shaft_length"), ("home",), prefix="carrier.")
+        arm, flange = data["arm"], data["flange"]
+        if not isinstance(arm, str) or not arm:
+            raise ConfigError(f"{source}: carrier.arm must be one of {', '.join(ARMS)} or a path to a URDF, got {arm!r}")
+        if arm not in ARMS:
+            path = Path(arm)
+            if not path.is_absolute() and relative_to is not None:
+                path = relative_to / path
+            if not path.is_file():
+                raise ConfigError(f"{source}: carrier.arm {arm!r} is neither a shipped arm ({', '.join(ARMS)}) "
+                                  "nor a URDF file")
+            arm = str(path.resolve())
+        if not isinstance(flange, str) or not flange:
+            raise ConfigError(f"{source}: carrier.flange must be a frame name, got {flange!r}")
+        base = data["base"]
+        if not isinstance(base, Mapping):
+            raise ConfigError(f"{source}: carrier.base must be a mapping {{position, rotation}}, got {base!r}")
+        check_keys(source, base, ("position", "rotation"), (), prefix="carrier.base.")
+        home = data.get("home")
+        return cls(arm, flange, tuple(vector(source, "carrier.base.position", base["position"], 3).tolist()),
+                   tuple(vector(source, "carrier.base.rotation", base["rotation"], 3).tolist()),
+                   real(source, "carrier.shaft_length", data["shaft_length"], gt=0),
+                   None if home is None else tuple(float(v) for v in _home(source, home)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The model-file mapping (``from_dict(to_dict())`` is the identity)."""
+        out = {"arm": self.arm, "flange": self.flange,
+               "base": {"position": list(self.base_position), "rotation": list(self.base_rotation)},
+               "shaft_length": self.shaft_length}
+        if self.home is not None:
+            out["home"] = list(self.home)
+        return out
+
+    @property
+    def urdf(self) -> Path:
+        """The URDF file of the arm."""
+        return urdf_root() / ARMS[self.arm] if self.arm in ARMS else Path(self.arm)
+
+
+def _home(source: str, home: Any) -> list[float]:
+    if not isinstance(home, (list, tuple)) or not home:
+        raise ConfigError(f"{source}: carrier.home must be a list of joint angles in rad, got {home!r}")
+    return [real(source, f"carrier.home[{i}]", v) for i, v in enumerate(home)]
+
+
+@dataclass(frozen=True)
+class ArmFrames:
+    """The arm at one q (trocar frame): flange rotation R (3, 3) and origin p (3,) m, its Jacobian
+    J (6, n) (linear rows first), the watched points' heights z (k,) m (positive = inside the
+    patient) and their Jacobians Jz (k, n)."""
+
+    R: np.ndarray
+    p: np.ndarray
+    J: np.ndarray
+    z: np.ndarray
+    Jz: np.ndarray
+
+
+class Arm:
+    """The Pinocchio model of a carrier arm, reduced to the joints that move its flange.
+
+    Equal (and hashed) by its spec: the compiled functions of a layout are cached by it."""
+
+    def __init__(self, spec: CarrierSpec, source: str = "<robot>"):
+        import pinocchio as pin
+
+        self.spec = spec
+        try:
+            full = pin.buildModelFromUrdf(str(spec.urdf))
+        except (RuntimeError, ValueError) as exc:
+            raise ConfigError(f"{source}: carrier.arm {spec.arm!r}: cannot read the URDF {spec.urdf} "
+                              f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        if not full.existFrame(spec.flange):
+            frames = sorted({f.name for f in full.frames if f.name != "universe"})
+            raise ConfigError(f"{source}: carrier.flange {spec.flange!r} is not a frame of the arm "
+                              f"{spec.arm!r}; frames: {', '.join(frames)}")
+        # lock every joint that does not move the flange (the panda's fingers): they are not
+        # carrier coordinates
+        chain = set(full.supports[full.frames[full.getFrameId(spec.flange)].parentJoint])
+        locked = [j for j in range(1, full.njoints) if j not in chain]
+        self.model = pin.buildReducedModel(full, locked, pin.neutral(full)) if locked else full
+        if self.model.nq != self.model.nv:
+            raise ConfigError(f"{source}: carrier.arm {spec.arm!r}: only revolute and prismatic joints are "
+                              "supported (a joint with nq != nv)")
+        self.data = self.model.createData()
+        self.n_joints: int = self.model.nq
+        self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
+        self.flange_id = self.model.getFrameId(spec.flange)
+        self.watched_joints = tuple(range(max(1, self.model.njoints - WATCHED_JOINTS), self.model.njoints))
+        #: Position limits (rad or m) and velocity limits (rad/s or m/s) of the URDF.
+        self.lower = np.asarray(self.model.lowerPositionLimit, float).copy()
+        self.upper = np.asarray(self.model.upperPositionLimit, float).copy()
+        self.velocity = np.asarray(self.model.velocityLimit, float).copy()
+        if spec.home is not None and len(spec.home) != self.n_joints:
+            raise ConfigError(f"{source}: carrier.home must have {self.n_joints} joint angles (the joints of "
+                              f"{spec.arm!r} up to {spec.flange}), got {len(spec.home)}")
+        self.base_rotation = _rotation(np.asarray(spec.base_rotation))
+        self.base_position = np.asarray(spec.base_position, float)
+        self.shaft_length: float = spec.shaft_length
+        self._last: tuple[bytes, ArmFrames] | None = None
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Arm) and other.spec == self.spec
+
+    def __hash__(self) -> int:
+        return hash(self.spec)
+
+    def __repr__(self) -> str:
+        return f"Arm({self.spec.arm!r}, flange={self.spec.flange!r}, joints={self.n_joints})"
+
+    @property
+    def base(self) -> np.ndarray:
+        """(4, 4) homogeneous transform of the arm's base in the trocar frame."""
+        out = np.eye(4)
+        out[:3, :3], out[:3, 3] = self.base_rotation, self.base_position
+        return out
+
+    @property
+    def n_watched(self) -> int:
+        """Number of watched points (the wrist's joint origins and the flange)."""
+        return len(self.watched_joints) + 1
+
+    @property
+    def carrier_size(self) -> int:
+        """Length of :meth:`carrier_vector`."""
+        return 12 + 6 * self.n_joints + self.n_watched * (1 + self.n_joints)
+
+    def frames(self, q_arm: np.ndarray) -> ArmFrames:
+        """The arm at joint values q_arm (n,): one Pinocchio pass (about 2 us), the last one kept
+        (a step asks for the same q several times)."""
+        import pinocchio as pin
+
+        key = q_arm.tobytes()
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        model, data, rb, pb = self.model, self.data, self.base_rotation, self.base_position
+        q = np.ascontiguousarray(q_arm, float)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        place = data.oMf[self.flange_id]
+        jac = pin.getFrameJacobian(model, data, self.flange_id, pin.LOCAL_WORLD_ALIGNED)
+        J = np.empty_like(jac)
+        J[:3], J[3:] = rb @ jac[:3], rb @ jac[3:]
+        p = rb @ place.translation + pb
+        n_w = len(self.watched_joints)
+        z, Jz = np.empty(n_w + 1), np.empty((n_w + 1, self.n_joints))
+        for i, j in enumerate(self.watched_joints):  # only the height (the trocar frame's z) matters
+            z[i] = rb[2] @ data.oMi[j].translation + pb[2]
+            Jz[i] = rb[2] @ pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)[:3]
+        z[n_w], Jz[n_w] = p[2], J[2]
+        out = ArmFrames(rb @ place.rotation, p, J, z, Jz)
+        self._last = (key, out)
+        return out
+
+    def skeleton(self, q_arm: np.ndarray) -> np.ndarray:
+        """(n + 3, 3) points (m) of the arm drawn as a skeleton: the base, every joint origin, the
+        flange and the end of the shaft (the base of module 1)."""
+        import pinocchio as pin
+
+        pin.forwardKinematics(self.model, self.data, np.ascontiguousarray(q_arm, float))
+        pin.updateFramePlacements(self.model, self.data)
+        place = self.data.oMf[self.flange_id]
+        local = [np.zeros(3)] + [self.data.oMi[j].translation for j in range(1, self.model.njoints)]
+        local += [place.translation, place.translation + self.shaft_length * place.rotation[:, 2]]
+        return np.array(local) @ self.base_rotation.T + self.base_position
+
+    def carrier_vector(self, q_arm: np.ndarray) -> np.ndarray:
+        """The arm's input of the compiled functions (:func:`flexopt.robot.pcc.unpack_carrier`
+        reads it): [R (9, column-major), p (3), J (6 n, column-major), z (k), Jz (k n, column-major)]."""
+        f = self.frames(q_arm)
+        return np.concatenate([f.R.ravel(order="F"), f.p, f.J.ravel(order="F"), f.z, f.Jz.ravel(order="F")])
+
+    def insertion(self, q_arm: np.ndarray) -> float:
+        """Signed position of the base of module 1 along the shaft from the trocar's plane of the
+        shaft, (p_flange + shaft_length z) . z, m: the ideal carrier's ``insertion`` (negative
+        while the base is outside)."""
+        f = self.frames(q_arm)
+        return float(f.p @ f.R[:, 2] + self.shaft_length)
+
+    def rcm_error(self, q_arm: np.ndarray) -> float:
+        """Distance (m) of the trocar point from the shaft's line."""
+        f = self.frames(q_arm)
+        z = f.R[:, 2]
+        return float(np.linalg.norm(f.p - (f.p @ z) * z))
+
+    def initial_joints(self, base_distance: float, source: str = "<robot>") -> np.ndarray:
+        """Joint values that put the shaft on the trocar axis (z) with the base of module 1 at
+        -``base_distance`` on it (m): the pose of the paper's start (body outside, tip at the port).
+        Damped least squares from ``home`` within the joint limits; ConfigError naming ``source``
+        and the arm when it does not reach the pose."""
+        target = np.array([0.0, 0.0, -(base_distance + self.shaft_length)])
+        inner = self.lower + 1e-3 * (self.upper - self.lower), self.upper - 1e-3 * (self.upper - self.lower)
+        q = (np.asarray(self.spec.home, float) if self.spec.home is not None
+             else 0.5 * (self.lower + self.upper))
+        q = np.clip(q, *inner)
+        err = np.inf
+        for _ in range(200):
+            f = self.frames(q)
+            z = f.R[:, 2]
+            # position of the flange and the shaft direction: z x e_z is the rotation that turns
+            # the shaft onto the axis (its components normal to z; about z the pose is free)
+            normals = f.R[:, :2]
+            residual = np.concatenate([target - f.p, normals.T @ np.cross(z, [0.0, 0.0, 1.0])])
+            jac = np.vstack([f.J[:3], normals.T @ f.J[3:]])
+            err = float(np.linalg.norm(residual))
+            if err < IK_TOLERANCE:
+                break
+            damping = 1e-6 + min(err, 1.0) * 1e-2
+            step = jac.T @ np.linalg.solve(jac @ jac.T + damping * np.eye(5), residual)
+            q = np.clip(q + step, *inner)
+        outside = self.frames(q).z
+        if err >= 1e-9:
+            raise ConfigError(f"{source}: carrier arm {self.spec.arm!r} cannot reach the port: no pose within its "
+                              f"joint limits puts the shaft on the trocar axis with the flange at "
+                              f"{target.tolist()} m (closest: {err * 1e3:.1f} mm off)")
+        if outside.max() > 0:
+            raise ConfigError(f"{source}: carrier arm {self.spec.arm!r}: at the initial pose a link point is "
+                              f"{outside.max() * 1e3:.1f} mm inside the patient (z > 0); move carrier.base")
+        return q
+
+
+_ARMS: dict[CarrierSpec, Arm] = {}
+
+
+def load_arm(spec: CarrierSpec, source: str = "<robot>") -> Arm:
+    """The arm of ``spec``, built once per process (~1 ms; a Robot and its spec's check share it);
+    ConfigError naming ``source`` when the URDF or the flange is wrong."""
+    arm = _ARMS.get(spec)
+    if arm is None:
+        arm = _ARMS[spec] = Arm(spec, source)
+    return arm
