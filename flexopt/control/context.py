@@ -20,6 +20,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from ..robot import pcc
 from ..robot.configuration import Layout
 
 
@@ -79,6 +80,25 @@ class StepContext:
     def axis(self) -> ca.SX:
         """(3,) unit carrier axis."""
         return self.input("axis", 3)
+
+    # -- the carrier arm (numbers from Pinocchio: flexopt.robot.arm) -----------------------
+    @cached_property
+    def arm(self) -> pcc.CarrierSymbols:
+        """The arm's flange pose and Jacobian and its watched points (pcc.CarrierSymbols); only
+        on an arm carrier (the input ``carrier``)."""
+        assert self.layout.arm is not None, "the ideal carrier has no arm"
+        return pcc.unpack_carrier(self.input("carrier", self.layout.arm.carrier_size), self.layout)
+
+    def distance_row(self, sigma) -> list:
+        """d distance(sigma) / dq (Layout.distance_row); on an arm its insertion row is
+        d ((p_flange + shaft z) . z) / dq = z' J_v + (z x p_base)' J_w (z the shaft axis)."""
+        if self.layout.arm is None:
+            return self.layout.distance_row(sigma)
+        arm = self.arm
+        z = arm.R[:, 2]
+        base = arm.p + self.layout.arm.shaft_length * z
+        row = z.T @ arm.J[:3, :] + ca.cross(z, base).T @ arm.J[3:, :]
+        return self.layout.distance_row(sigma, [row[j] for j in range(self.layout.n_carrier)])
 
     # -- per-step numbers ------------------------------------------------------------------
     @property

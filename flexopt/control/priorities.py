@@ -4,8 +4,10 @@ what gives way, in which order, when the hard level is infeasible.
 Read top to bottom, this is the controller (paper §5.1 with our QP, reference notes §5, §8):
 
 - HARD: the tip task (the surgeon's command, exact), the trocar (the body at the port stays on
-  it), the step bounds (box and rates of every coordinate), the tilt and bending polygons, the
-  learned tube (each row with a penalised slack: SLACKED), and every user limit.
+  it; on an arm, while no soft body crosses the port, the shaft's line through the port), the
+  step bounds (box and rates of every coordinate: an arm's URDF position and velocity limits),
+  the tilt and bending polygons, the arm's links outside the patient, the learned tube (each row
+  with a penalised slack: SLACKED), and every user limit.
 - SOFT: least squares in the null space of the hard level, weights named by the settings they
   come from (a number is a fixed weight). Rows are in metres; the QP divides them by L0^2.
 - FALLBACK: the attempts in order; the first that the solver answers is the step. Each names
@@ -20,7 +22,7 @@ from dataclasses import dataclass
 
 #: Hard equalities (tasks met exactly) and hard inequalities (limits), by name.
 HARD_EQUALITIES = ("tip", "trocar")
-HARD_LIMITS = ("bounds", "tilt", "bending", "tube", "user")
+HARD_LIMITS = ("bounds", "tilt", "bending", "outside", "tube", "user")
 #: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic).
 SLACKED = {"tube": "tube_weight"}
 #: Soft tasks and their weights (a setting's name, or a number), in the order they are stacked.

@@ -33,7 +33,7 @@ from ..robot.configuration import Layout
 from ..robot.robot import StepKinematics
 from . import priorities
 from .context import Outputs, StepContext, row_major
-from .limits import BendingLimit, StepBounds, TiltLimit, TubeLimit, rate_bounds
+from .limits import BendingLimit, OutsideLimit, StepBounds, TiltLimit, TubeLimit, rate_bounds
 from .reference import GMR_REG, LearnedPath, model_function
 from .settings import ControllerSettings
 from .targets import BodyTargets
@@ -48,13 +48,16 @@ def kinematics_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Function
     """Points, Jacobians and tangents at the body indices sigma, the tip, the carrier axis, and at
     the body index sigma_t (an input) the frame, position and Jacobian. Outputs row-major, named
     as StepContext reads them: P (N, 3), J (3N, n_dof), tip, J_tip (3, n_dof), axis, tangent
-    (N, 3), p_t, R_t (3, 3), J_t (3, n_dof)."""
+    (N, 3), p_t, R_t (3, 3), J_t (3, n_dof). On an arm the input ``carrier`` follows, and
+    sigma_t < 0 means the shaft's point nearest the trocar (pcc.build_step_function)."""
     q, sigma_t = ca.SX.sym("q", layout.n_dof), ca.SX.sym("sigma_t")
-    points, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = pcc.build_step_function(layout, sigma, None)(q, sigma_t)
+    extra = pcc.carrier_input(layout)
+    points, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = pcc.build_step_function(layout, sigma, None)(
+        q, sigma_t, *extra)
     outputs = {"P": points, "J": row_major(jac), "tip": tip, "J_tip": row_major(jac_tip), "axis": axis,
                "tangent": tangent, "p_t": p_t, "R_t": row_major(rot_t), "J_t": row_major(jac_t)}
-    return ca.Function("flexopt_kinematics", [q, sigma_t], [ca.densify(v) for v in outputs.values()],
-                       ["q", "sigma_t"], list(outputs))
+    return ca.Function("flexopt_kinematics", [q, sigma_t, *extra], [ca.densify(v) for v in outputs.values()],
+                       ["q", "sigma_t"] + ["carrier"] * len(extra), list(outputs))
 
 
 #: The built-in tasks and limits of the step (the priorities place them).
@@ -64,7 +67,7 @@ TASKS = (TipTask(), TrocarTask(), BodyTrackingTask(), FollowTheLeaderTask(), Mod
 
 def limits_of(sides: int) -> tuple:
     """The built-in limits, polygons with ``sides`` sides."""
-    return (TiltLimit(sides), BendingLimit(sides), TubeLimit())
+    return (TiltLimit(sides), BendingLimit(sides), OutsideLimit(), TubeLimit())
 
 
 @dataclass(frozen=True)
@@ -163,8 +166,8 @@ class StepNumbers:
     """Everything one evaluation gives (copies): the kinematics, the named outputs of the tasks
     function in numpy shapes (``rows``: e.g. rows["tip.A"], rows["bending.G"]), the body targets
     (None when the step was evaluated without the learned reference: then the rows that depend on
-    it are stale, the others hold), and whether a soft body crosses the port (else the trocar rows
-    do not apply)."""
+    it are stale, the others hold), and whether the trocar rows apply: a soft body crosses the port
+    (on an arm: always, on the body there or else on the shaft's line)."""
 
     kinematics: StepKinematics
     rows: Outputs
@@ -197,11 +200,16 @@ class CompiledStep:
         self._delta = np.zeros(len(self.sigma))
         bind = {name: kin.output(name) for name in kin.names_out if name in fun.name_in()}
         bind.update(shared, q=kin.arg("q"), sigma_t=kin.arg("sigma_t"), delta=self._delta)
+        self._carrier = None
+        if layout.arm is not None:  # the arm's numbers (Pinocchio), shared by both functions
+            self._carrier = bind["carrier"] = kin.arg("carrier")
         self._tasks = Buffered(fun, args=bind)
         self._shared = shared
         values = dict(radius=robot.radius, nominal_length=nominal_length, length_scale=robot.rest_length,
                       max_pivot=robot.max_pivot, max_bending=robot.max_bending, lower=robot.lower,
                       upper=robot.upper, **{name: getattr(settings, name) for name in self.SETTINGS_PARAMS})
+        if robot.arm is not None:
+            values["arm_lever"] = robot.arm.shaft_length + layout.n_modules * nominal_length
         for name in self._tasks.names_in:
             if name in values:
                 self._tasks.arg(name)[:] = values[name]
@@ -228,7 +236,7 @@ class CompiledStep:
         components can need on this robot, so that no compilation happens inside a control loop
         (a new size otherwise compiles, about a second, at the step that first needs it)."""
         robot = self.robot
-        longest = max(robot.upper[self.layout.insertion], 0.0) + robot.n_modules * robot.max_length
+        longest = max(robot.max_insertion, 0.0) + robot.n_modules * robot.max_length
         k_max, t_max = capacities(max_components, max(2, int(np.ceil(longest / self.ds)) + 1))
         k = 8
         while k <= k_max:  # the capacities: 8, 16, ... (capacities())
@@ -254,8 +262,13 @@ class CompiledStep:
         kin = self._kin
         kin.args[0][:] = q
         sigma_t = self.layout.trocar_sigma(q)
-        self._crossing = sigma_t is not None
-        kin.args[1][0] = 0.0 if sigma_t is None else sigma_t
+        if self._carrier is None:
+            self._crossing = sigma_t is not None
+            kin.args[1][0] = 0.0 if sigma_t is None else sigma_t
+        else:  # the port's rows hold always: on the body crossing it, else on the shaft's line
+            self._crossing = True
+            self._carrier[:] = self.robot.carrier_inputs(q)[0]
+            kin.args[1][0] = -1.0 if sigma_t is None else sigma_t
         kin.evaluate()
         if not reference:
             return None, n_grid, active, tip_distance

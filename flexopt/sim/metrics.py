@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ..robot.arm import load_arm
 from .history import pack_history
 from .simulator import RunRecord
 
@@ -63,6 +64,49 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
     }
 
 
+def arm_arrays(record: RunRecord) -> dict[str, np.ndarray]:
+    """The arm's part of trajectory.npz (none without one): arm_q (T, n) rad, arm_joint_names,
+    arm_base (4, 4) (the arm's base in the trocar frame, m), arm_model (the name or path given),
+    flange_frame, shaft_length (m), and arm_skeleton (T, n + 3, 3) m (Arm.skeleton) for drawing."""
+    spec = record.problem.robot
+    if spec.carrier is None:
+        return {}
+    arm = load_arm(spec.carrier)
+    arm_q = record.arrays["q"][:, :arm.n_joints]
+    return {"arm_q": arm_q, "arm_joint_names": np.array(arm.joint_names), "arm_base": arm.base,
+            "arm_model": np.array(spec.carrier.arm), "flange_frame": np.array(spec.carrier.flange),
+            "shaft_length": np.array(arm.shaft_length),
+            "arm_skeleton": np.array([arm.skeleton(q) for q in arm_q]).reshape(len(arm_q), -1, 3)}
+
+
+def arm_figures(record: RunRecord) -> dict[str, Any] | None:
+    """How the arm did (None without one): the smallest margin of any joint to its URDF position
+    limits (rad) and to its velocity limit (rad/s, from the steps of q), with the joints', and the
+    largest distance of the shaft's line from the port (m) over the steps at which the shaft
+    crosses the port (the base inside, the flange outside)."""
+    spec = record.problem.robot
+    if spec.carrier is None:
+        return None
+    arm = load_arm(spec.carrier)
+    a = record.arrays
+    arm_q = a["q"][:, :arm.n_joints]
+    position = np.minimum(arm_q - arm.lower, arm.upper - arm_q).min(axis=0)
+    before = np.vstack([_start(record, arm)[None, :], arm_q[:-1]])  # each step's starting joints
+    velocity = (arm.velocity - np.abs(arm_q - before) / record.problem.dt).min(axis=0)
+    rcm = [arm.rcm_error(q) for q in arm_q if 0 < arm.insertion(q) < arm.shaft_length]
+    return {"joint_names": list(arm.joint_names), "position_margin": position.tolist(),
+            "velocity_margin": velocity.tolist(), "min_position_margin": float(position.min()),
+            "min_velocity_margin": float(velocity.min()), "shaft_crossing_steps": len(rcm),
+            "rcm_error_max": float(max(rcm)) if rcm else None}
+
+
+def _start(record: RunRecord, arm) -> np.ndarray:
+    """The arm's joints at the run's start (the robot's initial configuration)."""
+    from ..robot import Robot
+
+    return Robot(record.problem.robot).initial_configuration()[:arm.n_joints]
+
+
 def run_metrics(record: RunRecord) -> dict[str, Any]:
     """metrics.json of a run: the figures over the whole run and per phase."""
     a = record.arrays
@@ -73,6 +117,9 @@ def run_metrics(record: RunRecord) -> dict[str, Any]:
     out.update(figures(a, rest, top, np.ones(len(a["t"]), bool)))
     out["retraction"] = record.retraction or {"done": False, "success": False, "min_clearance": None}
     out["phases"] = {name: figures(a, rest, top, a["phase"] == i) for i, name in enumerate(record.phase_names)}
+    arm = arm_figures(record)
+    if arm is not None:
+        out["arm"] = arm
     return out
 
 
@@ -92,7 +139,7 @@ def write_run(record: RunRecord, out_dir: str | Path) -> dict[str, Any]:
         status=a["status"], obstacles=np.array(json.dumps([o.to_dict() for o in record.problem.obstacles])),
         robot=np.array(json.dumps(record.problem.robot.to_dict())),
         settings=np.array(json.dumps(record.settings.to_dict())),
-        **record.final_mixture, **pack_history(record.mixture_history))
+        **record.final_mixture, **pack_history(record.mixture_history), **arm_arrays(record))
     metrics = run_metrics(record)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics

@@ -33,8 +33,9 @@ def _sample_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Function:
     one compiled call instead of two (one of them through CasADi's slow generic call path)."""
     q = ca.SX.sym("q", layout.n_dof)
     s = ca.SX.sym("sigma")
-    points = pcc.build_points_function(layout, sigma)(q)
-    return ca.Function("samples", [q, s], [points, pcc.frame_expr(q, s, layout)[1]])
+    extra = pcc.carrier_input(layout)  # an arm's flange (Arm.carrier_vector)
+    points = pcc.build_points_function(layout, sigma)(q, *extra)
+    return ca.Function("samples", [q, s, *extra], [points, pcc.frame_expr(q, s, layout, *extra)[1]])
 
 
 class BackboneSampler:
@@ -48,7 +49,7 @@ class BackboneSampler:
         self.robot = robot
         spacing = robot.radius / 2
         self.layout = layout = robot.layout
-        ins_max = max(robot.upper[layout.insertion], 0.0)
+        ins_max = max(robot.max_insertion, 0.0)
         self.n_shaft = int(np.ceil((ins_max + robot.rest_length) / spacing)) + 1
         self.n_module = int(np.ceil(robot.max_length / spacing))
         m = robot.n_modules
@@ -68,27 +69,36 @@ class BackboneSampler:
     def __call__(self, q: np.ndarray) -> "BodySample":
         """The body at q, a finite (n_dof,) configuration within the limits (not checked)."""
         robot, n, n_shaft = self.robot, len(self.sigma), self.n_shaft
-        insertion = q[self.layout.insertion]
+        insertion = self.layout.insertion_of(q)
         lengths = q[self._lengths]
         crossing = insertion < 0 < insertion + lengths.sum()
         # the port's body index, as Robot.sigma_at_distance(q, 0.0)
         port_sigma = float(np.interp(0.0, insertion + np.concatenate([[0.0], np.cumsum(lengths)]),
                                      self._module_ends)) if crossing else 0.0
-        pts, port = self._samples(q, port_sigma)
+        carrier = robot.carrier_inputs(q)
+        pts, port = self._samples(q, port_sigma, *carrier)
         pts = pts.reshape(-1, 3)
         s_fixed = insertion + self._fraction @ lengths
         # np.linspace(start, insertion, n_shaft + 1)[:-1], by its own arithmetic
         start = min(0.0, insertion) - robot.rest_length
         s_shaft = self._shaft_steps * ((insertion - start) / n_shaft) + start
         points = np.empty((self.size, 3))
-        np.multiply(s_shaft[:, None], _carrier_axis(*q[list(self.layout.pivot)]), out=points[:n_shaft])
+        if robot.arm is None:
+            np.multiply(s_shaft[:, None], _carrier_axis(*q[list(self.layout.pivot)]), out=points[:n_shaft])
+        else:  # the shaft's line from the base back: it passes through the port only as closely as the RCM holds
+            axis = robot.carrier_axis(q)
+            np.multiply((s_shaft - insertion)[:, None], axis, out=points[:n_shaft])
+            points[:n_shaft] += pts[0]
         points[n_shaft:] = pts[:n]
         s = np.concatenate([s_shaft, s_fixed[:n]])
         first = int(np.searchsorted(s, 0.0))  # s increases along the body: s >= 0 from here on
         if crossing:
             trocar_error = math.sqrt(port.dot(port))  # np.linalg.norm's own formula
-        else:  # the rigid shaft crosses the port at the trocar point, or nothing does
+        elif robot.arm is None:  # the rigid shaft crosses the port at the trocar point, or nothing does
             port, trocar_error = _ORIGIN, 0.0
+        else:  # the shaft's line at the port: the remote centre of motion's error
+            port = pts[0] - insertion * axis
+            trocar_error = math.sqrt(port.dot(port))
         if 0 < first < len(s) and s[first] > 0:  # start exactly at the port crossing
             inside = np.empty((len(s) - first + 1, 3))
             inside[0] = port
@@ -116,7 +126,8 @@ class BodySample:
     """One configuration's body: backbone (S, 3) m and s (S,) m (signed distance from the trocar),
     the part inside the patient (from the port), base/middle/tip points (3, 3) m and which are
     inside, and the trocar error: distance of the body at distance 0 from the port, m (0 when the
-    rigid shaft crosses the port or the body has not entered)."""
+    rigid shaft crosses the port or the body has not entered; on an arm, then the distance of the
+    shaft's line from the port)."""
 
     points: np.ndarray
     s: np.ndarray

@@ -7,19 +7,22 @@ import math
 import numpy as np
 
 from ...robot import Robot
+from .arm import OutsideLimit
 from .base import Limit, UserLimit, limit_name
 from .bounds import StepBounds, rate_bounds
 from .polygon import BendingLimit, TiltLimit
 from .tube import TubeLimit
 
-__all__ = ["BendingLimit", "Limit", "StepBounds", "TiltLimit", "TubeLimit", "UserLimit",
+__all__ = ["BendingLimit", "Limit", "OutsideLimit", "StepBounds", "TiltLimit", "TubeLimit", "UserLimit",
            "active_limits", "limit_name", "limit_violation", "project_to_limits", "rate_bounds"]
 
 
 def _circles(robot: Robot):
-    """(index pair, radius) of every round limit: the tilt, then each module's bending."""
+    """(index pair, radius) of every round limit: the tilt (none on an arm), then each module's
+    bending."""
     layout = robot.layout
-    return [(layout.pivot, robot.max_pivot)] + [(tuple(p), robot.max_bending) for p in layout.bending]
+    tilt = [(layout.pivot, robot.max_pivot)] if layout.pivot else []
+    return tilt + [(tuple(p), robot.max_bending) for p in layout.bending]
 
 
 def limit_violation(robot: Robot, q: np.ndarray) -> float:
@@ -27,7 +30,7 @@ def limit_violation(robot: Robot, q: np.ndarray) -> float:
     layout = robot.layout
     box = max(float((robot.lower - q).max()), float((q - robot.upper).max()))
     bend = float(np.hypot(q[layout.bending[:, 0]], q[layout.bending[:, 1]]).max()) - robot.max_bending
-    tilt = math.hypot(*q[list(layout.pivot)]) - robot.max_pivot
+    tilt = math.hypot(*q[list(layout.pivot)]) - robot.max_pivot if layout.pivot else 0.0
     return max(box, bend, tilt, 0.0)
 
 

@@ -29,7 +29,8 @@ def _polygon(ctx, index: tuple[int, int], radius, sides: int) -> tuple[list, lis
 
 
 class TiltLimit(Limit):
-    """The carrier tilt about the port stays within the robot's ``pivot`` (rad)."""
+    """The carrier tilt about the port stays within the robot's ``pivot`` (rad). No rows on an
+    arm: its joints tilt the shaft, within their own limits (the step bounds)."""
 
     name = "tilt"
 
@@ -37,6 +38,8 @@ class TiltLimit(Limit):
         self.sides = sides
 
     def rows(self, ctx):
+        if not ctx.layout.pivot:
+            return ca.SX(0, ctx.n_dof), ca.SX(0, 1)
         rows, rhs = _polygon(ctx, ctx.layout.pivot, ctx.param("max_pivot"), self.sides)
         return ca.vertcat(*rows), ca.vertcat(*rhs)
 

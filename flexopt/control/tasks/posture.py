@@ -22,12 +22,16 @@ class ModuleLengthTask(Task):
 
 
 class DampingTask(Task):
-    """D dq ~ 0 with D = L0 on angles and 1 on lengths: the step measured in metres."""
+    """D dq ~ 0 with D = L0 on angles and 1 on lengths: the step measured in metres. An arm's
+    joint swings the shaft and the whole body behind it: D = ``arm_lever`` there (the shaft plus
+    the body at nominal length, m), or the redundant arm (7 joints for a shaft that needs 4)
+    would move through its self-motions at full speed for a negligible cost."""
 
     name = "damping"
 
     def rows(self, ctx):
         scale = ca.SX.ones(ctx.n_dof)
+        arm = set(range(ctx.layout.arm_joints.stop))
         for j in ctx.layout.angles:
-            scale[int(j)] = ctx.param("length_scale")
+            scale[int(j)] = ctx.param("arm_lever" if int(j) in arm else "length_scale")
         return ca.diag(scale), ca.SX.zeros(ctx.n_dof)

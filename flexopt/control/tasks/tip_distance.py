@@ -21,5 +21,5 @@ class TipDistanceTask(Task):
     name = "tip_distance"
 
     def rows(self, ctx):
-        row = ca.horzcat(*ctx.layout.distance_row(float(ctx.layout.n_modules)))
+        row = ca.horzcat(*ctx.distance_row(float(ctx.layout.n_modules)))
         return row, ctx.gain_dt * (ctx.learned_distance - ctx.tip_distance)

@@ -8,7 +8,10 @@ normal to the tangent are constrained: along the tangent the point slides throug
 definition. Rows N' (J_t - t d distance/dq) dq = -N' P_t, m (N the two normals of the frame at
 sigma_t). An equality of the hard level, relaxed to a heavy penalty when infeasible
 (:mod:`flexopt.control.priorities`). Absent while no soft body crosses the port
-(Layout.trocar_sigma is None): then the rigid shaft pivots about it by construction.
+(Layout.trocar_sigma is None): then the rigid shaft pivots about it by construction. On an arm
+nothing holds the shaft on the port by construction: then the same rows act on the point of the
+shaft's line nearest the trocar (the kinematics give it for sigma_t < 0, with the flange's
+frame): its two normal components vanish, the remote centre of motion.
 """
 from __future__ import annotations
 
@@ -24,6 +27,6 @@ class TrocarTask(Task):
 
     def rows(self, ctx):
         rot = ctx.input("R_t", 3, 3)
-        moving = ctx.input("J_t", 3, ctx.n_dof) - rot[:, 2] @ ca.horzcat(*ctx.layout.distance_row(ctx.param("sigma_t")))
+        moving = ctx.input("J_t", 3, ctx.n_dof) - rot[:, 2] @ ca.horzcat(*ctx.distance_row(ctx.param("sigma_t")))
         normals = rot[:, :2]
         return normals.T @ moving, -normals.T @ ctx.input("p_t", 3)
