@@ -9,7 +9,8 @@ Read top to bottom, this is the controller (paper §5.1 with our QP, reference n
   the tilt and bending polygons, the arm's links outside the patient, the learned tube (each row
   with a penalised slack: SLACKED), and every user limit.
 - SOFT: least squares in the null space of the hard level, weights named by the settings they
-  come from (a number is a fixed weight). Rows are in metres; the QP divides them by L0^2.
+  come from (a number is a fixed weight). Rows are in metres; the QP divides them by L0^2. On an
+  arm, the shaft's line through the port while the soft body crosses it (the remote centre).
 - FALLBACK: the attempts in order; the first that the solver answers is the step. Each names
   what it relaxes to a heavy penalty (RELAXED_WEIGHT), and whether the tip command is scaled
   (J_tip dq = alpha v dt, the largest feasible alpha in [0, 1]: a two-stage lexicographic QP that
@@ -25,9 +26,12 @@ HARD_EQUALITIES = ("tip", "trocar")
 HARD_LIMITS = ("bounds", "tilt", "bending", "outside", "tube", "user")
 #: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic).
 SLACKED = {"tube": "tube_weight"}
+#: Weight of an arm's remote centre of motion while the soft body crosses the port (tasks.rcm):
+#: the shaft's line kept on the port 30x tighter (in m) than a body point on its target.
+RCM_WEIGHT = 1e3
 #: Soft tasks and their weights (a setting's name, or a number), in the order they are stacked.
 SOFT = (("body", 1.0), ("follow_the_leader", "lateral_weight"), ("lengths", "length_weight"),
-        ("damping", "damping"), ("tip_distance", "distance_weight"))
+        ("damping", "damping"), ("tip_distance", "distance_weight"), ("rcm", RCM_WEIGHT))
 #: Weight of what an attempt relaxes: a setting's name, or a number (user limits: per unit of
 #: their rows measured in L0, linear and quadratic).
 RELAXED_WEIGHT = {"trocar": "trocar_weight", "user": 1e6}

@@ -37,8 +37,8 @@ from .limits import BendingLimit, OutsideLimit, StepBounds, TiltLimit, TubeLimit
 from .reference import GMR_REG, LearnedPath, model_function
 from .settings import ControllerSettings
 from .targets import BodyTargets
-from .tasks import (BodyTrackingTask, DampingTask, FollowTheLeaderTask, ModuleLengthTask, TipDistanceTask,
-                    TipTask, TrocarTask)
+from .tasks import (BodyTrackingTask, DampingTask, FollowTheLeaderTask, ModuleLengthTask, RemoteCentreTask,
+                    TipDistanceTask, TipTask, TrocarTask)
 from .timing import StepTimer
 from ..learning.lqr import LQRResult
 
@@ -62,7 +62,7 @@ def kinematics_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Function
 
 #: The built-in tasks and limits of the step (the priorities place them).
 TASKS = (TipTask(), TrocarTask(), BodyTrackingTask(), FollowTheLeaderTask(), ModuleLengthTask(), DampingTask(),
-         TipDistanceTask())
+         TipDistanceTask(), RemoteCentreTask())
 
 
 def limits_of(sides: int) -> tuple:

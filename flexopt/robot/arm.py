@@ -36,8 +36,10 @@ ARMS = {
 #: Joint origins at the end of the chain watched by the outside-the-patient rule, besides the
 #: flange: the wrist (the last three joints), the part of the arm that comes near the port.
 WATCHED_JOINTS = 3
-#: The initial pose is searched to this residual (m, and rad on the shaft direction).
+#: The initial pose must be found to this residual (m, and rad on the shaft direction); the
+#: search then goes on while the residual still decreases, down to round-off.
 IK_TOLERANCE = 1e-10
+IK_ITERATIONS = 300
 
 
 def urdf_root() -> Path:
@@ -275,23 +277,26 @@ class Arm:
         q = (np.asarray(self.spec.home, float) if self.spec.home is not None
              else 0.5 * (self.lower + self.upper))
         q = np.clip(q, *inner)
-        err = np.inf
-        for _ in range(200):
+        best, err = q, np.inf
+        for _ in range(IK_ITERATIONS):
             f = self.frames(q)
             z = f.R[:, 2]
             # position of the flange and the shaft direction: z x e_z is the rotation that turns
             # the shaft onto the axis (its components normal to z; about z the pose is free)
             normals = f.R[:, :2]
             residual = np.concatenate([target - f.p, normals.T @ np.cross(z, [0.0, 0.0, 1.0])])
-            jac = np.vstack([f.J[:3], normals.T @ f.J[3:]])
-            err = float(np.linalg.norm(residual))
-            if err < IK_TOLERANCE:
+            now = float(np.linalg.norm(residual))
+            if now < err:
+                best, err = q, now
+            elif err < IK_TOLERANCE:  # converged to round-off: the start is exact to ~1e-16 m
                 break
-            damping = 1e-6 + min(err, 1.0) * 1e-2
+            jac = np.vstack([f.J[:3], normals.T @ f.J[3:]])
+            damping = 1e-12 + min(now, 1.0) * 1e-2
             step = jac.T @ np.linalg.solve(jac @ jac.T + damping * np.eye(5), residual)
             q = np.clip(q + step, *inner)
+        q = best
         outside = self.frames(q).z
-        if err >= 1e-9:
+        if err >= IK_TOLERANCE:
             raise ConfigError(f"{source}: carrier arm {self.spec.arm!r} cannot reach the port: no pose within its "
                               f"joint limits puts the shaft on the trocar axis with the flange at "
                               f"{target.tolist()} m (closest: {err * 1e3:.1f} mm off)")

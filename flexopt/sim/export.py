@@ -5,7 +5,8 @@ Columns, in order (M modules):
 
 - ``step`` (0, 1, ...), ``t`` [s] (time at the end of the step), ``phase`` (index), ``phase_name``,
   ``status`` (the controller's step status),
-- ``q_pivot_x, q_pivot_y`` [rad], ``q_insertion`` [m], then per module m = 1 .. M
+- ``q_pivot_x, q_pivot_y`` [rad], ``q_insertion`` [m] (on a carrier arm instead ``q_JOINT`` [rad]
+  for each of its joints, by their URDF names), then per module m = 1 .. M
   ``q_theta_x{m}, q_theta_y{m}`` [rad], ``q_L{m}`` [m]: the configuration after the step,
 - ``tip_x, tip_y, tip_z`` and ``tip_ref_x, tip_ref_y, tip_ref_z`` [m], ``tip_error`` [m]
   (their distance),
@@ -26,13 +27,15 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
+from ..robot.configuration import IDEAL_CARRIER
 
 CSV_NAME = "trajectory.csv"
 
 
-def csv_columns(modules: int) -> list[str]:
-    """The column names of the table of a run of a robot with ``modules`` modules."""
-    q = ["q_pivot_x", "q_pivot_y", "q_insertion"]
+def csv_columns(modules: int, carrier: tuple[str, ...] = IDEAL_CARRIER) -> list[str]:
+    """The column names of the table of a run of a robot with ``modules`` modules on the carrier
+    of coordinates ``carrier`` (the ideal one, or an arm's joint names)."""
+    q = [f"q_{name}" for name in carrier]
     for m in range(1, modules + 1):
         q += [f"q_theta_x{m}", f"q_theta_y{m}", f"q_L{m}"]
     return (["step", "t", "phase", "phase_name", "status"] + q
@@ -60,14 +63,15 @@ def export_csv(run_dir: str | Path, out: str | Path | None = None) -> Path:
         a = {k: data[k] for k in ("t", "q", "tip", "tip_ref", "module_lengths", "bending", "phase",
                                   "phase_names", "clearance", "point_clearance", "trocar_error",
                                   "limit_request", "step_time", "status")}
+        carrier = tuple(str(n) for n in data["arm_joint_names"]) if "arm_joint_names" in data else IDEAL_CARRIER
     names = [str(n) for n in a["phase_names"]]
-    modules = (a["q"].shape[1] - 3) // 3
+    modules = (a["q"].shape[1] - len(carrier)) // 3
     tip_error = np.linalg.norm(a["tip"] - a["tip_ref"], axis=1)
     path = Path(out) if out is not None else run / CSV_NAME
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(csv_columns(modules))
+        writer.writerow(csv_columns(modules, carrier))
         for k in range(len(a["t"])):
             phase = int(a["phase"][k])
             row = [k, a["t"][k], phase, names[phase], a["status"][k], *a["q"][k], *a["tip"][k], *a["tip_ref"][k],

@@ -133,8 +133,10 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
         if seg.kind == "retract":
             raise ConfigError(f"{source}: tip_path[{i}] retract must be the last segment")
     # no tip reaches farther from the port than the farthest base plus every module at full length
-    reach = max(abs(robot.insertion[0]), abs(robot.insertion[1])) + robot.modules * robot.rest_length * (
-        1 + robot.max_elongation)
+    # (on an arm: the shaft's length, as far as the base may go in before the flange would)
+    farthest = (max(abs(robot.insertion[0]), abs(robot.insertion[1])) if robot.carrier is None
+                else robot.carrier.shaft_length)
+    reach = farthest + robot.modules * robot.rest_length * (1 + robot.max_elongation)
     for i, seg in enumerate(segments):
         if seg.duration is not None and seg.duration / dt > MAX_SEGMENT_STEPS:
             raise ConfigError(f"{source}: tip_path[{i}].duration {seg.duration:g} s is more than "

@@ -1,6 +1,7 @@
 """The interactive 3D view of a run: ONE self-contained HTML file (plotly, with plotly.js inlined,
 so it opens offline) with a time slider over the saved instants, organs, the body tube and
-backbone, the final mixture's 1-sigma ellipsoids and the learned shape. Lengths in mm."""
+backbone (and a carrier arm as a skeleton of its joints, flange and shaft), the final mixture's
+1-sigma ellipsoids and the learned shape. Lengths in mm."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -16,6 +17,7 @@ from .shape import LearnedShape, learned_shape
 #: slider positions at most: every saved step would make a file of tens of MB
 MAX_FRAMES = 120
 BODY_COLOUR = "#6a51a3"
+ARM_COLOUR = "#555555"
 #: the camera looks from the matplotlib figures' side (elevation 18 deg, azimuth -62 deg) at
 #: plotly's default distance (|(1.25, 1.25, 1.25)|), times the scene box's longest side
 CAMERA_DIRECTION = np.array([np.cos(np.radians(18)) * np.cos(np.radians(-62)),
@@ -47,9 +49,15 @@ def _body(run: RunData, k: int) -> tuple:
     if len(pts) < 2:  # nothing near the port yet: a zero-size tube keeps the trace's type
         pts = np.repeat(a["backbone"][k][-1:] * MM, 2, axis=0)
     x, y, z = tube(pts, radius * MM, n=16)
-    return (_surface(x, y, z, BODY_COLOUR, 0.55, "body", True),
-            go.Scatter3d(x=pts[:, 0], y=pts[:, 1], z=pts[:, 2], mode="lines", line=dict(color="black", width=4),
-                         name="backbone"))
+    out = (_surface(x, y, z, BODY_COLOUR, 0.55, "body", True),
+           go.Scatter3d(x=pts[:, 0], y=pts[:, 1], z=pts[:, 2], mode="lines", line=dict(color="black", width=4),
+                        name="backbone"))
+    if "arm_skeleton" in a:  # the carrier arm: joint origins, flange and shaft as a skeleton
+        arm = a["arm_skeleton"][k] * MM
+        out += (go.Scatter3d(x=arm[:, 0], y=arm[:, 1], z=arm[:, 2], mode="lines+markers",
+                             line=dict(color=ARM_COLOUR, width=6), marker=dict(size=3, color=ARM_COLOUR),
+                             name=f"arm {a['arm_model']}"),)
+    return out
 
 
 def view_figure(run: RunData, shape: LearnedShape | None = None):
@@ -85,7 +93,8 @@ def view_figure(run: RunData, shape: LearnedShape | None = None):
                                    marker=dict(color=LQR_COLOUR, size=5, line=dict(color="black", width=1)),
                                    name="attractor points"))
     steps = np.unique(np.linspace(0, len(a["t"]) - 1, min(MAX_FRAMES, len(a["t"]))).round().astype(int))
-    moving = [len(static), len(static) + 1]
+    # the traces that each frame replaces: the body tube and backbone, and the arm's skeleton
+    moving = list(range(len(static), len(static) + (3 if "arm_skeleton" in a else 2)))
     frames = [go.Frame(data=list(_body(run, k)), traces=moving, name=str(k)) for k in steps]
     fig = go.Figure(data=static + list(_body(run, int(steps[-1]))), frames=frames)
     # fixed, equal-scale axes around the organs and every frame's body: no rescaling while sliding

@@ -100,7 +100,8 @@ def load_run(run_dir: str | Path, spec: RobotSpec | None = None,
                  for o in json.loads(str(arrays["obstacles"]))]
     if spec is None:
         spec = RobotSpec.from_dict(json.loads(str(arrays["robot"])), source=f"{npz}: robot")
-    modules = (arrays["q"].shape[1] - 3) // 3
+    carrier = len(arrays["arm_joint_names"]) if "arm_joint_names" in arrays else 3  # an arm's joints, or the ideal 3
+    modules = (arrays["q"].shape[1] - carrier) // 3
     if spec.modules != modules:
         raise ConfigError(f"{path}: the run has {modules} modules but the model {spec.name} has {spec.modules}")
     if not isinstance(settings, ControllerSettings):

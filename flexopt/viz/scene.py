@@ -153,6 +153,20 @@ def draw_bodies(sa: SceneAxes, run: RunData, steps: Sequence[int]) -> None:
                 alpha=0.55 if i == len(steps) - 1 else 0.3)
 
 
+def draw_arm(sa: SceneAxes, run: RunData, steps: Sequence[int]) -> None:
+    """The carrier arm (if any) at each of ``steps`` as a skeleton: base, joint origins, flange and
+    the shaft's end (Arm.skeleton, saved as ``arm_skeleton``), coloured as the bodies."""
+    if "arm_skeleton" not in run.arrays:
+        return
+    for i, (k, colour) in enumerate(zip(steps, instant_colours(len(steps)))):
+        p = run.arrays["arm_skeleton"][k] * MM
+        sa.ax.plot(*p[:-1].T, color=colour, lw=1.2, marker="o", ms=2.5)  # the links
+        sa.ax.plot(*p[-2:].T, color=colour, lw=2.5)  # the rigid shaft
+        sa.include(*p.T)
+    sa.handles.append(Line2D([], [], color="gray", lw=1.2, marker="o", ms=2.5,
+                             label=f"arm {run.arrays['arm_model']} (joints), shaft"))
+
+
 def scene_figure(run: RunData, shape: LearnedShape | None = None, instants: int = 5) -> Figure:
     """The run up to the learned shape's step (all of it, or up to the retraction) in one 3D view:
     organs, trocar, body at ``instants`` instants, tip path, the final mixture and the learned shape
@@ -165,6 +179,7 @@ def scene_figure(run: RunData, shape: LearnedShape | None = None, instants: int 
     sa.organs(run.obstacles)
     sa.trocar(float(a["radius"]))
     draw_bodies(sa, run, run.instants(instants, last=shape.step))
+    draw_arm(sa, run, run.instants(instants, last=shape.step))
     sa.path(a["tip"][:shape.step + 1], "k", "tip path", lw=0.8, ls=":")
     sa.mixture(a["gmm_means"], a["gmm_covariances"])
     sa.shape(shape)

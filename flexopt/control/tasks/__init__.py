@@ -3,9 +3,10 @@ CasADi (:class:`Task`). The built-ins, in the order the cost stacks them."""
 from .base import Task
 from .body import BodyTrackingTask, FollowTheLeaderTask
 from .posture import DampingTask, ModuleLengthTask
+from .rcm import RemoteCentreTask
 from .tip import TipTask
 from .tip_distance import TipDistanceTask
 from .trocar import TrocarTask
 
-__all__ = ["BodyTrackingTask", "DampingTask", "FollowTheLeaderTask", "ModuleLengthTask", "Task",
-           "TipDistanceTask", "TipTask", "TrocarTask"]
+__all__ = ["BodyTrackingTask", "DampingTask", "FollowTheLeaderTask", "ModuleLengthTask", "RemoteCentreTask",
+           "Task", "TipDistanceTask", "TipTask", "TrocarTask"]
