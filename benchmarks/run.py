@@ -1,6 +1,6 @@
 """Step-latency and memory benchmark of the body controllers (issue 6).
 
-    python benchmarks/run.py [--quick] [--sizes 3x32,2x8] [--out FILE.json] [--markdown FILE.md]
+    python benchmarks/run.py [--quick] [--sizes 3x32,2x8] [--arm-only] [--out FILE.json] [--markdown FILE.md]
 
 For every size (modules M, mixture components K) a ``qp`` and a ``pinv`` loop run the same
 scenario (benchmarks/scenario.py) with their steps interleaved, alternating which goes first, so
@@ -9,6 +9,9 @@ with time.perf_counter_ns, whole and by part (the controllers' optional StepTime
 long ``qp`` run records the resident memory. Writes JSON, prints a table, optionally a Markdown
 file with the table and the machine. Every compiled size a loop can reach is compiled (or loaded
 from the disk cache) before its timed steps, and the JSON records that none was compiled inside.
+At the reference size a third loop, ``qp_arm``, runs qp with the same modules on a carrier arm
+(issue 15: the 7-joint Franka Panda, its flange from Pinocchio at every step), interleaved with
+the others (``arm`` in the JSON: its median against the same target, and against qp).
 """
 from __future__ import annotations
 
@@ -24,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scenario import Loop, make_robot  # noqa: E402
+from scenario import Loop, make_arm_robot, make_robot  # noqa: E402
 
 import flexopt  # noqa: E402
 from flexopt.compiled import compilations  # noqa: E402
@@ -34,7 +37,10 @@ CONTROLLERS = ("qp", "pinv")
 #: The loops a name stands for: a controller and its settings. ``qp_vm`` (the reference size
 #: only) is qp with the same step functions run by CasADi's virtual machine instead of as C, to
 #: measure what the compilation buys in the same run.
-VARIANTS = {"qp": ("qp", {}), "pinv": ("pinv", {}), "qp_vm": ("qp", {"compiled": False})}
+VARIANTS = {"qp": ("qp", {}), "pinv": ("pinv", {}), "qp_vm": ("qp", {"compiled": False}), "qp_arm": ("qp", {})}
+#: Loops on another robot than make_robot's: ``qp_arm`` is qp with the same modules on the 7-joint
+#: Franka Panda (issue 15), interleaved with qp on the ideal carrier to compare them in one run.
+ROBOTS = {"qp_arm": make_arm_robot}
 #: The sizes swept: M at K = 32, and K at M = 3 (the reference size is M = 3, K = 32).
 MODULES = (2, 3, 4, 6, 8)
 COMPONENTS = (8, 32, 128, 256)
@@ -46,6 +52,10 @@ PARTS = ("model", "tasks", "qp_build", "qp_solve", "pinv", "result", "model_upda
 TABLE_PARTS = ("model", "tasks", "qp_build", "qp_solve", "result", "model_update")
 #: Targets of issue 6 for the reference size (us) and the qp / pinv ratio of medians.
 TARGET_MEDIAN_US, TARGET_P99_US, TARGET_RATIO = 500.0, 1500.0, 1.5
+
+
+#: The --arm-only run: the reference size alone.
+REFERENCE_SIZE = f"{REFERENCE[0]}x{REFERENCE[1]}"
 
 
 def sizes(spec: str | None = None) -> list[tuple[int, int]]:
@@ -71,14 +81,16 @@ def stats(ns: list[int] | np.ndarray) -> dict[str, float]:
 def inside(loop: Loop) -> bool:
     """Whether the robot is inside the patient: base inside, or the trocar constraint active."""
     robot, q = loop.robot, loop.q
-    return bool(q[robot.layout.insertion] > 0 or robot.layout.tip_distance(q) > 0)
+    return bool(robot.layout.insertion_of(q) > 0 or robot.layout.tip_distance(q) > 0)
 
 
 def bench_size(modules: int, components: int, warmup: int, steps: int,
                names: tuple[str, ...] = CONTROLLERS) -> dict:
-    """Interleaved loops of one size (``names`` from VARIANTS): per-step totals and parts."""
+    """Interleaved loops of one size (``names`` from VARIANTS, on make_robot's robot unless ROBOTS
+    gives another): per-step totals and parts."""
     robot = make_robot(modules)
-    loops = {name: Loop(VARIANTS[name][0], robot, components, **VARIANTS[name][1]) for name in names}
+    loops = {name: Loop(VARIANTS[name][0], ROBOTS[name](modules) if name in ROBOTS else robot, components,
+                        **VARIANTS[name][1]) for name in names}
     timers = {name: StepTimer() for name in names}
     for name in names:
         loops[name].ctrl.timer = timers[name]
@@ -114,11 +126,14 @@ def bench_size(modules: int, components: int, warmup: int, steps: int,
             "status": statuses[name],
             "inside_fraction": n_inside[name] / steps,
             "components_at_end": ctrl.model.n_components,
+            "joints": loops[name].robot.layout.n_carrier if loops[name].robot.arm is not None else 0,
         }
     out["ratio_qp_pinv_median"] = out["qp"]["total"]["median_us"] / out["pinv"]["total"]["median_us"]
     out["ratio_qp_pinv_p99"] = out["qp"]["total"]["p99_us"] / out["pinv"]["total"]["p99_us"]
     if "qp_vm" in out:
         out["speedup_compiled_median"] = out["qp_vm"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
+    if "qp_arm" in out:
+        out["ratio_arm_ideal_median"] = out["qp_arm"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
     return out
 
 
@@ -230,6 +245,7 @@ def table(result: dict) -> str:
               f"(<= {TARGET_MEDIAN_US:.0f}: {'met' if t['median_met'] else 'NOT met'}), p99 "
               f"{t['qp_p99_us']:.0f} us (<= {TARGET_P99_US:.0f}: {'met' if t['p99_met'] else 'NOT met'}), "
               f"qp/pinv {t['ratio']:.2f} (<= {TARGET_RATIO}: {'met' if t['ratio_met'] else 'NOT met'})."]
+    lines.append(arm_line(result["arm"], ref))
     builds = sum(r["compilations_while_timing"] for r in result["sizes"])
     lines.append(f"Compilations inside the timed loops: {builds} (every size compiled or loaded beforehand).")
     for key in ("M", "K"):
@@ -237,6 +253,21 @@ def table(result: dict) -> str:
             lines.append(f"Growth in {key}: worst (t / t_min) / ({key} / {key}_min) = {t[f'growth_{key}']:.2f} "
                          f"(<= 1 is at most linear: {'met' if t[f'linear_in_{key}_met'] else 'NOT met'}).")
     return "\n".join(lines)
+
+
+def arm_name() -> str:
+    """The carrier arm of the arm part."""
+    return flexopt.load_robot("stiff-flop-2-panda").spec.carrier.arm
+
+
+def arm_line(arm: dict, ref: dict) -> str:
+    """One line on qp on the carrier arm at the reference size, against qp on the ideal carrier
+    interleaved with it."""
+    return (f"On a carrier arm ({arm['arm']}, {arm['joints']} joints) at M = {ref['modules']}, "
+            f"K = {ref['components']}: qp median {arm['median_us']:.0f} us, p99 {arm['p99_us']:.0f} us "
+            f"(median <= {TARGET_MEDIAN_US:.0f}: {'met' if arm['median_met'] else 'NOT met'}), "
+            f"{arm['ratio_to_ideal']:.2f}x qp on the ideal carrier in the same run; statuses "
+            f"{ref['qp_arm']['status']}.")
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -248,20 +279,32 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--warmup", type=int, help="untimed steps before them")
     parser.add_argument("--memory-steps", type=int, help="steps of the long memory run")
     parser.add_argument("--sizes", help="only these MxK sizes, e.g. 3x32,2x8 (default: both sweeps)")
+    parser.add_argument("--arm-only", action="store_true",
+                        help="only the reference size, with qp on the carrier arm (a quick check of issue 15's target)")
     args = parser.parse_args(argv)
     steps = args.steps or (400 if args.quick else 3000)
     warmup = args.warmup if args.warmup is not None else (50 if args.quick else 200)
     mem_steps = args.memory_steps or (4000 if args.quick else 30000)
     started = time.perf_counter()
     results = []
-    for modules, components in sizes(args.sizes):
-        names = CONTROLLERS + (("qp_vm",) if (modules, components) == REFERENCE else ())
+    for modules, components in sizes(REFERENCE_SIZE if args.arm_only else args.sizes):
+        names = CONTROLLERS + (("qp_vm", "qp_arm") if (modules, components) == REFERENCE else ())
         r = bench_size(modules, components, warmup, steps, names)
         results.append(r)
         print(f"M={modules} K={components}: qp {r['qp']['total']['median_us']:.0f} us, "
               f"pinv {r['pinv']['total']['median_us']:.0f} us", file=sys.stderr, flush=True)
-    memory = bench_memory(mem_steps, max(1, mem_steps // 20))
     ref = next(r for r in results if (r["modules"], r["components"]) == REFERENCE)
+    arm = {"arm": arm_name(), "joints": ref["qp_arm"]["joints"], "median_us": ref["qp_arm"]["total"]["median_us"],
+           "p99_us": ref["qp_arm"]["total"]["p99_us"], "ratio_to_ideal": ref["ratio_arm_ideal_median"]}
+    arm["median_met"] = arm["median_us"] <= TARGET_MEDIAN_US
+    print(arm_line(arm, ref), file=sys.stderr, flush=True)
+    if args.arm_only:
+        out = {"machine": machine(), "settings": {"steps": steps, "warmup": warmup, "dt_s": 0.01},
+               "sizes": results, "arm": arm, "wall_time_s": time.perf_counter() - started}
+        if args.out:
+            args.out.write_text(json.dumps(out, indent=1))
+        return out
+    memory = bench_memory(mem_steps, max(1, mem_steps // 20))
     targets = {"qp_median_us": ref["qp"]["total"]["median_us"], "qp_p99_us": ref["qp"]["total"]["p99_us"],
                "ratio": ref["ratio_qp_pinv_median"]}
     targets.update(median_met=targets["qp_median_us"] <= TARGET_MEDIAN_US,
@@ -270,7 +313,7 @@ def main(argv: list[str] | None = None) -> dict:
     out = {"machine": machine(),
            "settings": {"steps": steps, "warmup": warmup, "quick": args.quick, "dt_s": 0.01,
                         "reference": {"modules": REFERENCE[0], "components": REFERENCE[1]}},
-           "sizes": results, "memory": memory, "targets": targets,
+           "sizes": results, "arm": arm, "memory": memory, "targets": targets,
            "wall_time_s": time.perf_counter() - started}
     text = table(out)
     print(text)

@@ -26,10 +26,24 @@ def make_robot(modules: int) -> flexopt.Robot:
                                            "modules": modules, "insertion": (low, 0.3)}))
 
 
+def make_arm_robot(modules: int) -> flexopt.Robot:
+    """The same chain of modules on the 7-joint Franka Panda of models/stiff-flop-2-panda.yaml."""
+    body = make_robot(modules).spec.to_dict()
+    del body["insertion"], body["pivot"]
+    carrier = flexopt.load_robot("stiff-flop-2-panda").spec.carrier
+    return flexopt.load_robot(RobotSpec.from_dict({**body, "name": f"bench-{modules}-panda",
+                                                   "carrier": carrier.to_dict()}))
+
+
 def start_configuration(robot: flexopt.Robot) -> np.ndarray:
-    """Straight, nominal lengths, INSERTED of the body inside (base outside: trocar active)."""
+    """Straight, nominal lengths, INSERTED of the body inside (base outside: trocar active); on
+    an arm, the joints that put the base there with the shaft on the trocar axis."""
     q = robot.initial_configuration()
-    q[robot.layout.insertion] *= 1.0 - INSERTED
+    if robot.arm is None:
+        q[robot.layout.insertion] *= 1.0 - INSERTED
+    else:
+        base = (1.0 - INSERTED) * robot.n_modules * robot.nominal_length
+        q[robot.layout.arm_joints] = robot.arm.initial_joints(base)
     return q
 
 

@@ -166,7 +166,6 @@ class Arm:
         if self.model.nq != self.model.nv:
             raise ConfigError(f"{source}: carrier.arm {spec.arm!r}: only revolute and prismatic joints are "
                               "supported (a joint with nq != nv)")
-        self.data = self.model.createData()
         self.n_joints: int = self.model.nq
         self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
         self.flange_id = self.model.getFrameId(spec.flange)
@@ -180,6 +179,16 @@ class Arm:
                               f"{spec.arm!r} up to {spec.flange}), got {len(spec.home)}")
         self.base_rotation = _rotation(np.asarray(spec.base_rotation))
         self.base_position = np.asarray(spec.base_position, float)
+        # the base placed in the model itself (the joints and frames hung on the URDF's root):
+        # Pinocchio's world is then the trocar frame, and no pose or Jacobian needs turning
+        base = pin.SE3(self.base_rotation, self.base_position)
+        for j in range(1, self.model.njoints):
+            if self.model.parents[j] == 0:
+                self.model.jointPlacements[j] = base * self.model.jointPlacements[j]
+        for frame in self.model.frames:
+            if frame.parentJoint == 0 and frame.name != "universe":
+                frame.placement = base * frame.placement
+        self.data = self.model.createData()
         self.shaft_length: float = spec.shaft_length
         self._last: tuple[bytes, ArmFrames] | None = None
 
@@ -217,22 +226,18 @@ class Arm:
         key = q_arm.tobytes()
         if self._last is not None and self._last[0] == key:
             return self._last[1]
-        model, data, rb, pb = self.model, self.data, self.base_rotation, self.base_position
-        q = np.ascontiguousarray(q_arm, float)
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        place = data.oMf[self.flange_id]
-        jac = pin.getFrameJacobian(model, data, self.flange_id, pin.LOCAL_WORLD_ALIGNED)
-        J = np.empty_like(jac)
-        J[:3], J[3:] = rb @ jac[:3], rb @ jac[3:]
-        p = rb @ place.translation + pb
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, q_arm)
+        place = pin.updateFramePlacement(model, data, self.flange_id)
+        J = pin.getFrameJacobian(model, data, self.flange_id, pin.LOCAL_WORLD_ALIGNED)
+        p = place.translation
         n_w = len(self.watched_joints)
         z, Jz = np.empty(n_w + 1), np.empty((n_w + 1, self.n_joints))
         for i, j in enumerate(self.watched_joints):  # only the height (the trocar frame's z) matters
-            z[i] = rb[2] @ data.oMi[j].translation + pb[2]
-            Jz[i] = rb[2] @ pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)[:3]
+            z[i] = data.oMi[j].translation[2]
+            Jz[i] = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)[2]
         z[n_w], Jz[n_w] = p[2], J[2]
-        out = ArmFrames(rb @ place.rotation, p, J, z, Jz)
+        out = ArmFrames(place.rotation, p, J, z, Jz)
         self._last = (key, out)
         return out
 
@@ -242,11 +247,10 @@ class Arm:
         import pinocchio as pin
 
         pin.forwardKinematics(self.model, self.data, np.ascontiguousarray(q_arm, float))
-        pin.updateFramePlacements(self.model, self.data)
-        place = self.data.oMf[self.flange_id]
-        local = [np.zeros(3)] + [self.data.oMi[j].translation for j in range(1, self.model.njoints)]
-        local += [place.translation, place.translation + self.shaft_length * place.rotation[:, 2]]
-        return np.array(local) @ self.base_rotation.T + self.base_position
+        place = pin.updateFramePlacement(self.model, self.data, self.flange_id)
+        points = [self.base_position] + [self.data.oMi[j].translation for j in range(1, self.model.njoints)]
+        points += [place.translation, place.translation + self.shaft_length * place.rotation[:, 2]]
+        return np.array(points)
 
     def carrier_vector(self, q_arm: np.ndarray) -> np.ndarray:
         """The arm's input of the compiled functions (:func:`flexopt.robot.pcc.unpack_carrier`
