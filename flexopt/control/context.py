@@ -89,6 +89,14 @@ class StepContext:
         assert self.layout.arm is not None, "the ideal carrier has no arm"
         return pcc.unpack_carrier(self.input("carrier", self.layout.arm.carrier_size), self.layout)
 
+    def no_rows(self) -> tuple[ca.SX, ca.SX]:
+        """(A, b) with no rows: a task or limit that does not apply to this robot's carrier."""
+        return ca.SX(0, self.n_dof), ca.SX(0, 1)
+
+    def on_arm_joints(self, rows: ca.SX) -> ca.SX:
+        """Rows (k, n_arm) on the arm's joints as rows (k, n_dof) on dq (zeros on the modules)."""
+        return ca.horzcat(rows, ca.SX.zeros(rows.shape[0], self.n_dof - self.layout.n_carrier))
+
     def distance_row(self, sigma) -> list:
         """d distance(sigma) / dq (Layout.distance_row); on an arm its insertion row is
         d ((p_flange + shaft z) . z) / dq = z' J_v + (z x p_base)' J_w (z the shaft axis)."""

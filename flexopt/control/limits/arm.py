@@ -9,8 +9,6 @@ dt). No rows on the ideal carrier.
 """
 from __future__ import annotations
 
-import casadi as ca
-
 from .base import Limit
 
 
@@ -20,12 +18,9 @@ class OutsideLimit(Limit):
     name = "outside"
 
     def rows(self, ctx):
-        layout = ctx.layout
-        if layout.arm is None:
-            return ca.SX(0, ctx.n_dof), ca.SX(0, 1)
-        arm = ctx.arm
-        g = ca.horzcat(arm.Jz, ca.SX.zeros(arm.Jz.shape[0], ctx.n_dof - layout.n_carrier))
-        return g, -arm.z
+        if ctx.layout.arm is None:
+            return ctx.no_rows()
+        return ctx.on_arm_joints(ctx.arm.Jz), -ctx.arm.z
 
     def labels(self, layout, n_rows):
         return [f"outside{i}" for i in range(n_rows)]

@@ -39,7 +39,7 @@ class TiltLimit(Limit):
 
     def rows(self, ctx):
         if not ctx.layout.pivot:
-            return ca.SX(0, ctx.n_dof), ca.SX(0, 1)
+            return ctx.no_rows()
         rows, rhs = _polygon(ctx, ctx.layout.pivot, ctx.param("max_pivot"), self.sides)
         return ca.vertcat(*rows), ca.vertcat(*rhs)
 

@@ -27,12 +27,10 @@ class RemoteCentreTask(Task):
     name = "rcm"
 
     def rows(self, ctx):
-        layout = ctx.layout
-        if layout.arm is None:
-            return ca.SX(0, ctx.n_dof), ca.SX(0, 1)
+        if ctx.layout.arm is None:
+            return ctx.no_rows()
         arm = ctx.arm
         z, normals = arm.R[:, 2], arm.R[:, :2]
         nearest = arm.p - (arm.p.T @ z) * z
         moving = arm.J[:3, :] - ca.skew(nearest - arm.p) @ arm.J[3:, :]
-        a = ca.horzcat(normals.T @ moving, ca.SX.zeros(2, ctx.n_dof - layout.n_carrier))
-        return a, -normals.T @ nearest
+        return ctx.on_arm_joints(normals.T @ moving), -normals.T @ nearest
