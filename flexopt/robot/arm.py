@@ -14,6 +14,7 @@ velocity of the frame's origin and angular velocity, both in trocar-frame axes (
 from __future__ import annotations
 
 import importlib.metadata
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -143,7 +144,9 @@ class ArmFrames:
 class Arm:
     """The Pinocchio model of a carrier arm, reduced to the joints that move its flange.
 
-    Equal (and hashed) by its spec: the compiled functions of a layout are cached by it."""
+    Equal (and hashed) by its spec: the compiled functions of a layout are cached by it. One
+    Arm serves every robot of its spec (:func:`load_arm`), in any thread: its Pinocchio data and
+    last pose are guarded by a lock (uncontended, it costs a fraction of a microsecond)."""
 
     def __init__(self, spec: CarrierSpec, source: str = "<robot>"):
         import pinocchio as pin
@@ -191,6 +194,7 @@ class Arm:
         self.data = self.model.createData()
         self.shaft_length: float = spec.shaft_length
         self._last: tuple[bytes, ArmFrames] | None = None
+        self._lock = threading.Lock()
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Arm) and other.spec == self.spec
@@ -219,15 +223,21 @@ class Arm:
         return 12 + 6 * self.n_joints + self.n_watched * (1 + self.n_joints)
 
     def frames(self, q_arm: np.ndarray) -> ArmFrames:
-        """The arm at joint values q_arm (n,): one Pinocchio pass (about 2 us), the last one kept
-        (a step asks for the same q several times)."""
+        """The arm at joint values q_arm (n,), rad: one Pinocchio pass (about 20 us from Python,
+        most of it reading the poses), the last one kept, since a step asks for the same q
+        several times (so the arrays are shared: do not modify them)."""
+        key = q_arm.tobytes()
+        last = self._last
+        if last is not None and last[0] == key:
+            return last[1]
+        with self._lock:
+            return self._frames(key, q_arm)
+
+    def _frames(self, key: bytes, q_arm: np.ndarray) -> ArmFrames:
         import pinocchio as pin
 
-        key = q_arm.tobytes()
-        if self._last is not None and self._last[0] == key:
-            return self._last[1]
         model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, q_arm)
+        pin.computeJointJacobians(model, data, np.ascontiguousarray(q_arm, float))
         place = pin.updateFramePlacement(model, data, self.flange_id)
         J = pin.getFrameJacobian(model, data, self.flange_id, pin.LOCAL_WORLD_ALIGNED)
         p = place.translation
@@ -246,11 +256,12 @@ class Arm:
         flange and the end of the shaft (the base of module 1)."""
         import pinocchio as pin
 
-        pin.forwardKinematics(self.model, self.data, np.ascontiguousarray(q_arm, float))
-        place = pin.updateFramePlacement(self.model, self.data, self.flange_id)
-        points = [self.base_position] + [self.data.oMi[j].translation for j in range(1, self.model.njoints)]
-        points += [place.translation, place.translation + self.shaft_length * place.rotation[:, 2]]
-        return np.array(points)
+        with self._lock:
+            pin.forwardKinematics(self.model, self.data, np.ascontiguousarray(q_arm, float))
+            place = pin.updateFramePlacement(self.model, self.data, self.flange_id)
+            points = [self.base_position] + [self.data.oMi[j].translation for j in range(1, self.model.njoints)]
+            points += [place.translation, place.translation + self.shaft_length * place.rotation[:, 2]]
+            return np.array(points)
 
     def carrier_vector(self, q_arm: np.ndarray) -> np.ndarray:
         """The arm's input of the compiled functions (:func:`flexopt.robot.pcc.unpack_carrier`
