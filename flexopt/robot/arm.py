@@ -128,17 +128,20 @@ def _home(source: str, home: Any) -> list[float]:
     return [real(source, f"carrier.home[{i}]", v) for i, v in enumerate(home)]
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ArmFrames:
     """The arm at one q (trocar frame): flange rotation R (3, 3) and origin p (3,) m, its Jacobian
     J (6, n) (linear rows first), the watched points' heights z (k,) m (positive = inside the
-    patient) and their Jacobians Jz (k, n)."""
+    patient) and their Jacobians Jz (k, n); ``vector``: all of it packed as the compiled
+    functions' carrier input (Arm.carrier_vector). (Not frozen: a frozen dataclass takes a
+    microsecond more to build, and this is built at every control step.)"""
 
     R: np.ndarray
     p: np.ndarray
     J: np.ndarray
     z: np.ndarray
     Jz: np.ndarray
+    vector: np.ndarray
 
 
 class Arm:
@@ -247,7 +250,9 @@ class Arm:
             z[i] = data.oMi[j].translation[2]
             Jz[i] = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)[2]
         z[n_w], Jz[n_w] = p[2], J[2]
-        out = ArmFrames(place.rotation, p, J, z, Jz)
+        rot = place.rotation
+        vector = np.concatenate([rot.ravel(order="F"), p, J.ravel(order="F"), z, Jz.ravel(order="F")])
+        out = ArmFrames(rot, p, J, z, Jz, vector)
         self._last = (key, out)
         return out
 
@@ -265,9 +270,9 @@ class Arm:
 
     def carrier_vector(self, q_arm: np.ndarray) -> np.ndarray:
         """The arm's input of the compiled functions (:func:`flexopt.robot.pcc.unpack_carrier`
-        reads it): [R (9, column-major), p (3), J (6 n, column-major), z (k), Jz (k n, column-major)]."""
-        f = self.frames(q_arm)
-        return np.concatenate([f.R.ravel(order="F"), f.p, f.J.ravel(order="F"), f.z, f.Jz.ravel(order="F")])
+        reads it): [R (9, column-major), p (3), J (6 n, column-major), z (k), Jz (k n, column-major)]
+        (shared with the frames of q_arm: do not modify it)."""
+        return self.frames(q_arm).vector
 
     def insertion(self, q_arm: np.ndarray) -> float:
         """Signed position of the base of module 1 along the shaft from the trocar's plane of the
