@@ -19,10 +19,9 @@ rigidly attached to the flange, J_v - [p - p_flange]x J_w (:func:`carrier_column
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import casadi as ca
-
-from dataclasses import dataclass
 
 from .configuration import Layout
 
@@ -91,7 +90,7 @@ def carrier_input(layout: Layout) -> list[ca.SX]:
 def unpack_carrier(carrier: ca.SX, layout: Layout) -> CarrierSymbols:
     """The parts of the arm's input vector (column-major matrices, as Arm.carrier_vector packs them)."""
     n, k = layout.arm.n_joints, layout.arm.n_watched
-    j0, z0 = 12 + 6 * n, 12 + 7 * n
+    j0 = 12 + 6 * n  # where J ends
     return CarrierSymbols(ca.reshape(carrier[0:9], 3, 3), carrier[9:12], ca.reshape(carrier[12:j0], 6, n),
                           carrier[j0:j0 + k], ca.reshape(carrier[j0 + k:j0 + k + k * n], k, n))
 
