@@ -93,7 +93,7 @@ def _check_envelope(problem: Any, variants: Sequence[dict[str, Any]], trials: in
         if v:
             settings = ControllerSettings.from_dict({**problem.controller, **v})
             shown = " ".join(f"--set {k}={x}" for k, x in v.items())
-            check_period(f"{problem.source} with {shown}", problem.dt, problem.feedback_gain, settings)
+            check_period(f"{problem.source} with {shown}", problem.dt, problem.feedback_gain, settings, problem.robot)
     for trial in range(1, trials):
         check_tip_path(problem.with_seed_offset(trial))
 

@@ -302,3 +302,17 @@ def test_the_ideal_carrier_has_no_arm_inputs():
     assert "carrier" not in fun.function.name_in() and "arm_lever" not in fun.function.name_in()
     assert not fun.layout.hard_blocks["outside"].stop - fun.layout.hard_blocks["outside"].start
     assert not fun.layout.cost_blocks["rcm"].stop - fun.layout.cost_blocks["rcm"].start
+
+
+def test_a_control_period_too_long_for_the_arm_s_joint_speeds_is_refused():
+    import yaml
+
+    from flexopt.sim.problem import problem_from_dict, problems_dir
+
+    data = yaml.safe_load((problems_dir() / "deep-panda.yaml").read_text())
+    data.update(dt=0.08, controller={"bending_rate": 1.0})  # 0.08 s x 2.61 rad/s > 0.2 rad
+    with pytest.raises(ConfigError, match=r"dt must be <= 0\.0766 s, got 0\.08: the arm's panda_joint5 at its "
+                                          r"2\.61 rad/s x dt must be <= 0\.2 rad"):
+        problem_from_dict(data, "p.yaml", base=problems_dir())
+    data.update(dt=0.07)
+    assert problem_from_dict(data, "p.yaml", base=problems_dir()).dt == 0.07

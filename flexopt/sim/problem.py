@@ -17,6 +17,7 @@ from ..control import ControllerSettings
 from ..data import shipped_dir
 from ..errors import ConfigError
 from ..robot import RobotSpec, load_spec
+from ..robot.arm import load_arm
 from ..validation import check_keys, integer, read_yaml, real, vector
 from .geometry import Obstacle, obstacle_from_dict
 
@@ -159,7 +160,7 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
     if not isinstance(description, str):
         raise ConfigError(f"{source}: description must be a string, got {description!r}")
     gain = real(source, "feedback_gain", data.get("feedback_gain", 10.0), gt=0)
-    check_period(source, dt, gain, settings)
+    check_period(source, dt, gain, settings, robot)
     problem = Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source)
     from .surgeon import check_tip_path  # the surgeon's module imports this one
 
@@ -167,14 +168,16 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
     return problem
 
 
-def period_bound(feedback_gain: float, settings: ControllerSettings) -> tuple[float, str]:
+def period_bound(feedback_gain: float, settings: ControllerSettings,
+                 robot: RobotSpec | None = None) -> tuple[float, str]:
     """The largest sensible control period (s) and why, the smallest of:
 
     - 1 / feedback_gain and 1 / gain: the surgeon's feedback and the controller's pull toward
       its targets correct ``gain dt`` of their error per step; above 1 the discrete loop
       overshoots, above 2 it diverges (dt = 0.5 s with 10/s left the tip 264 mm off);
-    - MAX_STEP_ANGLE / bending_rate and / pivot_rate: the step's linearised kinematics hold
-      while no joint turns more than MAX_STEP_ANGLE rad in one step.
+    - MAX_STEP_ANGLE / bending_rate and / pivot_rate (on a carrier arm of ``robot``: / its fastest
+      joint's URDF velocity limit): the step's linearised kinematics hold while no joint turns
+      more than MAX_STEP_ANGLE rad in one step.
     """
     reasons = [
         (1 / feedback_gain, f"the surgeon's feedback_gain {feedback_gain:g}/s x dt must be <= 1 or its "
@@ -183,15 +186,24 @@ def period_bound(feedback_gain: float, settings: ControllerSettings) -> tuple[fl
                             f"correction overshoots"),
         (MAX_STEP_ANGLE / settings.bending_rate, f"bending_rate {settings.bending_rate:g} rad/s x dt must be "
                                                  f"<= {MAX_STEP_ANGLE:g} rad for the step's linearisation"),
-        (MAX_STEP_ANGLE / settings.pivot_rate, f"pivot_rate {settings.pivot_rate:g} rad/s x dt must be "
-                                               f"<= {MAX_STEP_ANGLE:g} rad for the step's linearisation"),
     ]
+    if robot is None or robot.carrier is None:
+        reasons.append((MAX_STEP_ANGLE / settings.pivot_rate, f"pivot_rate {settings.pivot_rate:g} rad/s x dt "
+                                                              f"must be <= {MAX_STEP_ANGLE:g} rad for the step's "
+                                                              f"linearisation"))
+    else:
+        arm = load_arm(robot.carrier)
+        fastest = int(np.argmax(arm.velocity))
+        reasons.append((MAX_STEP_ANGLE / arm.velocity[fastest],
+                        f"the arm's {arm.joint_names[fastest]} at its {arm.velocity[fastest]:g} rad/s x dt must be "
+                        f"<= {MAX_STEP_ANGLE:g} rad for the step's linearisation"))
     return min(reasons, key=lambda r: r[0])
 
 
-def check_period(source: str, dt: float, feedback_gain: float, settings: ControllerSettings) -> None:
+def check_period(source: str, dt: float, feedback_gain: float, settings: ControllerSettings,
+                 robot: RobotSpec | None = None) -> None:
     """Refuse a control period above :func:`period_bound`, in one line saying why."""
-    bound, why = period_bound(feedback_gain, settings)
+    bound, why = period_bound(feedback_gain, settings, robot)
     if dt > bound * (1 + 1e-12):
         raise ConfigError(f"{source}: dt must be <= {bound:.3g} s, got {dt:g}: {why}")
 
