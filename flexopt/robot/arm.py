@@ -133,8 +133,9 @@ class ArmFrames:
     """The arm at one q (trocar frame): flange rotation R (3, 3) and origin p (3,) m, its Jacobian
     J (6, n) (linear rows first), the watched points' heights z (k,) m (positive = inside the
     patient) and their Jacobians Jz (k, n); ``vector``: all of it packed as the compiled
-    functions' carrier input (Arm.carrier_vector). (Not frozen: a frozen dataclass takes a
-    microsecond more to build, and this is built at every control step.)"""
+    functions' carrier input (Arm.carrier_vector); ``insertion`` (Arm.insertion), m. (Not
+    frozen: a frozen dataclass takes a microsecond more to build, and this is built at every
+    control step.)"""
 
     R: np.ndarray
     p: np.ndarray
@@ -142,6 +143,7 @@ class ArmFrames:
     z: np.ndarray
     Jz: np.ndarray
     vector: np.ndarray
+    insertion: float
 
 
 class Arm:
@@ -252,7 +254,7 @@ class Arm:
         z[n_w], Jz[n_w] = p[2], J[2]
         rot = place.rotation
         vector = np.concatenate([rot.ravel(order="F"), p, J.ravel(order="F"), z, Jz.ravel(order="F")])
-        out = ArmFrames(rot, p, J, z, Jz, vector)
+        out = ArmFrames(rot, p, J, z, Jz, vector, float(p @ rot[:, 2]) + self.shaft_length)
         self._last = (key, out)
         return out
 
@@ -278,8 +280,7 @@ class Arm:
         """Signed position of the base of module 1 along the shaft from the trocar's plane of the
         shaft, (p_flange + shaft_length z) . z, m: the ideal carrier's ``insertion`` (negative
         while the base is outside)."""
-        f = self.frames(q_arm)
-        return float(f.p @ f.R[:, 2] + self.shaft_length)
+        return self.frames(q_arm).insertion
 
     def rcm_error(self, q_arm: np.ndarray) -> float:
         """Distance (m) of the trocar point from the shaft's line."""
