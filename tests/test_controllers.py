@@ -187,7 +187,9 @@ def test_qp_without_active_limits_equals_null_space_least_squares(modules, inser
     # no offset to correct and no limit binds
     outside = int(np.ceil(-insertion / robot.nominal_length)) if insertion < 0 else 0
     q[robot.bending_indices[:outside].ravel()] = 0.0
-    ctrl = make_controller("qp", robot, tube_bound=0.0, gain=0.5)  # small steps: no rate bound binds
+    # small steps: no rate bound binds; the explored-space rule off (its path is the origin alone
+    # after a reset, so it would bind on any body inside)
+    ctrl = make_controller("qp", robot, tube_bound=0.0, gain=0.5, explored_rule=False)
     ctrl.reset(q)
     ctrl.model = random_mixture(robot, q, rng)
     v = np.array([0.003, -0.002, 0.004])
@@ -217,13 +219,20 @@ def test_qp_without_active_limits_equals_null_space_least_squares(modules, inser
     lateral = np.vstack([(np.eye(3) - np.outer(t, t)) @ targets.J[i] for i, t in enumerate(targets.tangent)])
     dist_row = np.zeros(robot.n_dof)
     dist_row[[2, *robot.length_indices]] = 1.0
+    # bending energy sum theta^2 / L: rows L0 sqrt(L0 / L_m) on each bending coordinate
+    bend_cols = robot.bending_indices
+    spread = np.zeros((2 * modules, robot.n_dof))
+    spread_scale = np.repeat(robot.rest_length * np.sqrt(robot.rest_length / lengths), 2)
+    spread[np.arange(2 * modules), bend_cols.ravel()] = spread_scale
     a_ls = np.vstack([track, np.sqrt(s.lateral_weight) * lateral, np.sqrt(s.length_weight) * sel,
-                      np.sqrt(s.damping) * np.diag(d), np.sqrt(s.distance_weight) * dist_row])
+                      np.sqrt(s.damping) * np.diag(d), np.sqrt(s.distance_weight) * dist_row,
+                      np.sqrt(s.shape_weight) * spread])
     b_ls = np.concatenate([np.concatenate([w[i] * g * targets.error[i] for i in range(len(w))]),
                            np.zeros(3 * len(w)),
                            np.sqrt(s.length_weight) * g * (ctrl.nominal_length - lengths),
                            np.zeros(robot.n_dof),
-                           [np.sqrt(s.distance_weight) * g * (mu_l[0, 0] - dist_row @ q)]])
+                           [np.sqrt(s.distance_weight) * g * (mu_l[0, 0] - dist_row @ q)],
+                           -np.sqrt(s.shape_weight) * g * spread_scale * q[bend_cols.ravel()]])
     expected = analytic_null_space_solution(a_ls, b_ls, c_eq, d_eq)
     assert np.linalg.norm(result.dq - expected) <= 1e-8 * max(np.linalg.norm(expected), 1e-6)
 

@@ -19,6 +19,7 @@ import flexopt
 from flexopt import compiled
 from flexopt.control import make_controller, stepfunction
 from flexopt.control.reference import GMR_REG
+from flexopt.learning.explored import ExploredPath
 from flexopt.learning import OnlineGMM
 
 from test_controllers import DT, constraint_case, make_robot, random_configuration, random_mixture
@@ -324,6 +325,7 @@ def test_numbers_follow_the_model_at_an_unchanged_q():
         other = make_controller("qp", robot)
         other.reset(q)
         other.model = OnlineGMM.from_dict(model)
+        other.explored = ExploredPath.from_dict(ctrl.explored.to_dict())  # the step uses it too
         return other
     for _ in range(3):
         expected = fresh(ctrl.model.to_dict()).step(q, v, DT).dq

@@ -128,7 +128,8 @@ def test_the_tube_slack_is_zero_whenever_the_tube_can_be_kept():
     for _ in range(80):
         q = random_configuration(robot, rng, "random")
         q[robot.layout.insertion] = rng.uniform(0.0, 0.1)  # the body inside: no trocar rows
-        ctrl = make_controller("qp", robot, tube_bound=float(rng.uniform(0.3, 1.5)))
+        # the explored-space rule off: its own slack is tested in test_explored.py
+        ctrl = make_controller("qp", robot, tube_bound=float(rng.uniform(0.3, 1.5)), explored_rule=False)
         ctrl.reset(q)
         ctrl.model = random_mixture(robot, q, rng)
         v = rng.normal(size=3) * 0.01

@@ -41,6 +41,10 @@ class StepResult:
     scaled: whether the tip command had to be scaled to keep the hard limits.
     trocar_relaxed: whether the hard trocar constraint was infeasible and became a penalty.
     tube_slack: largest slack of the variability tube (0 = every point inside its tube).
+    explored_slack: largest slack of the explored-space rule, m (0 = every row kept).
+    explored_distance: largest distance of a controlled safety point from the explored path at
+        q, m (``qp``; 0 for the others).
+    forbidden_slack: largest slack of the forbidden zones' rows, m (0 = no zone entered).
     active: names of the binding hard limits.
     relaxed: names of the user limits that had to be relaxed (their rows broken), else empty.
     time_s: wall time of the step, s.
@@ -55,6 +59,9 @@ class StepResult:
     scaled: bool = False
     trocar_relaxed: bool = False
     tube_slack: float = 0.0
+    explored_slack: float = 0.0
+    explored_distance: float = 0.0
+    forbidden_slack: float = 0.0
     active: list[str] = field(default_factory=list)
     relaxed: list[str] = field(default_factory=list)
     time_s: float = 0.0
@@ -80,6 +87,8 @@ class Controller:
                               f"got {self.sigma.tolist()}")
         self._numbers_of: tuple[bytes, StepNumbers] | None = None
         self._compiled: CompiledStep | None = None
+        #: Body indices of the safety points (the point limits'), none unless a controller uses them.
+        self.safety_sigma = np.zeros(0)
         elong = robot.spec.nominal_elongation if s.nominal_elongation is None else s.nominal_elongation
         self.nominal_length = robot.rest_length * (1.0 + elong)
         self.model: OnlineGMM | None = None
@@ -152,7 +161,8 @@ class Controller:
 
     def _step_function(self) -> CompiledStep:
         if self._compiled is None:
-            self._compiled = CompiledStep(self.robot, self.settings, self.sigma, self.nominal_length)
+            self._compiled = CompiledStep(self.robot, self.settings, self.sigma, self.nominal_length,
+                                          self.safety_sigma)
         return self._compiled
 
     def _numbers(self, q: np.ndarray, dt: float, tip_step: np.ndarray) -> StepNumbers:

@@ -8,6 +8,7 @@ Units: q in rad and m, tip velocity in m/s, dt in s, dq per step in q's units.
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -16,12 +17,15 @@ from ..errors import ConfigError, InputError
 from ..robot import Robot, RobotSpec
 from .base import Controller, StepResult, trocar_residual
 from .baselines import ClosestController, IKController, PinvController
+from ..learning.explored import ExploredPath
 from .limits import UserLimit, active_limits, limit_name, limit_violation, project_to_limits
+from .limits.points import ExploredLimit, ForbiddenLimit, PointRows, sagitta_margin
 from .priorities import FALLBACK, Attempt
 from .qp import QPProblem, build_qp, check_solver, solve_qp
 from .settings import ControllerSettings
 from .state import ControllerState
 from .stepfunction import StepNumbers
+from .zones import Zone, as_zone
 
 __all__ = ["CONTROLLERS", "ClosestController", "Controller", "IKController", "PinvController", "QPController",
            "StepResult", "controller_from_state", "make_controller"]
@@ -45,6 +49,70 @@ class QPController(Controller):
         self.limits: list = []
         for limit in limits:
             self.add_limit(limit)
+        k = self.settings.safety_points
+        self.safety_sigma = np.arange(0, k * robot.n_modules + 1) / k  # the base: the shaft's end
+        #: distance (m) of the explored-space rule (settings.explored_delta; default r / 4)
+        self.delta = self.settings.explored_delta or robot.radius / 4
+        self.explored: ExploredPath | None = None
+        self._zones: list[Zone] = []
+
+    # -- what the controller is told and has seen ------------------------------------------
+    def reset(self, q0) -> None:
+        """Start the online model at q0 (Algorithm 2) and the explored path at the trocar point
+        (the tip entered through it)."""
+        super().reset(q0)
+        self.explored = ExploredPath(self.delta / 4, np.zeros((1, 3)))
+
+    def _learn(self, q: np.ndarray) -> np.ndarray:
+        xi = super()._learn(q)
+        self.explored.add(xi[1:])
+        return xi
+
+    @property
+    def zones(self) -> tuple[Zone, ...]:
+        """The forbidden zones in force."""
+        return tuple(self._zones)
+
+    def forbid(self, zone: Zone | dict) -> Zone:
+        """From the next step on, no body point enters ``zone`` (a Zone, or its mapping:
+        ``{type: sphere, center, radius}``, ellipsoid, halfspace; m) grown by the body radius
+        (hard; slacked only when it cannot be kept, e.g. a zone the body is already in)."""
+        zone = as_zone(zone)
+        self._zones.append(zone)
+        return zone
+
+    def allow(self, zone: Zone | dict) -> None:
+        """Lift a zone given to :meth:`forbid` (an equal one; ConfigError if none is in force)."""
+        zone = as_zone(zone)
+        if zone not in self._zones:
+            raise ConfigError(f"zone {zone.to_dict()} is not forbidden on this controller")
+        self._zones.remove(zone)
+
+    def state(self) -> ControllerState:
+        explored = None if self.explored is None else self.explored.vertices.copy()
+        return dataclasses.replace(super().state(), explored=explored, zones=[z.to_dict() for z in self._zones])
+
+    def restore(self, state: ControllerState) -> None:
+        super().restore(state)
+        self.explored = None if state.explored is None else ExploredPath(self.delta / 4, state.explored)
+        self._zones = [as_zone(z) for z in state.zones]
+
+    def point_rows(self, q: np.ndarray, numbers: StepNumbers) -> dict[str, PointRows]:
+        """The rows of the point limits at q (the explored-space rule, the forbidden zones)."""
+        out = {}
+        if numbers.safety is None:
+            return out
+        P, J = numbers.safety
+        radius, sigma = self.robot.radius, self.safety_sigma
+        distance = self.layout.distance(q, sigma)
+        if self.settings.explored_rule and self.explored is not None:
+            out["explored"] = ExploredLimit().rows(self.explored, P, J, distance, self.layout.tip_distance(q),
+                                                   self.delta, radius)
+        if self._zones:
+            margin = sagitta_margin(self.layout, q, sigma, self.settings.safety_points, radius)
+            out["forbidden"] = ForbiddenLimit().rows(self._zones, P, J, distance, radius, margin,
+                                                     self.robot.rest_length)
+        return out
 
     def add_limit(self, limit) -> None:
         """Enforce ``limit`` (an object with ``inequalities(robot, q, dt)``) from the next step on."""
@@ -81,22 +149,24 @@ class QPController(Controller):
         inspection and tests); its ``targets`` are the step's body targets."""
         self._numbers_of = None
         q, v, dt = self._check_step(q, tip_velocity, dt)
-        return self._build(q, self._numbers(q, dt, v * dt), self._user_rows(q, dt), attempt, tip_scale)
+        numbers = self._numbers(q, dt, v * dt)
+        return self._build(numbers, self._user_rows(q, dt), self.point_rows(q, numbers), attempt, tip_scale)
 
-    def _build(self, q, numbers: StepNumbers, user, attempt: Attempt, tip_scale: float = 1.0) -> QPProblem:
+    def _build(self, numbers: StepNumbers, user, points, attempt: Attempt, tip_scale: float = 1.0) -> QPProblem:
         return build_qp(numbers.rows, self._step_function().row_layout, crossing=numbers.crossing, attempt=attempt,
                         settings=self.settings, length_unit=self.robot.rest_length, user=user,
-                        tip_scale=tip_scale, targets=numbers.targets)
+                        tip_scale=tip_scale, targets=numbers.targets, points=points)
 
     def _step(self, q, v, dt):
         timer = self.timer
         numbers = self._numbers(q, dt, v * dt)
         user = self._user_rows(q, dt)
+        points = self.point_rows(q, numbers)
         for attempt in FALLBACK:
             if ("trocar" in attempt.relax and not numbers.crossing and not attempt.scale_tip) or \
                     ("user" in attempt.relax and not user):
                 continue  # relaxes nothing that is there: the same problem as before
-            problem = self._build(q, numbers, user, attempt)
+            problem = self._build(numbers, user, points, attempt)
             if timer:
                 timer.lap("qp_build")
             x = solve_qp(problem, self.settings.solver)
@@ -105,16 +175,16 @@ class QPController(Controller):
             if x is None:
                 continue
             if not attempt.scale_tip:
-                return self._result(q, v, dt, x, problem, numbers, attempt)
+                return self._result(q, v, dt, x, problem, numbers, attempt, points)
             # lexicographic: the largest feasible fraction, then the body a hair inside it
             # (so that the second stage is not degenerate)
             alpha = float(np.clip(x[problem.alpha_index], 0.0, 1.0))
             inside = alpha * (1 - 1e-6)
-            stage2 = self._build(q, numbers, user, Attempt(attempt.status, attempt.relax), inside)
+            stage2 = self._build(numbers, user, points, Attempt(attempt.status, attempt.relax), inside)
             x2 = solve_qp(stage2, self.settings.solver)
             if x2 is not None:
-                return self._result(q, v, dt, x2, stage2, numbers, attempt, inside)
-            return self._result(q, v, dt, x, problem, numbers, attempt, alpha)
+                return self._result(q, v, dt, x2, stage2, numbers, attempt, points, inside)
+            return self._result(q, v, dt, x, problem, numbers, attempt, points, alpha)
         # nothing feasible (e.g. q measured outside its limits): step back inside, flagged
         dq = project_to_limits(self.robot, q) - q
         jac = numbers.kinematics.tip_jacobian
@@ -122,7 +192,7 @@ class QPController(Controller):
                           tip_scale=0.0, scaled=True, targets=numbers.targets)
 
     def _result(self, q, v, dt, x, problem: QPProblem, numbers: StepNumbers, attempt: Attempt,
-                alpha: float = 1.0) -> StepResult:
+                points: dict[str, PointRows], alpha: float = 1.0) -> StepResult:
         n = problem.n_dq
         lb, ub = problem.lb[:n], problem.ub[:n]
         dq = np.clip(x[:n], lb, ub)
@@ -132,8 +202,11 @@ class QPController(Controller):
             dq = project_to_limits(self.robot, q + dq) - q
         jac = numbers.kinematics.tip_jacobian
         blocks = problem.blocks
-        tube = blocks.get("tube")
         relaxed = []
+
+        def largest(name: str) -> float:
+            block = blocks.get(name)
+            return float(np.max(x[block], initial=0.0)) if block else 0.0
         if "user" in blocks:
             broken = x[blocks["user"]] > 1e-12
             relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})
@@ -142,7 +215,9 @@ class QPController(Controller):
             dq=dq, tip_residual=float(np.linalg.norm(jac @ dq - v * dt)),
             trocar_residual=trocar_residual(numbers, dq), status=attempt.status, tip_scale=alpha,
             scaled=attempt.scale_tip, trocar_relaxed="trocar" in attempt.relax and numbers.crossing,
-            tube_slack=float(np.max(x[tube], initial=0.0)) if tube else 0.0,
+            tube_slack=largest("tube"), explored_slack=largest("explored"),
+            explored_distance=points["explored"].measure if "explored" in points else 0.0,
+            forbidden_slack=largest("forbidden"),
             active=active_limits(self.layout.names, lb, ub, problem.G[keep, :n], problem.h[keep],
                                  problem.g_names[keep], dq),
             relaxed=relaxed, targets=numbers.targets)

@@ -4,8 +4,10 @@ what gives way, in which order, when the hard level is infeasible.
 Read top to bottom, this is the controller (paper §5.1 with our QP, reference notes §5, §8):
 
 - HARD: the tip task (the surgeon's command, exact), the trocar (the body at the port stays on
-  it), the step bounds (box and rates of every coordinate), the tilt and bending polygons, the
-  learned tube (each row with a penalised slack: SLACKED), and every user limit.
+  it), the step bounds (box and rates of every coordinate), the tilt and bending polygons, every
+  user limit, and, each row with a penalised slack (SLACKED: exact whenever the rows can be kept,
+  the least violation otherwise), the explored-space rule, the forbidden zones and the learned
+  tube.
 - SOFT: least squares in the null space of the hard level, weights named by the settings they
   come from (a number is a fixed weight). Rows are in metres; the QP divides them by L0^2.
 - FALLBACK: the attempts in order; the first that the solver answers is the step. Each names
@@ -20,12 +22,17 @@ from dataclasses import dataclass
 
 #: Hard equalities (tasks met exactly) and hard inequalities (limits), by name.
 HARD_EQUALITIES = ("tip", "trocar")
-HARD_LIMITS = ("bounds", "tilt", "bending", "tube", "user")
-#: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic).
-SLACKED = {"tube": "tube_weight"}
+HARD_LIMITS = ("bounds", "tilt", "bending", "tube", "user", "explored", "forbidden")
+#: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic), in the
+#: order the QP stacks them (last in G). The point limits' rows are in m, weighed per L0.
+SLACKED = {"explored": "explored_weight", "forbidden": "forbidden_weight", "tube": "tube_weight"}
+#: Slacked blocks whose rows share one slack: the least largest violation, spread over the body,
+#: rather than the least sum (which lets a few points take it all: a body too short for the
+#: explored path then cut one corner deep instead of every point a little).
+SHARED_SLACK = ("explored",)
 #: Soft tasks and their weights (a setting's name, or a number), in the order they are stacked.
 SOFT = (("body", 1.0), ("follow_the_leader", "lateral_weight"), ("lengths", "length_weight"),
-        ("damping", "damping"), ("tip_distance", "distance_weight"))
+        ("damping", "damping"), ("tip_distance", "distance_weight"), ("shape", "shape_weight"))
 #: Weight of what an attempt relaxes: a setting's name, or a number (user limits: per unit of
 #: their rows measured in L0, linear and quadratic).
 RELAXED_WEIGHT = {"trocar": "trocar_weight", "user": 1e6}

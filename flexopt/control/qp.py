@@ -1,13 +1,15 @@
 """The prioritized body QP: stacked from the named rows of the step function (inspectable,
 testable), solved by qpsolvers' backends.
 
-Variables x = [dq (n_dof), slacks of the slacked rows (tube, relaxed user limits), alpha (when
-the tip is scaled)]; :attr:`QPProblem.blocks` names them.
+Variables x = [dq (n_dof), slacks of the slacked rows (explored space, forbidden zones, tube,
+relaxed user limits), alpha (when the tip is scaled)]; :attr:`QPProblem.blocks` names them.
 
-    minimise   sum_k w_k ||A_k dq - b_k||^2 / L0^2 + tube_weight (sum t + sum t^2) [+ relaxed rows]
+    minimise   sum_k w_k ||A_k dq - b_k||^2 / L0^2 + sum over slacked blocks w (sum t + sum t^2) [+ relaxed rows]
     subject to J_tip dq = alpha v dt                   tip task (alpha = 1 unless scaled)
                N' (P_t + Jt dq) = 0                    trocar (hard, or a penalty when relaxed)
                lb <= dq <= ub, G dq <= h               step bounds, tilt, bending, user limits
+               n_i' J_i dq <= delta - d_i + t_i        explored-space rule (m), t >= 0
+               -g_i' J_i dq <= s_i - r + t_i           forbidden zones (m), t >= 0
                m_i + g_i' J_i dq <= tube_bound + t_i   linearised Mahalanobis tube, t >= 0
 
 What goes where is :mod:`flexopt.control.priorities`; this module only stacks. The least-squares
@@ -25,7 +27,8 @@ import qpsolvers
 from scipy import sparse
 
 from ..errors import SolverError
-from .priorities import RELAXED_WEIGHT, SLACKED, Attempt, weight_value
+from .priorities import RELAXED_WEIGHT, SHARED_SLACK, SLACKED, Attempt, weight_value
+from .limits.points import PointRows
 from .targets import BodyTargets
 
 
@@ -62,8 +65,8 @@ class QPProblem:
     @property
     def hard_rows(self) -> slice:
         """The rows of G without a slack (the polygons and the user limits): a leading block."""
-        tube = self.g_rows.get("tube")
-        return slice(0, len(self.h) if tube is None else tube.start)
+        starts = [self.g_rows[name].start for name in SLACKED if name in self.g_rows]
+        return slice(0, min(starts, default=len(self.h)))
 
     @property
     def alpha_index(self) -> int | None:
@@ -96,12 +99,14 @@ def _widen(a: np.ndarray, cols: int, rows: int | None = None) -> np.ndarray:
 
 def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt: Attempt, settings,
              length_unit: float, user: list[tuple[str, np.ndarray, np.ndarray]] = (),
-             tip_scale: float = 1.0, targets: BodyTargets | None = None) -> QPProblem:
+             tip_scale: float = 1.0, targets: BodyTargets | None = None,
+             points: Mapping[str, PointRows] | None = None) -> QPProblem:
     """Assemble the QP of one control step from the step function's named ``rows`` (no solving):
     see the module docstring. ``layout``: where the stacked rows come from (stepfunction.RowLayout);
     ``crossing``: a soft body crosses the port (the trocar rows apply);
     ``attempt``: what the hard level relaxes and whether the tip is scaled (priorities.FALLBACK);
-    ``user``: the user limits' rows (name, G, h); ``tip_scale``: the executed fraction of the tip
+    ``user``: the user limits' rows (name, G, h); ``points``: the point limits' rows by name
+    ("explored", "forbidden": limits.points); ``tip_scale``: the executed fraction of the tip
     command when it is not a variable. The tip-scaling stage adds alpha in [0, 1]
     (J_tip dq = alpha v dt) and makes (1 - alpha)^2 dominate the rest of the cost, scaled by 1e-6:
     the first stage of the lexicographic fallback."""
@@ -113,23 +118,35 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
         w = weight_value(RELAXED_WEIGHT["trocar"], settings)
         a_t, b_t = rows["trocar.A"], rows["trocar.b"]
         hess, grad = hess + w * a_t.T @ a_t, grad + w * a_t.T @ b_t
-    # inequalities: the polygons and the user limits (the hard rows), then the tube rows near
-    # their bound (slacked, last: the hard rows are then a leading block of G)
+    # inequalities: the polygons and the user limits (the hard rows), then the slacked rows (last:
+    # the hard rows are then a leading block of G)
     pieces = [("hard", rows["hard.G"], rows["hard.h"])]
     names = list(layout.hard_names)
     user_names = [name for name, g, _ in user for _ in range(len(g))]
     if user_names:
         pieces.append(("user", np.vstack([g for _, g, _ in user]), np.concatenate([h for _, _, h in user])))
         names += user_names
+    # the slacked rows last, in the order of priorities.SLACKED: (name, rows, weight, unit)
     tube_pts = np.flatnonzero(rows["tube.active"] > 0.5)
-    if len(tube_pts):
-        pieces.append(("tube", rows["tube.G"][tube_pts], rows["tube.h"][tube_pts]))
-        names += [f"tube{i}" for i in tube_pts]
+    slacked = []
+    for name, weight in SLACKED.items():
+        if name == "tube":  # the rows near their bound only
+            g, h_rows, unit = rows["tube.G"][tube_pts], rows["tube.h"][tube_pts], 1.0
+            labels = [f"tube{i}" for i in tube_pts]
+        elif points and name in points and len(points[name].h):
+            g, h_rows, unit = points[name].G, points[name].h, length_unit
+            labels = [f"{name}{i}" for i in points[name].points]
+        else:
+            continue
+        if len(h_rows):
+            pieces.append((name, g, h_rows))
+            names += labels
+            count = 1 if name in SHARED_SLACK else len(h_rows)
+            slacked.append((name, count, weight_value(weight, settings) / unit, unit))
     g_dq, h, g_rows = _stack(pieces, n)
     del g_rows["hard"]
     g_rows.update(layout.hard_blocks)  # the built-in limits within it, by name
     # variables: dq, then the slacks of the slacked blocks, then alpha
-    slacked = [("tube", len(tube_pts), weight_value(SLACKED["tube"], settings), 1.0)]
     if "user" in attempt.relax and user_names:
         w = weight_value(RELAXED_WEIGHT["user"], settings) / length_unit  # per L0 of the rows
         # breaking a user limit costs more than scaling the tip: exempt from the 1e-6 below
@@ -154,16 +171,20 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
             block, rows_of = blocks[name], g_rows[name]
             P[block, block] = (2.0 * w / unit) * np.eye(count)
             c[block] = w
-            G[np.arange(rows_of.start, rows_of.stop), np.arange(block.start, block.stop)] = -1.0
+            # one slack per row, or one for the whole block (its largest violation)
+            G[np.arange(rows_of.start, rows_of.stop), np.arange(block.start, block.stop) if count > 1 else block.start] = -1.0
     # equalities: the tip, then the trocar while it is hard
     b_tip = rows["tip.b"]
     if attempt.scale_tip:
         alpha = blocks["alpha"].start
         a_tip[:, alpha] = -b_tip
         b_tip = np.zeros(3)
+        # keeping a limit's rows costs more than scaling the tip: the slacks of the limits on
+        # places (user limits, explored space, forbidden zones) are exempt from the 1e-6
         scaled = np.ones(n_x, bool)
-        if "user" in blocks:
-            scaled[blocks["user"]] = False
+        for name in ("user", "explored", "forbidden"):
+            if name in blocks:
+                scaled[blocks[name]] = False
         P[np.ix_(scaled, scaled)] *= 1e-6
         c[scaled] *= 1e-6
         P[alpha, alpha], c[alpha] = 2.0, -2.0

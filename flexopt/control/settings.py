@@ -48,6 +48,22 @@ class ControllerSettings:
         distance_weight: weight of the task that drives the tip's distance from the trocar along
             the manipulator to the learned E[L | P_tip] (flexopt.control.distance), dimensionless.
         damping: weight of ||D dq||^2 (D = L0 on angles, 1 on lengths, so in m^2).
+        explored_rule: hold the body to the explored path (hard, slacked only when infeasible):
+            every safety point inside the patient, one body radius or more behind the tip, stays
+            within explored_delta of the polyline of the tip's past positions.
+        explored_delta: that distance, m; None = a quarter of the body radius. The tip's own
+            cross-section swept a tube of the body radius r around the path, all of it free;
+            a body point within delta of the path leaves that tube by at most delta, so delta
+            is the clearance the rule may give away; r / 4 gives away little while leaving
+            constant-curvature modules room to follow a curved path (a smaller delta makes the
+            rule infeasible, i.e. slacked, on every bend).
+        explored_weight, forbidden_weight: penalties (linear and quadratic, per L0 of the rows)
+            on the slacks of the explored-space rule and of the forbidden zones.
+        safety_points: safety points per module (evenly spaced, the tip included) where the
+            explored-space rule and the forbidden zones are enforced.
+        shape_weight: weight of the minimal-curvature task (sum of theta_m^2 / L_m, the bending
+            energy of the arcs): with the tip fixed, it spreads a bend over every module instead
+            of one, dimensionless.
         polygon_sides: sides of the inscribed polygons that linearise the bending and tilt limits.
         solver: qpsolvers backend ("daqp" default; "osqp", "quadprog", "piqp", "clarabel", ...).
     Evaluation (``qp`` and ``pinv``):
@@ -75,6 +91,12 @@ class ControllerSettings:
     length_weight: float = 1.0
     distance_weight: float = 1.0
     damping: float = 1e-3
+    explored_rule: bool = True
+    explored_delta: float | None = None
+    explored_weight: float = 1e4
+    forbidden_weight: float = 1e4
+    safety_points: int = 4
+    shape_weight: float = 0.1
     polygon_sides: int = 16
     solver: str = "daqp"
     compiled: bool = True
@@ -109,13 +131,13 @@ class ControllerSettings:
         return ControllerSettings.from_dict(merged)
 
 
-_POSITIVE = {"R", "gain", "tube_weight", "trocar_weight", "pivot_rate", "insertion_rate",
+_POSITIVE = {"R", "gain", "tube_weight", "trocar_weight", "explored_weight", "forbidden_weight", "pivot_rate", "insertion_rate",
              "bending_rate", "length_rate"}
-_NONNEGATIVE = {"lateral_weight", "length_weight", "distance_weight", "damping"}
+_NONNEGATIVE = {"lateral_weight", "length_weight", "distance_weight", "damping", "shape_weight"}
 
 
 def _check(source: str, key: str, value: Any) -> Any:
-    if key in ("exact_counts", "infinite_horizon", "compiled"):
+    if key in ("exact_counts", "infinite_horizon", "compiled", "explored_rule"):
         if not isinstance(value, bool):
             raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
         return value
@@ -125,13 +147,15 @@ def _check(source: str, key: str, value: Any) -> Any:
         return value
     if key == "polygon_sides":
         return integer(source, key, value, ge=4, le=256)
+    if key == "safety_points":
+        return integer(source, key, value, ge=1, le=64)
     if key == "body_points":
         if value is None:
             return None
         if not isinstance(value, (list, tuple)) or not value:
             raise ConfigError(f"{source}: {key} must be a non-empty list of body indices, got {value!r}")
         return tuple(real(source, f"{key}[{i}]", v, ge=0) for i, v in enumerate(value))
-    if key in ("lam", "ds", "nominal_elongation", "sample_std"):
+    if key in ("lam", "ds", "nominal_elongation", "sample_std", "explored_delta"):
         if value is None:
             return None
         return real(source, key, value, ge=0 if key == "nominal_elongation" else None,

@@ -17,7 +17,7 @@ import glob
 import json
 import os
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -40,6 +40,9 @@ class ControllerState:
     model: the online mixture (OnlineGMM.to_dict(): means m, covariances m^2, ...), None before
         the first step or reset.
     demos: (n, 4) demonstrated points [L, P] (m) of the closest-point baseline, None otherwise.
+    explored: (n, 3) vertices (m) of the path the tip explored (``qp``'s explored-space rule),
+        None otherwise.
+    zones: the forbidden zones in force, as mappings (Zone.to_dict()).
     """
 
     controller: str
@@ -48,17 +51,22 @@ class ControllerState:
     steps: int
     model: dict[str, Any] | None
     demos: np.ndarray | None = None
+    explored: np.ndarray | None = None
+    zones: list[dict[str, Any]] = field(default_factory=list)
 
     def to_arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
         """Flat mapping of arrays for ``np.savez`` (keys start with ``prefix``)."""
         meta = {"version": STATE_VERSION, "controller": self.controller, "robot": self.robot,
                 "settings": self.settings, "steps": self.steps, "has_model": self.model is not None,
-                "has_demos": self.demos is not None}
+                "has_demos": self.demos is not None, "has_explored": self.explored is not None,
+                "zones": list(self.zones)}
         out = {prefix + "meta": np.array(json.dumps(meta))}
         for key, value in (self.model or {}).items():
             out[f"{prefix}model.{key}"] = np.asarray(value)
         if self.demos is not None:
             out[prefix + "demos"] = np.asarray(self.demos, float)
+        if self.explored is not None:
+            out[prefix + "explored"] = np.asarray(self.explored, float)
         return out
 
     @classmethod
@@ -75,8 +83,9 @@ class ControllerState:
                 head = f"{prefix}model."
                 model = {key[len(head):]: np.asarray(data[key]) for key in data if key.startswith(head)}
             demos = np.asarray(data[prefix + "demos"], float) if meta["has_demos"] else None
+            explored = np.asarray(data[prefix + "explored"], float) if meta.get("has_explored") else None
             return cls(str(meta["controller"]), dict(meta["robot"]), dict(meta["settings"]),
-                       int(meta["steps"]), model, demos)
+                       int(meta["steps"]), model, demos, explored, list(meta.get("zones", [])))
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
                 raise

@@ -37,29 +37,36 @@ from .limits import BendingLimit, StepBounds, TiltLimit, TubeLimit, rate_bounds
 from .reference import GMR_REG, LearnedPath, model_function
 from .settings import ControllerSettings
 from .targets import BodyTargets
-from .tasks import (BodyTrackingTask, DampingTask, FollowTheLeaderTask, ModuleLengthTask, TipDistanceTask,
+from .tasks import (BendingSpreadTask, BodyTrackingTask, DampingTask, FollowTheLeaderTask, ModuleLengthTask, TipDistanceTask,
                     TipTask, TrocarTask)
 from .timing import StepTimer
 from ..learning.lqr import LQRResult
 
 
 @lru_cache(maxsize=64)
-def kinematics_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Function:
+def kinematics_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...] = ()) -> ca.Function:
     """Points, Jacobians and tangents at the body indices sigma, the tip, the carrier axis, and at
     the body index sigma_t (an input) the frame, position and Jacobian. Outputs row-major, named
     as StepContext reads them: P (N, 3), J (3N, n_dof), tip, J_tip (3, n_dof), axis, tangent
-    (N, 3), p_t, R_t (3, 3), J_t (3, n_dof)."""
+    (N, 3), p_t, R_t (3, 3), J_t (3, n_dof); with ``safety`` body indices (the point limits'),
+    also P_safety (S, 3) and J_safety (3S, n_dof), from the same expressions (the module frames
+    are shared)."""
     q, sigma_t = ca.SX.sym("q", layout.n_dof), ca.SX.sym("sigma_t")
-    points, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = pcc.build_step_function(layout, sigma, None)(q, sigma_t)
-    outputs = {"P": points, "J": row_major(jac), "tip": tip, "J_tip": row_major(jac_tip), "axis": axis,
-               "tangent": tangent, "p_t": p_t, "R_t": row_major(rot_t), "J_t": row_major(jac_t)}
+    n = len(sigma)
+    points, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = pcc.build_step_function(
+        layout, sigma + safety, None)(q, sigma_t)
+    outputs = {"P": points[:, :n], "J": row_major(jac[:3 * n, :]), "tip": tip, "J_tip": row_major(jac_tip),
+               "axis": axis, "tangent": tangent[:, :n], "p_t": p_t, "R_t": row_major(rot_t),
+               "J_t": row_major(jac_t)}
+    if safety:
+        outputs.update(P_safety=points[:, n:], J_safety=row_major(jac[3 * n:, :]))
     return ca.Function("flexopt_kinematics", [q, sigma_t], [ca.densify(v) for v in outputs.values()],
                        ["q", "sigma_t"], list(outputs))
 
 
 #: The built-in tasks and limits of the step (the priorities place them).
 TASKS = (TipTask(), TrocarTask(), BodyTrackingTask(), FollowTheLeaderTask(), ModuleLengthTask(), DampingTask(),
-         TipDistanceTask())
+         TipDistanceTask(), BendingSpreadTask())
 
 
 def limits_of(sides: int) -> tuple:
@@ -163,13 +170,15 @@ class StepNumbers:
     """Everything one evaluation gives (copies): the kinematics, the named outputs of the tasks
     function in numpy shapes (``rows``: e.g. rows["tip.A"], rows["bending.G"]), the body targets
     (None when the step was evaluated without the learned reference: then the rows that depend on
-    it are stale, the others hold), and whether a soft body crosses the port (else the trocar rows
-    do not apply)."""
+    it are stale, the others hold), whether a soft body crosses the port (else the trocar rows
+    do not apply), and the safety points' positions (S, 3) m and Jacobians (S, 3, n_dof) (None
+    without safety points)."""
 
     kinematics: StepKinematics
     rows: Outputs
     targets: BodyTargets | None
     crossing: bool
+    safety: tuple[np.ndarray, np.ndarray] | None = None
 
 
 class CompiledStep:
@@ -178,18 +187,21 @@ class CompiledStep:
     it returns. Not thread-safe (buffers): one per controller."""
 
     #: Parameters of the tasks function that are settings (by the same name).
-    SETTINGS_PARAMS = ("lateral_weight", "length_weight", "distance_weight", "damping", "tube_bound")
+    SETTINGS_PARAMS = ("lateral_weight", "length_weight", "distance_weight", "damping", "tube_bound",
+                       "shape_weight")
 
-    def __init__(self, robot: Robot, settings: ControllerSettings, sigma: np.ndarray, nominal_length: float):
+    def __init__(self, robot: Robot, settings: ControllerSettings, sigma: np.ndarray, nominal_length: float,
+                 safety: np.ndarray = ()):
         self.robot, self.settings = robot, settings
         self.layout = layout = robot.layout
         self.sigma = np.asarray(sigma, float)
+        self.safety = np.asarray(safety, float)
         self.nominal_length = nominal_length
         self.ds = settings.ds or robot.rest_length / 5
         self._c = settings.compiled
         self._offsets = nominal_length * (layout.n_modules - self.sigma)
         key = tuple(self.sigma.tolist())
-        self._kin = kin = Buffered(_compiled(kinematics_function(layout, key), self._c))
+        self._kin = kin = Buffered(_compiled(kinematics_function(layout, key, tuple(self.safety.tolist())), self._c))
         tasks = tasks_function(layout, key, settings.polygon_sides)
         self._shapes, self.row_layout = tasks.shapes, tasks.layout
         fun = _compiled(tasks.function, self._c)
@@ -303,13 +315,17 @@ class CompiledStep:
         step_kin = StepKinematics(P, J, ko["tip"], ko["J_tip"].reshape(3, n_dof), ko["axis"],
                                   ko["R_t"].reshape(3, 3), ko["p_t"], ko["J_t"].reshape(3, n_dof), tangent)
         rows = Outputs(self._tasks.snapshot(), self._shapes)
+        safety = None
+        if len(self.safety):
+            s = len(self.safety)
+            safety = (ko["P_safety"].reshape(s, 3), ko["J_safety"].reshape(s, 3, n_dof))
         if model is None:
-            return StepNumbers(step_kin, rows, None, self._crossing)
+            return StepNumbers(step_kin, rows, None, self._crossing, safety)
         curve_s, curve, mean_path = self._curve(model, n_grid, active, tip_distance)
         targets = BodyTargets(self.sigma, self._delta.copy(), P, J, rows["target"], rows["covariance"].reshape(n, 3, 3),
                               rows["error"], rows["mahalanobis"], rows["weight"], rows["V"], curve_s, curve["curve"],
                               mean_path, tangent, tip_distance, float(self._shared["learned"][0]))
-        return StepNumbers(step_kin, rows, targets, self._crossing)
+        return StepNumbers(step_kin, rows, targets, self._crossing, safety)
 
     @staticmethod
     def _curve(model: Buffered, n_grid: int, active: bool, tip_distance: float):

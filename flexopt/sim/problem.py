@@ -18,6 +18,7 @@ from ..data import shipped_dir
 from ..errors import ConfigError
 from ..robot import RobotSpec, load_spec
 from ..validation import check_keys, integer, read_yaml, real, vector
+from ..control.zones import Zone, zone_from_dict
 from .geometry import Obstacle, obstacle_from_dict
 
 SEGMENT_KINDS = ("to", "explore", "random", "cut", "retract")
@@ -55,7 +56,9 @@ class Segment:
 
 @dataclass(frozen=True)
 class Problem:
-    """A scene: robot, control period dt (s), organs, the surgeon's tip path, controller overrides."""
+    """A scene: robot, control period dt (s), organs, the surgeon's tip path, controller overrides,
+    and the forbidden zones a surgeon or a sensor gives the controller during the run: (time from
+    which it holds (s), zone) pairs, in the order given."""
 
     name: str
     robot: RobotSpec
@@ -66,6 +69,7 @@ class Problem:
     feedback_gain: float = 10.0
     description: str = ""
     source: str = "<problem>"
+    forbidden: tuple[tuple[float, Zone], ...] = ()
 
     def with_seed_offset(self, offset: int) -> "Problem":
         """The same scene with every random phase reseeded (seed + offset): one Monte Carlo trial."""
@@ -106,7 +110,7 @@ def load_problem(name_or_path: str | Path) -> Problem:
 def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: Path | None = None) -> Problem:
     """Validate a problem mapping; model paths are relative to ``base``."""
     check_keys(source, data, ("name", "robot", "dt", "obstacles", "tip_path"),
-               ("controller", "feedback_gain", "description"))
+               ("controller", "feedback_gain", "description", "forbidden"))
     name = data["name"]
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{source}: name must be a non-empty string, got {name!r}")
@@ -158,7 +162,18 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
         raise ConfigError(f"{source}: description must be a string, got {description!r}")
     gain = real(source, "feedback_gain", data.get("feedback_gain", 10.0), gt=0)
     check_period(source, dt, gain, settings)
-    problem = Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source)
+    forbidden = data.get("forbidden") or []
+    if not isinstance(forbidden, list):
+        raise ConfigError(f"{source}: forbidden must be a list of zones, got {forbidden!r}")
+    zones = tuple((real(source, f"forbidden[{i}].from", z.get("from", 0.0), ge=0) if isinstance(z, dict) else 0.0,
+                   zone_from_dict(z if not isinstance(z, dict) else {k: v for k, v in z.items() if k != "from"},
+                                  source, f"forbidden[{i}]"))
+                  for i, z in enumerate(forbidden))
+    for i in range(1, len(zones)):
+        if zones[i][0] < zones[i - 1][0]:
+            raise ConfigError(f"{source}: forbidden[{i}].from {zones[i][0]:g} s is before forbidden[{i - 1}].from "
+                              f"{zones[i - 1][0]:g} s: list the zones in the order they come")
+    problem = Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source, zones)
     from .surgeon import check_tip_path  # the surgeon's module imports this one
 
     check_tip_path(problem)

@@ -169,7 +169,8 @@ class Simulation:
 
     COLUMNS = ("t", "q", "tip", "tip_ref", "backbone", "backbone_s", "module_lengths", "bending",
                "phase", "clearance", "point_clearance", "trocar_error", "step_time", "limit_request",
-               "tip_scaled", "trocar_relaxed", "tube_slack", "status")
+               "tip_scaled", "trocar_relaxed", "tube_slack", "explored_slack", "explored_distance",
+               "forbidden_slack", "status")
     #: Duration (s) of the retraction's first phase, which brings the tip onto the learned path.
     ALIGN = 1.0
     #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
@@ -264,6 +265,7 @@ class Simulation:
         """One control step toward the reference, the physics, and the record of it."""
         robot, dt = self.robot, self.problem.dt
         v = tip_command(ref_now, ref_next, self.tip, dt, self.problem.feedback_gain)
+        self._give_zones()
         step = self.ctrl.step(self.q, v, dt)
         wanted = self.q + step.dq
         request = limit_violation(robot, wanted) > 1e-12
@@ -277,12 +279,25 @@ class Simulation:
         bending = np.hypot(q[self._bending_idx[:, 0]], q[self._bending_idx[:, 1]])  # robot.bending_angles
         row = (self.t, q.copy(), self.tip, ref_next, body.points, body.s, q[self._length_idx], bending,
                phase, self.clearance.minimum(body.inside), point_clear, body.trocar_error, step.time_s,
-               request, step.scaled, step.trocar_relaxed, step.tube_slack, step.status)
+               request, step.scaled, step.trocar_relaxed, step.tube_slack, step.explored_slack,
+               step.explored_distance, step.forbidden_slack, step.status)
         rows = self.rows
         for key, value in zip(self.COLUMNS, row):
             rows[key].append(value)
         if self.steps % self.HISTORY_EVERY == 0:
             self.mixture_history.append((self.steps, mixture_arrays(self.ctrl.model)))
+
+    def _give_zones(self) -> None:
+        """Tell the controller the forbidden zones whose time has come (problem.forbidden), once
+        each; a controller that cannot enforce zones (the baselines) is not told."""
+        forbid = getattr(self.ctrl, "forbid", None)
+        if forbid is None:
+            return
+        given = len(self.ctrl.zones)
+        for start, zone in self.problem.forbidden[given:]:
+            if self.t + 1e-9 < start:
+                break
+            forbid(zone)
 
     def _begin_retraction(self) -> RetractionState:
         """Align the tip with the learned path (ALIGN s), then drive it back along it until the

@@ -2,10 +2,10 @@
 CasADi (:class:`Task`). The built-ins, in the order the cost stacks them."""
 from .base import Task
 from .body import BodyTrackingTask, FollowTheLeaderTask
-from .posture import DampingTask, ModuleLengthTask
+from .posture import BendingSpreadTask, DampingTask, ModuleLengthTask
 from .tip import TipTask
 from .tip_distance import TipDistanceTask
 from .trocar import TrocarTask
 
-__all__ = ["BodyTrackingTask", "DampingTask", "FollowTheLeaderTask", "ModuleLengthTask", "Task",
+__all__ = ["BendingSpreadTask", "BodyTrackingTask", "DampingTask", "FollowTheLeaderTask", "ModuleLengthTask", "Task",
            "TipDistanceTask", "TipTask", "TrocarTask"]

@@ -31,3 +31,26 @@ class DampingTask(Task):
         for j in ctx.layout.angles:
             scale[int(j)] = ctx.param("length_scale")
         return ca.diag(scale), ca.SX.zeros(ctx.n_dof)
+
+
+class BendingSpreadTask(Task):
+    """d theta_m ~ -gain dt theta_m for every module's bending vector, weighted by
+    sqrt(L0 / L_m) L0: the gradient step of the arcs' bending energy sum_m theta_m^2 / L_m (the
+    integral of the squared curvature), in metres. Alone it straightens the body; under the hard
+    tip task it moves bending from the module that carries a bend to the ones that do not, so that
+    the shape with the least curvature everywhere is preferred (issue: bending spread)."""
+
+    name = "shape"
+
+    def rows(self, ctx):
+        layout = ctx.layout
+        sel = ca.SX.zeros(2 * layout.n_modules, ctx.n_dof)
+        rhs = []
+        l0 = ctx.param("length_scale")
+        for m in range(layout.n_modules):
+            theta_x, theta_y, length = layout.module_coordinates(ctx.q, m)
+            scale = l0 * ca.sqrt(l0 / length)
+            for k, (col, value) in enumerate(zip(layout.bending[m], (theta_x, theta_y))):
+                sel[2 * m + k, int(col)] = scale
+                rhs.append(-ctx.gain_dt * scale * value)
+        return sel, ca.vertcat(*rhs)

@@ -1,0 +1,107 @@
+"""Limits on body points that depend on what the controller has been told or has seen, not on
+its compiled model: the explored-space rule and the forbidden zones (SI units: m).
+
+Both are evaluated in numpy at the step's "safety points" (body indices along the whole body,
+settings.safety_points per module, with their positions P_i and AD Jacobians J_i from the
+compiled kinematics) and both are rows of one shape, ``n_i' J_i dq <= h_i``: the first-order
+change of a distance along its gradient n_i. The QP stacks them as hard rows with a slack of large
+weight (priorities.SLACKED): a rule the robot cannot keep this step (a tip command that sweeps the
+body off the path, a zone already entered) is then kept as well as it can be, and reported, while
+every other hard limit stays exact.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...learning.explored import ExploredPath
+from ..zones import Zone
+
+
+@dataclass
+class PointRows:
+    """Rows ``G dq <= h`` (G (k, n_dof), h (k,), m) of a point limit, the safety point of each
+    row, and the limit's measure at q (m): the largest distance from the explored path for the
+    explored-space rule, the deepest entry into a zone (inflated by the radius) for the zones."""
+
+    G: np.ndarray
+    h: np.ndarray
+    points: np.ndarray
+    measure: float
+
+
+def _rows(normals: np.ndarray, J: np.ndarray, index: np.ndarray, h: np.ndarray, measure: float) -> PointRows:
+    """n_i' J_i for the selected points: (k, 3) x (k, 3, n_dof) -> (k, n_dof)."""
+    return PointRows(np.einsum("ki,kij->kj", normals, J[index]), h, index, measure)
+
+
+class ExploredLimit:
+    """The explored-space rule: every safety point inside the patient, at least one body radius
+    of arc length behind the tip, stays within ``delta`` (m) of the path the tip has explored.
+
+    Linearised: with c_i the point of the path nearest to P_i, d_i = |P_i - c_i| and
+    n_i = (P_i - c_i) / d_i, the row n_i' J_i dq <= delta - d_i (the distance to a segment is
+    convex, so this is its tangent plane; the nearest point is re-found every step). A point on
+    the path itself (d_i < 1 nm) has no direction: its row is left out for that step. The rows behind the tip's own radius are left out: the tip's body there is part of its
+    own cross-section, which sweeps new space with every command the surgeon gives."""
+
+    name = "explored"
+
+    def rows(self, path: ExploredPath, P: np.ndarray, J: np.ndarray, distance: np.ndarray,
+             tip_distance: float, delta: float, radius: float) -> PointRows:
+        """Rows for safety points P (n, 3) m with Jacobians J (n, 3, n_dof) and signed
+        distances from the trocar along the body ``distance`` (n,) m."""
+        controlled = np.flatnonzero((distance > 0) & (tip_distance - distance >= radius))
+        if not len(controlled) or not len(path):
+            return _rows(np.zeros((0, 3)), J, controlled[:0], np.zeros(0), 0.0)
+        closest, d = path.nearest(P[controlled])
+        measure = float(d.max())
+        keep = d > 1e-9
+        normals = (P[controlled[keep]] - closest[keep]) / d[keep, None]
+        return _rows(normals, J, controlled[keep], delta - d[keep], measure)
+
+
+class ForbiddenLimit:
+    """No body point inside the patient enters a forbidden zone grown by the body radius and a
+    margin: for a zone's signed distance s (a lower bound, :mod:`flexopt.control.zones`) with
+    gradient g at P_i, the row -g' J_i dq <= s(P_i) - radius - margin_i. The body between two
+    safety points h apart is an arc; it can dip into the grown zone (whose surface bends with a
+    radius of at least the body radius r) by the chord's sagitta h^2 / (8 r) plus the arc's own,
+    h^2 kappa / 8 (kappa its curvature): ``margin`` holds both, so that the whole backbone, not
+    just its samples, stays out. Rows are formed for the points within ``reach`` (m) of a zone
+    only: a point farther away cannot reach it in one step."""
+
+    name = "forbidden"
+
+    def rows(self, zones: list[Zone], P: np.ndarray, J: np.ndarray, distance: np.ndarray, radius: float,
+             margin: np.ndarray, reach: float) -> PointRows:
+        """Rows for safety points P (n, 3) m with Jacobians J (n, 3, n_dof), signed distances
+        from the trocar ``distance`` (n,) m and margins (n,) m, for every zone."""
+        normals, index, h, measure = [], [], [], 0.0
+        inside = np.flatnonzero(distance > 0)
+        for zone in zones:
+            s, g = zone.signed_distance(P[inside])
+            room = s - radius - margin[inside]
+            if len(room):
+                measure = max(measure, float(-room.min()))
+            near = np.flatnonzero(room < reach)
+            normals.append(-g[near])
+            index.append(inside[near])
+            h.append(room[near])
+        if not normals:
+            return _rows(np.zeros((0, 3)), J, np.zeros(0, int), np.zeros(0), 0.0)
+        return _rows(np.concatenate(normals), J, np.concatenate(index), np.concatenate(h), measure)
+
+
+def sagitta_margin(layout, q: np.ndarray, sigma: np.ndarray, per_module: int, radius: float) -> np.ndarray:
+    """(n,) m: how far the backbone between consecutive safety points (``per_module`` a module,
+    at body indices ``sigma``) can dip toward a surface that bends with radius >= ``radius``:
+    h^2 / 8 (1 / radius + kappa_m), h = L_m / per_module the spacing, kappa_m = |theta_m| / L_m
+    the curvature of the point's module (ForbiddenLimit)."""
+    module = np.clip(np.ceil(sigma).astype(int) - 1, 0, layout.n_modules - 1)
+    lengths = q[layout.lengths]
+    theta = np.hypot(q[layout.bending[:, 0]], q[layout.bending[:, 1]])
+    h = lengths / per_module
+    per = h ** 2 / 8.0 * (1.0 / radius + theta / lengths)
+    return per[module]
