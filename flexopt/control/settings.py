@@ -50,7 +50,8 @@ class ControllerSettings:
         damping: weight of ||D dq||^2 (D = L0 on angles, 1 on lengths, so in m^2).
         explored_rule: hold the body to the explored path (hard, slacked only when infeasible):
             every safety point inside the patient, one body radius or more behind the tip, stays
-            within explored_delta of the polyline of the tip's past positions.
+            within explored_delta of the polyline of the tip's past positions. Off by default
+            until it is measured on every scene (README, "Explored space and forbidden zones").
         explored_delta: that distance, m; None = a quarter of the body radius. The tip's own
             cross-section swept a tube of the body radius r around the path, all of it free;
             a body point within delta of the path leaves that tube by at most delta, so delta
@@ -63,7 +64,7 @@ class ControllerSettings:
             explored-space rule and the forbidden zones are enforced.
         shape_weight: weight of the minimal-curvature task (sum of theta_m^2 / L_m, the bending
             energy of the arcs): with the tip fixed, it spreads a bend over every module instead
-            of one, dimensionless.
+            of one, dimensionless; 0 (default) leaves it out.
         polygon_sides: sides of the inscribed polygons that linearise the bending and tilt limits.
         solver: qpsolvers backend ("daqp" default; "osqp", "quadprog", "piqp", "clarabel", ...).
     Evaluation (``qp`` and ``pinv``):
@@ -91,12 +92,12 @@ class ControllerSettings:
     length_weight: float = 1.0
     distance_weight: float = 1.0
     damping: float = 1e-3
-    explored_rule: bool = True
+    explored_rule: bool = False
     explored_delta: float | None = None
     explored_weight: float = 1e4
     forbidden_weight: float = 1e4
     safety_points: int = 4
-    shape_weight: float = 0.1
+    shape_weight: float = 0.0
     polygon_sides: int = 16
     solver: str = "daqp"
     compiled: bool = True

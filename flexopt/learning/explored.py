@@ -6,8 +6,10 @@ them whole, so that the body can be held to within a distance of where the tip h
 (the explored-space rule, :mod:`flexopt.control.limits.points`).
 
 Vertices are the tip positions, thinned to ``spacing`` (a new vertex is kept when it is at least
-``spacing`` from the last one: a tip at rest adds nothing), joined in their order into segments.
-Distances are to the nearest segment. The index is a scipy cKDTree over the vertices, rebuilt when
+``spacing`` from the last one: a tip at rest adds nothing; a longer step is cut into pieces of at
+most ``spacing``), joined in their order into segments. Distances are to the nearest of the
+segments next to the query's nearest vertices: at most ``spacing`` more than the true distance
+to the polyline, never less. The index is a scipy cKDTree over the vertices, rebuilt when
 the vertices added since its last build (searched by brute force) exceed a sixteenth of it (at
 least TAIL_MIN): a query costs O(log N + tail), a rebuild O(N log N) every N / 16 vertices, so
 the amortised cost per sample stays O(log N). Hand-written because no library keeps a growing
@@ -66,10 +68,25 @@ class ExploredPath:
 
     def add(self, point: np.ndarray) -> bool:
         """Append the tip sample ``point`` (3,) m if it is at least ``spacing`` from the last
-        vertex; return whether it was kept."""
+        vertex; return whether it was kept. A longer step is cut into pieces of at most
+        ``spacing`` (vertices on the segment): every segment is then short, so the nearest
+        vertices of a query lie next to its nearest segment, and a distance is never more than
+        ``spacing`` above the true one."""
         n = self._n
-        if n and float(np.sum((self._buffer[n - 1] - point) ** 2)) < self.spacing ** 2:
-            return False
+        point = np.asarray(point, float)
+        if n:
+            step = point - self._buffer[n - 1]
+            length = float(np.sqrt(step @ step))
+            if length < self.spacing:
+                return False
+            pieces = int(np.ceil(length / self.spacing))
+            for k in range(1, pieces):
+                self._append(self._buffer[n - 1] + (k / pieces) * step)
+        self._append(point)
+        return True
+
+    def _append(self, point: np.ndarray) -> None:
+        n = self._n
         if n == len(self._buffer):
             grown = np.empty((2 * n, 3))
             grown[:n] = self._buffer
@@ -78,7 +95,6 @@ class ExploredPath:
         self._n = n + 1
         if self._n - self._n_tree > _tail(self._n_tree):
             self._build(self._n)
-        return True
 
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(closest points on the polyline (n, 3) m, distances (n,) m) for ``points`` (n, 3) m.

@@ -166,8 +166,7 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
     if not isinstance(forbidden, list):
         raise ConfigError(f"{source}: forbidden must be a list of zones, got {forbidden!r}")
     zones = tuple((real(source, f"forbidden[{i}].from", z.get("from", 0.0), ge=0) if isinstance(z, dict) else 0.0,
-                   zone_from_dict(z if not isinstance(z, dict) else {k: v for k, v in z.items() if k != "from"},
-                                  source, f"forbidden[{i}]"))
+                   zone_from_dict(z, source, f"forbidden[{i}]", extra=("from",)))
                   for i, z in enumerate(forbidden))
     for i in range(1, len(zones)):
         if zones[i][0] < zones[i - 1][0]:
