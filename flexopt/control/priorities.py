@@ -6,8 +6,9 @@ Read top to bottom, this is the controller (paper §5.1 with our QP, reference n
 - HARD: the tip task (the surgeon's command, exact), the trocar (the body at the port stays on
   it; on an arm, while no soft body crosses the port, the shaft's line through the port), the
   step bounds (box and rates of every coordinate: an arm's URDF position and velocity limits),
-  the tilt and bending polygons, the arm's links outside the patient, the learned tube (each row
-  with a penalised slack: SLACKED), and every user limit.
+  the tilt and bending polygons, the arm's links outside the patient, every user limit, and, each
+  row with a penalised slack (SLACKED: exact whenever the rows can be kept, the least violation
+  otherwise), the explored-space rule, the forbidden zones and the learned tube.
 - SOFT: least squares in the null space of the hard level, weights named by the settings they
   come from (a number is a fixed weight). Rows are in metres; the QP divides them by L0^2. On an
   arm, the shaft's line through the port while the soft body crosses it (the remote centre).
@@ -23,15 +24,21 @@ from dataclasses import dataclass
 
 #: Hard equalities (tasks met exactly) and hard inequalities (limits), by name.
 HARD_EQUALITIES = ("tip", "trocar")
-HARD_LIMITS = ("bounds", "tilt", "bending", "outside", "tube", "user")
-#: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic).
-SLACKED = {"tube": "tube_weight"}
+HARD_LIMITS = ("bounds", "tilt", "bending", "outside", "tube", "user", "explored", "forbidden")
+#: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic), in the
+#: order the QP stacks them (last in G). The point limits' rows are in m, weighed per L0.
+SLACKED = {"explored": "explored_weight", "forbidden": "forbidden_weight", "tube": "tube_weight"}
+#: Slacked blocks whose rows share one slack: the least largest violation, spread over the body,
+#: rather than the least sum (which lets a few points take it all: a body too short for the
+#: explored path then cut one corner deep instead of every point a little).
+SHARED_SLACK = ("explored",)
 #: Weight of an arm's remote centre of motion while the soft body crosses the port (tasks.rcm):
 #: the shaft's line kept on the port 30x tighter (in m) than a body point on its target.
 RCM_WEIGHT = 1e3
 #: Soft tasks and their weights (a setting's name, or a number), in the order they are stacked.
 SOFT = (("body", 1.0), ("follow_the_leader", "lateral_weight"), ("lengths", "length_weight"),
-        ("damping", "damping"), ("tip_distance", "distance_weight"), ("rcm", RCM_WEIGHT))
+        ("damping", "damping"), ("tip_distance", "distance_weight"), ("shape", "shape_weight"),
+        ("rcm", RCM_WEIGHT))
 #: Weight of what an attempt relaxes: a setting's name, or a number (user limits: per unit of
 #: their rows measured in L0, linear and quadratic).
 RELAXED_WEIGHT = {"trocar": "trocar_weight", "user": 1e6}
