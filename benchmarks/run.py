@@ -255,6 +255,20 @@ def table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def bench_pinocchio(calls: int) -> dict[str, float]:
+    """The arm's own part of a step: Arm.frames (one Pinocchio pass, the flange's pose and
+    Jacobian, the watched heights, packed), timed alone at poses of the benchmark's arm loop."""
+    robot = make_arm_robot(REFERENCE[0])
+    arm, rng = robot.arm, np.random.default_rng(0)
+    poses = robot.initial_configuration()[:arm.n_joints] + rng.normal(0.0, 0.05, (calls, arm.n_joints))
+    times = []
+    for q in poses:  # each pose new: no cached frames
+        t0 = time.perf_counter_ns()
+        arm.frames(q)
+        times.append(time.perf_counter_ns() - t0)
+    return stats(times)
+
+
 def arm_name() -> str:
     """The carrier arm of the arm part."""
     return flexopt.load_robot("stiff-flop-2-panda").spec.carrier.arm
@@ -267,7 +281,8 @@ def arm_line(arm: dict, ref: dict) -> str:
             f"K = {ref['components']}: qp median {arm['median_us']:.0f} us, p99 {arm['p99_us']:.0f} us "
             f"(median <= {TARGET_MEDIAN_US:.0f}: {'met' if arm['median_met'] else 'NOT met'}), "
             f"{arm['ratio_to_ideal']:.2f}x qp on the ideal carrier in the same run; statuses "
-            f"{ref['qp_arm']['status']}.")
+            f"{ref['qp_arm']['status']}; the arm's Pinocchio pass alone (Arm.frames): median "
+            f"{arm['pinocchio']['median_us']:.1f} us.")
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -296,7 +311,7 @@ def main(argv: list[str] | None = None) -> dict:
     ref = next(r for r in results if (r["modules"], r["components"]) == REFERENCE)
     arm = {"arm": arm_name(), "joints": ref["qp_arm"]["joints"], "median_us": ref["qp_arm"]["total"]["median_us"],
            "p99_us": ref["qp_arm"]["total"]["p99_us"], "ratio_to_ideal": ref["ratio_arm_ideal_median"]}
-    arm["median_met"] = arm["median_us"] <= TARGET_MEDIAN_US
+    arm.update(median_met=arm["median_us"] <= TARGET_MEDIAN_US, pinocchio=bench_pinocchio(steps))
     print(arm_line(arm, ref), file=sys.stderr, flush=True)
     if args.arm_only:
         out = {"machine": machine(), "settings": {"steps": steps, "warmup": warmup, "dt_s": 0.01},
