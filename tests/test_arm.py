@@ -316,3 +316,14 @@ def test_a_control_period_too_long_for_the_arm_s_joint_speeds_is_refused():
         problem_from_dict(data, "p.yaml", base=problems_dir())
     data.update(dt=0.07)
     assert problem_from_dict(data, "p.yaml", base=problems_dir()).dt == 0.07
+
+
+def test_the_arm_may_be_a_urdf_path_relative_to_the_model_file(tmp_path):
+    import shutil
+
+    shutil.copy(flexopt.load_robot(MODEL).spec.carrier.urdf, tmp_path / "my_arm.urdf")
+    spec = load_spec(write_model(tmp_path, arm="my_arm.urdf"))
+    assert spec.carrier.arm == str((tmp_path / "my_arm.urdf").resolve())
+    robot, shipped = flexopt.load_robot(spec), flexopt.load_robot(MODEL)
+    np.testing.assert_array_equal(robot.initial_configuration(), shipped.initial_configuration())
+    assert flexopt.RobotSpec.from_dict(spec.to_dict()) == spec  # the path is kept absolute
