@@ -81,7 +81,14 @@ def stats(ns: list[int] | np.ndarray) -> dict[str, float]:
 def inside(loop: Loop) -> bool:
     """Whether the robot is inside the patient: base inside, or the trocar constraint active."""
     robot, q = loop.robot, loop.q
-    return bool(robot.layout.insertion_of(q) > 0 or robot.layout.tip_distance(q) > 0)
+    # the base's distance from the trocar is the insertion, on any carrier (and in any revision
+    # that benchmarks/ab.py runs this code with)
+    return bool(robot.distance_from_trocar(q, 0.0) > 0 or robot.layout.tip_distance(q) > 0)
+
+
+def arm_joints(robot: flexopt.Robot) -> int:
+    """How many arm joints carry the robot (0 on the ideal carrier, and in revisions before it)."""
+    return 0 if "insertion" in robot.layout.carrier else robot.layout.n_carrier
 
 
 def bench_size(modules: int, components: int, warmup: int, steps: int,
@@ -126,7 +133,7 @@ def bench_size(modules: int, components: int, warmup: int, steps: int,
             "status": statuses[name],
             "inside_fraction": n_inside[name] / steps,
             "components_at_end": ctrl.model.n_components,
-            "joints": loops[name].robot.layout.n_carrier if loops[name].robot.arm is not None else 0,
+            "joints": arm_joints(loops[name].robot),
         }
     out["ratio_qp_pinv_median"] = out["qp"]["total"]["median_us"] / out["pinv"]["total"]["median_us"]
     out["ratio_qp_pinv_p99"] = out["qp"]["total"]["p99_us"] / out["pinv"]["total"]["p99_us"]
