@@ -19,6 +19,7 @@ from .base import Controller, StepResult, trocar_residual
 from .baselines import ClosestController, IKController, PinvController
 from ..learning.explored import ExploredPath
 from .limits import UserLimit, active_limits, limit_name, limit_violation, project_to_limits
+from .oracle import OracleController
 from .limits.points import ExploredLimit, ForbiddenLimit, PointRows, sagitta_margin
 from .priorities import FALLBACK, Attempt
 from .qp import QPProblem, build_qp, check_solver, solve_qp
@@ -27,7 +28,8 @@ from .state import ControllerState
 from .stepfunction import StepNumbers
 from .zones import Zone, as_zone
 
-__all__ = ["CONTROLLERS", "ClosestController", "Controller", "IKController", "PinvController", "QPController",
+__all__ = ["CONTROLLERS", "ClosestController", "Controller", "IKController", "OracleController", "PinvController",
+           "QPController",
            "StepResult", "controller_from_state", "make_controller"]
 
 
@@ -224,12 +226,14 @@ class QPController(Controller):
 
 
 CONTROLLERS: dict[str, type[Controller]] = {
-    "qp": QPController, "pinv": PinvController, "closest": ClosestController, "ik": IKController}
+    "qp": QPController, "pinv": PinvController, "closest": ClosestController, "ik": IKController,
+    "oracle": OracleController}
 
 
 def make_controller(name: str, robot: Robot, settings: ControllerSettings | dict[str, Any] | None = None,
-                    *, limits=(), **overrides: Any) -> Controller:
-    """A controller by name ("qp" default, "pinv", "closest", "ik") for ``robot``.
+                    *, limits=(), organs=(), **overrides: Any) -> Controller:
+    """A controller by name ("qp" default, "pinv", "closest", "ik"; "oracle", which must be given
+    the scene's ``organs`` as zones) for ``robot``.
 
     ``settings`` is a :class:`ControllerSettings` or a mapping of overrides; keyword arguments
     override single fields (validated: unknown names and bad values raise ConfigError).
@@ -243,6 +247,10 @@ def make_controller(name: str, robot: Robot, settings: ControllerSettings | dict
         merged = dict(settings or {})
         merged.update(overrides)
         settings = ControllerSettings.from_dict(merged)
+    if name == "oracle":
+        return OracleController(robot, settings, tuple(organs))
+    if organs:
+        raise ConfigError(f"controller {name!r} is not given the organs (only the oracle knows them)")
     if limits:
         if name != "qp":
             raise ConfigError(f"controller {name!r} takes no limits (only qp enforces them)")

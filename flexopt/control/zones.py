@@ -46,7 +46,7 @@ class Zone:
             safe = np.where(norm > 0, norm, 1.0)
             grad = np.where(norm[:, None] > 0, p / safe[:, None], np.array([0.0, 0.0, 1.0]))
             return norm - self.radius, grad
-        rot = Rotation.from_euler("ZYX", self.rotation[::-1]).as_matrix()  # as the organs'
+        rot = self.rotation_matrix
         axes = np.asarray(self.semi_axes)
         y = (p @ rot) / axes
         f = np.linalg.norm(y, axis=1)
@@ -56,6 +56,11 @@ class Zone:
         grad = ((y / axes) @ rot.T) / safe[:, None]
         grad[f == 0] = rot[:, int(np.argmin(axes))]
         return a_min * (f - 1.0), a_min * grad
+
+    @property
+    def rotation_matrix(self) -> np.ndarray:
+        """The ellipsoid's axes in the trocar frame, R = Rz(yaw) Ry(pitch) Rx(roll), as the organs'."""
+        return Rotation.from_euler("ZYX", self.rotation[::-1]).as_matrix()
 
     def to_dict(self) -> dict[str, Any]:
         """The zone as a problem file writes it."""

@@ -78,3 +78,64 @@ def _path_is_clear(path: list[Segment], clearance: ClearanceModel, margin: float
                    for _, _, samples in tip_trace(path, clearance, source, count=200))
     except ConfigError:
         return False
+
+
+#: Clearance of the corridor scenes' tip path from the organs, m (beyond the tip's own radius):
+#: the narrow corridors of reference notes §12, where a body that cuts the corner meets an organ.
+CORRIDOR_MARGINS = (0.006, 0.012)
+
+
+def corridor_scene(spec: RobotSpec, seed: int, dt: float = 0.01) -> Problem:
+    """A random narrow-corridor scene for the robot ``spec`` (seeded), the class of reference
+    notes §12: the tip goes in along the axis, sideways over an organ that lies straight ahead,
+    then deep along the corridor between that organ (on the inside of the bend) and a second one
+    that closes its outside. The tip path keeps 6 to 12 mm (CORRIDOR_MARGINS) beyond the tip's
+    radius from each organ; it is checked to keep the smaller margin less 1 mm everywhere
+    (sampled densely), else another layout is drawn. A body that cuts the corner meets the organ
+    ahead, as the tip never did.
+
+    Sizes scale with the robot (r its radius, L its nominal body length M L0 (1 + e)): the
+    sideways move at depth 0.25 to 0.35 L, the deep end 0.3 to 0.45 L below it, the organ ahead
+    0.5 to 1 r wide (semi-axis) about the axis, all in a random direction about the axis."""
+    rng = np.random.default_rng(seed)
+    r = spec.radius
+    body = spec.modules * spec.rest_length * (1 + spec.nominal_elongation)
+    for _ in range(100):
+        m_ahead, m_outside = rng.uniform(*CORRIDOR_MARGINS, 2)
+        sideways = rng.uniform(0.25, 0.35) * body
+        depth = sideways + rng.uniform(0.3, 0.45) * body
+        a_x = rng.uniform(0.5, 1.0) * r
+        lateral = a_x + r + m_ahead  # the corridor's centre line, beside the organ ahead
+        phi = rng.uniform(0, 2 * np.pi)
+        side = np.array([np.cos(phi), np.sin(phi), 0.0])
+        # the organ ahead: its top r + m below the sideways move, down past the deep end
+        top = sideways + r + m_ahead
+        a_z = 0.5 * (depth - top) + r
+        ahead = Obstacle((0.0, 0.0, float(top + a_z)), (float(a_x), float(rng.uniform(1.5, 3.0) * r), float(a_z)),
+                         (0.0, 0.0, float(phi)))
+        # the outside organ: beyond the corridor, from above the sideways move to the deep end
+        b_x = rng.uniform(1.0, 2.0) * r
+        b_z = 0.5 * (depth - sideways) + r
+        centre = (lateral + r + m_outside + b_x) * side + np.array([0.0, 0.0, 0.5 * (sideways + depth)])
+        outside = Obstacle(_point(centre), (float(b_x), float(rng.uniform(1.5, 3.0) * r), float(b_z)),
+                           (0.0, 0.0, float(phi)))
+        organs = (ahead, outside)
+        path = [Segment("to", 2.0, target=(0.0, 0.0, float(sideways))),
+                Segment("explore", 4.0, amplitude=float(0.25 * r), cycles=2.0),
+                Segment("to", 4.0, target=_point(lateral * side + np.array([0.0, 0.0, sideways]))),
+                Segment("to", 6.0, target=_point(lateral * side + np.array([0.0, 0.0, depth])))]
+        clearance = ClearanceModel(organs, r)
+        if _path_is_clear(path, clearance, min(m_ahead, m_outside) - 0.001, source=f"corridor {seed}") and not any(
+                o.contains(np.zeros(3), margin=3 * r) for o in organs):
+            return Problem(name=f"corridor-{spec.name}-{seed}", robot=spec, dt=dt, obstacles=organs,
+                           tip_path=tuple(path), source=f"corridor scene {seed}",
+                           description="seeded random narrow-corridor scene (flexopt.sim.scenegen)")
+    raise ConfigError(f"corridor scene {seed}: no clear layout found for robot {spec.name}")
+
+
+def _point(p: np.ndarray) -> tuple[float, float, float]:
+    return tuple(float(v) for v in p)
+
+
+#: The scene families of ``flexopt montecarlo --family``.
+FAMILIES = {"corner": random_scene, "corridor": corridor_scene}

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..control import ControllerSettings, make_controller
 from ..control.limits import limit_violation, project_to_limits
+from ..control.zones import Zone
 from ..compiled import Buffered
 from ..robot import Robot, pcc
 from ..robot.configuration import Layout
@@ -183,7 +184,10 @@ class Simulation:
         self.settings = ControllerSettings.from_dict({**problem.controller, **dict(overrides or {})},
                                                      source=f"{problem.source}: controller")
         self.controller_name = controller
-        self.ctrl = make_controller(controller, robot, self.settings)
+        # the oracle alone is told the organs (it bounds what any controller could do)
+        organs = tuple(Zone("ellipsoid", center=o.center, semi_axes=o.semi_axes, rotation=o.rotation)
+                       for o in problem.obstacles) if controller == "oracle" else ()
+        self.ctrl = make_controller(controller, robot, self.settings, organs=organs)
         self.q = robot.initial_configuration()
         self.ctrl.reset(self.q)
         self.clearance = ClearanceModel(problem.obstacles, robot.radius)

@@ -1,0 +1,180 @@
+"""The oracle: an upper bound of what the robot can do on a scene, for comparisons only.
+
+Unlike every other controller it knows the organs. At each step it solves a nonlinear program
+(CasADi, IPOPT) over the step dq:
+
+    maximise    t  -  eps ||D dq||^2 / L0^2
+    subject to  P_tip(q + dq) = tip + v dt                        the surgeon's command, exactly
+                P(q + dq, s) = 0, distance(q + dq, s) = 0          the trocar (s: the body index
+                                                                  at the port, a variable)
+                |theta_m| <= max_bending, |tilt| <= max_pivot    the limits, exactly (circles)
+                lb <= dq <= ub                                   box and rates, as the QP's
+                c_jk(q + dq) - r >= t                            every body point j inside the
+                                                                  patient, every organ k
+
+with c_jk the first-order distance of point j from ellipsoid k ((f - 1) / |grad f|, f the
+ellipsoid's normalised radius: exact on its surface and for spheres), r the body radius; points
+less than one body radius behind the tip are left out of the epigraph (their clearance is the
+surgeon's: the tip is on its command). Warm-started from the previous step's solution. When the command cannot be met, the tip and the trocar become heavy penalties
+(status "limits_relaxed"). Units: m, rad, s.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ConfigError
+from ..robot import Robot, pcc
+from ..robot.configuration import Layout
+from .base import Controller, StepResult
+from .limits import limit_violation, project_to_limits, rate_bounds
+from .settings import ControllerSettings
+from .zones import Zone
+
+#: Weight of the step's size against the clearance (m) in the objective: a tie-breaker.
+STEP_WEIGHT = 1e-3
+#: Weight of the tip and trocar residuals (m^2) when they are relaxed.
+RELAXED = 1e6
+#: Body points of the epigraph per module, and points along the rigid shaft when it is inside.
+POINTS_PER_MODULE, SHAFT_POINTS = 4, 3
+
+#: Warm-started from the previous step's primal solution only: its multipliers, with a small
+#: initial barrier, made IPOPT fail 5x more often on the insertion scene (127 of 1000 steps, 26 so).
+IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-9,
+                 "ipopt.constr_viol_tol": 1e-10, "ipopt.max_iter": 200}
+
+
+@lru_cache(maxsize=16)
+def oracle_problem(layout: Layout, n_organs: int, max_bending: float, max_pivot: float):
+    """(the NLP solver, its number of epigraph points, the bounds of its constraints g (lbg,
+    ubg), the body indices of its points) for a robot layout and a number of organs. Variables x = [dq (n), t, s, tip slack (3), trocar slack (3)]; parameters p = [q (n),
+    tip target (3), crossing (1), point weights (S), L0, radius, organs (n_organs x 15: center,
+    semi-axes, rotation matrix row-major)]."""
+    n, m = layout.n_dof, layout.n_modules
+    dq, t, s = ca.SX.sym("dq", n), ca.SX.sym("t"), ca.SX.sym("s")
+    e_tip, e_troc = ca.SX.sym("e_tip", 3), ca.SX.sym("e_troc", 3)
+    sigma = tuple(np.arange(0, POINTS_PER_MODULE * m + 1) / POINTS_PER_MODULE)
+    n_points = len(sigma) + SHAFT_POINTS
+    q, target, crossing = ca.SX.sym("q", n), ca.SX.sym("target", 3), ca.SX.sym("crossing")
+    weights, l0, radius = ca.SX.sym("w", n_points), ca.SX.sym("l0"), ca.SX.sym("radius")
+    organs = ca.SX.sym("organs", 15 * n_organs)
+    qn = q + dq
+    points = pcc.build_points_function(layout, sigma)(qn)
+    base = points[:, 0]
+    shaft = [base * ((k + 1) / (SHAFT_POINTS + 1)) for k in range(SHAFT_POINTS)]
+    every = ca.horzcat(points, *shaft)
+    tip = pcc.build_points_function(layout, (float(m),))(qn)
+    port = pcc.frame_expr(qn, s, layout)[1]
+    distance = ca.dot(ca.vertcat(*layout.distance_row(s)), qn)
+    g, lbg, ubg = [tip - target - e_tip, crossing * (port - e_troc), crossing * distance], [0.0] * 7, [0.0] * 7
+    for tilt in [ca.vertcat(*[qn[i] for i in layout.pivot])]:
+        g.append(ca.sumsqr(tilt))
+        lbg.append(-ca.inf)
+        ubg.append(max_pivot ** 2)
+    for idx in layout.bending:
+        g.append(qn[int(idx[0])] ** 2 + qn[int(idx[1])] ** 2)
+        lbg.append(-ca.inf)
+        ubg.append(max_bending ** 2)
+    big = 10.0  # m: a point out of the epigraph (weight 0) is never binding
+    for k in range(n_organs):
+        o = organs[15 * k:15 * (k + 1)]
+        center, axes, rot = o[0:3], o[3:6], ca.reshape(o[6:15], 3, 3).T
+        for j in range(n_points):
+            y = (rot.T @ (every[:, j] - center)) / axes
+            f = ca.norm_2(y)
+            grad = ca.norm_2(rot @ (y / axes)) / ca.fmax(f, 1e-12)
+            clearance = (f - 1.0) / grad - radius
+            g.append(clearance - t + (1.0 - weights[j]) * big)
+            lbg.append(0.0)
+            ubg.append(ca.inf)
+    scale = ca.SX.ones(n)
+    for j in layout.angles:
+        scale[int(j)] = l0
+    objective = -t + STEP_WEIGHT * ca.sumsqr(scale * dq) / l0 ** 2 + RELAXED * (ca.sumsqr(e_tip) + ca.sumsqr(e_troc)) / l0 ** 2
+    x = ca.vertcat(dq, t, s, e_tip, e_troc)
+    p = ca.vertcat(q, target, crossing, weights, l0, radius, organs)
+    solver = ca.nlpsol("oracle", "ipopt", {"x": x, "p": p, "f": objective, "g": ca.vertcat(*g)},
+                       dict(IPOPT_OPTIONS, expand=True))
+    return solver, n_points, np.asarray(lbg, float), np.asarray(ubg, float), np.asarray(sigma)
+
+
+class OracleController(Controller):
+    """The oracle (module docstring): ``organs`` are the scene's organs as zones (ellipsoids or
+    spheres, m); for comparisons only, never a body controller of a real robot."""
+
+    name = "oracle"
+    uses_reference = False
+
+    def __init__(self, robot: Robot, settings: ControllerSettings | None = None, organs: tuple[Zone, ...] = ()):
+        super().__init__(robot, settings)
+        for zone in organs:
+            if zone.type not in ("ellipsoid", "sphere"):
+                raise ConfigError(f"oracle: organs must be ellipsoids or spheres, got {zone.type!r}")
+        self.organs = tuple(organs)
+        self._solver, self._n_points, self._lbg, self._ubg, self._sigma = oracle_problem(
+            robot.layout, len(self.organs), robot.max_bending, robot.max_pivot)
+        packed = []
+        for zone in self.organs:
+            axes = zone.semi_axes if zone.type == "ellipsoid" else (zone.radius,) * 3
+            rot = np.eye(3) if zone.type == "sphere" else zone.rotation_matrix
+            packed.append(np.concatenate([zone.center, axes, rot.ravel()]))
+        self._organs = np.concatenate(packed) if packed else np.zeros(0)
+        self._warm: dict[str, np.ndarray] | None = None
+
+    def reset(self, q0) -> None:
+        super().reset(q0)
+        self._warm = None
+
+    def _weights(self, q: np.ndarray) -> np.ndarray:
+        """1 for the epigraph's points inside the patient and one radius or more behind the tip."""
+        layout = self.layout
+        distance = layout.distance(q, self._sigma)
+        tip = layout.tip_distance(q)
+        body = (distance > 0) & (tip - distance >= self.robot.radius)
+        insertion = q[layout.insertion]
+        shaft = np.full(self._n_points - len(self._sigma), insertion > 0)
+        return np.concatenate([body, shaft]).astype(float)
+
+    def _step(self, q, v, dt):
+        robot, layout = self.robot, self.layout
+        rates = rate_bounds(layout, self.settings, dt)
+        lb, ub = np.maximum(robot.lower - q, -rates), np.minimum(robot.upper - q, rates)
+        lb, ub = np.minimum(lb, 0.0), np.maximum(ub, 0.0)  # q measured outside: stay is allowed
+        tip = self._tip(q)
+        sigma_t = layout.trocar_sigma(q)
+        crossing = sigma_t is not None
+        p = np.concatenate([q, tip + v * dt, [float(crossing)], self._weights(q),
+                            [robot.rest_length, robot.radius], self._organs])
+        n = layout.n_dof
+        big = np.inf
+        lbx = np.concatenate([lb, [-big, 0.0], np.zeros(6)])
+        # t <= 1 m: with no organ near, the clearance is not what limits the step
+        ubx = np.concatenate([ub, [1.0, float(layout.n_modules)], np.zeros(6)])
+        x0 = np.concatenate([np.zeros(n), [0.0, sigma_t or 0.0], np.zeros(6)])
+        args = dict(p=p, lbg=self._lbg, ubg=self._ubg, x0=x0)
+        if self._warm is not None:
+            args.update(x0=np.concatenate([self._warm["x"][:n].clip(lb, ub), self._warm["x"][n:n + 1],
+                                           [sigma_t or 0.0], np.zeros(6)]))
+        status, relaxed = "optimal", False
+        cold = dict(p=p, lbg=self._lbg, ubg=self._ubg, x0=x0)
+        # warm, then cold with the command exact; then the tip and the trocar as heavy penalties
+        for attempt, given in enumerate((args, cold, cold)):
+            if attempt == 2:
+                lbx[n + 2:], ubx[n + 2:] = -big, big
+                status, relaxed = "limits_relaxed", True
+            out = self._solver(lbx=lbx, ubx=ubx, **given)
+            if self._solver.stats()["success"]:
+                break
+        x = np.asarray(out["x"]).ravel()
+        self._warm = {"x": x}
+        dq = np.clip(x[:n], lb, ub)
+        if not np.all(np.isfinite(dq)):
+            dq = np.zeros(n)
+            status = "solver_failed"
+        if limit_violation(robot, q + dq) > 1e-12:
+            dq = project_to_limits(robot, q + dq) - q
+        residual = float(np.linalg.norm(robot.point_jacobian(q, float(layout.n_modules)) @ dq - v * dt))
+        return StepResult(dq, residual, status=status, scaled=relaxed, trocar_relaxed=relaxed and crossing,
+                          tip_scale=1.0)
