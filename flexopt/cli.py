@@ -220,9 +220,9 @@ def _cmd_montecarlo(args: argparse.Namespace) -> None:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
     controllers = _controllers(args.controllers)
     out = outputs.prepare(Path(args.out or "runs/montecarlo"), "montecarlo", args.force)
-    result = montecarlo(robots, controllers, args.trials, args.jobs, scheduler=args.scheduler)
+    result = montecarlo(robots, controllers, args.trials, args.jobs, scheduler=args.scheduler, family=args.family)
     write_montecarlo(result, out)
-    print(f"{args.trials} random scenes per robot, {result['seconds']:.0f} s")
+    print(f"{args.trials} random {args.family} scenes per robot, {result['seconds']:.0f} s")
     print(format_summary(result))
     print(f"written {out}/montecarlo.json, {out}/montecarlo.md")
 
@@ -321,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("problem", nargs="?",
                    help="a problem name from problems/ or a path to a problem file (with --resume: "
                         "the checkpoint's own, unless given)")
-    p.add_argument("--controller", help="qp, pinv, closest or ik (default: qp; with --resume: the checkpoint's)")
+    p.add_argument("--controller", help="qp, pinv, closest, ik or oracle (knows the organs: for comparisons) (default: qp; with --resume: the checkpoint's)")
     p.add_argument("--out", help="output folder (default: runs/PROBLEM-CONTROLLER; with --resume: DIR)")
     p.add_argument("--force", action="store_true",
                    help="replace a previous run in the output folder (its data and figures are removed first)")
@@ -351,6 +351,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_compare)
     p = command("montecarlo", "every controller on the same seeded random scenes, in parallel")
     p.add_argument("--trials", type=int, default=20, help="random scenes per robot")
+    p.add_argument("--family", default="corner", choices=("corner", "corridor"),
+                   help="the scene family: corner (an organ on each side of a corner) or corridor "
+                        "(a narrow corridor around an organ ahead: flexopt.sim.scenegen.corridor_scene)")
     p.add_argument("--robots", help="comma-separated model names (default: every shipped model)")
     p.add_argument("--controllers", default="qp,pinv,closest,ik", help="comma-separated controllers")
     p.add_argument("--jobs", type=int, default=-1, help="parallel processes (joblib; -1 = all cores)")

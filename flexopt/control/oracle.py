@@ -3,7 +3,7 @@
 Unlike every other controller it knows the organs. At each step it solves a nonlinear program
 (CasADi, IPOPT) over the step dq:
 
-    maximise    t  -  eps ||D dq||^2 / L0^2
+    maximise    t  -  eps ||D dq||^2 / L0^2  -  eps_L ||L + dL - L_nom||^2 / L0^2,   t <= r
     subject to  P_tip(q + dq) = tip + v dt                        the surgeon's command, exactly
                 P(q + dq, s) = 0, distance(q + dq, s) = 0          the trocar (s: the body index
                                                                   at the port, a variable)
@@ -15,7 +15,11 @@ Unlike every other controller it knows the organs. At each step it solves a nonl
 with c_jk the first-order distance of point j from ellipsoid k ((f - 1) / |grad f|, f the
 ellipsoid's normalised radius: exact on its surface and for spheres), r the body radius; points
 less than one body radius behind the tip are left out of the epigraph (their clearance is the
-surgeon's: the tip is on its command). Warm-started from the previous step's solution. When the command cannot be met, the tip and the trocar become heavy penalties
+surgeon's: the tip is on its command). t is capped at one body radius: a greedy step that
+buys clearance it does not need (straight modules at full length, far from every organ) leaves
+the body where the rates cannot take it back when the tip later turns toward an organ (it did:
+7 mm against ik's 17 mm on a small scene, uncapped); below the cap, the module lengths are
+pulled to nominal as in the QP. Warm-started from the previous step's solution. When the command cannot be met, the tip and the trocar become heavy penalties
 (status "limits_relaxed"). Units: m, rad, s.
 """
 from __future__ import annotations
@@ -33,8 +37,9 @@ from .limits import limit_violation, project_to_limits, rate_bounds
 from .settings import ControllerSettings
 from .zones import Zone
 
-#: Weight of the step's size against the clearance (m) in the objective: a tie-breaker.
-STEP_WEIGHT = 1e-3
+#: Weights of the step's size and of the module lengths' distance from nominal against the
+#: clearance (m) in the objective: tie-breakers.
+STEP_WEIGHT, POSTURE_WEIGHT = 1e-3, 1e-2
 #: Weight of the tip and trocar residuals (m^2) when they are relaxed.
 RELAXED = 1e6
 #: Body points of the epigraph per module, and points along the rigid shaft when it is inside.
@@ -50,7 +55,7 @@ IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
 def oracle_problem(layout: Layout, n_organs: int, max_bending: float, max_pivot: float):
     """(the NLP solver, its number of epigraph points, the bounds of its constraints g (lbg,
     ubg), the body indices of its points) for a robot layout and a number of organs. Variables x = [dq (n), t, s, tip slack (3), trocar slack (3)]; parameters p = [q (n),
-    tip target (3), crossing (1), point weights (S), L0, radius, organs (n_organs x 15: center,
+    tip target (3), crossing (1), point weights (S), L0, radius, nominal length, organs (n_organs x 15: center,
     semi-axes, rotation matrix row-major)]."""
     n, m = layout.n_dof, layout.n_modules
     dq, t, s = ca.SX.sym("dq", n), ca.SX.sym("t"), ca.SX.sym("s")
@@ -59,6 +64,7 @@ def oracle_problem(layout: Layout, n_organs: int, max_bending: float, max_pivot:
     n_points = len(sigma) + SHAFT_POINTS
     q, target, crossing = ca.SX.sym("q", n), ca.SX.sym("target", 3), ca.SX.sym("crossing")
     weights, l0, radius = ca.SX.sym("w", n_points), ca.SX.sym("l0"), ca.SX.sym("radius")
+    nominal = ca.SX.sym("nominal")
     organs = ca.SX.sym("organs", 15 * n_organs)
     qn = q + dq
     points = pcc.build_points_function(layout, sigma)(qn)
@@ -92,17 +98,21 @@ def oracle_problem(layout: Layout, n_organs: int, max_bending: float, max_pivot:
     scale = ca.SX.ones(n)
     for j in layout.angles:
         scale[int(j)] = l0
-    objective = -t + STEP_WEIGHT * ca.sumsqr(scale * dq) / l0 ** 2 + RELAXED * (ca.sumsqr(e_tip) + ca.sumsqr(e_troc)) / l0 ** 2
+    lengths = ca.vertcat(*[qn[int(i)] for i in layout.lengths])
+    objective = (-t + STEP_WEIGHT * ca.sumsqr(scale * dq) / l0 ** 2 + POSTURE_WEIGHT * ca.sumsqr(lengths - nominal) / l0 ** 2
+                 + RELAXED * (ca.sumsqr(e_tip) + ca.sumsqr(e_troc)) / l0 ** 2)
     x = ca.vertcat(dq, t, s, e_tip, e_troc)
-    p = ca.vertcat(q, target, crossing, weights, l0, radius, organs)
+    p = ca.vertcat(q, target, crossing, weights, l0, radius, nominal, organs)
     solver = ca.nlpsol("oracle", "ipopt", {"x": x, "p": p, "f": objective, "g": ca.vertcat(*g)},
                        dict(IPOPT_OPTIONS, expand=True))
     return solver, n_points, np.asarray(lbg, float), np.asarray(ubg, float), np.asarray(sigma)
 
 
 class OracleController(Controller):
-    """The oracle (module docstring): ``organs`` are the scene's organs as zones (ellipsoids or
-    spheres, m); for comparisons only, never a body controller of a real robot."""
+    """Knows the organs: per step an NLP (IPOPT) keeps the tip command, the trocar and every limit
+    and maximises the body's smallest clearance (module docstring). ``organs``: the scene's organs
+    as zones (ellipsoids or spheres, m). An upper bound for comparisons, never a body controller
+    of a real robot (which does not know its organs)."""
 
     name = "oracle"
     uses_reference = False
@@ -146,12 +156,11 @@ class OracleController(Controller):
         sigma_t = layout.trocar_sigma(q)
         crossing = sigma_t is not None
         p = np.concatenate([q, tip + v * dt, [float(crossing)], self._weights(q),
-                            [robot.rest_length, robot.radius], self._organs])
+                            [robot.rest_length, robot.radius, self.nominal_length], self._organs])
         n = layout.n_dof
         big = np.inf
         lbx = np.concatenate([lb, [-big, 0.0], np.zeros(6)])
-        # t <= 1 m: with no organ near, the clearance is not what limits the step
-        ubx = np.concatenate([ub, [1.0, float(layout.n_modules)], np.zeros(6)])
+        ubx = np.concatenate([ub, [robot.radius, float(layout.n_modules)], np.zeros(6)])
         x0 = np.concatenate([np.zeros(n), [0.0, sigma_t or 0.0], np.zeros(6)])
         args = dict(p=p, lbg=self._lbg, ubg=self._ubg, x0=x0)
         if self._warm is not None:

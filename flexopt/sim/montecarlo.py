@@ -21,7 +21,7 @@ from scipy import stats
 from ..errors import ConfigError
 from ..robot import load_spec
 from .metrics import run_metrics
-from .scenegen import random_scene
+from .scenegen import FAMILIES
 from .simulator import simulate
 
 
@@ -29,12 +29,12 @@ from .simulator import simulate
 CONNECT_TIMEOUT = 30
 
 
-def _trial(robot: str, seed: int, controller: str) -> dict[str, Any]:
-    problem = random_scene(load_spec(robot), seed)
+def _trial(robot: str, seed: int, controller: str, family: str = "corner") -> dict[str, Any]:
+    problem = FAMILIES[family](load_spec(robot), seed)
     m = run_metrics(simulate(problem, controller))
     keep = ("collision_steps", "collision_fraction", "min_clearance", "limit_requests", "steps")
     out = {k: m[k] for k in keep}
-    out.update(robot=robot, seed=seed, controller=controller, tip_error_max=m["tip_error"]["max"],
+    out.update(robot=robot, seed=seed, controller=controller, family=family, tip_error_max=m["tip_error"]["max"],
                length_ratio_min=m["length_ratio"]["min"], length_ratio_max=m["length_ratio"]["max"])
     return out
 
@@ -61,14 +61,14 @@ def mean_ci(values: Sequence[float]) -> dict[str, float]:
     return {"mean": mean, "low": mean - half, "high": mean + half}
 
 
-def _local(tasks: list[tuple[str, int, str]], jobs: int) -> Iterator[tuple[int, dict[str, Any]]]:
+def _local(tasks: list[tuple[str, int, str, str]], jobs: int) -> Iterator[tuple[int, dict[str, Any]]]:
     """(task index, result) of every task, run by joblib processes on this machine."""
     from joblib import Parallel, delayed
 
     yield from enumerate(Parallel(n_jobs=jobs, return_as="generator")(delayed(_trial)(*t) for t in tasks))
 
 
-def _cluster(tasks: list[tuple[str, int, str]], scheduler: str, jobs: int
+def _cluster(tasks: list[tuple[str, int, str, str]], scheduler: str, jobs: int
              ) -> Iterator[tuple[int, dict[str, Any]]]:
     """(task index, result) of every task, as the workers of the Dask cluster at ``scheduler``
     finish them ("local": a LocalCluster of ``jobs`` one-thread worker processes here)."""
@@ -98,12 +98,15 @@ def _cluster(tasks: list[tuple[str, int, str]], scheduler: str, jobs: int
 
 
 def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, jobs: int = -1,
-               progress: bool = True, scheduler: str | None = None) -> dict[str, Any]:
-    """``trials`` seeded random scenes per robot (seeds 0 .. trials - 1), every controller on
-    each; returns the runs and a summary per (robot, controller). ``scheduler``: run them on a
-    Dask cluster (an address, or "local" for a LocalCluster of ``jobs`` workers) instead of
-    ``jobs`` joblib processes; the result is the same (``seconds`` aside)."""
-    tasks = [(r, s, c) for r in robots for s in range(trials) for c in controllers]
+               progress: bool = True, scheduler: str | None = None, family: str = "corner") -> dict[str, Any]:
+    """``trials`` seeded random scenes of ``family`` (scenegen.FAMILIES: "corner", "corridor")
+    per robot (seeds 0 .. trials - 1), every controller on each; returns the runs and a summary
+    per (robot, controller). ``scheduler``: run them on a Dask cluster (an address, or "local"
+    for a LocalCluster of ``jobs`` workers) instead of ``jobs`` joblib processes; the result is
+    the same (``seconds`` aside)."""
+    if family not in FAMILIES:
+        raise ConfigError(f"--family: unknown scene family {family!r}; choose one of {', '.join(FAMILIES)}")
+    tasks = [(r, s, c, family) for r in robots for s in range(trials) for c in controllers]
     start = time.perf_counter()
     results: list[dict[str, Any] | None] = [None] * len(tasks)
     source = _local(tasks, jobs) if scheduler is None else _cluster(tasks, scheduler, jobs)
@@ -129,7 +132,7 @@ def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, j
                 "min_clearance": mean_ci([x["min_clearance"] for x in rs]),
                 "limit_requests": mean_ci([x["limit_requests"] for x in rs]),
             })
-    return {"robots": list(robots), "controllers": list(controllers), "trials": trials,
+    return {"robots": list(robots), "controllers": list(controllers), "trials": trials, "family": family,
             "scheduler": scheduler, "seconds": time.perf_counter() - start, "summary": summary, "runs": runs}
 
 
@@ -168,5 +171,6 @@ def write_montecarlo(result: dict[str, Any], out_dir: str | Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "montecarlo.json").write_text(json.dumps(result, indent=2))
     (out / "montecarlo.md").write_text(
-        f"# Monte Carlo: {result['trials']} random scenes per robot, {result['seconds']:.0f} s\n\n"
+        f"# Monte Carlo: {result['trials']} random {result.get('family', 'corner')} scenes per robot, "
+        f"{result['seconds']:.0f} s\n\n"
         + format_summary(result, markdown=True) + "\n")
