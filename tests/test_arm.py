@@ -327,3 +327,9 @@ def test_the_arm_may_be_a_urdf_path_relative_to_the_model_file(tmp_path):
     robot, shipped = flexopt.load_robot(spec), flexopt.load_robot(MODEL)
     np.testing.assert_array_equal(robot.initial_configuration(), shipped.initial_configuration())
     assert flexopt.RobotSpec.from_dict(spec.to_dict()) == spec  # the path is kept absolute
+
+
+def test_the_oracle_refuses_an_arm_in_one_line(robot):
+    with pytest.raises(ConfigError, match="controller 'oracle' drives the ideal carrier only; stiff-flop-2-panda is "
+                                          "on the arm 'panda'"):
+        make_controller("oracle", robot)
