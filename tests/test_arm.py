@@ -333,3 +333,17 @@ def test_the_oracle_refuses_an_arm_in_one_line(robot):
     with pytest.raises(ConfigError, match="controller 'oracle' drives the ideal carrier only; stiff-flop-2-panda is "
                                           "on the arm 'panda'"):
         make_controller("oracle", robot)
+
+
+def test_a_controller_on_the_arm_resumes_bit_identically_from_its_state(robot, tmp_path):
+    from flexopt.control import ControllerState
+    from flexopt.control.controllers import controller_from_state
+
+    ctrl, q = make_controller("qp", robot), robot.initial_configuration()
+    for k in range(20):
+        q = q + ctrl.step(q, np.array([0.002, 0.0, 0.02]), 0.01).dq
+    path = ctrl.state().save(tmp_path / "state.npz")
+    again = controller_from_state(ControllerState.load(path))
+    assert again.robot.arm == robot.arm and again.robot.layout == robot.layout
+    v = np.array([0.0, 0.01, 0.01])
+    np.testing.assert_array_equal(again.step(q, v, 0.01).dq, ctrl.step(q, v, 0.01).dq)
