@@ -34,7 +34,10 @@ CONTROLLERS = ("qp", "pinv")
 #: The loops a name stands for: a controller and its settings. ``qp_vm`` (the reference size
 #: only) is qp with the same step functions run by CasADi's virtual machine instead of as C, to
 #: measure what the compilation buys in the same run.
-VARIANTS = {"qp": ("qp", {}), "pinv": ("pinv", {}), "qp_vm": ("qp", {"compiled": False})}
+#: ``qp_explored`` (the reference size only) is qp with the explored-space rule on and 10 000
+#: explored samples (issue 13: the index, not the QP, is the risk).
+VARIANTS = {"qp": ("qp", {}), "pinv": ("pinv", {}), "qp_vm": ("qp", {"compiled": False}),
+            "qp_explored": ("qp", {"explored_rule": True, "explored": 10_000})}
 #: The sizes swept: M at K = 32, and K at M = 3 (the reference size is M = 3, K = 32).
 MODULES = (2, 3, 4, 6, 8)
 COMPONENTS = (8, 32, 128, 256)
@@ -119,6 +122,8 @@ def bench_size(modules: int, components: int, warmup: int, steps: int,
     out["ratio_qp_pinv_p99"] = out["qp"]["total"]["p99_us"] / out["pinv"]["total"]["p99_us"]
     if "qp_vm" in out:
         out["speedup_compiled_median"] = out["qp_vm"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
+    if "qp_explored" in out:
+        out["ratio_explored_qp_median"] = out["qp_explored"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
     return out
 
 
@@ -255,7 +260,7 @@ def main(argv: list[str] | None = None) -> dict:
     started = time.perf_counter()
     results = []
     for modules, components in sizes(args.sizes):
-        names = CONTROLLERS + (("qp_vm",) if (modules, components) == REFERENCE else ())
+        names = CONTROLLERS + (("qp_vm", "qp_explored") if (modules, components) == REFERENCE else ())
         r = bench_size(modules, components, warmup, steps, names)
         results.append(r)
         print(f"M={modules} K={components}: qp {r['qp']['total']['median_us']:.0f} us, "
@@ -264,6 +269,9 @@ def main(argv: list[str] | None = None) -> dict:
     ref = next(r for r in results if (r["modules"], r["components"]) == REFERENCE)
     targets = {"qp_median_us": ref["qp"]["total"]["median_us"], "qp_p99_us": ref["qp"]["total"]["p99_us"],
                "ratio": ref["ratio_qp_pinv_median"]}
+    if "qp_explored" in ref:
+        targets["qp_explored_median_us"] = ref["qp_explored"]["total"]["median_us"]
+        targets["explored_median_met"] = targets["qp_explored_median_us"] <= TARGET_MEDIAN_US
     targets.update(median_met=targets["qp_median_us"] <= TARGET_MEDIAN_US,
                    p99_met=targets["qp_p99_us"] <= TARGET_P99_US, ratio_met=targets["ratio"] <= TARGET_RATIO)
     targets.update(growth(results))

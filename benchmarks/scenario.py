@@ -47,6 +47,18 @@ def body_mixture(robot: flexopt.Robot, q: np.ndarray, k: int, seed: int = 0) -> 
                                           robot.rest_length, r ** 2 * np.eye(4))
 
 
+def explored_path(robot: flexopt.Robot, q: np.ndarray, n: int, spacing: float, seed: int = 0):
+    """An explored path of ``n`` vertices around the body at q, as a long exploration leaves it:
+    a walk back and forth along the backbone from the port to the tip and beyond, jittered by a
+    third of a radius (m)."""
+    from flexopt.learning.explored import ExploredPath
+
+    rng = np.random.default_rng(seed)
+    sigma = robot.n_modules * (0.5 - 0.5 * np.cos(np.linspace(0.0, 40 * np.pi, n)))
+    points = robot.point(q, sigma) + rng.normal(0.0, robot.radius / 3, (n, 3))
+    return ExploredPath(spacing, points)
+
+
 def tip_command(step: int) -> np.ndarray:
     """A smooth tip velocity (m/s): a slow circle across the port axis with a small in-out wave."""
     t = step * DT
@@ -57,12 +69,14 @@ class Loop:
     """One controller driving one simulated robot: q integrated with the returned dq (clamped to
     the hard limits as the hardware would; a no-op for ``qp``, which keeps them itself)."""
 
-    def __init__(self, name: str, robot: flexopt.Robot, k: int, seed: int = 0, **settings):
+    def __init__(self, name: str, robot: flexopt.Robot, k: int, seed: int = 0, explored: int = 0, **settings):
         self.robot = robot
         self.ctrl = flexopt.make_controller(name, robot, **settings)
         self.q = start_configuration(robot)
         self.ctrl.reset(self.q)
         self.ctrl.model = body_mixture(robot, self.q, k, seed)
+        if explored:
+            self.ctrl.explored = explored_path(robot, self.q, explored, self.ctrl.explored.spacing, seed)
         self.ctrl.prepare(max_components=2 * k)  # no compilation inside the timed loop
         self.n = 0
 

@@ -33,7 +33,7 @@ def brute_force(vertices: np.ndarray, points: np.ndarray) -> np.ndarray:
 @settings(max_examples=30, deadline=None)
 @given(n=st.integers(1, 3000), seed=st.integers(0, 2 ** 31))
 def test_the_nearest_segment_is_found_as_brute_force_finds_it(n, seed):
-    """Tree and tail together (any size) give the brute-force distance to within the spacing
+    """Tree and tail together (any size) give the brute-force distance to within half the spacing
     (the long steps of this random walk are cut into vertices), never less."""
     rng = np.random.default_rng(seed)
     path = ExploredPath(0.001)
@@ -43,7 +43,7 @@ def test_the_nearest_segment_is_found_as_brute_force_finds_it(n, seed):
     queries = v[rng.integers(0, len(v), 20)] + rng.normal(0, 0.003, (20, 3))
     closest, d = path.nearest(queries)
     np.testing.assert_allclose(d, np.linalg.norm(queries - closest, axis=1), atol=1e-12)
-    assert np.all(d <= brute_force(v, queries) + 0.001)
+    assert np.all(d <= brute_force(v, queries) + 0.0005)
     assert np.all(d >= brute_force(v, queries) - 1e-12)  # never nearer than the truth
     again = ExploredPath.from_dict(path.to_dict())
     assert np.array_equal(again.nearest(queries)[1], d)

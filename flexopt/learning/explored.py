@@ -8,7 +8,7 @@ them whole, so that the body can be held to within a distance of where the tip h
 Vertices are the tip positions, thinned to ``spacing`` (a new vertex is kept when it is at least
 ``spacing`` from the last one: a tip at rest adds nothing; a longer step is cut into pieces of at
 most ``spacing``), joined in their order into segments. Distances are to the nearest of the
-segments next to the query's nearest vertices: at most ``spacing`` more than the true distance
+segments next to the query's nearest vertex: at most ``spacing`` / 2 more than the true distance
 to the polyline, never less. The index is a scipy cKDTree over the vertices, rebuilt when
 the vertices added since its last build (searched by brute force) exceed a sixteenth of it (at
 least TAIL_MIN): a query costs O(log N + tail), a rebuild O(N log N) every N / 16 vertices, so
@@ -24,8 +24,6 @@ from ..errors import InputError
 
 #: Vertices searched by brute force before the first tree is built, and least tail between rebuilds.
 TAIL_MIN = 256
-#: Nearest vertices taken from the tree per query point; their adjacent segments are compared.
-NEIGHBOURS = 4
 
 
 class ExploredPath:
@@ -44,8 +42,14 @@ class ExploredPath:
         if not np.isfinite(given).all():
             raise InputError("explored path: vertices must be finite (m)")
         self._buffer = np.empty((max(1024, 2 * len(given)), 3))
-        self._buffer[:len(given)] = given
-        self._n = len(given)
+        self._n = 0
+        # per vertex i: the segment to vertex i + 1 (ab, |ab|^2; 0 and 1 for the last vertex) and
+        # |v_i|^2, kept as vertices come so that a query only gathers them
+        self._ab = np.zeros_like(self._buffer)
+        self._l2 = np.ones(len(self._buffer))
+        self._norm2 = np.zeros(len(self._buffer))
+        for v in given:
+            self._store(v)
         self._tree: cKDTree | None = None
         self._n_tree = 0
         n_tree = 0
@@ -85,14 +89,22 @@ class ExploredPath:
         self._append(point)
         return True
 
-    def _append(self, point: np.ndarray) -> None:
+    def _store(self, point: np.ndarray) -> None:
         n = self._n
         if n == len(self._buffer):
-            grown = np.empty((2 * n, 3))
-            grown[:n] = self._buffer
-            self._buffer = grown
+            self._buffer, self._ab = _grown(self._buffer), _grown(self._ab)
+            self._l2, self._norm2 = _grown(self._l2, 1.0), _grown(self._norm2)
         self._buffer[n] = point
+        self._norm2[n] = point @ point
+        if n:
+            ab = point - self._buffer[n - 1]
+            self._ab[n - 1] = ab
+            length2 = ab @ ab
+            self._l2[n - 1] = length2 if length2 > 0 else 1.0
         self._n = n + 1
+
+    def _append(self, point: np.ndarray) -> None:
+        self._store(point)
         if self._n - self._n_tree > _tail(self._n_tree):
             self._build(self._n)
 
@@ -103,29 +115,28 @@ class ExploredPath:
         n = self._n
         if n == 0:
             return points.copy(), np.zeros(len(points))
+        # the nearest vertex of the tree and of the tail: with segments of at most ``spacing``,
+        # the segments next to it hold a point within spacing / 2 of the true nearest one
         candidates = []
         if self._tree is not None:
-            k = min(NEIGHBOURS, self._n_tree)
-            _, idx = self._tree.query(points, k=k)
-            candidates.append(np.asarray(idx).reshape(len(points), k))
+            candidates.append(self._tree.query(points, k=1)[1])
         if n > self._n_tree:
             tail = self._buffer[self._n_tree:n]
             # |v|^2 - 2 p.v ranks the vertices as |p - v|^2 does, by one matrix product
-            rank = (tail * tail).sum(1)[None, :] - 2.0 * points @ tail.T
-            candidates.append(self._n_tree + np.argmin(rank, axis=1)[:, None])
-        vertex = np.concatenate(candidates, axis=1)
-        # every segment that ends at a candidate vertex: (j - 1, j) and (j, j + 1), clipped
+            rank = self._norm2[self._n_tree:n][None, :] - 2.0 * points @ tail.T
+            candidates.append(self._n_tree + np.argmin(rank, axis=1))
+        vertex = np.stack(candidates, axis=1)
+        # the segments (j - 1, j) and (j, j + 1) of each candidate j (clipped: a lone vertex is
+        # a segment of length 0)
         start = np.concatenate([vertex - 1, vertex], axis=1).clip(0, max(n - 2, 0))
-        a = self._buffer[start]
-        b = self._buffer[np.minimum(start + 1, n - 1)]
-        ab = b - a
-        length2 = (ab ** 2).sum(-1)
-        t = np.where(length2 > 0, ((points[:, None, :] - a) * ab).sum(-1) / np.where(length2 > 0, length2, 1.0), 0.0)
-        closest = a + t.clip(0.0, 1.0)[..., None] * ab
-        d2 = ((points[:, None, :] - closest) ** 2).sum(-1)
+        a, ab, l2 = self._buffer[start], self._ab[start], self._l2[start]
+        d = points[:, None, :] - a
+        t = np.clip(np.einsum("ncj,ncj->nc", d, ab) / l2, 0.0, 1.0)
+        d -= t[..., None] * ab
+        d2 = np.einsum("ncj,ncj->nc", d, d)
         best = np.argmin(d2, axis=1)
         rows = np.arange(len(points))
-        return closest[rows, best], np.sqrt(d2[rows, best])
+        return points - d[rows, best], np.sqrt(d2[rows, best])
 
     def to_dict(self) -> dict[str, np.ndarray | float]:
         """Plain data (copies): {spacing (m), vertices (N, 3) m}."""
@@ -140,3 +151,10 @@ class ExploredPath:
 def _tail(n_tree: int) -> int:
     """Vertices searched by brute force beyond a tree of ``n_tree`` before it is rebuilt."""
     return max(TAIL_MIN, n_tree // 16)
+
+
+def _grown(a: np.ndarray, fill: float = 0.0) -> np.ndarray:
+    """``a`` with twice the rows, the new ones ``fill``."""
+    out = np.full((2 * len(a),) + a.shape[1:], fill)
+    out[:len(a)] = a
+    return out
