@@ -37,7 +37,10 @@ CONTROLLERS = ("qp", "pinv")
 #: The loops a name stands for: a controller and its settings. ``qp_vm`` (the reference size
 #: only) is qp with the same step functions run by CasADi's virtual machine instead of as C, to
 #: measure what the compilation buys in the same run.
-VARIANTS = {"qp": ("qp", {}), "pinv": ("pinv", {}), "qp_vm": ("qp", {"compiled": False}), "qp_arm": ("qp", {})}
+#: ``qp_explored`` (the reference size only) is qp with the explored-space rule on and 10 000
+#: explored samples (issue 13: the index, not the QP, is the risk).
+VARIANTS = {"qp": ("qp", {}), "pinv": ("pinv", {}), "qp_vm": ("qp", {"compiled": False}),
+            "qp_explored": ("qp", {"explored_rule": True, "explored": 10_000}), "qp_arm": ("qp", {})}
 #: Loops on another robot than make_robot's: ``qp_arm`` is qp with the same modules on the 7-joint
 #: Franka Panda (issue 15), interleaved with qp on the ideal carrier to compare them in one run.
 ROBOTS = {"qp_arm": make_arm_robot}
@@ -139,6 +142,8 @@ def bench_size(modules: int, components: int, warmup: int, steps: int,
     out["ratio_qp_pinv_p99"] = out["qp"]["total"]["p99_us"] / out["pinv"]["total"]["p99_us"]
     if "qp_vm" in out:
         out["speedup_compiled_median"] = out["qp_vm"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
+    if "qp_explored" in out:
+        out["ratio_explored_qp_median"] = out["qp_explored"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
     if "qp_arm" in out:
         out["ratio_arm_ideal_median"] = out["qp_arm"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
     return out
@@ -309,8 +314,10 @@ def main(argv: list[str] | None = None) -> dict:
     mem_steps = args.memory_steps or (4000 if args.quick else 30000)
     started = time.perf_counter()
     results = []
+    # the reference size's extra loops (--arm-only: the arm's alone)
+    extra = ("qp_arm",) if args.arm_only else ("qp_vm", "qp_explored", "qp_arm")
     for modules, components in sizes(REFERENCE_SIZE if args.arm_only else args.sizes):
-        names = CONTROLLERS + (("qp_vm", "qp_arm") if (modules, components) == REFERENCE else ())
+        names = CONTROLLERS + (extra if (modules, components) == REFERENCE else ())
         r = bench_size(modules, components, warmup, steps, names)
         results.append(r)
         print(f"M={modules} K={components}: qp {r['qp']['total']['median_us']:.0f} us, "
@@ -329,6 +336,9 @@ def main(argv: list[str] | None = None) -> dict:
     memory = bench_memory(mem_steps, max(1, mem_steps // 20))
     targets = {"qp_median_us": ref["qp"]["total"]["median_us"], "qp_p99_us": ref["qp"]["total"]["p99_us"],
                "ratio": ref["ratio_qp_pinv_median"]}
+    if "qp_explored" in ref:
+        targets["qp_explored_median_us"] = ref["qp_explored"]["total"]["median_us"]
+        targets["explored_median_met"] = targets["qp_explored_median_us"] <= TARGET_MEDIAN_US
     targets.update(median_met=targets["qp_median_us"] <= TARGET_MEDIAN_US,
                    p99_met=targets["qp_p99_us"] <= TARGET_P99_US, ratio_met=targets["ratio"] <= TARGET_RATIO)
     targets.update(growth(results))
