@@ -67,7 +67,8 @@ class QPController(Controller):
 
     def _learn(self, q: np.ndarray) -> np.ndarray:
         xi = super()._learn(q)
-        self.explored.add(xi[1:])
+        if self.explored is not None:
+            self.explored.add(xi[1:])
         return xi
 
     @property

@@ -56,11 +56,20 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
         "tip_scaled_steps": int(a["tip_scaled"][rows].sum()),
         "trocar_relaxed_steps": int(a["trocar_relaxed"][rows].sum()),
         "tube_slack_steps": int(np.sum(a["tube_slack"][rows] > 1e-9)),
+        # the point limits (runs written before they existed have no such columns)
+        "explored_slack_steps": _count(a, "explored_slack", rows),
+        "explored_distance_max": float(a["explored_distance"][rows].max()) if "explored_distance" in a else 0.0,
+        "forbidden_slack_steps": _count(a, "forbidden_slack", rows),
         # what the body was doing when it collided: a module at a length limit (a clamped
         # command), the tip more than 5 mm from the surgeon's reference
         "collision_steps_at_length_limit": int(np.sum(hit & at_limit)),
         "collision_steps_tip_off_5mm": int(np.sum(hit & (tip_err > 0.005))),
     }
+
+
+def _count(a: dict[str, np.ndarray], column: str, rows: np.ndarray) -> int:
+    """Steps of ``rows`` where ``column`` (a slack) is positive; 0 when the run has no such column."""
+    return int(np.sum(a[column][rows] > 1e-9)) if column in a else 0
 
 
 def run_metrics(record: RunRecord) -> dict[str, Any]:
