@@ -25,3 +25,8 @@ class InputError(FlexoptError, ValueError):
 
 class SolverError(FlexoptError, RuntimeError):
     """A numerical solver could not be set up (unknown or unavailable backend)."""
+
+
+class PlantError(FlexoptError, RuntimeError):
+    """The simulated plant failed (a rod that went NaN or blew up): the run stops before the
+    controller sees the bad state; the message says when and which setting to change."""

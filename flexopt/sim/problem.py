@@ -19,6 +19,7 @@ from ..errors import ConfigError
 from ..robot import RobotSpec, load_spec
 from ..validation import check_keys, integer, read_yaml, real, vector
 from .geometry import Obstacle, obstacle_from_dict
+from .plant.settings import PlantSettings, SensingSettings, check_pair, default_sensing
 
 SEGMENT_KINDS = ("to", "explore", "random", "cut", "retract")
 #: Most control steps in one segment (a longer one is a typo in duration or dt, not a scene).
@@ -55,7 +56,8 @@ class Segment:
 
 @dataclass(frozen=True)
 class Problem:
-    """A scene: robot, control period dt (s), organs, the surgeon's tip path, controller overrides."""
+    """A scene: robot, control period dt (s), organs, the surgeon's tip path, controller overrides,
+    the simulated plant and the sensing (None: the plant's default, see :meth:`sensing_settings`)."""
 
     name: str
     robot: RobotSpec
@@ -66,6 +68,20 @@ class Problem:
     feedback_gain: float = 10.0
     description: str = ""
     source: str = "<problem>"
+    plant: PlantSettings = field(default_factory=PlantSettings)
+    sensing: SensingSettings | None = None
+
+    def sensing_settings(self) -> SensingSettings:
+        """The sensing of a run: the problem's, or its plant's default (exact q for the kinematic
+        plant, shape sensing for a rod)."""
+        return self.sensing if self.sensing is not None else default_sensing(self.plant)
+
+    def with_plant(self, plant: PlantSettings | None = None,
+                   sensing: SensingSettings | None = None) -> "Problem":
+        """The same scene on another plant and/or sensing (None: unchanged), checked together."""
+        problem = dataclasses.replace(self, plant=plant or self.plant, sensing=sensing or self.sensing)
+        check_pair(problem.source, problem.plant, problem.sensing_settings())
+        return problem
 
     def with_seed_offset(self, offset: int) -> "Problem":
         """The same scene with every random phase reseeded (seed + offset): one Monte Carlo trial."""
@@ -106,7 +122,7 @@ def load_problem(name_or_path: str | Path) -> Problem:
 def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: Path | None = None) -> Problem:
     """Validate a problem mapping; model paths are relative to ``base``."""
     check_keys(source, data, ("name", "robot", "dt", "obstacles", "tip_path"),
-               ("controller", "feedback_gain", "description"))
+               ("controller", "feedback_gain", "description", "plant", "sensing"))
     name = data["name"]
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{source}: name must be a non-empty string, got {name!r}")
@@ -158,7 +174,10 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
         raise ConfigError(f"{source}: description must be a string, got {description!r}")
     gain = real(source, "feedback_gain", data.get("feedback_gain", 10.0), gt=0)
     check_period(source, dt, gain, settings)
-    problem = Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source)
+    plant = PlantSettings.from_dict(data.get("plant"), source)
+    sensing = SensingSettings.from_dict(data["sensing"], source) if data.get("sensing") is not None else None
+    problem = Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source).with_plant(
+        plant, sensing)
     from .surgeon import check_tip_path  # the surgeon's module imports this one
 
     check_tip_path(problem)

@@ -22,6 +22,7 @@ from ..compiled import Buffered
 from ..robot import Robot, pcc
 from ..robot.configuration import Layout
 from .geometry import ClearanceModel
+from .plant import Sensor, make_plant
 from .problem import Problem
 from .surgeon import min_jerk, segment_path, tip_command
 
@@ -67,7 +68,7 @@ class BackboneSampler:
 
     def __call__(self, q: np.ndarray) -> "BodySample":
         """The body at q, a finite (n_dof,) configuration within the limits (not checked)."""
-        robot, n, n_shaft = self.robot, len(self.sigma), self.n_shaft
+        n = len(self.sigma)
         insertion = q[self.layout.insertion]
         lengths = q[self._lengths]
         crossing = insertion < 0 < insertion + lengths.sum()
@@ -77,15 +78,27 @@ class BackboneSampler:
         pts, port = self._samples(q, port_sigma)
         pts = pts.reshape(-1, 3)
         s_fixed = insertion + self._fraction @ lengths
+        return self.assemble(q, pts[:n], s_fixed[:n], port if crossing else None, pts[n:].copy(),
+                             s_fixed[n:] >= 0)
+
+    def assemble(self, q: np.ndarray, soft: np.ndarray, s_soft: np.ndarray, port: np.ndarray | None,
+                 track: np.ndarray, track_inside: np.ndarray) -> "BodySample":
+        """The body sample of a soft body given at the body indices ``self.sigma`` (soft (n, 3)
+        m, their signed distances from the trocar s_soft (n,) m) behind the carrier shaft of q:
+        ``port`` is the body's point at distance 0 when the soft body crosses the port (else
+        None), track (3, 3) the base, middle and tip points and track_inside which are inside.
+        A PCC body (``__call__``) and a rod (flexopt.sim.plant.rod) are sampled alike."""
+        robot, n_shaft = self.robot, self.n_shaft
+        insertion = q[self.layout.insertion]
         # np.linspace(start, insertion, n_shaft + 1)[:-1], by its own arithmetic
         start = min(0.0, insertion) - robot.rest_length
         s_shaft = self._shaft_steps * ((insertion - start) / n_shaft) + start
         points = np.empty((self.size, 3))
         np.multiply(s_shaft[:, None], _carrier_axis(*q[list(self.layout.pivot)]), out=points[:n_shaft])
-        points[n_shaft:] = pts[:n]
-        s = np.concatenate([s_shaft, s_fixed[:n]])
+        points[n_shaft:] = soft
+        s = np.concatenate([s_shaft, s_soft])
         first = int(np.searchsorted(s, 0.0))  # s increases along the body: s >= 0 from here on
-        if crossing:
+        if port is not None:
             trocar_error = math.sqrt(port.dot(port))  # np.linalg.norm's own formula
         else:  # the rigid shaft crosses the port at the trocar point, or nothing does
             port, trocar_error = _ORIGIN, 0.0
@@ -95,7 +108,7 @@ class BackboneSampler:
             inside[1:] = points[first:]
         else:
             inside = points[first:]
-        return BodySample(points, s, inside, pts[n:].copy(), s_fixed[n:] >= 0, trocar_error)
+        return BodySample(points, s, inside, track, track_inside, trocar_error)
 
 
 _ORIGIN = np.zeros(3)
@@ -169,7 +182,7 @@ class Simulation:
 
     COLUMNS = ("t", "q", "tip", "tip_ref", "backbone", "backbone_s", "module_lengths", "bending",
                "phase", "clearance", "point_clearance", "trocar_error", "step_time", "limit_request",
-               "tip_scaled", "trocar_relaxed", "tube_slack", "status")
+               "tip_scaled", "trocar_relaxed", "tube_slack", "status", "q_measured", "model_error")
     #: Duration (s) of the retraction's first phase, which brings the tip onto the learned path.
     ALIGN = 1.0
     #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
@@ -189,7 +202,14 @@ class Simulation:
         self.sampler = BackboneSampler(robot)
         self._length_idx, self._bending_idx = robot.layout.lengths, robot.layout.bending
         self.m = float(robot.n_modules)
-        self.tip = robot.point(self.q, self.m)
+        #: the simulated robot: q is its command, the body it returns is the truth
+        self.plant = make_plant(robot, problem.plant, problem.dt, self.sampler, self.q)
+        body = self.plant.reset(self.q)
+        self.sensor = Sensor(robot, problem.sensing_settings(), self.sampler)
+        #: the configuration the controller receives (flexopt.sim.plant.sensing)
+        self.q_measured = self.sensor.reset(body, self.q)
+        self._exact = problem.plant.type == "kinematic"
+        self.tip = robot.point(self.q, self.m) if self._exact else body.points[-1].copy()
         self.rows: dict[str, list] = {k: [] for k in self.COLUMNS}
         self.t = 0.0
         self.segment = 0
@@ -264,12 +284,18 @@ class Simulation:
         """One control step toward the reference, the physics, and the record of it."""
         robot, dt = self.robot, self.problem.dt
         v = tip_command(ref_now, ref_next, self.tip, dt, self.problem.feedback_gain)
-        step = self.ctrl.step(self.q, v, dt)
+        step = self.ctrl.step(self.q_measured, v, dt)
+        # the command integrates the controller's increments: on a rod, the measured q (sag read
+        # as bending) fed back into the command would make the body sag further every period
         wanted = self.q + step.dq
         request = limit_violation(robot, wanted) > 1e-12
         q = self.q = project_to_limits(robot, wanted) if request else wanted
         self.t += dt
-        body = self.sampler(q)
+        body = self.plant.step(q)
+        q_measured = self.q_measured = self.sensor.measure(body, q)
+        # the PCC body of the measured q; on the kinematic plant read exactly, the body itself
+        model = body if self._exact and np.array_equal(q_measured, q) else self.sampler(q_measured)
+        model_error = float(np.sqrt(np.max(np.sum((body.points - model.points) ** 2, axis=1))))
         point_clear = np.full(3, np.nan)
         if body.track_inside.any():
             point_clear[body.track_inside] = self.clearance.points(body.track[body.track_inside])
@@ -277,7 +303,8 @@ class Simulation:
         bending = np.hypot(q[self._bending_idx[:, 0]], q[self._bending_idx[:, 1]])  # robot.bending_angles
         row = (self.t, q.copy(), self.tip, ref_next, body.points, body.s, q[self._length_idx], bending,
                phase, self.clearance.minimum(body.inside), point_clear, body.trocar_error, step.time_s,
-               request, step.scaled, step.trocar_relaxed, step.tube_slack, step.status)
+               request, step.scaled, step.trocar_relaxed, step.tube_slack, step.status, q_measured.copy(),
+               model_error)
         rows = self.rows
         for key, value in zip(self.COLUMNS, row):
             rows[key].append(value)
@@ -292,7 +319,7 @@ class Simulation:
         reference distance recedes at ``segment.speed`` (m/s)."""
         distance = self.robot.distance_from_trocar(self.q, self.m)
         self._path = None
-        return RetractionState(self.q.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
+        return RetractionState(self.q_measured.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
                                distance, distance, 0, self.steps)
 
     def _retract_step(self, segment, phase: int) -> dict[str, Any] | None:

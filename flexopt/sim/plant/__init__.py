@@ -1,0 +1,24 @@
+"""The simulated robot behind the controller (the plant) and how the controller measures it."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ...robot import Robot
+from .base import KinematicPlant, Plant
+from .sensing import Sensor
+from .settings import PLANTS, SENSORS, PlantSettings, SensingSettings, check_pair, default_sensing
+
+
+def make_plant(robot: Robot, settings: PlantSettings, dt: float, sampler: Any, q0: np.ndarray) -> Plant:
+    """The plant of ``settings`` for ``robot`` at control period dt (s), starting at q0."""
+    if settings.type == "kinematic":
+        return KinematicPlant(sampler)
+    from .rod import ElasticaPlant  # imports PyElastica (and numba) only when a rod is used
+
+    return ElasticaPlant(robot, settings, dt, sampler, q0)
+
+
+__all__ = ["KinematicPlant", "PLANTS", "Plant", "PlantSettings", "SENSORS", "Sensor", "SensingSettings",
+           "check_pair", "default_sensing", "make_plant"]

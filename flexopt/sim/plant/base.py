@@ -1,0 +1,35 @@
+"""The plant interface: what the simulator drives. A plant takes the commanded configuration of
+every control period and returns the true body at its end (a BodySample: the backbone the
+clearance and the metrics are computed on, and the tip the surgeon closes the loop on)."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+class Plant:
+    """The simulated robot behind the controller's commands.
+
+    ``reset(q0)`` the body at the start, ``step(q)`` one control period toward the command q
+    (n_dof,, within the limits), both returning the true body (flexopt.sim.simulator.BodySample)."""
+
+    def reset(self, q: np.ndarray) -> Any:
+        raise NotImplementedError
+
+    def step(self, q: np.ndarray) -> Any:
+        raise NotImplementedError
+
+
+class KinematicPlant(Plant):
+    """The controller's own PCC model, exactly as commanded (the default): the body is the PCC
+    body of the command, sampled by ``sampler`` (the simulator's BackboneSampler)."""
+
+    def __init__(self, sampler: Any):
+        self.sampler = sampler
+
+    def reset(self, q: np.ndarray) -> Any:
+        return self.sampler(q)
+
+    def step(self, q: np.ndarray) -> Any:
+        return self.sampler(q)

@@ -1,0 +1,301 @@
+"""A Cosserat-rod plant (PyElastica): a body that sags, bends between its arcs and lags.
+
+One rod spans the modules, ``n`` elements per module, each of rest length L0 / n. The controller's
+command q sets the rod's *rest* shape: the strains (rest_sigma, rest_kappa) of the PCC body of q
+discretised at the rod's nodes and element midpoints, so that without gravity the rod at rest
+*is* that PCC body (each element the chord of its arc, its director the arc's frame at its
+midpoint). The carrier moves the rod's base: node 0 and element 0's director are prescribed
+(element 0's director is the frame at its midpoint, half an element into module 1: reference
+notes §10), interpolated over the control period. Gravity, a uniform linear damping and a
+frictionless ring at the trocar (a spring pulling the body's crossing of the port plane onto
+the trocar axis, with its normal velocity damped) act on it. Each module's rest curvature
+follows the command at most at ``bending_rate``: faster large bends make the rod go NaN.
+
+Time: PositionVerlet at a step of 0.8 dl sqrt(rho / E) (the stable step measured here), a whole
+number of steps per control period. Units: SI (m, s, kg, Pa, N).
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ...compiled import Buffered
+from ...errors import PlantError
+from ...robot import Robot, pcc
+from ...robot.configuration import Layout
+from .base import Plant
+from .settings import PlantSettings
+
+#: beta_1 L of a cantilever's first bending mode: w1 = BETA1^2 sqrt(E I / (rho A)) / l^2.
+BETA1 = 1.8751040687
+#: Default damping rate in units of w1 (reference notes §10: 2 w1 went NaN, 6 w1 stable).
+DAMPING_W1 = 6.0
+#: Time step as a fraction of dl sqrt(rho / E), the time a sound wave takes along one element.
+STEP_FRACTION = 0.8
+#: A node faster than this (m/s) means the rod has blown up: the body moves at cm/s.
+BLOW_UP_SPEED = 50.0
+
+
+@lru_cache(maxsize=16)
+def _shape_function(layout: Layout, n: int) -> ca.Function:
+    """q -> (nodes (3, M n + 1) m, directors (9, M n)): the PCC body of q at the rod's nodes
+    (fractions k / n of every module) and the frames at its element midpoints (k + 1/2) / n,
+    each column R flattened column-major, i.e. the rows d1, d2, d3 of Elastica's director."""
+    q = ca.SX.sym("q", layout.n_dof)
+    ends = pcc.module_ends(q, layout)
+    nodes, frames = [], []
+    for m in range(layout.n_modules):
+        r0, p0 = ends[m]
+        coords = layout.module_coordinates(q, m)
+        for k in range(n):
+            nodes.append(p0 if k == 0 else p0 + r0 @ pcc.module_transform(*coords, k / n)[1])
+            frames.append(ca.vec(r0 @ pcc.module_transform(*coords, (k + 0.5) / n)[0]))
+    nodes.append(ends[-1][1])
+    return ca.Function("rod_shape", [q], [ca.densify(ca.horzcat(*nodes)), ca.densify(ca.horzcat(*frames))],
+                       ["q"], ["nodes", "directors"])
+
+
+def first_mode(robot: Robot, settings: PlantSettings) -> float:
+    """w1 (rad/s): the first bending mode of the body as a straight cantilever of M modules at
+    nominal length, solid section of radius r (I / A = r^2 / 4)."""
+    length = robot.n_modules * robot.nominal_length
+    return BETA1 ** 2 * math.sqrt(settings.youngs_modulus * robot.radius ** 2 / (4 * settings.density)) / length ** 2
+
+
+def _rodrigues(a: np.ndarray) -> np.ndarray:
+    """exp([a]x) of rotation vectors a (n, 3), rad: rotation matrices (n, 3, 3)."""
+    angle = np.linalg.norm(a, axis=1)
+    unit = a / np.where(angle > 1e-12, angle, 1.0)[:, None]
+    k = np.zeros((len(a), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -unit[:, 2], unit[:, 1], -unit[:, 0]
+    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = unit[:, 2], -unit[:, 1], unit[:, 0]
+    return (np.eye(3) + np.sin(angle)[:, None, None] * k
+            + (1 - np.cos(angle))[:, None, None] * np.einsum("nij,njk->nik", k, k))
+
+
+def _log(r: np.ndarray) -> np.ndarray:
+    """The rotation vector (rad) of a rotation matrix r (angle < pi: per period it is small)."""
+    cos = min(1.0, max(-1.0, (np.trace(r) - 1) / 2))
+    angle = math.acos(cos)
+    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    return 0.5 * axis if angle < 1e-9 else angle / (2 * math.sin(angle)) * axis
+
+
+class _BaseMotion:
+    """The carrier's motion of node 0 and element 0 over one control period [t0, t0 + T]: the
+    position moves linearly, the frame turns at a constant rate (world rotation vector a). The
+    integrator asks at whole and half time steps: the directors are tabulated on that grid once
+    per period (``grid`` points), instead of a rotation evaluated at every call."""
+
+    def __init__(self, position: np.ndarray, directors: np.ndarray, grid: int):
+        self.t0, self.period, self.grid = 0.0, 1.0, grid
+        self.p0, self.velocity = position.copy(), np.zeros(3)
+        self.omega = np.zeros(3)  # world angular velocity, rad/s
+        self.directors = np.repeat(directors[None], grid + 1, axis=0)
+
+    def plan(self, t0: float, period: float, position: np.ndarray, directors: np.ndarray) -> None:
+        """From where the base is now to ``position``, ``directors`` (Elastica's Q = R^T) at t0 + T."""
+        p0, r0 = self.at(t0)[0], self.directors[-1].T
+        self.t0, self.period, self.p0 = t0, period, p0
+        self.velocity = (position - p0) / period
+        turn = _log(directors.T @ r0.T)
+        self.omega = turn / period
+        steps = np.linspace(0.0, 1.0, self.grid + 1)[:, None] * turn[None, :]
+        self.directors = np.einsum("nij,jk->nki", _rodrigues(steps), r0)  # (R(s) r0)^T
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(position m, director Q) at time t (s) within the period."""
+        s = min(max((t - self.t0) / self.period, 0.0), 1.0)
+        return self.p0 + (s * self.period) * self.velocity, self.directors[int(round(s * self.grid))]
+
+
+def _constraint_class(ea: Any) -> type:
+    class MovingBase(ea.ConstraintBase):
+        """Node 0 and element 0 follow the carrier (a _BaseMotion)."""
+
+        def __init__(self, *args: Any, motion: _BaseMotion, **kwargs: Any):
+            super().__init__(**kwargs)
+            self.motion = motion
+
+        def constrain_values(self, system: Any, time: float) -> None:
+            position, directors = self.motion.at(float(time))
+            system.position_collection[:, 0] = position
+            system.director_collection[:, :, 0] = directors
+
+        def constrain_rates(self, system: Any, time: float) -> None:
+            motion = self.motion
+            system.velocity_collection[:, 0] = motion.velocity
+            # Elastica's angular velocity is in the material frame: Q w
+            system.omega_collection[:, 0] = motion.at(float(time))[1] @ motion.omega
+
+    return MovingBase
+
+
+def _ring_class(ea: Any) -> type:
+    import numba
+
+    @numba.njit(cache=True)
+    def ring_forces(position, velocity, forces, stiffness, damping):  # pragma: no cover (numba)
+        n = position.shape[1]
+        for k in range(n - 1):
+            z0, z1 = position[2, k], position[2, k + 1]
+            if z0 < 0.0 <= z1:  # the first segment to cross the port plane
+                w = -z0 / (z1 - z0)
+                chord = position[:, k + 1] - position[:, k]
+                tangent = chord / np.sqrt(np.sum(chord * chord))
+                point = position[:, k] + w * chord
+                speed = (1 - w) * velocity[:, k] + w * velocity[:, k + 1]
+                force = -stiffness * point - damping * speed
+                force -= np.sum(force * tangent) * tangent
+                forces[:, k] += (1 - w) * force
+                forces[:, k + 1] += w * force
+                return
+
+    class TrocarRing(ea.NoForces):
+        """A frictionless ring at the port: where the rod crosses the plane z = 0 (the first
+        segment whose nodes straddle it; none while the rigid shaft crosses the port or before
+        the tip enters), a spring of ``stiffness`` N/m pulls that point onto the trocar axis and
+        a damper of ``damping`` N s/m slows it; the force is normal to the segment (no friction
+        along the body) and shared by the segment's two nodes."""
+
+        def __init__(self, stiffness: float, damping: float):
+            super().__init__()
+            self.stiffness, self.damping = stiffness, damping
+
+        def apply_forces(self, system: Any, time: float = 0.0) -> None:
+            ring_forces(system.position_collection, system.velocity_collection, system.external_forces,
+                        self.stiffness, self.damping)
+
+    return TrocarRing
+
+
+class ElasticaPlant(Plant):
+    """The Cosserat-rod plant; see the module docstring. ``sampler`` is the simulator's
+    BackboneSampler (the rod's body is sampled at its body indices)."""
+
+    def __init__(self, robot: Robot, settings: PlantSettings, dt: float, sampler: Any, q0: np.ndarray):
+        import elastica as ea  # numba compiles on first use (~34 s in a fresh environment)
+
+        self.robot, self.settings, self.dt, self.sampler = robot, settings, dt, sampler
+        layout = robot.layout
+        self.n = n = settings.elements_per_module or sampler.n_module
+        self.n_elements = n_el = robot.n_modules * n
+        dl = robot.rest_length / n
+        step = settings.time_step or STEP_FRACTION * dl * math.sqrt(settings.density / settings.youngs_modulus)
+        self.substeps = max(1, math.ceil(dt / step - 1e-9))
+        self.time_step = dt / self.substeps
+        self.damping = first_mode(robot, settings) * DAMPING_W1 if settings.damping is None else settings.damping
+        self._shape = Buffered(_shape_function(layout, n))
+        self._bending = layout.bending.ravel()
+        self._max_bend = settings.bending_rate * dt
+        # body index of every node, and of the base, middle and tip samples
+        self._node_sigma = np.arange(n_el + 1) / n
+        self._track_sigma = np.array([0.0, robot.n_modules / 2, float(robot.n_modules)])
+        self._same_nodes = n == sampler.n_module
+
+        class Rod(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping):
+            pass
+
+        self.system = Rod()
+        self.rod = rod = ea.CosseratRod.straight_rod(
+            n_el, np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]),
+            robot.n_modules * robot.rest_length, robot.radius, settings.density,
+            youngs_modulus=settings.youngs_modulus, shear_modulus=settings.youngs_modulus / 3)
+        self.system.append(rod)
+        nodes, directors = self._pcc_shape(q0)
+        self.motion = _BaseMotion(nodes[:, 0], directors[:, :, 0], 2 * self.substeps)
+        self.system.constrain(rod).using(_constraint_class(ea), motion=self.motion,
+                                         constrained_position_idx=(0,), constrained_director_idx=(0,))
+        if any(settings.gravity):
+            self.system.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array(settings.gravity))
+        node_mass = settings.density * math.pi * robot.radius ** 2 * dl
+        ring_damping = 2 * math.sqrt(settings.trocar_stiffness * node_mass)  # critical for one node
+        self.system.add_forcing_to(rod).using(_ring_class(ea), stiffness=settings.trocar_stiffness,
+                                              damping=ring_damping)
+        self.system.dampen(rod).using(ea.AnalyticalLinearDamper, uniform_damping_constant=self.damping,
+                                      time_step=self.time_step)
+        self.system.finalize()
+        self._stepper = ea.PositionVerlet()
+        self._inv_rotate = ea._rotations._inv_rotate
+        # start at rest in the commanded shape (else the first periods are a violent transient);
+        # after finalize() the rod's arrays are views into one block: write them in place
+        rod.position_collection[:] = nodes
+        rod.director_collection[:] = directors
+        self.q_rest = q0.copy()
+        self._rest = self._strains(nodes, directors)
+        rod.rest_sigma[:], rod.rest_kappa[:] = self._rest
+        self.time = 0.0
+
+    def _pcc_shape(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        nodes, directors = self._shape(q)
+        return (nodes.reshape(-1, 3).T.copy(),
+                directors.reshape(self.n_elements, 3, 3).transpose(1, 2, 0).copy())
+
+    def _strains(self, nodes: np.ndarray, directors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(sigma (3, N), kappa (3, N - 1)) of a rod shape, as Elastica computes them: sigma =
+        Q (x_k+1 - x_k) / dl_rest - e3, kappa = log(Q_k+1 Q_k^T) / (rest Voronoi length)."""
+        rod = self.rod
+        chords = np.diff(nodes, axis=1) / rod.rest_lengths
+        sigma = np.einsum("ijk,jk->ik", directors, chords)
+        sigma[2] -= 1.0
+        return sigma, self._inv_rotate(directors) / rod.rest_voronoi_lengths
+
+    def reset(self, q: np.ndarray) -> Any:
+        """The body at the start (the rod was built at rest in q's shape)."""
+        return self.body(q)
+
+    def step(self, q: np.ndarray) -> Any:
+        """One control period toward the command q (n_dof,); the rod's body at its end."""
+        target = q.copy()
+        bend = target[self._bending] - self.q_rest[self._bending]
+        target[self._bending] = self.q_rest[self._bending] + np.clip(bend, -self._max_bend, self._max_bend)
+        nodes, directors = self._pcc_shape(target)
+        start = self._rest
+        end = self._strains(nodes, directors)
+        self.motion.plan(self.time, self.dt, nodes[:, 0], directors[:, :, 0])
+        rod, system, h = self.rod, self.system, self.time_step
+        d_sigma, d_kappa = end[0] - start[0], end[1] - start[1]
+        t = self.time
+        for i in range(1, self.substeps + 1):
+            # the rest shape moves with the command over the period, not in one jolt
+            f = i / self.substeps
+            np.add(start[0], f * d_sigma, out=rod.rest_sigma)
+            np.add(start[1], f * d_kappa, out=rod.rest_kappa)
+            t = self._stepper.step(system, t, h)
+        self.time += self.dt
+        self.q_rest, self._rest = target, end
+        self._check()
+        return self.body(q)
+
+    def _check(self) -> None:
+        rod = self.rod
+        speed = np.abs(rod.velocity_collection).max()
+        if not (np.isfinite(rod.position_collection).all() and speed < BLOW_UP_SPEED):
+            what = "NaN" if not np.isfinite(speed) else f"a node at {speed:.3g} m/s"
+            raise PlantError(f"elastica plant: the rod blew up ({what}) at t = {self.time:.3f} s; "
+                             f"lower plant.bending_rate ({self.settings.bending_rate:g} rad/s) or "
+                             f"plant.time_step, or raise plant.damping ({self.damping:.3g} 1/s)")
+
+    def body(self, q: np.ndarray) -> Any:
+        """The rod's body behind the carrier of q, sampled as the simulator samples a PCC body."""
+        sampler, nodes = self.sampler, self.rod.position_collection.T
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(nodes, axis=0), axis=1))])
+        s_nodes = q[self.robot.layout.insertion] + arc
+        if self._same_nodes:
+            soft, s_soft = nodes.copy(), s_nodes
+        else:
+            soft = _along(sampler.sigma, self._node_sigma, nodes)
+            s_soft = np.interp(sampler.sigma, self._node_sigma, s_nodes)
+        port = _along(np.zeros(1), s_nodes, nodes)[0] if s_nodes[0] < 0 < s_nodes[-1] else None
+        track = _along(self._track_sigma, self._node_sigma, nodes)
+        return sampler.assemble(q, soft, s_soft, port, track,
+                                np.interp(self._track_sigma, self._node_sigma, s_nodes) >= 0)
+
+
+def _along(x: np.ndarray, xp: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The polyline ``points`` (n, 3) at parameters x, the points being at parameters xp."""
+    return np.stack([np.interp(x, xp, points[:, i]) for i in range(3)], axis=1)
