@@ -50,9 +50,7 @@ def _settings(pairs: Sequence[str], sweep: bool) -> dict[str, Any]:
 
     out: dict[str, Any] = {}
     for pair in pairs:
-        key, sep, value = pair.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--set takes key=value, got {pair!r}")
+        key, value = _split("--set", pair)
         if sweep and not value.lstrip().startswith("["):
             out[key] = [_parse_value(v) for v in value.split(",")]
         else:
@@ -60,6 +58,42 @@ def _settings(pairs: Sequence[str], sweep: bool) -> dict[str, Any]:
         for v in out[key] if sweep else [out[key]]:
             ControllerSettings.from_dict({key: v}, source=f"--set {pair}")
     return out
+
+
+def _with_plant(problem: Any, args: argparse.Namespace) -> Any:
+    """The problem on the plant and sensing of the command line: --plant TYPE (the problem's
+    plant section with that type, e.g. the rod's defaults), --plant-set and --sensing-set
+    KEY=VALUE over the problem's sections (flexopt.sim.plant.settings)."""
+    from .sim.plant import PlantSettings, SensingSettings
+
+    if not (args.plant or args.plant_set or args.sensing_set):
+        return problem
+    plant = problem.plant.to_dict()
+    if args.plant:
+        plant["type"] = args.plant
+    for pair in args.plant_set:
+        key, value = _pair("--plant-set", pair)
+        plant[key] = value
+    sensing = dict(problem.sensing.to_dict()) if problem.sensing is not None else None
+    for pair in args.sensing_set:
+        key, value = _pair("--sensing-set", pair)
+        sensing = {**(sensing or {}), key: value}
+    settings = PlantSettings.from_dict(plant, "--plant-set")
+    measured = SensingSettings.from_dict(sensing, "--sensing-set") if sensing is not None else None
+    return problem.with_plant(settings, measured)
+
+
+def _split(option: str, pair: str) -> tuple[str, str]:
+    """KEY=VALUE of a command-line option as (key, the value's text)."""
+    key, sep, value = pair.partition("=")
+    if not sep or not key:
+        raise ConfigError(f"{option} takes key=value, got {pair!r}")
+    return key, value
+
+
+def _pair(option: str, pair: str) -> tuple[str, Any]:
+    key, value = _split(option, pair)
+    return key, _parse_value(value)
 
 
 def _check_envelope(problem: Any, variants: Sequence[dict[str, Any]], trials: int = 1) -> None:
@@ -97,6 +131,10 @@ def _summary(metrics: dict[str, Any]) -> str:
         f"  fallbacks         tip scaled {metrics['tip_scaled_steps']}, trocar relaxed {metrics['trocar_relaxed_steps']}, "
         f"tube slack {metrics['tube_slack_steps']} steps",
     ]
+    model = metrics["model_error"]
+    if model["max"] > 0:  # a rod plant, or measured with noise: the controller's model is off
+        lines.append(f"  model error       mean {mm(model['mean'])}, max {mm(model['max'])} "
+                     f"({metrics['plant']['type']} plant, {metrics['sensing']['type']} sensing)")
     if "retract" in " ".join(metrics["phases"]):
         lines.append(f"  retraction        done {rt['done']}, success {rt['success']}, min clearance {mm(rt['min_clearance'])}")
     return "\n".join(lines)
@@ -125,7 +163,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     controller = args.controller or started.get("controller") or "qp"
     if args.resume and not args.set:
         overrides = dict(started.get("overrides") or {})
-    problem = load_problem(args.problem)
+    problem = _with_plant(load_problem(args.problem), args)
     _check_envelope(problem, [overrides])
     out = Path(args.out or args.resume or f"runs/{problem.name}-{controller}")
     if not args.resume or (args.out and Path(args.out).resolve() != Path(args.resume).resolve()):
@@ -232,7 +270,7 @@ def _cmd_compare(args: argparse.Namespace) -> None:
     from .sim import load_problem
     from .sim.compare import compare, format_table, variants, write_comparison
 
-    problem = load_problem(args.problem)
+    problem = _with_plant(load_problem(args.problem), args)
     controllers = _controllers(args.controllers)
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
@@ -303,6 +341,17 @@ def _cmd_export(args: argparse.Namespace) -> None:
     print(f"written {export_csv(args.run_dir, args.out)}")
 
 
+def _plant_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plant", choices=("kinematic", "elastica"),
+                   help="the simulated robot: the controller's PCC model (kinematic) or a Cosserat rod "
+                        "(elastica: 1e6 Pa, 1 g sideways, shape sensing with 0.5 mm noise and one period "
+                        "of delay unless the problem or --plant-set/--sensing-set say otherwise)")
+    p.add_argument("--plant-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a plant setting, e.g. gravity=[0,0,0] (repeatable; README: Plants)")
+    p.add_argument("--sensing-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a sensing setting, e.g. noise=0 (repeatable; README: Plants)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -333,6 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="continue the run from DIR/checkpoint.npz, with its problem, controller and "
                         "--set unless given; results go to DIR unless --out is given")
     p.add_argument("--plot", action="store_true", help="write the figures of flexopt plot into the output folder")
+    _plant_options(p)
     p.set_defaults(func=_cmd_run)
     p = command("compare", "run several controllers on the same scene and seeds")
     p.add_argument("problem", help="a problem name from problems/ or a path to a problem file")
@@ -348,6 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sweep a controller setting over values (repeatable)")
     p.add_argument("--no-plot", action="store_true",
                    help="skip the side-by-side figures and the trial-0 runs kept for them (OUT/runs/)")
+    _plant_options(p)
     p.set_defaults(func=_cmd_compare)
     p = command("montecarlo", "every controller on the same seeded random scenes, in parallel")
     p.add_argument("--trials", type=int, default=20, help="random scenes per robot")

@@ -107,6 +107,10 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
     """The simulation of ``problem`` continued from the checkpoint at ``path``; refused (ConfigError
     naming the file) when it was written for another scene, controller or settings."""
     meta, data = read_checkpoint(path)
+    if problem.plant.type != "kinematic" or problem.sensing_settings().type != "exact":
+        raise ConfigError(f"{path}: a run on the {problem.plant.type} plant with "
+                          f"{problem.sensing_settings().type} sensing cannot be resumed (the rod's and the "
+                          f"sensor's state are not in checkpoints); run it again")
     if meta["problem"] != fingerprint(problem):
         raise ConfigError(f"{path}: was written for another scene than {problem.source}")
     if meta["controller"] != controller:

@@ -94,6 +94,8 @@ def summarise(controller: str, overrides: dict[str, Any], ms: list[dict[str, Any
         "trocar_error_max": float(vals("trocar_error_max").max()),
         "step_time_median_ms": float(np.median([m["step_time_ms"]["median"] for m in ms])),
         "retraction_success": int(sum(bool(m["retraction"].get("success")) for m in ms)),
+        "model_error_max": max(m["model_error"]["max"] for m in ms),
+        "model_error_mean": float(np.mean([m["model_error"]["mean"] for m in ms])),
     }
 
 
@@ -114,14 +116,23 @@ def table_rows(summary: list[dict[str, Any]]) -> list[tuple[str, ...]]:
     return out
 
 
+#: The column a comparison on a measured plant adds (its model error is 0 on the kinematic one).
+MODEL_HEADER = "model err mean/max [mm]"
+
+
 def format_table(summary: list[dict[str, Any]], markdown: bool = False) -> str:
-    """The comparison table, plain text or Markdown."""
+    """The comparison table, plain text or Markdown; with the model error when it is not 0."""
     rows = [HEADER] + table_rows(summary)
+    if any(s["model_error_max"] > 0 for s in summary):
+        rows = [rows[0] + (MODEL_HEADER,)] + [
+            r + (f"{1e3 * s['model_error_mean']:.2f}/{1e3 * s['model_error_max']:.2f}",)
+            for r, s in zip(rows[1:], summary)]
+    header = rows[0]
     if markdown:
         lines = ["| " + " | ".join(r) + " |" for r in rows]
-        lines.insert(1, "|" + "|".join("---" for _ in HEADER) + "|")
+        lines.insert(1, "|" + "|".join("---" for _ in header) + "|")
         return "\n".join(lines)
-    widths = [max(len(r[i]) for r in rows) for i in range(len(HEADER))]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     return "\n".join("  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths)))
                      for r in rows)
 

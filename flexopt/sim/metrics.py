@@ -60,6 +60,8 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
         # command), the tip more than 5 mm from the surgeon's reference
         "collision_steps_at_length_limit": int(np.sum(hit & at_limit)),
         "collision_steps_tip_off_5mm": int(np.sum(hit & (tip_err > 0.005))),
+        # the true body against the PCC body of the measured q (0 on the kinematic plant read exactly)
+        "model_error": {"max": float(a["model_error"][rows].max()), "mean": float(a["model_error"][rows].mean())},
     }
 
 
@@ -70,6 +72,8 @@ def run_metrics(record: RunRecord) -> dict[str, Any]:
     rest, top = spec.rest_length, spec.rest_length * (1 + spec.max_elongation)
     out: dict[str, Any] = {"problem": record.problem.name, "controller": record.controller,
                            "robot": record.problem.robot.to_dict(), "settings": record.settings.to_dict()}
+    out["plant"] = record.problem.plant.to_dict()
+    out["sensing"] = record.problem.sensing_settings().to_dict()
     out.update(figures(a, rest, top, np.ones(len(a["t"]), bool)))
     out["retraction"] = record.retraction or {"done": False, "success": False, "min_clearance": None}
     out["phases"] = {name: figures(a, rest, top, a["phase"] == i) for i, name in enumerate(record.phase_names)}
@@ -89,6 +93,7 @@ def write_run(record: RunRecord, out_dir: str | Path) -> dict[str, Any]:
         point_clearance=a["point_clearance"], point_clearance_sigma=np.array(
             [0.0, record.problem.robot.modules / 2, float(record.problem.robot.modules)]),
         trocar_error=a["trocar_error"], step_time=a["step_time"], limit_request=a["limit_request"],
+        q_measured=a["q_measured"], model_error=a["model_error"],
         status=a["status"], obstacles=np.array(json.dumps([o.to_dict() for o in record.problem.obstacles])),
         robot=np.array(json.dumps(record.problem.robot.to_dict())),
         settings=np.array(json.dumps(record.settings.to_dict())),
