@@ -11,6 +11,7 @@ from flexopt.cli import main
 from flexopt.errors import ConfigError, PlantError
 from flexopt.robot import load_robot
 from flexopt.sim import load_problem, problem_from_dict
+from flexopt.sim.metrics import run_metrics
 from flexopt.sim.plant import PlantSettings, SensingSettings, Sensor, make_plant
 from flexopt.sim.simulator import BackboneSampler, Simulation
 
@@ -72,7 +73,7 @@ def test_sag_against_euler_bernoulli(rod_compiled, elongation, low, high):
     robot = load_robot("stiff-flop-2")
     q = _inside(robot, elongation)
     settings = dataclasses.replace(NO_GRAVITY, gravity=(0.0, G, 0.0))
-    plant, body = _settle(robot, settings, q, q, 250)
+    plant, body = _settle(robot, settings, q, q, 5)  # the plant settles under gravity as it starts
     e = 1 + elongation
     area, inertia = np.pi * robot.radius ** 2, np.pi * robot.radius ** 4 / 4
     length = robot.n_modules * robot.rest_length * e
@@ -82,20 +83,27 @@ def test_sag_against_euler_bernoulli(rod_compiled, elongation, low, high):
     assert np.abs(plant.rod.velocity_collection).max() < 1e-3  # at rest
 
 
+def _tip_readings(settings: SensingSettings, count: int):
+    """(robot, q0, tip errors (count, 3) m): the PCC tip of ``count`` readings of one still
+    stiff-flop-2 body at q0, against its true tip."""
+    robot = load_robot("stiff-flop-2")
+    sampler = BackboneSampler(robot)
+    q0 = _inside(robot, 0.4, [(0.3, 0.1), (-0.2, 0.4)])
+    sensor = Sensor(robot, settings, sampler)
+    body = sampler(q0)
+    sensor.reset(body, q0)
+    tips = np.array([robot.point(sensor.measure(body, q0), 2.0) for _ in range(count)])
+    return robot, q0, tips - robot.point(q0, 2.0)
+
+
 def test_trackers_noise_is_the_measured_std_and_delay_is_whole_periods():
     """Trackers at the M module ends determine the 3 M module coordinates exactly: the fitted
     PCC body passes through the noisy module ends, so its tip scatters with the sensing noise's
     standard deviation; a delay of d periods hands back the reading of d periods earlier."""
-    robot = load_robot("stiff-flop-2")
+    robot, q0, error = _tip_readings(SensingSettings(type="trackers", noise=1e-3, delay=0, seed=4), 400)
     sampler = BackboneSampler(robot)
-    q0 = _inside(robot, 0.4, [(0.3, 0.1), (-0.2, 0.4)])
-    noisy = Sensor(robot, SensingSettings(type="trackers", noise=1e-3, delay=0, seed=4), sampler)
-    body = sampler(q0)
-    noisy.reset(body, q0)
-    tips = np.array([robot.point(noisy.measure(body, q0), 2.0) for _ in range(400)])
-    error = tips - robot.point(q0, 2.0)
     assert np.all(np.abs(error.std(axis=0) / 1e-3 - 1) < 0.12)
-    assert np.all(np.abs(error.mean(axis=0)) < 4 * 1e-3 / np.sqrt(len(tips)))
+    assert np.all(np.abs(error.mean(axis=0)) < 4 * 1e-3 / np.sqrt(len(error)))
 
     delayed = Sensor(robot, SensingSettings(type="shape", noise=0.0, delay=2), sampler)
     qs = [q0.copy() for _ in range(4)]
@@ -111,14 +119,8 @@ def test_shape_sensing_noise_is_averaged_over_the_backbone():
     """Shape sensing fits 3 M coordinates to every backbone sample: the fitted tip scatters less
     than one measured point (sqrt(3) sigma in 3-D; measured 1.1 sigma at the tip, which the fit
     extrapolates to), but it does scatter."""
-    robot = load_robot("stiff-flop-2")
-    sampler = BackboneSampler(robot)
-    q0 = _inside(robot, 0.4, [(0.3, 0.1), (-0.2, 0.4)])
-    sensor = Sensor(robot, SensingSettings(type="shape", noise=1e-3, delay=0, seed=1), sampler)
-    body = sampler(q0)
-    sensor.reset(body, q0)
-    tips = np.array([robot.point(sensor.measure(body, q0), 2.0) for _ in range(100)])
-    spread = np.linalg.norm(tips - robot.point(q0, 2.0), axis=1)
+    spread = np.linalg.norm(_tip_readings(SensingSettings(type="shape", noise=1e-3, delay=0, seed=1), 100)[2],
+                            axis=1)
     assert 0.5e-3 < np.sqrt(np.mean(spread ** 2)) < np.sqrt(3) * 1e-3
 
 
@@ -195,3 +197,31 @@ def test_the_default_plant_reads_q_exactly_and_has_no_model_error():
     record = Simulation(problem_from_dict(SCENE), "pinv").run()
     assert np.array_equal(record.arrays["q_measured"], record.arrays["q"])
     assert not record.arrays["model_error"].any()
+
+
+def test_without_gravity_and_noise_the_rod_gives_the_kinematic_figures(rod_compiled):
+    """The short scene (in, explore, random motions, cut, retract) with qp on the rod plant
+    without gravity, noise or delay: its smallest and mean clearance within 1 mm of the kinematic
+    plant's (measured 0.05 and 0.13 mm), the same collision steps (none), and a model error that
+    is real but small (the damped rod lags its command a little: measured 0.22 mm at most).
+    README: Plants, the same on insertion."""
+    problem = problem_from_dict(SCENE)
+    kinematic = run_metrics(Simulation(problem, "qp").run())
+    rod = run_metrics(Simulation(problem.with_plant(NO_GRAVITY, SensingSettings(noise=0.0, delay=0)), "qp").run())
+    assert rod["steps"] == kinematic["steps"]
+    assert abs(rod["min_clearance"] - kinematic["min_clearance"]) < 1e-3
+    assert abs(rod["mean_clearance"] - kinematic["mean_clearance"]) < 1e-3
+    assert rod["collision_steps"] == kinematic["collision_steps"]
+    assert 0 < rod["model_error"]["max"] < 1e-3
+
+
+def test_a_rod_run_is_not_resumed_from_a_checkpoint(rod_compiled, tmp_path):
+    """Checkpoints hold no rod or sensor state: resuming such a run is refused in one line."""
+    from flexopt.sim.checkpoint import resume, save_checkpoint
+
+    problem = problem_from_dict(SCENE).with_plant(NO_GRAVITY)
+    sim = Simulation(problem, "pinv")
+    sim.step()
+    save_checkpoint(sim, tmp_path / "checkpoint.npz")
+    with pytest.raises(ConfigError, match="a run on the elastica plant with shape sensing cannot be resumed"):
+        resume(tmp_path / "checkpoint.npz", problem, "pinv")

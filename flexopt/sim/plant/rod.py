@@ -36,6 +36,9 @@ BETA1 = 1.8751040687
 DAMPING_W1 = 6.0
 #: Time step as a fraction of dl sqrt(rho / E), the time a sound wave takes along one element.
 STEP_FRACTION = 0.8
+#: Longest time (s) the rod is given to settle under gravity before a run, and the node speed
+#: (m/s) at which it counts as settled.
+SETTLE, SETTLED_SPEED = 3.0, 1e-4
 #: A node faster than this (m/s) means the rod has blown up: the body moves at cm/s.
 BLOW_UP_SPEED = 50.0
 
@@ -228,7 +231,15 @@ class ElasticaPlant(Plant):
         self.q_rest = q0.copy()
         self._rest = self._strains(nodes, directors)
         rod.rest_sigma[:], rod.rest_kappa[:] = self._rest
-        self.time = 0.0
+        self.time = self.start = 0.0
+        # then let it sag to rest under gravity with the carrier still: the run starts from the
+        # robot at rest, not from a body released as the surgeon begins (a 7 mm drop of the tip)
+        for _ in range(int(round(SETTLE / dt))):
+            self.step(q0)
+            if np.abs(rod.velocity_collection).max() < SETTLED_SPEED:
+                break
+        #: the rod's clock (s) when the run starts
+        self.start = self.time
 
     def _pcc_shape(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         nodes, directors = self._shape(q)
@@ -276,7 +287,7 @@ class ElasticaPlant(Plant):
         speed = np.abs(rod.velocity_collection).max()
         if not (np.isfinite(rod.position_collection).all() and speed < BLOW_UP_SPEED):
             what = "NaN" if not np.isfinite(speed) else f"a node at {speed:.3g} m/s"
-            raise PlantError(f"elastica plant: the rod blew up ({what}) at t = {self.time:.3f} s; "
+            raise PlantError(f"elastica plant: the rod blew up ({what}) at t = {self.time - self.start:.3f} s; "
                              f"lower plant.bending_rate ({self.settings.bending_rate:g} rad/s) or "
                              f"plant.time_step, or raise plant.damping ({self.damping:.3g} 1/s)")
 

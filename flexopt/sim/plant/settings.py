@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from ...errors import ConfigError
 from ...validation import integer, real, shown_key, unknown_key, vector
@@ -57,20 +57,7 @@ class PlantSettings:
                   section: str = "plant") -> "PlantSettings":
         """Validate a mapping; unknown keys and bad values raise a one-line ConfigError naming
         ``source`` and the field (``plant.density``)."""
-        values: dict[str, Any] = {}
-        for key, value in _known(cls, data, source, section).items():
-            field = f"{section}.{key}"
-            if key == "type":
-                values[key] = _choice(source, field, value, PLANTS)
-            elif key == "gravity":
-                values[key] = tuple(float(v) for v in vector(source, field, value, 3))
-            elif key in ("damping", "time_step", "elements_per_module") and value is None:
-                values[key] = None
-            elif key == "elements_per_module":
-                values[key] = integer(source, field, value, ge=2, le=200)
-            else:
-                values[key] = real(source, field, value, gt=0)
-        return cls(**values)
+        return _from_dict(cls, data, source, section, _plant_value)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain mapping: ``from_dict(to_dict())`` gives the same settings."""
@@ -101,16 +88,7 @@ class SensingSettings:
                   section: str = "sensing") -> "SensingSettings":
         """Validate a mapping; unknown keys and bad values raise a one-line ConfigError naming
         ``source`` and the field (``sensing.noise``)."""
-        values: dict[str, Any] = {}
-        for key, value in _known(cls, data, source, section).items():
-            field = f"{section}.{key}"
-            if key == "type":
-                values[key] = _choice(source, field, value, SENSORS)
-            elif key == "noise":
-                values[key] = real(source, field, value, ge=0)
-            else:
-                values[key] = integer(source, field, value, ge=0, le=10_000 if key == "delay" else None)
-        return cls(**values)
+        return _from_dict(cls, data, source, section, _sensing_value)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain mapping: ``from_dict(to_dict())`` gives the same settings."""
@@ -137,17 +115,40 @@ def check_pair(source: str, plant: PlantSettings, sensing: SensingSettings) -> N
                           f"reads q as is, so its noise must be 0, got {sensing.noise:g}")
 
 
-def _known(cls: type, data: Mapping[str, Any] | None, source: str, section: str) -> dict[str, Any]:
-    """``data`` as a dict, refused when it is not a mapping or holds a key ``cls`` lacks."""
+def _plant_value(source: str, field: str, key: str, value: Any) -> Any:
+    if key == "type":
+        return _choice(source, field, value, PLANTS)
+    if key == "gravity":
+        return tuple(float(v) for v in vector(source, field, value, 3))
+    if key in ("damping", "time_step", "elements_per_module") and value is None:
+        return None
+    if key == "elements_per_module":
+        return integer(source, field, value, ge=2, le=200)
+    return real(source, field, value, gt=0)
+
+
+def _sensing_value(source: str, field: str, key: str, value: Any) -> Any:
+    if key == "type":
+        return _choice(source, field, value, SENSORS)
+    if key == "noise":
+        return real(source, field, value, ge=0)
+    return integer(source, field, value, ge=0, le=10_000 if key == "delay" else None)
+
+
+def _from_dict(cls: type, data: Mapping[str, Any] | None, source: str, section: str,
+               value_of: Callable[[str, str, str, Any], Any]) -> Any:
+    """``cls`` from a mapping whose every key is one of its fields, each checked by
+    ``value_of(source, field, key, value)``; a mapping with another key, or not a mapping, is
+    refused in one line."""
     if data is None:
-        return {}
+        return cls()
     if not isinstance(data, Mapping):
         raise ConfigError(f"{source}: {section} must be a mapping, got {data!r}")
     names = {f.name for f in dataclasses.fields(cls)}
     for key in data:
         if key not in names:
             raise unknown_key(source, f"{section}.{shown_key(key)}", key, names)
-    return dict(data)
+    return cls(**{key: value_of(source, f"{section}.{key}", key, value) for key, value in data.items()})
 
 
 def _choice(source: str, field: str, value: Any, allowed: tuple[str, ...]) -> str:
