@@ -289,7 +289,7 @@ class Simulation:
         # as bending) fed back into the command would make the body sag further every period
         wanted = self.q + step.dq
         request = limit_violation(robot, wanted) > 1e-12
-        q = self.q = project_to_limits(robot, wanted) if request else wanted
+        q = self.q = self.plant.follow(project_to_limits(robot, wanted) if request else wanted)
         self.t += dt
         body = self.plant.step(q)
         q_measured = self.q_measured = self.sensor.measure(body, q)

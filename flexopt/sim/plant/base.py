@@ -11,11 +11,16 @@ import numpy as np
 class Plant:
     """The simulated robot behind the controller's commands.
 
-    ``reset(q0)`` the body at the start, ``step(q)`` one control period toward the command q
-    (n_dof,, within the limits), both returning the true body (flexopt.sim.simulator.BodySample)."""
+    ``reset(q0)`` the body at the start, ``follow(q)`` the command as the actuators can follow
+    it this period (the simulator keeps that as its command: a command the plant cannot follow
+    must not wind up), ``step(q)`` one control period toward it (n_dof,, within the limits),
+    ``reset`` and ``step`` returning the true body (flexopt.sim.simulator.BodySample)."""
 
     def reset(self, q: np.ndarray) -> Any:
         raise NotImplementedError
+
+    def follow(self, q: np.ndarray) -> np.ndarray:
+        return q
 
     def step(self, q: np.ndarray) -> Any:
         raise NotImplementedError

@@ -9,7 +9,8 @@ midpoint). The carrier moves the rod's base: node 0 and element 0's director are
 notes §10), interpolated over the control period. Gravity, a uniform linear damping and a
 frictionless ring at the trocar (a spring pulling the body's crossing of the port plane onto
 the trocar axis, with its normal velocity damped) act on it. Each module's rest curvature
-follows the command at most at ``bending_rate``: faster large bends make the rod go NaN.
+follows the command at most at ``bending_rate`` (:meth:`ElasticaPlant.follow`): faster large
+bends make the rod go NaN.
 
 Time: PositionVerlet at a step of 0.8 dl sqrt(rho / E) (the stable step measured here), a whole
 number of steps per control period. Units: SI (m, s, kg, Pa, N).
@@ -142,36 +143,47 @@ def _ring_class(ea: Any) -> type:
     import numba
 
     @numba.njit(cache=True)
-    def ring_forces(position, velocity, forces, stiffness, damping):  # pragma: no cover (numba)
+    def ring_forces(position, velocity, forces, stiffness, damping, reach):  # pragma: no cover (numba)
         n = position.shape[1]
-        for k in range(n - 1):
-            z0, z1 = position[2, k], position[2, k + 1]
+        k, w = -1, 1.0
+        for j in range(n - 1):
+            z0, z1 = position[2, j], position[2, j + 1]
             if z0 < 0.0 <= z1:  # the first segment to cross the port plane
-                w = -z0 / (z1 - z0)
-                chord = position[:, k + 1] - position[:, k]
-                tangent = chord / np.sqrt(np.sum(chord * chord))
-                point = position[:, k] + w * chord
-                speed = (1 - w) * velocity[:, k] + w * velocity[:, k + 1]
-                force = -stiffness * point - damping * speed
-                force -= np.sum(force * tangent) * tangent
-                forces[:, k] += (1 - w) * force
-                forces[:, k + 1] += w * force
-                return
+                k, w = j, -z0 / (z1 - z0)
+                break
+        if k < 0:
+            if not -reach <= position[2, n - 1] < 0.0:
+                return  # the rigid shaft crosses the port, or the tip is not at it yet
+            k = n - 2  # the tip in the cannula, just outside the port plane
+        chord = position[:, k + 1] - position[:, k]
+        tangent = chord / np.sqrt(np.sum(chord * chord))
+        point = position[:, k] + w * chord
+        point -= np.sum(point * tangent) * tangent  # from the trocar point, across the body
+        offset = np.sqrt(np.sum(point * point))
+        if offset > reach:  # the spring saturates: a body far off the port is not flung onto it
+            point *= reach / offset
+        speed = (1 - w) * velocity[:, k] + w * velocity[:, k + 1]
+        force = -stiffness * point - damping * speed
+        force -= np.sum(force * tangent) * tangent
+        forces[:, k] += (1 - w) * force
+        forces[:, k + 1] += w * force
 
     class TrocarRing(ea.NoForces):
         """A frictionless ring at the port: where the rod crosses the plane z = 0 (the first
-        segment whose nodes straddle it; none while the rigid shaft crosses the port or before
-        the tip enters), a spring of ``stiffness`` N/m pulls that point onto the trocar axis and
-        a damper of ``damping`` N s/m slows it; the force is normal to the segment (no friction
-        along the body) and shared by the segment's two nodes."""
+        segment whose nodes straddle it), or at the tip while it lies within ``reach`` m before
+        that plane (in the cannula: the robot starts with its tip at the port), a spring of
+        ``stiffness`` N/m pulls the body across onto the trocar point, saturating at ``reach``
+        m of offset, and a damper of ``damping`` N s/m slows it; the force is normal to the
+        segment (no friction along the body) and shared by the segment's two nodes. Nothing
+        acts while the rigid shaft crosses the port."""
 
-        def __init__(self, stiffness: float, damping: float):
+        def __init__(self, stiffness: float, damping: float, reach: float):
             super().__init__()
-            self.stiffness, self.damping = stiffness, damping
+            self.stiffness, self.damping, self.reach = stiffness, damping, reach
 
         def apply_forces(self, system: Any, time: float = 0.0) -> None:
             ring_forces(system.position_collection, system.velocity_collection, system.external_forces,
-                        self.stiffness, self.damping)
+                        self.stiffness, self.damping, self.reach)
 
     return TrocarRing
 
@@ -193,7 +205,6 @@ class ElasticaPlant(Plant):
         self.time_step = dt / self.substeps
         self.damping = first_mode(robot, settings) * DAMPING_W1 if settings.damping is None else settings.damping
         self._shape = Buffered(_shape_function(layout, n))
-        self._bending = layout.bending.ravel()
         self._max_bend = settings.bending_rate * dt
         # body index of every node, and of the base, middle and tip samples
         self._node_sigma = np.arange(n_el + 1) / n
@@ -218,7 +229,7 @@ class ElasticaPlant(Plant):
         node_mass = settings.density * math.pi * robot.radius ** 2 * dl
         ring_damping = 2 * math.sqrt(settings.trocar_stiffness * node_mass)  # critical for one node
         self.system.add_forcing_to(rod).using(_ring_class(ea), stiffness=settings.trocar_stiffness,
-                                              damping=ring_damping)
+                                              damping=ring_damping, reach=robot.radius)
         self.system.dampen(rod).using(ea.AnalyticalLinearDamper, uniform_damping_constant=self.damping,
                                       time_step=self.time_step)
         self.system.finalize()
@@ -233,7 +244,7 @@ class ElasticaPlant(Plant):
         rod.rest_sigma[:], rod.rest_kappa[:] = self._rest
         self.time = self.start = 0.0
         # then let it sag to rest under gravity with the carrier still: the run starts from the
-        # robot at rest, not from a body released as the surgeon begins (a 7 mm drop of the tip)
+        # robot at rest, not from a body released as the surgeon begins (the tip drops 7-31 mm)
         for _ in range(int(round(SETTLE / dt))):
             self.step(q0)
             if np.abs(rod.velocity_collection).max() < SETTLED_SPEED:
@@ -259,11 +270,22 @@ class ElasticaPlant(Plant):
         """The body at the start (the rod was built at rest in q's shape)."""
         return self.body(q)
 
-    def step(self, q: np.ndarray) -> Any:
-        """One control period toward the command q (n_dof,); the rod's body at its end."""
+    def follow(self, q: np.ndarray) -> np.ndarray:
+        """The command q as the modules follow it this period: each module's bending vector
+        moves toward q's by at most bending_rate dt rad (along the straight line, so it stays
+        within the bending limit); the carrier and the lengths follow as commanded."""
         target = q.copy()
-        bend = target[self._bending] - self.q_rest[self._bending]
-        target[self._bending] = self.q_rest[self._bending] + np.clip(bend, -self._max_bend, self._max_bend)
+        bending = self.robot.layout.bending
+        step = q[bending] - self.q_rest[bending]  # (M, 2)
+        size = np.linalg.norm(step, axis=1)
+        scale = np.minimum(1.0, self._max_bend / np.maximum(size, 1e-300))
+        target[bending] = self.q_rest[bending] + scale[:, None] * step
+        return target
+
+    def step(self, q: np.ndarray) -> Any:
+        """One control period toward the command q (n_dof,; as :meth:`follow` returned it); the
+        rod's body at its end."""
+        target = q.copy()
         nodes, directors = self._pcc_shape(target)
         start = self._rest
         end = self._strains(nodes, directors)
