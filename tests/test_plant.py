@@ -63,16 +63,18 @@ def test_rod_at_rest_is_the_pcc_body_without_gravity(rod_compiled):
     assert np.linalg.norm(body.points[-1] - robot.point(_inside(robot, 0.4), 2.0)) > 0.03
 
 
-@pytest.mark.parametrize("elongation, low, high", [(0.0, 0.95, 1.05), (0.4, 1.6, 2.0)])
-def test_sag_against_euler_bernoulli(rod_compiled, elongation, low, high):
+@pytest.mark.parametrize("elongation, elements, low, high", [(0.0, None, 0.90, 0.97), (0.0, 9, 0.97, 1.05),
+                                                             (0.4, None, 1.55, 1.80)])
+def test_sag_against_euler_bernoulli(rod_compiled, elongation, elements, low, high):
     """Straight body, base clamped, 1 g sideways: the tip's sag against a cantilever's
     w l^4 / (8 E I) with w = rho A g / e (the load per current length) and the current length l.
-    At rest length the rod is Euler-Bernoulli's within 5 % (measured 1.02); stretched by e = 1.4
-    it sags 1.6-2.0 times more (measured 1.81: the rod's bending stiffness falls as it stretches,
-    about EI / e^2; README: Plants)."""
+    At rest length the default rod (elements up to one radius long) sags 0.93 times Euler-
+    Bernoulli's (coarse elements, the base clamped half an element in), and with 9 elements a
+    module 1.02 times; stretched by e = 1.4 it sags 1.65 times more (the rod's bending stiffness
+    falls as it stretches, about EI / e^2). README: Plants."""
     robot = load_robot("stiff-flop-2")
     q = _inside(robot, elongation)
-    settings = dataclasses.replace(NO_GRAVITY, gravity=(0.0, G, 0.0))
+    settings = dataclasses.replace(NO_GRAVITY, gravity=(0.0, G, 0.0), elements_per_module=elements)
     plant, body = _settle(robot, settings, q, q, 5)  # the plant settles under gravity as it starts
     e = 1 + elongation
     area, inertia = np.pi * robot.radius ** 2, np.pi * robot.radius ** 4 / 4

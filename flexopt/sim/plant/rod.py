@@ -197,7 +197,9 @@ class ElasticaPlant(Plant):
 
         self.robot, self.settings, self.dt, self.sampler = robot, settings, dt, sampler
         layout = robot.layout
-        self.n = n = settings.elements_per_module or sampler.n_module
+        # elements up to one body radius long at full length: the rod's cost grows as n^2 (n
+        # elements, each step ~ dl), and the body between nodes is read along a cubic (body())
+        self.n = n = settings.elements_per_module or math.ceil(robot.max_length / robot.radius - 1e-9)
         self.n_elements = n_el = robot.n_modules * n
         dl = robot.rest_length / n
         step = settings.time_step or STEP_FRACTION * dl * math.sqrt(settings.density / settings.youngs_modulus)
@@ -209,7 +211,6 @@ class ElasticaPlant(Plant):
         # body index of every node, and of the base, middle and tip samples
         self._node_sigma = np.arange(n_el + 1) / n
         self._track_sigma = np.array([0.0, robot.n_modules / 2, float(robot.n_modules)])
-        self._same_nodes = n == sampler.n_module
 
         class Rod(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping):
             pass
@@ -314,21 +315,53 @@ class ElasticaPlant(Plant):
                              f"plant.time_step, or raise plant.damping ({self.damping:.3g} 1/s)")
 
     def body(self, q: np.ndarray) -> Any:
-        """The rod's body behind the carrier of q, sampled as the simulator samples a PCC body."""
-        sampler, nodes = self.sampler, self.rod.position_collection.T
+        """The rod's body behind the carrier of q, sampled as the simulator samples a PCC body:
+        at its body indices, along the cubic through the nodes and their tangents (an element is
+        up to a body radius long: a chord would cut a bent module's arc by up to 1.7 mm)."""
+        rod, sampler = self.rod, self.sampler
+        nodes = rod.position_collection.T
+        tangents = _node_tangents(rod.director_collection[2].T, self.n)
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(nodes, axis=0), axis=1))])
         s_nodes = q[self.robot.layout.insertion] + arc
-        if self._same_nodes:
-            soft, s_soft = nodes.copy(), s_nodes
-        else:
-            soft = _along(sampler.sigma, self._node_sigma, nodes)
-            s_soft = np.interp(sampler.sigma, self._node_sigma, s_nodes)
-        port = _along(np.zeros(1), s_nodes, nodes)[0] if s_nodes[0] < 0 < s_nodes[-1] else None
-        track = _along(self._track_sigma, self._node_sigma, nodes)
+        soft = _hermite(sampler.sigma, self._node_sigma, nodes, tangents)
+        s_soft = np.interp(sampler.sigma, self._node_sigma, s_nodes)
+        crossing = s_nodes[0] < 0 < s_nodes[-1]
+        port = _hermite(np.interp([0.0], s_nodes, self._node_sigma), self._node_sigma, nodes, tangents)[0] \
+            if crossing else None
+        track = _hermite(self._track_sigma, self._node_sigma, nodes, tangents)
         return sampler.assemble(q, soft, s_soft, port, track,
                                 np.interp(self._track_sigma, self._node_sigma, s_nodes) >= 0)
 
 
-def _along(x: np.ndarray, xp: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """The polyline ``points`` (n, 3) at parameters x, the points being at parameters xp."""
-    return np.stack([np.interp(x, xp, points[:, i]) for i in range(3)], axis=1)
+def _node_tangents(d3: np.ndarray, n: int) -> np.ndarray:
+    """Unit tangents (N + 1, 3) at the nodes from the elements' d3 (N, 3), n elements a module:
+    inside a module, the mean of the two elements' (the arc's tangent at the node between two
+    equal chords); at the ends and between modules (two arcs meet), an element's mirrored about
+    the tangent at its other node, as on its arc (the mean of both sides' between modules)."""
+    mean = d3[:-1] + d3[1:]
+    tangents = np.concatenate([d3[:1], mean / np.linalg.norm(mean, axis=1)[:, None], d3[-1:]])
+    joints = n * np.arange(1, len(d3) // n)
+    # on an arc an element's d3 bisects its two nodes' tangents: each is the other mirrored about it
+    after = _mirror(tangents[:-1], d3)  # at node k + 1, from element k and node k
+    before = _mirror(tangents[1:], d3)  # at node k, from element k and node k + 1
+    tangents[0], tangents[-1] = before[0], after[-1]
+    tangents[joints] = after[joints - 1] + before[joints]
+    return tangents / np.linalg.norm(tangents, axis=1)[:, None]
+
+
+def _mirror(v: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Rows of v reflected about the unit rows of axis: 2 (a . v) a - v."""
+    return 2 * np.sum(axis * v, axis=1)[:, None] * axis - v
+
+
+def _hermite(x: np.ndarray, xp: np.ndarray, points: np.ndarray, tangents: np.ndarray) -> np.ndarray:
+    """The curve through ``points`` (n, 3) at the increasing parameters xp, with unit
+    ``tangents`` there, at parameters x (m,): on each segment the cubic Hermite whose end
+    derivatives are the tangents times the chord (m, 3)."""
+    j = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, len(xp) - 2)
+    u = ((x - xp[j]) / (xp[j + 1] - xp[j]))[:, None]
+    p0, p1 = points[j], points[j + 1]
+    chord = np.linalg.norm(p1 - p0, axis=1)[:, None]
+    u2, u3 = u * u, u * u * u
+    return ((2 * u3 - 3 * u2 + 1) * p0 + (u3 - 2 * u2 + u) * chord * tangents[j]
+            + (3 * u2 - 2 * u3) * p1 + (u3 - u2) * chord * tangents[j + 1])

@@ -36,8 +36,8 @@ class PlantSettings:
         in 0.3-0.5 s did, in 0.7 s did not).
     trocar_stiffness: stiffness of the frictionless ring that holds the body at the port, N/m
         (1e4 held a pose 33 mm off the port to 0.23 mm; keep it well below E A / dl).
-    elements_per_module: rod elements per module; None = the simulator's backbone samples per
-        module (so the rod's nodes are the clearance samples, <= r / 2 apart at full length).
+    elements_per_module: rod elements per module; None = as many as make an element at most one
+        body radius long at full length (5 for the 50 mm modules, 6 for surgical-4's 20 mm).
     time_step: the rod's time step, s; None = 0.8 dl sqrt(rho / E) (dl the rest element length),
         shortened so that the control period is a whole number of steps.
     """
