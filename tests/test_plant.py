@@ -70,7 +70,7 @@ def test_sag_against_euler_bernoulli(rod_compiled, elongation, elements, low, hi
     w l^4 / (8 E I) with w = rho A g / e (the load per current length) and the current length l.
     At rest length the default rod (elements up to one radius long) sags 0.93 times Euler-
     Bernoulli's (coarse elements, the base clamped half an element in), and with 9 elements a
-    module 1.02 times; stretched by e = 1.4 it sags 1.65 times more (the rod's bending stiffness
+    module 1.01 times; stretched by e = 1.4 it sags 1.65 times more (the rod's bending stiffness
     falls as it stretches, about EI / e^2). README: Plants."""
     robot = load_robot("stiff-flop-2")
     q = _inside(robot, elongation)
