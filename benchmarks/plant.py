@@ -31,6 +31,7 @@ import numpy as np
 
 from flexopt.robot import load_robot
 from flexopt.sim import Simulation, load_problem
+from flexopt.sim.metrics import run_metrics
 from flexopt.sim.plant import PlantSettings, make_plant
 from flexopt.sim.simulator import BackboneSampler
 
@@ -56,14 +57,16 @@ def measure(name: str, duration: float | None) -> dict:
     warm.step()
     sim = Simulation(problem, "qp")
     start = time.perf_counter()
-    sim.run()
+    figures = run_metrics(sim.run())
     wall = time.perf_counter() - start
     simulated = sim.t
     plant = sim.plant
     return {"scene": name, "robot": problem.robot.name, "simulated_s": simulated, "wall_s": wall,
             "wall_per_simulated": wall / simulated, "steps": sim.steps, "elements": plant.n_elements,
             "substeps_per_period": plant.substeps, "time_step_s": plant.time_step,
-            "ms_per_control_step": 1e3 * wall / sim.steps, "plant": problem.plant.to_dict(),
+            "ms_per_control_step": 1e3 * wall / sim.steps, "collision_steps": figures["collision_steps"],
+            "min_clearance_m": figures["min_clearance"], "model_error_max_m": figures["model_error"]["max"],
+            "plant": problem.plant.to_dict(),
             "sensing": problem.sensing_settings().to_dict()}
 
 
@@ -116,7 +119,8 @@ def main() -> None:
     for r in rows:
         print(f"{r['scene']:17s} {r['robot']:13s} {r['elements']:3d} elements x {r['substeps_per_period']:3d} "
               f"steps per period: {r['wall_s']:6.1f} s for {r['simulated_s']:5.1f} s simulated "
-              f"({r['wall_per_simulated']:.2f}x)")
+              f"({r['wall_per_simulated']:.2f}x); {r['collision_steps']} collision steps, min clearance "
+              f"{1e3 * r['min_clearance_m']:.1f} mm")
     for r in still["sag"]:
         print(f"sag {r['robot']:13s} L = {1 + r['elongation']:.1f} L0, {r['elements_per_module']} elements a module: "
               f"{1e3 * r['sag_m']:5.1f} mm, Euler-Bernoulli {1e3 * r['euler_bernoulli_m']:5.1f} mm ({r['ratio']:.2f}x)")

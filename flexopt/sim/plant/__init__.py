@@ -1,7 +1,7 @@
 """The simulated robot behind the controller (the plant) and how the controller measures it."""
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -10,8 +10,12 @@ from .base import KinematicPlant, Plant
 from .sensing import Sensor
 from .settings import PLANTS, SENSORS, PlantSettings, SensingSettings, check_pair, default_sensing
 
+if TYPE_CHECKING:  # the simulator imports this package
+    from ..simulator import BackboneSampler
 
-def make_plant(robot: Robot, settings: PlantSettings, dt: float, sampler: Any, q0: np.ndarray) -> Plant:
+
+def make_plant(robot: Robot, settings: PlantSettings, dt: float, sampler: "BackboneSampler",
+               q0: np.ndarray) -> Plant:
     """The plant of ``settings`` for ``robot`` at control period dt (s), starting at q0."""
     if settings.type == "kinematic":
         return KinematicPlant(sampler)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -30,6 +30,9 @@ from ...robot import Robot, pcc
 from ...robot.configuration import Layout
 from .base import Plant
 from .settings import PlantSettings
+
+if TYPE_CHECKING:  # the simulator imports this module
+    from ..simulator import BackboneSampler, BodySample
 
 #: beta_1 L of a cantilever's first bending mode: w1 = BETA1^2 sqrt(E I / (rho A)) / l^2.
 BETA1 = 1.8751040687
@@ -192,7 +195,7 @@ class ElasticaPlant(Plant):
     """The Cosserat-rod plant; see the module docstring. ``sampler`` is the simulator's
     BackboneSampler (the rod's body is sampled at its body indices)."""
 
-    def __init__(self, robot: Robot, settings: PlantSettings, dt: float, sampler: Any, q0: np.ndarray):
+    def __init__(self, robot: Robot, settings: PlantSettings, dt: float, sampler: "BackboneSampler", q0: np.ndarray):
         import elastica as ea  # numba compiles on first use (~34 s in a fresh environment)
 
         self.robot, self.settings, self.dt, self.sampler = robot, settings, dt, sampler
@@ -267,7 +270,7 @@ class ElasticaPlant(Plant):
         sigma[2] -= 1.0
         return sigma, self._inv_rotate(directors) / rod.rest_voronoi_lengths
 
-    def reset(self, q: np.ndarray) -> Any:
+    def reset(self, q: np.ndarray) -> "BodySample":
         """The body at the start (the rod was built at rest in q's shape)."""
         return self.body(q)
 
@@ -283,7 +286,7 @@ class ElasticaPlant(Plant):
         target[bending] = self.q_rest[bending] + scale[:, None] * step
         return target
 
-    def step(self, q: np.ndarray) -> Any:
+    def step(self, q: np.ndarray) -> "BodySample":
         """One control period toward the command q (n_dof,; as :meth:`follow` returned it); the
         rod's body at its end."""
         target = q.copy()
@@ -314,7 +317,7 @@ class ElasticaPlant(Plant):
                              f"lower plant.bending_rate ({self.settings.bending_rate:g} rad/s) or "
                              f"plant.time_step, or raise plant.damping ({self.damping:.3g} 1/s)")
 
-    def body(self, q: np.ndarray) -> Any:
+    def body(self, q: np.ndarray) -> "BodySample":
         """The rod's body behind the carrier of q, sampled as the simulator samples a PCC body:
         at its body indices, along the cubic through the nodes and their tangents (an element is
         up to a body radius long: a chord would cut a bent module's arc by up to 1.7 mm)."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections import deque
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -23,6 +23,9 @@ from ...control.limits import project_to_limits
 from ...robot import Robot, pcc
 from ...robot.configuration import Layout
 from .settings import SensingSettings
+
+if TYPE_CHECKING:  # the simulator imports this module
+    from ..simulator import BackboneSampler, BodySample
 
 
 @lru_cache(maxsize=32)
@@ -37,7 +40,7 @@ class Sensor:
     """The sensing model of ``settings`` for ``robot``; ``sampler`` is the simulator's
     BackboneSampler (its soft samples are the points a shape sensor measures)."""
 
-    def __init__(self, robot: Robot, settings: SensingSettings, sampler: Any):
+    def __init__(self, robot: Robot, settings: SensingSettings, sampler: "BackboneSampler"):
         self.robot, self.settings = robot, settings
         layout = robot.layout
         n_shaft, n_module = sampler.n_shaft, sampler.n_module
@@ -53,7 +56,7 @@ class Sensor:
         self._queue: deque[np.ndarray] = deque(maxlen=settings.delay + 1)
         self._last: np.ndarray | None = None
 
-    def reset(self, body: Any, q: np.ndarray) -> np.ndarray:
+    def reset(self, body: "BodySample", q: np.ndarray) -> np.ndarray:
         """The first measurement, also what a delayed sensor reports until its first reading
         arrives (the robot is known at rest at the start)."""
         self._last = q.copy()
@@ -62,13 +65,13 @@ class Sensor:
         self._queue.extend([first] * (self.settings.delay + 1))
         return first
 
-    def measure(self, body: Any, q: np.ndarray) -> np.ndarray:
+    def measure(self, body: "BodySample", q: np.ndarray) -> np.ndarray:
         """The configuration the controller receives after a control period whose true body is
         ``body`` and whose command was q (n_dof,)."""
         self._queue.append(self._read(body, q))
         return self._queue[0]
 
-    def _read(self, body: Any, q: np.ndarray) -> np.ndarray:
+    def _read(self, body: "BodySample", q: np.ndarray) -> np.ndarray:
         if self.settings.type == "exact":
             return q.copy()
         measured = body.points[self._rows]
