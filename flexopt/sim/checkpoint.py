@@ -129,6 +129,8 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
         raise ConfigError(f"{path}: {exc} (were the --set overrides the same?)") from None
     try:
         sim.q = np.array(data["q"], float)
+        # exact sensing (the only one resumed) reads the command itself
+        sim.q_measured = sim.sensor.reset(sim.plant.reset(sim.q), sim.q)
         sim.tip = np.array(data["tip"], float)
         sim.reference = np.array(data["reference"], float)
         sim.t = float(data["t"])

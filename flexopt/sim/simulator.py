@@ -197,7 +197,6 @@ class Simulation:
         self.controller_name = controller
         self.ctrl = make_controller(controller, robot, self.settings)
         self.q = robot.initial_configuration()
-        self.ctrl.reset(self.q)
         self.clearance = ClearanceModel(problem.obstacles, robot.radius)
         self.sampler = BackboneSampler(robot)
         self._length_idx, self._bending_idx = robot.layout.lengths, robot.layout.bending
@@ -208,6 +207,7 @@ class Simulation:
         self.sensor = Sensor(robot, problem.sensing_settings(), self.sampler)
         #: the configuration the controller receives (flexopt.sim.plant.sensing)
         self.q_measured = self.sensor.reset(body, self.q)
+        self.ctrl.reset(self.q_measured)  # the robot as measured at rest
         self._exact = problem.plant.type == "kinematic"
         self.tip = robot.point(self.q, self.m) if self._exact else body.points[-1].copy()
         self.rows: dict[str, list] = {k: [] for k in self.COLUMNS}

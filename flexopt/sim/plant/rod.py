@@ -195,8 +195,9 @@ class ElasticaPlant(Plant):
     """The Cosserat-rod plant; see the module docstring. ``sampler`` is the simulator's
     BackboneSampler (the rod's body is sampled at its body indices)."""
 
-    def __init__(self, robot: Robot, settings: PlantSettings, dt: float, sampler: "BackboneSampler", q0: np.ndarray):
-        import elastica as ea  # numba compiles on first use (~34 s in a fresh environment)
+    def __init__(self, robot: Robot, settings: PlantSettings, dt: float, sampler: "BackboneSampler",
+                 q0: np.ndarray):
+        import elastica as ea  # numba compiles its kernels on first use (~40 s, then cached on disk)
 
         self.robot, self.settings, self.dt, self.sampler = robot, settings, dt, sampler
         layout = robot.layout
@@ -271,7 +272,7 @@ class ElasticaPlant(Plant):
         return sigma, self._inv_rotate(directors) / rod.rest_voronoi_lengths
 
     def reset(self, q: np.ndarray) -> "BodySample":
-        """The body at the start (the rod was built at rest in q's shape)."""
+        """The body at the start (the rod was built in q's shape and settled under gravity)."""
         return self.body(q)
 
     def follow(self, q: np.ndarray) -> np.ndarray:
