@@ -95,29 +95,32 @@ def _log(r: np.ndarray) -> np.ndarray:
 class _BaseMotion:
     """The carrier's motion of node 0 and element 0 over one control period [t0, t0 + T]: the
     position moves linearly, the frame turns at a constant rate (world rotation vector a). The
-    integrator asks at whole and half time steps: the directors are tabulated on that grid once
-    per period (``grid`` points), instead of a rotation evaluated at every call."""
+    integrator asks at whole and half time steps: positions, directors and the material angular
+    velocity are tabulated on that grid once per period (``grid`` + 1 points), so that a call
+    is an index (the integrator makes three a step)."""
 
     def __init__(self, position: np.ndarray, directors: np.ndarray, grid: int):
         self.t0, self.period, self.grid = 0.0, 1.0, grid
-        self.p0, self.velocity = position.copy(), np.zeros(3)
-        self.omega = np.zeros(3)  # world angular velocity, rad/s
+        self.velocity = np.zeros(3)
+        self.positions = np.repeat(position[None], grid + 1, axis=0)
         self.directors = np.repeat(directors[None], grid + 1, axis=0)
+        self.omegas = np.zeros((grid + 1, 3))
 
     def plan(self, t0: float, period: float, position: np.ndarray, directors: np.ndarray) -> None:
         """From where the base is now to ``position``, ``directors`` (Elastica's Q = R^T) at t0 + T."""
-        p0, r0 = self.at(t0)[0], self.directors[-1].T
-        self.t0, self.period, self.p0 = t0, period, p0
+        p0, r0 = self.positions[-1], self.directors[-1].T
+        self.t0, self.period = t0, period
         self.velocity = (position - p0) / period
         turn = _log(directors.T @ r0.T)
-        self.omega = turn / period
-        steps = np.linspace(0.0, 1.0, self.grid + 1)[:, None] * turn[None, :]
-        self.directors = np.einsum("nij,jk->nki", _rodrigues(steps), r0)  # (R(s) r0)^T
+        s = np.linspace(0.0, 1.0, self.grid + 1)[:, None]
+        self.positions = p0 + s * (position - p0)
+        self.directors = np.einsum("nij,jk->nki", _rodrigues(s * turn[None, :]), r0)  # (R(s) r0)^T
+        # Elastica's angular velocity is in the material frame: Q w, w = a / T in the world
+        self.omegas = self.directors @ (turn / period)
 
-    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(position m, director Q) at time t (s) within the period."""
-        s = min(max((t - self.t0) / self.period, 0.0), 1.0)
-        return self.p0 + (s * self.period) * self.velocity, self.directors[int(round(s * self.grid))]
+    def index(self, t: float) -> int:
+        """The grid point of time t (s) within the period."""
+        return min(max(int(round((t - self.t0) / self.period * self.grid)), 0), self.grid)
 
 
 def _constraint_class(ea: Any) -> type:
@@ -129,15 +132,15 @@ def _constraint_class(ea: Any) -> type:
             self.motion = motion
 
         def constrain_values(self, system: Any, time: float) -> None:
-            position, directors = self.motion.at(float(time))
-            system.position_collection[:, 0] = position
-            system.director_collection[:, :, 0] = directors
+            motion = self.motion
+            j = motion.index(float(time))
+            system.position_collection[:, 0] = motion.positions[j]
+            system.director_collection[:, :, 0] = motion.directors[j]
 
         def constrain_rates(self, system: Any, time: float) -> None:
             motion = self.motion
             system.velocity_collection[:, 0] = motion.velocity
-            # Elastica's angular velocity is in the material frame: Q w
-            system.omega_collection[:, 0] = motion.at(float(time))[1] @ motion.omega
+            system.omega_collection[:, 0] = motion.omegas[motion.index(float(time))]
 
     return MovingBase
 
