@@ -252,7 +252,7 @@ class ElasticaPlant(Plant):
         rod.rest_sigma[:], rod.rest_kappa[:] = self._rest
         self.time = self.start = 0.0
         # then let it sag to rest under gravity with the carrier still: the run starts from the
-        # robot at rest, not from a body released as the surgeon begins (the tip drops 7-31 mm)
+        # robot at rest, not from a body released as the surgeon begins (its tip drops 6-29 mm at 1e6 Pa)
         for _ in range(int(round(SETTLE / dt))):
             self.step(q0)
             if np.abs(rod.velocity_collection).max() < SETTLED_SPEED:
