@@ -1,8 +1,11 @@
 """The simulator: a controller drives the robot while the simulated surgeon moves the tip.
 
-Physics: q is integrated with the controller's dq, and a module cannot exceed its limits, so a
-command beyond them is clamped (and counted). The controller never sees the organs; only the
-surgeon and the metrics do. Retraction (paper §6.2) is automatic: the tip is brought onto the
+Physics: the command q is integrated with the controller's dq, and a module cannot exceed its
+limits, so a command beyond them is clamped (and counted). The plant (flexopt.sim.plant) turns
+the command into the true body, on which clearance and the metrics are computed and whose tip
+the surgeon follows: by default the PCC body of the command itself, or a Cosserat rod. The
+controller receives only the configuration its sensing model measures, and never sees the
+organs; only the surgeon and the metrics do. Retraction (paper §6.2) is automatic: the tip is brought onto the
 learned mean path (the controller's, Controller.learned_path) and driven back along it until the
 whole body is out through the trocar. Units: m, rad, s.
 """
