@@ -20,6 +20,7 @@ from ..robot import RobotSpec, load_spec
 from ..validation import check_keys, integer, read_yaml, real, vector
 from ..control.zones import Zone, zone_from_dict
 from .geometry import Obstacle, obstacle_from_dict
+from .plant.settings import PlantSettings, SensingSettings, check_pair, default_sensing
 
 SEGMENT_KINDS = ("to", "explore", "random", "cut", "retract")
 #: Most control steps in one segment (a longer one is a typo in duration or dt, not a scene).
@@ -57,8 +58,9 @@ class Segment:
 @dataclass(frozen=True)
 class Problem:
     """A scene: robot, control period dt (s), organs, the surgeon's tip path, controller overrides,
-    and the forbidden zones a surgeon or a sensor gives the controller during the run: (time from
-    which it holds (s), zone) pairs, in the order given."""
+    and the forbidden zones a surgeon or a sensor gives the controller during the run ((time from
+    which it holds (s), zone) pairs, in the order given), the simulated plant and the sensing
+    (None: the plant's default, see :meth:`sensing_settings`)."""
 
     name: str
     robot: RobotSpec
@@ -70,6 +72,20 @@ class Problem:
     description: str = ""
     source: str = "<problem>"
     forbidden: tuple[tuple[float, Zone], ...] = ()
+    plant: PlantSettings = field(default_factory=PlantSettings)
+    sensing: SensingSettings | None = None
+
+    def sensing_settings(self) -> SensingSettings:
+        """The sensing of a run: the problem's, or its plant's default (exact q for the kinematic
+        plant, shape sensing for a rod)."""
+        return self.sensing if self.sensing is not None else default_sensing(self.plant)
+
+    def with_plant(self, plant: PlantSettings | None = None,
+                   sensing: SensingSettings | None = None) -> "Problem":
+        """The same scene on another plant and/or sensing (None: unchanged), checked together."""
+        problem = dataclasses.replace(self, plant=plant or self.plant, sensing=sensing or self.sensing)
+        check_pair(problem.source, problem.plant, problem.sensing_settings())
+        return problem
 
     def with_seed_offset(self, offset: int) -> "Problem":
         """The same scene with every random phase reseeded (seed + offset): one Monte Carlo trial."""
@@ -110,7 +126,7 @@ def load_problem(name_or_path: str | Path) -> Problem:
 def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: Path | None = None) -> Problem:
     """Validate a problem mapping; model paths are relative to ``base``."""
     check_keys(source, data, ("name", "robot", "dt", "obstacles", "tip_path"),
-               ("controller", "feedback_gain", "description", "forbidden"))
+               ("controller", "feedback_gain", "description", "forbidden", "plant", "sensing"))
     name = data["name"]
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{source}: name must be a non-empty string, got {name!r}")
@@ -172,7 +188,10 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
         if zones[i][0] < zones[i - 1][0]:
             raise ConfigError(f"{source}: forbidden[{i}].from {zones[i][0]:g} s is before forbidden[{i - 1}].from "
                               f"{zones[i - 1][0]:g} s: list the zones in the order they come")
-    problem = Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source, zones)
+    plant = PlantSettings.from_dict(data.get("plant"), source)
+    sensing = SensingSettings.from_dict(data["sensing"], source) if data.get("sensing") is not None else None
+    problem = Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source,
+                      forbidden=zones).with_plant(plant, sensing)
     from .surgeon import check_tip_path  # the surgeon's module imports this one
 
     check_tip_path(problem)
