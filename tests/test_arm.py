@@ -347,3 +347,19 @@ def test_a_controller_on_the_arm_resumes_bit_identically_from_its_state(robot, t
     assert again.robot.arm == robot.arm and again.robot.layout == robot.layout
     v = np.array([0.0, 0.01, 0.01])
     np.testing.assert_array_equal(again.step(q, v, 0.01).dq, ctrl.step(q, v, 0.01).dq)
+
+
+def test_shape_sensing_fits_the_modules_behind_the_arm_and_the_rod_plant_refuses_an_arm(robot):
+    from flexopt.sim.plant import PlantSettings, SensingSettings, Sensor, make_plant
+    from flexopt.sim.simulator import BackboneSampler
+
+    sampler = BackboneSampler(robot)
+    q = random_q(robot, np.random.default_rng(3), True)
+    sensor = Sensor(robot, SensingSettings(type="shape", noise=0.0, delay=0), sampler)
+    start = q.copy()
+    start[robot.layout.bending.ravel()] *= 0.8  # the fit starts from the last measurement, a step before
+    sensor.reset(sampler(start), start)
+    np.testing.assert_allclose(sensor.measure(sampler(q), q), q, atol=1e-8)
+    with pytest.raises(ConfigError, match="plant 'elastica' needs the ideal carrier; stiff-flop-2-panda is on the "
+                                          "arm 'panda'"):
+        make_plant(robot, PlantSettings(type="elastica"), 0.01, sampler, q)

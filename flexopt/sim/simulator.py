@@ -1,8 +1,11 @@
 """The simulator: a controller drives the robot while the simulated surgeon moves the tip.
 
-Physics: q is integrated with the controller's dq, and a module cannot exceed its limits, so a
-command beyond them is clamped (and counted). The controller never sees the organs; only the
-surgeon and the metrics do. Retraction (paper §6.2) is automatic: the tip is brought onto the
+Physics: the command q is integrated with the controller's dq, and a module cannot exceed its
+limits, so a command beyond them is clamped (and counted). The plant (flexopt.sim.plant) turns
+the command into the true body, on which clearance and the metrics are computed and whose tip
+the surgeon follows: by default the PCC body of the command itself, or a Cosserat rod. The
+controller receives only the configuration its sensing model measures, and never sees the
+organs; only the surgeon and the metrics do. Retraction (paper §6.2) is automatic: the tip is brought onto the
 learned mean path (the controller's, Controller.learned_path) and driven back along it until the
 whole body is out through the trocar. Units: m, rad, s.
 """
@@ -23,6 +26,7 @@ from ..compiled import Buffered
 from ..robot import Robot, pcc
 from ..robot.configuration import Layout
 from .geometry import ClearanceModel
+from .plant import Sensor, make_plant
 from .problem import Problem
 from .surgeon import min_jerk, segment_path, tip_command
 
@@ -69,7 +73,7 @@ class BackboneSampler:
 
     def __call__(self, q: np.ndarray) -> "BodySample":
         """The body at q, a finite (n_dof,) configuration within the limits (not checked)."""
-        robot, n, n_shaft = self.robot, len(self.sigma), self.n_shaft
+        robot, n = self.robot, len(self.sigma)
         insertion = self.layout.insertion_of(q)
         lengths = q[self._lengths]
         crossing = insertion < 0 < insertion + lengths.sum()
@@ -80,6 +84,18 @@ class BackboneSampler:
         pts, port = self._samples(q, port_sigma, *carrier)
         pts = pts.reshape(-1, 3)
         s_fixed = insertion + self._fraction @ lengths
+        return self.assemble(q, pts[:n], s_fixed[:n], port if crossing else None, pts[n:].copy(),
+                             s_fixed[n:] >= 0)
+
+    def assemble(self, q: np.ndarray, soft: np.ndarray, s_soft: np.ndarray, port: np.ndarray | None,
+                 track: np.ndarray, track_inside: np.ndarray) -> "BodySample":
+        """The body sample of a soft body given at the body indices ``self.sigma`` (soft (n, 3)
+        m, their signed distances from the trocar s_soft (n,) m) behind the carrier shaft of q:
+        ``port`` is the body's point at distance 0 when the soft body crosses the port (else
+        None), track (3, 3) the base, middle and tip points and track_inside which are inside.
+        A PCC body (``__call__``) and a rod (flexopt.sim.plant.rod) are sampled alike."""
+        robot, n_shaft = self.robot, self.n_shaft
+        insertion = self.layout.insertion_of(q)
         # np.linspace(start, insertion, n_shaft + 1)[:-1], by its own arithmetic
         start = min(0.0, insertion) - robot.rest_length
         s_shaft = self._shaft_steps * ((insertion - start) / n_shaft) + start
@@ -89,16 +105,16 @@ class BackboneSampler:
         else:  # the shaft's line from the base back: it passes through the port only as closely as the RCM holds
             axis = robot.carrier_axis(q)
             np.multiply((s_shaft - insertion)[:, None], axis, out=points[:n_shaft])
-            points[:n_shaft] += pts[0]
-        points[n_shaft:] = pts[:n]
-        s = np.concatenate([s_shaft, s_fixed[:n]])
+            points[:n_shaft] += soft[0]
+        points[n_shaft:] = soft
+        s = np.concatenate([s_shaft, s_soft])
         first = int(np.searchsorted(s, 0.0))  # s increases along the body: s >= 0 from here on
-        if crossing:
+        if port is not None:
             trocar_error = math.sqrt(port.dot(port))  # np.linalg.norm's own formula
         elif robot.arm is None:  # the rigid shaft crosses the port at the trocar point, or nothing does
             port, trocar_error = _ORIGIN, 0.0
         else:  # the shaft's line at the port: the remote centre of motion's error
-            port = pts[0] - insertion * axis
+            port = soft[0] - insertion * axis
             trocar_error = math.sqrt(port.dot(port))
         if 0 < first < len(s) and s[first] > 0:  # start exactly at the port crossing
             inside = np.empty((len(s) - first + 1, 3))
@@ -106,7 +122,7 @@ class BackboneSampler:
             inside[1:] = points[first:]
         else:
             inside = points[first:]
-        return BodySample(points, s, inside, pts[n:].copy(), s_fixed[n:] >= 0, trocar_error)
+        return BodySample(points, s, inside, track, track_inside, trocar_error)
 
 
 _ORIGIN = np.zeros(3)
@@ -182,7 +198,7 @@ class Simulation:
     COLUMNS = ("t", "q", "tip", "tip_ref", "backbone", "backbone_s", "module_lengths", "bending",
                "phase", "clearance", "point_clearance", "trocar_error", "step_time", "limit_request",
                "tip_scaled", "trocar_relaxed", "tube_slack", "explored_slack", "explored_distance",
-               "forbidden_slack", "status")
+               "forbidden_slack", "status", "q_measured", "model_error")
     #: Duration (s) of the retraction's first phase, which brings the tip onto the learned path.
     ALIGN = 1.0
     #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
@@ -200,12 +216,19 @@ class Simulation:
                        for o in problem.obstacles) if controller == "oracle" else ()
         self.ctrl = make_controller(controller, robot, self.settings, organs=organs)
         self.q = robot.initial_configuration()
-        self.ctrl.reset(self.q)
         self.clearance = ClearanceModel(problem.obstacles, robot.radius)
         self.sampler = BackboneSampler(robot)
         self._length_idx, self._bending_idx = robot.layout.lengths, robot.layout.bending
         self.m = float(robot.n_modules)
-        self.tip = robot.point(self.q, self.m)
+        #: the simulated robot: q is its command, the body it returns is the truth
+        self.plant = make_plant(robot, problem.plant, problem.dt, self.sampler, self.q)
+        body = self.plant.reset(self.q)
+        self.sensor = Sensor(robot, problem.sensing_settings(), self.sampler)
+        #: the configuration the controller receives (flexopt.sim.plant.sensing)
+        self.q_measured = self.sensor.reset(body, self.q)
+        self.ctrl.reset(self.q_measured)  # the robot as measured at rest
+        self._exact = problem.plant.type == "kinematic"
+        self.tip = robot.point(self.q, self.m) if self._exact else body.points[-1].copy()
         self.rows: dict[str, list] = {k: [] for k in self.COLUMNS}
         self.t = 0.0
         self.segment = 0
@@ -281,12 +304,18 @@ class Simulation:
         robot, dt = self.robot, self.problem.dt
         v = tip_command(ref_now, ref_next, self.tip, dt, self.problem.feedback_gain)
         self._give_zones()
-        step = self.ctrl.step(self.q, v, dt)
+        step = self.ctrl.step(self.q_measured, v, dt)
+        # the command integrates the controller's increments: on a rod, the measured q (sag read
+        # as bending) fed back into the command would make the body sag further every period
         wanted = self.q + step.dq
         request = limit_violation(robot, wanted) > 1e-12
-        q = self.q = project_to_limits(robot, wanted) if request else wanted
+        q = self.q = self.plant.follow(project_to_limits(robot, wanted) if request else wanted)
         self.t += dt
-        body = self.sampler(q)
+        body = self.plant.step(q)
+        q_measured = self.q_measured = self.sensor.measure(body, q)
+        # the PCC body of the measured q; on the kinematic plant read exactly, the body itself
+        model = body if self._exact and np.array_equal(q_measured, q) else self.sampler(q_measured)
+        model_error = float(np.sqrt(np.max(np.sum((body.points - model.points) ** 2, axis=1))))
         point_clear = np.full(3, np.nan)
         if body.track_inside.any():
             point_clear[body.track_inside] = self.clearance.points(body.track[body.track_inside])
@@ -295,7 +324,7 @@ class Simulation:
         row = (self.t, q.copy(), self.tip, ref_next, body.points, body.s, q[self._length_idx], bending,
                phase, self.clearance.minimum(body.inside), point_clear, body.trocar_error, step.time_s,
                request, step.scaled, step.trocar_relaxed, step.tube_slack, step.explored_slack,
-               step.explored_distance, step.forbidden_slack, step.status)
+               step.explored_distance, step.forbidden_slack, step.status, q_measured.copy(), model_error)
         rows = self.rows
         for key, value in zip(self.COLUMNS, row):
             rows[key].append(value)
@@ -322,7 +351,7 @@ class Simulation:
         reference distance recedes at ``segment.speed`` (m/s)."""
         distance = self.robot.distance_from_trocar(self.q, self.m)
         self._path = None
-        return RetractionState(self.q.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
+        return RetractionState(self.q_measured.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
                                distance, distance, 0, self.steps)
 
     def _retract_step(self, segment, phase: int) -> dict[str, Any] | None:
