@@ -119,6 +119,9 @@ class OracleController(Controller):
 
     def __init__(self, robot: Robot, settings: ControllerSettings | None = None, organs: tuple[Zone, ...] = ()):
         super().__init__(robot, settings)
+        if robot.arm is not None:  # its NLP is written in the ideal carrier's pivot and insertion
+            raise ConfigError(f"controller 'oracle' drives the ideal carrier only; {robot.name} is on the arm "
+                              f"{robot.spec.carrier.arm!r}")
         for zone in organs:
             if zone.type not in ("ellipsoid", "sphere"):
                 raise ConfigError(f"oracle: organs must be ellipsoids or spheres, got {zone.type!r}")

@@ -33,12 +33,12 @@ from ..robot.configuration import Layout
 from ..robot.robot import StepKinematics
 from . import priorities
 from .context import Outputs, StepContext, row_major
-from .limits import BendingLimit, StepBounds, TiltLimit, TubeLimit, rate_bounds
+from .limits import BendingLimit, OutsideLimit, StepBounds, TiltLimit, TubeLimit, rate_bounds
 from .reference import GMR_REG, LearnedPath, model_function
 from .settings import ControllerSettings
 from .targets import BodyTargets
-from .tasks import (BendingSpreadTask, BodyTrackingTask, DampingTask, FollowTheLeaderTask, ModuleLengthTask, TipDistanceTask,
-                    TipTask, TrocarTask)
+from .tasks import (BendingSpreadTask, BodyTrackingTask, DampingTask, FollowTheLeaderTask, ModuleLengthTask,
+                    RemoteCentreTask, TipDistanceTask, TipTask, TrocarTask)
 from .timing import StepTimer
 from ..learning.lqr import LQRResult
 
@@ -50,28 +50,30 @@ def kinematics_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[
     as StepContext reads them: P (N, 3), J (3N, n_dof), tip, J_tip (3, n_dof), axis, tangent
     (N, 3), p_t, R_t (3, 3), J_t (3, n_dof); with ``safety`` body indices (the point limits'),
     also P_safety (S, 3) and J_safety (3S, n_dof), from the same expressions (the module frames
-    are shared)."""
+    are shared). On an arm the input ``carrier`` follows, and sigma_t < 0 means the shaft's point
+    nearest the trocar (pcc.build_step_function)."""
     q, sigma_t = ca.SX.sym("q", layout.n_dof), ca.SX.sym("sigma_t")
+    extra = pcc.carrier_input(layout)
     n = len(sigma)
     points, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = pcc.build_step_function(
-        layout, sigma + safety, None)(q, sigma_t)
+        layout, sigma + safety, None)(q, sigma_t, *extra)
     outputs = {"P": points[:, :n], "J": row_major(jac[:3 * n, :]), "tip": tip, "J_tip": row_major(jac_tip),
                "axis": axis, "tangent": tangent[:, :n], "p_t": p_t, "R_t": row_major(rot_t),
                "J_t": row_major(jac_t)}
     if safety:
         outputs.update(P_safety=points[:, n:], J_safety=row_major(jac[3 * n:, :]))
-    return ca.Function("flexopt_kinematics", [q, sigma_t], [ca.densify(v) for v in outputs.values()],
-                       ["q", "sigma_t"], list(outputs))
+    return ca.Function("flexopt_kinematics", [q, sigma_t, *extra], [ca.densify(v) for v in outputs.values()],
+                       ["q", "sigma_t"] + ["carrier"] * len(extra), list(outputs))
 
 
 #: The built-in tasks and limits of the step (the priorities place them).
 TASKS = (TipTask(), TrocarTask(), BodyTrackingTask(), FollowTheLeaderTask(), ModuleLengthTask(), DampingTask(),
-         TipDistanceTask(), BendingSpreadTask())
+         TipDistanceTask(), BendingSpreadTask(), RemoteCentreTask())
 
 
 def limits_of(sides: int) -> tuple:
     """The built-in limits, polygons with ``sides`` sides."""
-    return (TiltLimit(sides), BendingLimit(sides), TubeLimit())
+    return (TiltLimit(sides), BendingLimit(sides), OutsideLimit(), TubeLimit())
 
 
 @dataclass(frozen=True)
@@ -170,9 +172,9 @@ class StepNumbers:
     """Everything one evaluation gives (copies): the kinematics, the named outputs of the tasks
     function in numpy shapes (``rows``: e.g. rows["tip.A"], rows["bending.G"]), the body targets
     (None when the step was evaluated without the learned reference: then the rows that depend on
-    it are stale, the others hold), whether a soft body crosses the port (else the trocar rows
-    do not apply), and the safety points' positions (S, 3) m and Jacobians (S, 3, n_dof) (None
-    without safety points)."""
+    it are stale, the others hold), whether the trocar rows apply (a soft body crosses the port;
+    on an arm: always, on the body there or else on the shaft's line), and the safety points'
+    positions (S, 3) m and Jacobians (S, 3, n_dof) (None without safety points)."""
 
     kinematics: StepKinematics
     rows: Outputs
@@ -209,11 +211,16 @@ class CompiledStep:
         self._delta = np.zeros(len(self.sigma))
         bind = {name: kin.output(name) for name in kin.names_out if name in fun.name_in()}
         bind.update(shared, q=kin.arg("q"), sigma_t=kin.arg("sigma_t"), delta=self._delta)
+        self._carrier = None
+        if layout.arm is not None:  # the arm's numbers (Pinocchio), shared by both functions
+            self._carrier = bind["carrier"] = kin.arg("carrier")
         self._tasks = Buffered(fun, args=bind)
         self._shared = shared
         values = dict(radius=robot.radius, nominal_length=nominal_length, length_scale=robot.rest_length,
                       max_pivot=robot.max_pivot, max_bending=robot.max_bending, lower=robot.lower,
                       upper=robot.upper, **{name: getattr(settings, name) for name in self.SETTINGS_PARAMS})
+        if robot.arm is not None:
+            values["arm_lever"] = robot.arm.shaft_length + layout.n_modules * nominal_length
         for name in self._tasks.names_in:
             if name in values:
                 self._tasks.arg(name)[:] = values[name]
@@ -240,7 +247,7 @@ class CompiledStep:
         components can need on this robot, so that no compilation happens inside a control loop
         (a new size otherwise compiles, about a second, at the step that first needs it)."""
         robot = self.robot
-        longest = max(robot.upper[self.layout.insertion], 0.0) + robot.n_modules * robot.max_length
+        longest = max(robot.max_insertion, 0.0) + robot.n_modules * robot.max_length
         k_max, t_max = capacities(max_components, max(2, int(np.ceil(longest / self.ds)) + 1))
         k = 8
         while k <= k_max:  # the capacities: 8, 16, ... (capacities())
@@ -266,8 +273,13 @@ class CompiledStep:
         kin = self._kin
         kin.args[0][:] = q
         sigma_t = self.layout.trocar_sigma(q)
-        self._crossing = sigma_t is not None
-        kin.args[1][0] = 0.0 if sigma_t is None else sigma_t
+        if self._carrier is None:
+            self._crossing = sigma_t is not None
+            kin.args[1][0] = 0.0 if sigma_t is None else sigma_t
+        else:  # the port's rows hold always: on the body crossing it, else on the shaft's line
+            self._crossing = True
+            self._carrier[:] = self.robot.carrier_inputs(q)[0]
+            kin.args[1][0] = -1.0 if sigma_t is None else sigma_t
         kin.evaluate()
         if not reference:
             return None, n_grid, active, tip_distance

@@ -5,6 +5,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ...errors import ConfigError
 from ...robot import Robot
 from .base import KinematicPlant, Plant
 from .sensing import Sensor
@@ -19,6 +20,9 @@ def make_plant(robot: Robot, settings: PlantSettings, dt: float, sampler: "Backb
     """The plant of ``settings`` for ``robot`` at control period dt (s), starting at q0."""
     if settings.type == "kinematic":
         return KinematicPlant(sampler)
+    if robot.arm is not None:  # the rod's base motion is written for the ideal pivot and insertion
+        raise ConfigError(f"plant {settings.type!r} needs the ideal carrier; {robot.name} is on the arm "
+                          f"{robot.spec.carrier.arm!r} (use the kinematic plant)")
     from .rod import ElasticaPlant  # imports PyElastica (and numba) only when a rod is used
 
     return ElasticaPlant(robot, settings, dt, sampler, q0)

@@ -30,10 +30,14 @@ if TYPE_CHECKING:  # the simulator imports this module
 
 @lru_cache(maxsize=32)
 def _fit_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Function:
-    """q -> (P (3 n,) the PCC points at body indices sigma, stacked; J (3 n, n_dof) dP/dq)."""
+    """q -> (P (3 n,) the PCC points at body indices sigma, stacked; J (3 n, n_dof) dP/dq). On an
+    arm the carrier input follows q; the fit moves the modules only, so the arm's columns (zero
+    here) are never used."""
     q = ca.SX.sym("q", layout.n_dof)
-    points = ca.vec(pcc.build_points_function(layout, sigma)(q))
-    return ca.Function("fit", [q], [points, ca.densify(ca.jacobian(points, q))], ["q"], ["P", "J"])
+    extra = pcc.carrier_input(layout)
+    points = ca.vec(pcc.build_points_function(layout, sigma)(q, *extra))
+    return ca.Function("fit", [q, *extra], [points, ca.densify(ca.jacobian(points, q))],
+                       ["q"] + ["carrier"] * len(extra), ["P", "J"])
 
 
 class Sensor:
@@ -85,14 +89,15 @@ class Sensor:
         full = q.copy()
         free = self._free
         full[free] = self._last[free]
+        carrier = self.robot.carrier_inputs(q)  # an arm's flange at q's joints (none on the ideal carrier)
 
         def residual(x: np.ndarray) -> np.ndarray:
             full[free] = x
-            return self._fit(full)[0] - measured
+            return self._fit(full, *carrier)[0] - measured
 
         def jacobian(x: np.ndarray) -> np.ndarray:
             full[free] = x
-            return self._fit(full)[1].reshape(-1, len(measured)).T[:, free]
+            return self._fit(full, *carrier)[1].reshape(-1, len(measured)).T[:, free]
 
         x = least_squares(residual, full[free], jac=jacobian, method="lm", xtol=1e-12, ftol=1e-12).x
         full[free] = x
