@@ -103,12 +103,13 @@ class QPController(Controller):
     def point_rows(self, q: np.ndarray, numbers: StepNumbers) -> dict[str, PointRows]:
         """The rows of the point limits at q (the explored-space rule, the forbidden zones)."""
         out = {}
-        if numbers.safety is None:
+        explored = self.settings.explored_rule and self.explored is not None
+        if numbers.safety is None or not (explored or self._zones):
             return out
         P, J = numbers.safety
         radius, sigma = self.robot.radius, self.safety_sigma
         distance = self.layout.distance(q, sigma)
-        if self.settings.explored_rule and self.explored is not None:
+        if explored:
             out["explored"] = ExploredLimit().rows(self.explored, P, J, distance, self.layout.tip_distance(q),
                                                    self.delta, radius)
         if self._zones:
