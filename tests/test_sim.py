@@ -52,6 +52,9 @@ def write(tmp_path: Path, data: dict) -> Path:
     (lambda d: d["tip_path"].insert(0, {"explore": {"amplitude": 0.01}, "duration": 1.0}),
      "tip_path[0].explore.cycles is missing"),
     (lambda d: d["tip_path"].insert(0, {"to": [0, 0, 0.05]}), "tip_path[0].duration is missing"),
+    # null is "automatic" for a retraction only (found by tests/test_fuzz.py: it was a TypeError)
+    (lambda d: d["tip_path"].insert(0, {"to": [0, 0, 0.05], "duration": None}),
+     "tip_path[0].duration must be a number, got None"),
     (lambda d: d["tip_path"].insert(0, {"retract": {}}), "tip_path[0] retract must be the last segment"),
     (lambda d: d.update(robot="no-such"), "robot: unknown robot model 'no-such'"),
     (lambda d: d.update(controller={"R": 0}), "controller: R must be > 0, got 0"),

@@ -253,7 +253,7 @@ def _segment(source: str, where: str, data: Any) -> Segment:
     required = (kind,) if kind == "retract" else (kind, "duration")
     check_keys(source, data, required, optional, prefix=f"{where}.")
     duration = data.get("duration")
-    if duration is not None:
+    if duration is not None or kind != "retract":  # null means "automatic" for a retraction only
         duration = real(source, f"{where}.duration", duration, gt=0)
     if kind == "to":
         target = tuple(vector(source, f"{where}.to", data["to"], 3))
