@@ -325,7 +325,8 @@ def test_numbers_follow_the_model_at_an_unchanged_q():
         other = make_controller("qp", robot)
         other.reset(q)
         other.model = OnlineGMM.from_dict(model)
-        other.explored = ExploredPath.from_dict(ctrl.explored.to_dict())  # the step uses it too
+        if ctrl.explored is not None:  # the step uses it too
+            other.explored = ExploredPath.from_dict(ctrl.explored.to_dict())
         return other
     for _ in range(3):
         expected = fresh(ctrl.model.to_dict()).step(q, v, DT).dq

@@ -60,10 +60,11 @@ class QPController(Controller):
 
     # -- what the controller is told and has seen ------------------------------------------
     def reset(self, q0) -> None:
-        """Start the online model at q0 (Algorithm 2) and the explored path at the trocar point
-        (the tip entered through it)."""
+        """Start the online model at q0 (Algorithm 2) and, with the explored-space rule, the
+        explored path at the trocar point (the tip entered through it)."""
         super().reset(q0)
-        self.explored = ExploredPath(self.delta / 4, np.zeros((1, 3)))
+        # kept only for the rule (a setting, fixed for the controller's life)
+        self.explored = ExploredPath(self.delta / 4, np.zeros((1, 3))) if self.settings.explored_rule else None
 
     def _learn(self, q: np.ndarray) -> np.ndarray:
         xi = super()._learn(q)
