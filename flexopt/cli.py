@@ -12,6 +12,7 @@ import numpy as np
 import yaml
 
 from .errors import ConfigError, FlexoptError
+from .validation import parse_yaml
 
 
 def _cmd_robot(args: argparse.Namespace) -> None:
@@ -57,7 +58,7 @@ def _describe_arm(robot: Any, q: np.ndarray) -> None:
 
 def _parse_value(text: str) -> Any:
     try:
-        return yaml.safe_load(text)
+        return parse_yaml(text)
     except yaml.YAMLError:
         raise ConfigError(f"--set: cannot read the value {text!r}") from None
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -16,6 +17,28 @@ import yaml
 from .errors import ConfigError, InputError
 
 
+class _Loader(yaml.SafeLoader):
+    """YAML 1.2's floats on top of PyYAML's 1.1 safe loader: ``1.0e6`` and ``1e-3`` (exponent
+    without a sign or without a dot) are numbers, as every file format of ours writes them,
+    not strings (PyYAML alone read ``youngs_modulus: 1.0e6`` as the text '1.0e6')."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                    |[-+]?\.(?:inf|Inf|INF)
+                    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def parse_yaml(text: str) -> Any:
+    """``text`` as YAML (safe, with YAML 1.2's floats: ``1e-3`` is a number); yaml.YAMLError
+    on bad YAML."""
+    return yaml.load(text, Loader=_Loader)
+
+
 def read_yaml(path: Path) -> dict:
     """Read a YAML mapping from ``path``; refuse anything that is not a mapping, in one line."""
     try:
@@ -23,7 +46,7 @@ def read_yaml(path: Path) -> dict:
     except OSError as exc:
         raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""

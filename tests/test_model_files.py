@@ -76,3 +76,15 @@ def test_cli_prints_kinematics():
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert "tip Jacobian rank at q0: 3" in proc.stdout
+
+
+def test_exponents_without_a_sign_are_numbers_in_every_file_and_on_the_command_line(tmp_path):
+    """YAML 1.2 floats: ``youngs_modulus: 1.0e6`` (the README's own example) and ``--set
+    sample_std=5e-3`` are numbers; PyYAML's 1.1 rules alone read them as text."""
+    from flexopt.cli import _parse_value
+    from flexopt.validation import read_yaml
+
+    path = tmp_path / "f.yaml"
+    path.write_text("a: 1.0e6\nb: 5e-3\nc: 12\nd: 1.0.0\n")
+    assert read_yaml(path) == {"a": 1e6, "b": 5e-3, "c": 12, "d": "1.0.0"}
+    assert _parse_value("5e-3") == 5e-3 and _parse_value("[0, 0, 1e1]") == [0, 0, 10.0]
