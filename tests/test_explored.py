@@ -16,6 +16,7 @@ from flexopt.control.limits.points import ExploredLimit, ForbiddenLimit, sagitta
 from flexopt.control.zones import zone_from_dict
 from flexopt.learning.explored import ExploredPath
 from flexopt.sim.problem import problem_from_dict
+from flexopt.sim.metrics import write_run
 from flexopt.sim.simulator import simulate
 from test_controllers import DT, Limits, make_robot, random_configuration, random_mixture
 
@@ -155,7 +156,7 @@ def zone_entry(record, zone, radius, after: float) -> float:
     return deepest
 
 
-def test_a_zone_given_mid_run_is_never_entered_after_it_was_given():
+def test_a_zone_given_mid_run_is_never_entered_after_it_was_given(tmp_path):
     """The tip goes sideways; the body would sweep through the zone (it does without it); with the
     zone given at 3 s, no backbone sample (the dense ones, not only the controller's points)
     enters it from then on, and the tip still follows its command."""
@@ -169,6 +170,10 @@ def test_a_zone_given_mid_run_is_never_entered_after_it_was_given():
     a = with_zone.arrays
     assert np.all(a["forbidden_slack"] <= 1e-9)
     assert np.max(np.linalg.norm(a["tip"] - a["tip_ref"], axis=1)) < 1e-4
+    write_run(with_zone, tmp_path)  # the run file carries the point limits' columns
+    with np.load(tmp_path / "trajectory.npz") as saved:
+        for column in ("explored_slack", "explored_distance", "forbidden_slack"):
+            assert np.array_equal(saved[column], a[column])
 
 
 def test_zones_and_the_explored_path_survive_a_saved_state():
