@@ -134,7 +134,7 @@ class OracleController(Controller):
             rot = np.eye(3) if zone.type == "sphere" else zone.rotation_matrix
             packed.append(np.concatenate([zone.center, axes, rot.ravel()]))
         self._organs = np.concatenate(packed) if packed else np.zeros(0)
-        self._warm: dict[str, np.ndarray] | None = None
+        self._warm: np.ndarray | None = None  # the previous step's solution x
 
     def reset(self, q0) -> None:
         super().reset(q0)
@@ -165,14 +165,12 @@ class OracleController(Controller):
         lbx = np.concatenate([lb, [-big, 0.0], np.zeros(6)])
         ubx = np.concatenate([ub, [robot.radius, float(layout.n_modules)], np.zeros(6)])
         x0 = np.concatenate([np.zeros(n), [0.0, sigma_t or 0.0], np.zeros(6)])
-        args = dict(p=p, lbg=self._lbg, ubg=self._ubg, x0=x0)
-        if self._warm is not None:
-            args.update(x0=np.concatenate([self._warm["x"][:n].clip(lb, ub), self._warm["x"][n:n + 1],
-                                           [sigma_t or 0.0], np.zeros(6)]))
-        status, relaxed = "optimal", False
         cold = dict(p=p, lbg=self._lbg, ubg=self._ubg, x0=x0)
+        warm = cold if self._warm is None else dict(cold, x0=np.concatenate(
+            [self._warm[:n].clip(lb, ub), self._warm[n:n + 1], [sigma_t or 0.0], np.zeros(6)]))
+        status, relaxed = "optimal", False
         # warm, then cold with the command exact; then the tip and the trocar as heavy penalties
-        for attempt, given in enumerate((args, cold, cold)):
+        for attempt, given in enumerate((warm, cold, cold)):
             if attempt == 2:
                 lbx[n + 2:], ubx[n + 2:] = -big, big
                 status, relaxed = "limits_relaxed", True
@@ -180,7 +178,7 @@ class OracleController(Controller):
             if self._solver.stats()["success"]:
                 break
         x = np.asarray(out["x"]).ravel()
-        self._warm = {"x": x}
+        self._warm = x
         dq = np.clip(x[:n], lb, ub)
         if not np.all(np.isfinite(dq)):
             dq = np.zeros(n)
