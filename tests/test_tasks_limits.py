@@ -236,9 +236,12 @@ def test_the_stationary_lqr_option_steps_inside_the_limits():
 
 
 def test_the_fallback_order_is_the_priorities_table():
-    names = [a.status for a in priorities.FALLBACK]
-    assert names == ["optimal", "trocar_relaxed", "tip_scaled", "limits_relaxed"]
-    assert all("trocar" in a.relax for a in priorities.FALLBACK[1:])
+    names = [a.status for a in priorities.FALLBACK if not a.planned_only]
+    assert names == ["optimal", "orientation_relaxed", "trocar_relaxed", "tip_scaled", "limits_relaxed"]
+    assert all("orientation" in a.relax for a in priorities.FALLBACK[1:])
+    # a planned command (the retraction) is slowed before the port gives way
+    first_trocar = next(i for i, a in enumerate(priorities.FALLBACK) if "trocar" in a.relax)
+    assert any(a.planned_only and a.scale_tip for a in priorities.FALLBACK[:first_trocar])
     soft = dict(priorities.SOFT)
     assert soft["follow_the_leader"] == "lateral_weight" and soft["body"] == 1.0
 

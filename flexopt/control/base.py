@@ -13,12 +13,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError, InputError
 from ..learning import OnlineGMM, initial_model
 from ..robot import Robot
 from ..validation import as_array
 from .limits import project_to_limits
+from .orientation import TipTurn, tip_turn, turn_error
 from .reference import LearnedPath
 from .settings import ControllerSettings
 from .state import ControllerState
@@ -45,6 +47,8 @@ class StepResult:
     explored_distance: largest distance of a controlled safety point from the explored path at
         q, m (``qp``; 0 for the others).
     forbidden_slack: largest slack of the forbidden zones' rows, m (0 = no zone entered).
+    orientation_error: with an orientation command, the angle (rad) left between the tip's frame
+        after dq (to first order) and the command's goal (orientation.turn_error); else 0.
     active: names of the binding hard limits.
     relaxed: names of the user limits that had to be relaxed (their rows broken), else empty.
     time_s: wall time of the step, s.
@@ -62,6 +66,7 @@ class StepResult:
     explored_slack: float = 0.0
     explored_distance: float = 0.0
     forbidden_slack: float = 0.0
+    orientation_error: float = 0.0
     active: list[str] = field(default_factory=list)
     relaxed: list[str] = field(default_factory=list)
     time_s: float = 0.0
@@ -74,6 +79,8 @@ class Controller:
     name = "base"
     #: Whether the step needs the learned reference (GMR and LQR of the online model).
     uses_reference = True
+    #: Whether the step takes tip orientation commands (tip_direction, ...).
+    orients = True
 
     def __init__(self, robot: Robot, settings: ControllerSettings | None = None):
         self.robot = robot
@@ -133,13 +140,25 @@ class Controller:
             self.reset(q)
         return q, v, float(dt)
 
-    def step(self, q, tip_velocity, dt: float) -> StepResult:
+    def step(self, q, tip_velocity, dt: float, tip_direction=None, tip_orientation=None,
+             tip_angular_velocity=None, planned: bool = False) -> StepResult:
         """One control step from configuration q (rad, m) for the tip velocity command (m/s) over
-        dt (s)."""
+        dt (s).
+
+        At most one orientation command (flexopt.control.orientation): ``tip_direction`` the unit
+        tangent (3,) the tip should reach (2 degrees of freedom), ``tip_orientation`` the rotation
+        matrix (3, 3) of the tip's frame to reach (the full 6-D pose with the tip velocity), or
+        ``tip_angular_velocity`` (3,) rad/s; the frame turns toward a goal at most at
+        settings.turn_rate. Its priority is settings.orientation_priority. ``planned``: the
+        command is the controller's own plan (the retraction), not the surgeon's: the tip may be
+        slowed (scaled) before the trocar is relaxed (priorities.FALLBACK)."""
         start = time.perf_counter()
         self._numbers_of = None  # they depend on the model too, which changed since (or was replaced)
         q, v, dt = self._check_step(q, tip_velocity, dt)
-        result = self._step(q, v, dt)
+        turn = tip_turn(tip_direction, tip_orientation, tip_angular_velocity)
+        if turn is not None and not self.orients:
+            raise ConfigError(f"controller {self.name!r} takes no tip orientation command")
+        result = self._step(q, v, dt, turn, bool(planned))
         if not np.all(np.isfinite(result.dq)):  # never emit NaN, whatever happened inside
             # the safe command: stay, or step back inside when q was measured outside its limits
             result = StepResult(project_to_limits(self.robot, q) - q, float(np.linalg.norm(v * dt)),
@@ -165,12 +184,13 @@ class Controller:
                                           self.safety_sigma)
         return self._compiled
 
-    def _numbers(self, q: np.ndarray, dt: float, tip_step: np.ndarray) -> StepNumbers:
-        """The step function at q with this step's mixture, kept for the rest of the step (the
-        model update asks for the tip again); step() and build() start without them."""
+    def _numbers(self, q: np.ndarray, dt: float, tip_step: np.ndarray, turn: TipTurn | None = None) -> StepNumbers:
+        """The step function at q with this step's mixture (and orientation command), kept for
+        the rest of the step (the model update asks for the tip again); step() and build()
+        start without them."""
         m = self.model
         numbers = self._step_function()(q, dt, tip_step, m.priors, m.means, m.covariances, self.timer,
-                                        reference=self.uses_reference)
+                                        reference=self.uses_reference, turn=turn)
         self._numbers_of = (q.tobytes(), numbers)
         return numbers
 
@@ -216,8 +236,26 @@ class Controller:
         self._numbers_of = None
         return numbers.targets
 
-    def _step(self, q: np.ndarray, v: np.ndarray, dt: float) -> StepResult:
+    def _step(self, q: np.ndarray, v: np.ndarray, dt: float, turn: TipTurn | None = None,
+              planned: bool = False) -> StepResult:
         raise NotImplementedError
+
+
+def orientation_rows(numbers: StepNumbers, turn: TipTurn | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """(A (k, n_dof), b (k,)) in rad of the orientation task of ``turn`` (tasks.tip), or None."""
+    if turn is None:
+        return None
+    return numbers.rows[f"{turn.task}.A"], numbers.rows[f"{turn.task}.b"]
+
+
+def orientation_error(numbers: StepNumbers, turn: TipTurn | None, dq: np.ndarray) -> float:
+    """The angle (rad) left to ``turn``'s goal after dq, to first order (the tip's frame turned by
+    the rotation vector W_tip dq); 0 without a command."""
+    if turn is None:
+        return 0.0
+    kin = numbers.kinematics
+    turned = Rotation.from_rotvec(kin.tip_angular_jacobian @ dq).as_matrix() @ kin.tip_rotation
+    return turn_error(turned, turn)
 
 
 def trocar_residual(numbers: StepNumbers, dq: np.ndarray) -> float:

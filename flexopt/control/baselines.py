@@ -7,21 +7,40 @@ import dataclasses
 
 import numpy as np
 
-from .base import Controller, StepResult, trocar_residual
+from .base import Controller, StepResult, orientation_error, orientation_rows, trocar_residual
 from .state import ControllerState
 from .stepfunction import StepNumbers
 from .targets import BodyTargets, desired_distances
 
 
+def primary_task(numbers: StepNumbers, v: np.ndarray, dt: float, turn) -> tuple[np.ndarray, np.ndarray]:
+    """(J, target) of the primary task: the tip step, stacked with the orientation rows when a
+    command is given (the orientation is as primary as the position for a pseudo-inverse)."""
+    jac, target = numbers.kinematics.tip_jacobian, v * dt
+    rows = orientation_rows(numbers, turn)
+    if rows is not None:
+        jac, target = np.vstack([jac, rows[0]]), np.concatenate([target, rows[1]])
+    return jac, target
+
+
 class IKController(Controller):
-    """Minimal-norm IK of the tip alone, dq = J^+ v dt: the floor with no body control."""
+    """Minimal-norm IK of the tip alone, dq = J^+ v dt (with an orientation command, of the tip's
+    pose): the floor with no body control."""
 
     name = "ik"
+    uses_reference = False
 
-    def _step(self, q, v, dt):
-        jac = self.robot.step_kinematics_unchecked(q, (), 0.0).tip_jacobian
-        dq = np.linalg.pinv(jac) @ (v * dt)
-        return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="unconstrained")
+    def _step(self, q, v, dt, turn=None, planned=False):
+        if turn is None:  # the tip alone: the kinematics, without the tasks function
+            jac = self.robot.step_kinematics_unchecked(q, (), 0.0).tip_jacobian
+            dq = np.linalg.pinv(jac) @ (v * dt)
+            return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="unconstrained")
+        numbers = self._numbers(q, dt, v * dt, turn)
+        jac, target = primary_task(numbers, v, dt, turn)
+        dq = np.linalg.pinv(jac) @ target
+        tip_jac = numbers.kinematics.tip_jacobian
+        return StepResult(dq, float(np.linalg.norm(tip_jac @ dq - v * dt)), status="unconstrained",
+                          orientation_error=orientation_error(numbers, turn, dq))
 
 
 class PinvController(Controller):
@@ -34,19 +53,21 @@ class PinvController(Controller):
         t = numbers.targets
         return t.J, t.V, t
 
-    def _step(self, q, v, dt):
-        numbers = self._numbers(q, dt, v * dt)
+    def _step(self, q, v, dt, turn=None, planned=False):
+        numbers = self._numbers(q, dt, v * dt, turn)
         jacs, disp, targets = self._displacements(q, dt, numbers)
-        jac = numbers.kinematics.tip_jacobian
+        jac, target = primary_task(numbers, v, dt, turn)
         jpinv = np.linalg.pinv(jac)
         null = np.eye(self.robot.n_dof) - jpinv @ jac
         # mean_i (I - J^+ J) J_i^+ V_i, with the points' pseudo-inverses in one batched call
         dq_null = null @ np.einsum("nij,nj->i", np.linalg.pinv(jacs), disp) / len(disp)
-        dq = jpinv @ (v * dt) + dq_null
+        dq = jpinv @ target + dq_null
         if self.timer:
             self.timer.lap("pinv")
-        return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)),
-                          trocar_residual=trocar_residual(numbers, dq), status="unconstrained", targets=targets)
+        tip_jac = numbers.kinematics.tip_jacobian
+        return StepResult(dq, float(np.linalg.norm(tip_jac @ dq - v * dt)),
+                          trocar_residual=trocar_residual(numbers, dq), status="unconstrained", targets=targets,
+                          orientation_error=orientation_error(numbers, turn, dq))
 
 
 class ClosestController(PinvController):

@@ -15,11 +15,12 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from ..robot import Robot, RobotSpec
-from .base import Controller, StepResult, trocar_residual
+from .base import Controller, StepResult, orientation_error, trocar_residual
 from .baselines import ClosestController, IKController, PinvController
 from ..learning.explored import ExploredPath
 from .limits import UserLimit, active_limits, limit_name, limit_violation, project_to_limits
 from .oracle import OracleController
+from .orientation import TipTurn, tip_turn
 from .limits.points import ExploredLimit, ForbiddenLimit, PointRows, sagitta_margin
 from .priorities import FALLBACK, Attempt
 from .qp import QPProblem, build_qp, check_solver, solve_qp
@@ -149,29 +150,48 @@ class QPController(Controller):
         return out
 
     def build(self, q, tip_velocity, dt: float, attempt: Attempt = FALLBACK[0],
-              tip_scale: float = 1.0) -> QPProblem:
+              tip_scale: float = 1.0, tip_direction=None, tip_orientation=None,
+              tip_angular_velocity=None) -> QPProblem:
         """The QP of this step for one attempt of the fallback order, without solving it (for
-        inspection and tests); its ``targets`` are the step's body targets."""
+        inspection and tests); its ``targets`` are the step's body targets. The orientation
+        command as in :meth:`step`."""
         self._numbers_of = None
         q, v, dt = self._check_step(q, tip_velocity, dt)
-        numbers = self._numbers(q, dt, v * dt)
-        return self._build(numbers, self._user_rows(q, dt), self.point_rows(q, numbers), attempt, tip_scale)
+        turn = tip_turn(tip_direction, tip_orientation, tip_angular_velocity)
+        numbers = self._numbers(q, dt, v * dt, turn)
+        return self._build(numbers, self._user_rows(q, dt), self.point_rows(q, numbers), attempt, turn, tip_scale)
 
-    def _build(self, numbers: StepNumbers, user, points, attempt: Attempt, tip_scale: float = 1.0) -> QPProblem:
+    def orientation_hard(self, turn: TipTurn) -> bool:
+        """Whether ``turn``'s rows are hard (settings.orientation_priority; "auto": when two
+        degrees of freedom or more remain after the tip, the trocar and these rows)."""
+        priority = self.settings.orientation_priority
+        if priority == "auto":
+            return self.robot.n_dof - 3 - 2 - turn.n_rows >= 2
+        return priority == "hard"
+
+    def _build(self, numbers: StepNumbers, user, points, attempt: Attempt, turn: TipTurn | None,
+               tip_scale: float = 1.0) -> QPProblem:
         return build_qp(numbers.rows, self._step_function().row_layout, crossing=numbers.crossing, attempt=attempt,
                         settings=self.settings, length_unit=self.robot.rest_length, user=user,
-                        tip_scale=tip_scale, targets=numbers.targets, points=points)
+                        tip_scale=tip_scale, targets=numbers.targets, points=points,
+                        orientation=None if turn is None else turn.task,
+                        orientation_hard=turn is not None and self.orientation_hard(turn))
 
-    def _step(self, q, v, dt):
+    def _step(self, q, v, dt, turn=None, planned=False):
         timer = self.timer
-        numbers = self._numbers(q, dt, v * dt)
+        numbers = self._numbers(q, dt, v * dt, turn)
         user = self._user_rows(q, dt)
         points = self.point_rows(q, numbers)
+        present = {"trocar": numbers.crossing, "user": bool(user),
+                   "orientation": turn is not None and self.orientation_hard(turn)}
+        tried = set()
         for attempt in FALLBACK:
-            if ("trocar" in attempt.relax and not numbers.crossing and not attempt.scale_tip) or \
-                    ("user" in attempt.relax and not user):
-                continue  # relaxes nothing that is there: the same problem as before
-            problem = self._build(numbers, user, points, attempt)
+            # an attempt that relaxes nothing that is there is the problem before it
+            key = (tuple(name for name in attempt.relax if present[name]), attempt.scale_tip)
+            if key in tried or (attempt.planned_only and not planned):
+                continue
+            tried.add(key)
+            problem = self._build(numbers, user, points, attempt, turn)
             if timer:
                 timer.lap("qp_build")
             x = solve_qp(problem, self.settings.solver)
@@ -180,16 +200,16 @@ class QPController(Controller):
             if x is None:
                 continue
             if not attempt.scale_tip:
-                return self._result(q, v, dt, x, problem, numbers, attempt, points)
+                return self._result(q, v, dt, x, problem, numbers, attempt, points, turn)
             # lexicographic: the largest feasible fraction, then the body a hair inside it
             # (so that the second stage is not degenerate)
             alpha = float(np.clip(x[problem.alpha_index], 0.0, 1.0))
             inside = alpha * (1 - 1e-6)
-            stage2 = self._build(numbers, user, points, Attempt(attempt.status, attempt.relax), inside)
+            stage2 = self._build(numbers, user, points, Attempt(attempt.status, attempt.relax), turn, inside)
             x2 = solve_qp(stage2, self.settings.solver)
             if x2 is not None:
-                return self._result(q, v, dt, x2, stage2, numbers, attempt, points, inside)
-            return self._result(q, v, dt, x, problem, numbers, attempt, points, alpha)
+                return self._result(q, v, dt, x2, stage2, numbers, attempt, points, turn, inside)
+            return self._result(q, v, dt, x, problem, numbers, attempt, points, turn, alpha)
         # nothing feasible (e.g. q measured outside its limits): step back inside, flagged
         dq = project_to_limits(self.robot, q) - q
         jac = numbers.kinematics.tip_jacobian
@@ -197,7 +217,7 @@ class QPController(Controller):
                           tip_scale=0.0, scaled=True, targets=numbers.targets)
 
     def _result(self, q, v, dt, x, problem: QPProblem, numbers: StepNumbers, attempt: Attempt,
-                points: dict[str, PointRows], alpha: float = 1.0) -> StepResult:
+                points: dict[str, PointRows], turn: TipTurn | None, alpha: float = 1.0) -> StepResult:
         n = problem.n_dq
         lb, ub = problem.lb[:n], problem.ub[:n]
         dq = np.clip(x[:n], lb, ub)
@@ -222,7 +242,7 @@ class QPController(Controller):
             scaled=attempt.scale_tip, trocar_relaxed="trocar" in attempt.relax and numbers.crossing,
             tube_slack=largest("tube"), explored_slack=largest("explored"),
             explored_distance=points["explored"].measure if "explored" in points else 0.0,
-            forbidden_slack=largest("forbidden"),
+            forbidden_slack=largest("forbidden"), orientation_error=orientation_error(numbers, turn, dq),
             active=active_limits(self.layout.names, lb, ub, problem.G[keep, :n], problem.h[keep],
                                  problem.g_names[keep], dq),
             relaxed=relaxed, targets=numbers.targets)

@@ -116,6 +116,7 @@ class OracleController(Controller):
 
     name = "oracle"
     uses_reference = False
+    orients = False  # its NLP holds the tip's position only
 
     def __init__(self, robot: Robot, settings: ControllerSettings | None = None, organs: tuple[Zone, ...] = ()):
         super().__init__(robot, settings)
@@ -150,7 +151,7 @@ class OracleController(Controller):
         shaft = np.full(self._n_points - len(self._sigma), insertion > 0)
         return np.concatenate([body, shaft]).astype(float)
 
-    def _step(self, q, v, dt):
+    def _step(self, q, v, dt, turn=None, planned=False):
         robot, layout = self.robot, self.layout
         rates = rate_bounds(layout, self.settings, dt)
         lb, ub = np.maximum(robot.lower - q, -rates), np.minimum(robot.upper - q, rates)

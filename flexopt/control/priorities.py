@@ -3,7 +3,8 @@ what gives way, in which order, when the hard level is infeasible.
 
 Read top to bottom, this is the controller (paper §5.1 with our QP, reference notes §5, §8):
 
-- HARD: the tip task (the surgeon's command, exact), the trocar (the body at the port stays on
+- HARD: the tip task (the surgeon's command, exact), the tip's orientation when one is
+  commanded and the setting orientation_priority makes it hard (ORIENTATION), the trocar (the body at the port stays on
   it; on an arm, while no soft body crosses the port, the shaft's line through the port), the
   step bounds (box and rates of every coordinate: an arm's URDF position and velocity limits),
   the tilt and bending polygons, the arm's links outside the patient, every user limit, and, each
@@ -15,7 +16,11 @@ Read top to bottom, this is the controller (paper §5.1 with our QP, reference n
 - FALLBACK: the attempts in order; the first that the solver answers is the step. Each names
   what it relaxes to a heavy penalty (RELAXED_WEIGHT), and whether the tip command is scaled
   (J_tip dq = alpha v dt, the largest feasible alpha in [0, 1]: a two-stage lexicographic QP that
-  keeps the direction of the surgeon's command). If none is answered, the controller steps back
+  keeps the direction of the surgeon's command). The orientation gives way first: the surgeon
+  commands the tip's position. A planned command (the retraction's, not the surgeon's) is slowed
+  before the trocar is relaxed: the port is never torn to keep to a schedule. An attempt that
+  relaxes nothing present in the step (no body at the port, no user limit, no hard orientation)
+  is the problem before it, and is skipped. If none is answered, the controller steps back
   inside the limits and reports ``solver_failed``.
 """
 from __future__ import annotations
@@ -24,6 +29,10 @@ from dataclasses import dataclass
 
 #: Hard equalities (tasks met exactly) and hard inequalities (limits), by name.
 HARD_EQUALITIES = ("tip", "trocar")
+#: The tip orientation tasks (tasks.tip), one per kind of command: "direction" (2 rows, the
+#: tangent) or "orientation" (3 rows, the whole frame). Hard with the tip, or soft with the weight
+#: orientation_weight (rows in rad, times L0 in the cost), as the setting orientation_priority says.
+ORIENTATION = ("direction", "orientation")
 HARD_LIMITS = ("bounds", "tilt", "bending", "outside", "tube", "user", "explored", "forbidden")
 #: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic), in the
 #: order the QP stacks them (last in G). The point limits' rows are in m, weighed per L0.
@@ -41,7 +50,7 @@ SOFT = (("body", 1.0), ("follow_the_leader", "lateral_weight"), ("lengths", "len
         ("rcm", RCM_WEIGHT))
 #: Weight of what an attempt relaxes: a setting's name, or a number (user limits: per unit of
 #: their rows measured in L0, linear and quadratic).
-RELAXED_WEIGHT = {"trocar": "trocar_weight", "user": 1e6}
+RELAXED_WEIGHT = {"trocar": "trocar_weight", "user": 1e6, "orientation": "orientation_weight"}
 
 
 @dataclass(frozen=True)
@@ -51,13 +60,17 @@ class Attempt:
     status: str
     relax: tuple[str, ...] = ()
     scale_tip: bool = False
+    #: Tried for planned commands only (Controller.step(..., planned=True)).
+    planned_only: bool = False
 
 
 FALLBACK = (
     Attempt("optimal"),
-    Attempt("trocar_relaxed", relax=("trocar",)),
-    Attempt("tip_scaled", relax=("trocar",), scale_tip=True),
-    Attempt("limits_relaxed", relax=("trocar", "user"), scale_tip=True),
+    Attempt("orientation_relaxed", relax=("orientation",)),
+    Attempt("tip_scaled", relax=("orientation",), scale_tip=True, planned_only=True),
+    Attempt("trocar_relaxed", relax=("orientation", "trocar")),
+    Attempt("tip_scaled", relax=("orientation", "trocar"), scale_tip=True),
+    Attempt("limits_relaxed", relax=("orientation", "trocar", "user"), scale_tip=True),
 )
 
 

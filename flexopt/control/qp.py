@@ -37,7 +37,7 @@ class QPProblem:
     """min 1/2 x'Px + c'x s.t. Gx <= h, Ax = b, lb <= x <= ub; plus what the rows mean.
 
     blocks: slices of x by name ("dq", "tube", "user" slacks, "alpha"); eq_rows and g_rows:
-    slices of the rows of A and G by name ("tip", "trocar"; "tilt", "bending", "tube", "user");
+    slices of the rows of A and G by name ("tip", "orientation", "trocar"; "tilt", "bending", "tube", "user");
     g_names: the limit each row of G belongs to; cost_rows: the soft level's stacked rows (A, b)
     in m; tube_points: the controlled points whose tube row is in; user_names: the user limits'
     names, one per row of the "user" block; targets: the body targets of the step; cost_blocks:
@@ -100,14 +100,18 @@ def _widen(a: np.ndarray, cols: int, rows: int | None = None) -> np.ndarray:
 def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt: Attempt, settings,
              length_unit: float, user: list[tuple[str, np.ndarray, np.ndarray]] = (),
              tip_scale: float = 1.0, targets: BodyTargets | None = None,
-             points: Mapping[str, PointRows] | None = None) -> QPProblem:
+             points: Mapping[str, PointRows] | None = None, orientation: str | None = None,
+             orientation_hard: bool = True) -> QPProblem:
     """Assemble the QP of one control step from the step function's named ``rows`` (no solving):
     see the module docstring. ``layout``: where the stacked rows come from (stepfunction.RowLayout);
     ``crossing``: a soft body crosses the port (the trocar rows apply);
     ``attempt``: what the hard level relaxes and whether the tip is scaled (priorities.FALLBACK);
     ``user``: the user limits' rows (name, G, h); ``points``: the point limits' rows by name
     ("explored", "forbidden": limits.points); ``tip_scale``: the executed fraction of the tip
-    command when it is not a variable. The tip-scaling stage adds alpha in [0, 1]
+    command when it is not a variable; ``orientation``: the orientation task of the step's
+    command ("direction", "orientation"; priorities.ORIENTATION) or None, hard with the tip when
+    ``orientation_hard`` and the attempt does not relax it, else a penalty of weight
+    orientation_weight on its rows times L0. The tip-scaling stage adds alpha in [0, 1]
     (J_tip dq = alpha v dt) and makes (1 - alpha)^2 dominate the rest of the cost, scaled by 1e-6:
     the first stage of the lexicographic fallback."""
     n = len(rows["bounds.lb"])
@@ -118,6 +122,14 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
         w = weight_value(RELAXED_WEIGHT["trocar"], settings)
         a_t, b_t = rows["trocar.A"], rows["trocar.b"]
         hess, grad = hess + w * a_t.T @ a_t, grad + w * a_t.T @ b_t
+    orientation_rows = None
+    if orientation is not None:
+        a_o, b_o = rows[f"{orientation}.A"], rows[f"{orientation}.b"]
+        if orientation_hard and "orientation" not in attempt.relax:
+            orientation_rows = (a_o, b_o)
+        else:  # rows in rad: times L0, in m as the rest of the cost
+            w = weight_value(RELAXED_WEIGHT["orientation"], settings) * unit2
+            hess, grad = hess + w * a_o.T @ a_o, grad + w * a_o.T @ b_o
     # inequalities: the polygons and the user limits (the hard rows), then the slacked rows (last:
     # the hard rows are then a leading block of G)
     pieces = [("hard", rows["hard.G"], rows["hard.h"])]
@@ -192,6 +204,9 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
     else:
         b_tip = tip_scale * b_tip
     eq = [("tip", a_tip, b_tip)]
+    if orientation_rows is not None:
+        a_o, b_o = orientation_rows
+        eq.append(("orientation", _widen(a_o, n_x) if n_x > n else a_o, b_o))
     if crossing and "trocar" not in attempt.relax:
         # rows scaled to unit norm: near the base of module 1 the port point barely moves
         # (rows of 1e-7 m/rad), and a solver's tolerance on such a row is no tolerance at all;

@@ -65,6 +65,14 @@ class ControllerSettings:
         shape_weight: weight of the minimal-curvature task (sum of theta_m^2 / L_m, the bending
             energy of the arcs): with the tip fixed, it spreads a bend over every module instead
             of one, dimensionless; 0 (default) leaves it out.
+        orientation_priority: where a commanded tip orientation sits (tasks.tip): "hard" (with the
+            tip position, relaxed first when infeasible), "soft" (below it, weight
+            orientation_weight), or "auto" (default): hard when at least two degrees of freedom
+            remain for the body after the tip position, the trocar and the orientation rows.
+        orientation_weight: weight of the orientation rows when soft or relaxed, per radian
+            times L0, relative to the body tracking rows (dimensionless).
+        turn_rate: largest rate at which the tip's frame turns toward a commanded direction or
+            orientation, rad/s.
         polygon_sides: sides of the inscribed polygons that linearise the bending and tilt limits.
         solver: qpsolvers backend ("daqp" default; "osqp", "quadprog", "piqp", "clarabel", ...).
     Evaluation (``qp`` and ``pinv``):
@@ -98,6 +106,9 @@ class ControllerSettings:
     forbidden_weight: float = 1e4
     safety_points: int = 4
     shape_weight: float = 0.0
+    orientation_priority: str = "auto"
+    orientation_weight: float = 1e3
+    turn_rate: float = 1.0
     polygon_sides: int = 16
     solver: str = "daqp"
     compiled: bool = True
@@ -132,7 +143,7 @@ class ControllerSettings:
         return ControllerSettings.from_dict(merged)
 
 
-_POSITIVE = {"R", "gain", "tube_weight", "trocar_weight", "explored_weight", "forbidden_weight", "pivot_rate", "insertion_rate",
+_POSITIVE = {"R", "gain", "orientation_weight", "turn_rate", "tube_weight", "trocar_weight", "explored_weight", "forbidden_weight", "pivot_rate", "insertion_rate",
              "bending_rate", "length_rate"}
 _NONNEGATIVE = {"lateral_weight", "length_weight", "distance_weight", "damping", "shape_weight"}
 
@@ -145,6 +156,10 @@ def _check(source: str, key: str, value: Any) -> Any:
     if key == "solver":
         if not isinstance(value, str) or value not in SOLVERS:
             raise ConfigError(f"{source}: {key} must be one of {', '.join(SOLVERS)}, got {value!r}")
+        return value
+    if key == "orientation_priority":
+        if value not in ("auto", "hard", "soft"):
+            raise ConfigError(f"{source}: {key} must be auto, hard or soft, got {value!r}")
         return value
     if key == "polygon_sides":
         return integer(source, key, value, ge=4, le=256)

@@ -33,12 +33,13 @@ from ..robot.configuration import Layout
 from ..robot.robot import StepKinematics
 from . import priorities
 from .context import Outputs, StepContext, row_major
+from .orientation import TipTurn, rotation_step
 from .limits import BendingLimit, OutsideLimit, StepBounds, TiltLimit, TubeLimit, rate_bounds
 from .reference import GMR_REG, LearnedPath, model_function
 from .settings import ControllerSettings
 from .targets import BodyTargets
 from .tasks import (BendingSpreadTask, BodyTrackingTask, DampingTask, FollowTheLeaderTask, ModuleLengthTask,
-                    RemoteCentreTask, TipDistanceTask, TipTask, TrocarTask)
+                    RemoteCentreTask, TipDirectionTask, TipDistanceTask, TipOrientationTask, TipTask, TrocarTask)
 from .timing import StepTimer
 from ..learning.lqr import LQRResult
 
@@ -55,11 +56,11 @@ def kinematics_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[
     q, sigma_t = ca.SX.sym("q", layout.n_dof), ca.SX.sym("sigma_t")
     extra = pcc.carrier_input(layout)
     n = len(sigma)
-    points, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = pcc.build_step_function(
+    points, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent, rot_tip, w_tip = pcc.build_step_function(
         layout, sigma + safety, None)(q, sigma_t, *extra)
     outputs = {"P": points[:, :n], "J": row_major(jac[:3 * n, :]), "tip": tip, "J_tip": row_major(jac_tip),
                "axis": axis, "tangent": tangent[:, :n], "p_t": p_t, "R_t": row_major(rot_t),
-               "J_t": row_major(jac_t)}
+               "J_t": row_major(jac_t), "R_tip": row_major(rot_tip), "W_tip": row_major(w_tip)}
     if safety:
         outputs.update(P_safety=points[:, n:], J_safety=row_major(jac[3 * n:, :]))
     return ca.Function("flexopt_kinematics", [q, sigma_t, *extra], [ca.densify(v) for v in outputs.values()],
@@ -67,7 +68,7 @@ def kinematics_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[
 
 
 #: The built-in tasks and limits of the step (the priorities place them).
-TASKS = (TipTask(), TrocarTask(), BodyTrackingTask(), FollowTheLeaderTask(), ModuleLengthTask(), DampingTask(),
+TASKS = (TipTask(), TrocarTask(), TipDirectionTask(), TipOrientationTask(), BodyTrackingTask(), FollowTheLeaderTask(), ModuleLengthTask(), DampingTask(),
          TipDistanceTask(), BendingSpreadTask(), RemoteCentreTask())
 
 
@@ -106,7 +107,7 @@ def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int) -> Task
     ctx = StepContext(layout, sigma)
     out: dict[str, ca.SX] = {}
     tasks = {task.name: task.rows(ctx) for task in TASKS}
-    for name in priorities.HARD_EQUALITIES:
+    for name in priorities.HARD_EQUALITIES + priorities.ORIENTATION:
         out[f"{name}.A"], out[f"{name}.b"] = tasks[name]
     soft_a, soft_b, cost_blocks, start = [], [], {}, 0
     for name, weight in priorities.SOFT:
@@ -224,7 +225,7 @@ class CompiledStep:
         for name in self._tasks.names_in:
             if name in values:
                 self._tasks.arg(name)[:] = values[name]
-            elif name not in bind and name not in ("gain_dt", "L_tip", "tip_step", "rate"):
+            elif name not in bind and name not in ("gain_dt", "L_tip", "tip_step", "rate", "tip_rotation"):
                 raise AssertionError(f"tasks function input {name!r} has no source")
         self._models: dict[tuple[int, int], Buffered] = {}
         self._rates: tuple[float, np.ndarray] | None = None
@@ -297,12 +298,13 @@ class CompiledStep:
 
     def __call__(self, q: np.ndarray, dt: float, tip_step: np.ndarray, priors: np.ndarray,
                  means: np.ndarray, covariances: np.ndarray, timer: StepTimer | None = None,
-                 reference: bool = True) -> StepNumbers:
+                 reference: bool = True, turn: TipTurn | None = None) -> StepNumbers:
         """The numbers of the step at q (rad, m) over dt (s) for the tip step v dt (m), with the
         mixture (priors, means (K, 4), covariances (K, 4, 4)) of a valid model; ``timer``: clock
         the parts (kinematics and reference as "model", then "tasks"); ``reference=False``: skip
         the learned reference (GMR, LQR), for a controller that uses the kinematics and the
-        trocar rows only."""
+        trocar rows only; ``turn``: the orientation command, whose rotation of this step
+        (orientation.rotation_step, from the tip's frame at q) the orientation rows ask for."""
         model, n_grid, active, tip_distance = self._evaluate_model(q, priors, means, covariances,
                                                                    reference=reference)
         if timer:
@@ -311,6 +313,11 @@ class CompiledStep:
         tasks.arg("gain_dt")[0] = min(self.settings.gain * dt, 1.0)
         tasks.arg("L_tip")[0] = tip_distance
         tasks.arg("tip_step")[:] = tip_step
+        if turn is None:
+            tasks.arg("tip_rotation")[:] = 0.0
+        else:
+            tip_frame = self._kin.output("R_tip").reshape(3, 3)
+            tasks.arg("tip_rotation")[:] = rotation_step(tip_frame, turn, dt, self.settings.turn_rate)
         if self._rates is None or self._rates[0] != dt:
             self._rates = (dt, rate_bounds(self.layout, self.settings, dt))
         tasks.arg("rate")[:] = self._rates[1]
@@ -325,7 +332,8 @@ class CompiledStep:
         ko = self._kin.snapshot()
         P, J, tangent = ko["P"].reshape(n, 3), ko["J"].reshape(n, 3, n_dof), ko["tangent"].reshape(n, 3)
         step_kin = StepKinematics(P, J, ko["tip"], ko["J_tip"].reshape(3, n_dof), ko["axis"],
-                                  ko["R_t"].reshape(3, 3), ko["p_t"], ko["J_t"].reshape(3, n_dof), tangent)
+                                  ko["R_t"].reshape(3, 3), ko["p_t"], ko["J_t"].reshape(3, n_dof), tangent,
+                                  ko["R_tip"].reshape(3, 3), ko["W_tip"].reshape(3, n_dof))
         rows = Outputs(self._tasks.snapshot(), self._shapes)
         safety = None
         if len(self.safety):

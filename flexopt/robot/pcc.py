@@ -123,6 +123,22 @@ def point_jacobian(points, q, layout: Layout, carrier=None) -> ca.SX:
     return jac if layout.arm is None else jac + carrier_columns(points, layout, carrier)
 
 
+def angular_jacobian(rot, q, layout: Layout, carrier=None) -> ca.SX:
+    """(3, n_dof) angular Jacobian W of the frame ``rot`` (3, 3), world axes: the frame turns by
+    the rotation vector W dq (rad) for a step dq. Column j is vee(dR/dq_j R'), by automatic
+    differentiation on the modules' coordinates; on an arm its joints' columns are the flange's
+    angular rows (the body is carried rigidly by the flange)."""
+    jac = ca.jacobian(ca.vec(rot), q)  # row 3 c + r: d R[r, c] / dq
+    rows = []
+    for a, b in ((2, 1), (0, 2), (1, 0)):  # vee(S) = (S[2, 1], S[0, 2], S[1, 0]), S = dR R'
+        rows.append(sum(jac[3 * c + a, :] * rot[b, c] for c in range(3)))
+    w = ca.densify(ca.vertcat(*rows))
+    if layout.arm is None:
+        return w
+    arm = unpack_carrier(carrier, layout)
+    return w + ca.horzcat(arm.J[3:, :], ca.SX.zeros(3, layout.n_dof - layout.n_carrier))
+
+
 def frame_expr(q, sigma, layout: Layout, carrier=None):
     """Symbolic (R, p) of body index sigma in [0, M] (0 = base of module 1, M = tip).
 
@@ -209,7 +225,8 @@ def build_step_function(layout: Layout, sigma: tuple[float, ...], trocar_module:
     Inputs: q (n_dof,), u_t (1,), and on an arm the carrier (last). Outputs (CasADi column-major): P (3, n) positions (m), J (3 n,
     n_dof) their Jacobian (rows 3 i .. 3 i + 2 for point i), tip (3,), J_tip (3, n_dof), axis (3,)
     the carrier axis, R_t (3, 3), p_t (3,), J_t (3, n_dof): frame, position and Jacobian of the
-    trocar point, T (3, n) the unit tangents at the points.
+    trocar point, T (3, n) the unit tangents at the points, R_tip (3, 3) the tip's frame (its z
+    axis the backbone's tangent) and W_tip (3, n_dof) its angular Jacobian (angular_jacobian).
     """
     n_modules = layout.n_modules
     q = ca.SX.sym("q", layout.n_dof)
@@ -228,7 +245,7 @@ def build_step_function(layout: Layout, sigma: tuple[float, ...], trocar_module:
     frames = [at(*module_stop(s, n_modules)) for s in sigma]
     points = ca.horzcat(ca.SX(3, 0), *[f[1] for f in frames])
     tangents = ca.horzcat(ca.SX(3, 0), *[f[0][:, 2] for f in frames])
-    tip = ends[n_modules][1]
+    rot_tip, tip = ends[n_modules]
     rot_t, pos_t = frame_expr(q, u_t, layout, *extra) if trocar_module is None else at(trocar_module, u_t)
     if layout.arm is not None and trocar_module is None:
         arm = unpack_carrier(extra[0], layout)
@@ -242,6 +259,6 @@ def build_step_function(layout: Layout, sigma: tuple[float, ...], trocar_module:
     return ca.Function("step_kinematics", [q, u_t, *extra],
                        [ca.densify(points), jac[:n3, :], ca.densify(tip), jac[n3:n3 + 3, :],
                         ca.densify(axis), ca.densify(rot_t), ca.densify(pos_t), jac[n3 + 3:, :],
-                        ca.densify(tangents)],
+                        ca.densify(tangents), ca.densify(rot_tip), angular_jacobian(rot_tip, q, layout, *extra)],
                        ["q", "u_t"] + ["carrier"] * len(extra),
-                       ["P", "J", "tip", "J_tip", "axis", "R_t", "p_t", "J_t", "T"])
+                       ["P", "J", "tip", "J_tip", "axis", "R_t", "p_t", "J_t", "T", "R_tip", "W_tip"])

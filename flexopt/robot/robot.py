@@ -56,7 +56,10 @@ class StepKinematics:
     P (n, 3) positions (m) and J (n, 3, n_dof) Jacobians of the requested body points; tip (3,)
     and tip_jacobian (3, n_dof); axis (3,) the unit carrier axis; trocar_rotation (3, 3),
     trocar_point (3,) and trocar_jacobian (3, n_dof) at the requested trocar body index; tangent
-    (n, 3) the unit backbone tangents at the body points. Jacobians in m per unit of q.
+    (n, 3) the unit backbone tangents at the body points; tip_rotation (3, 3) the tip's frame
+    (its z axis the tangent at the tip) and tip_angular_jacobian (3, n_dof) its angular
+    Jacobian (rad per unit of q, world axes: the frame turns by the rotation vector W dq).
+    Jacobians in m per unit of q.
     """
 
     P: np.ndarray
@@ -68,6 +71,8 @@ class StepKinematics:
     trocar_point: np.ndarray
     trocar_jacobian: np.ndarray
     tangent: np.ndarray
+    tip_rotation: np.ndarray
+    tip_angular_jacobian: np.ndarray
 
 
 class _StepEvaluator:
@@ -79,11 +84,12 @@ class _StepEvaluator:
 
     def __call__(self, q: np.ndarray, u_t: float, *carrier: np.ndarray) -> StepKinematics:
         n, n_dof = self.n, self.n_dof
-        p, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent = self._fun(q, u_t, *carrier)
+        p, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent, rot_tip, w_tip = self._fun(q, u_t, *carrier)
         return StepKinematics(p.reshape(n, 3).copy(), jac.reshape(n_dof, n, 3).transpose(1, 2, 0).copy(),
                               tip.copy(), jac_tip.reshape(n_dof, 3).T.copy(), axis.copy(),
                               rot_t.reshape(3, 3).T.copy(), p_t.copy(), jac_t.reshape(n_dof, 3).T.copy(),
-                              tangent.reshape(n, 3).copy())
+                              tangent.reshape(n, 3).copy(), rot_tip.reshape(3, 3).T.copy(),
+                              w_tip.reshape(n_dof, 3).T.copy())
 
 
 class Robot:

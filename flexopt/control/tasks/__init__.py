@@ -4,9 +4,10 @@ from .base import Task
 from .body import BodyTrackingTask, FollowTheLeaderTask
 from .posture import BendingSpreadTask, DampingTask, ModuleLengthTask
 from .rcm import RemoteCentreTask
-from .tip import TipTask
+from .tip import TipDirectionTask, TipOrientationTask, TipTask
 from .tip_distance import TipDistanceTask
 from .trocar import TrocarTask
 
 __all__ = ["BendingSpreadTask", "BodyTrackingTask", "DampingTask", "FollowTheLeaderTask", "ModuleLengthTask",
-           "RemoteCentreTask", "Task", "TipDistanceTask", "TipTask", "TrocarTask"]
+           "RemoteCentreTask", "Task", "TipDirectionTask", "TipDistanceTask", "TipOrientationTask", "TipTask",
+           "TrocarTask"]
