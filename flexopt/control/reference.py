@@ -223,3 +223,12 @@ class LearnedPath:
         if self.curve is None or distance < 0:
             return distance * self.axis
         return self.curve.at(distance)
+
+    def direction(self, distance: float) -> np.ndarray:
+        """The unit tangent of the path at ``distance`` (m), pointing away from the port (the
+        carrier axis outside it, or where the curve does not turn)."""
+        if self.curve is None or distance < 0:
+            return self.axis.copy()
+        tangent = self.curve.tangent_at(distance)
+        norm = float(np.linalg.norm(tangent))
+        return tangent / norm if norm > 1e-9 else self.axis.copy()

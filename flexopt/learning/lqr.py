@@ -49,12 +49,22 @@ class LQRResult:
         x_k + dx_k t + u_k t^2 / 2 with t = s - s_k (the cubic Hermite interpolant of x and dx, which
         this quadratic satisfies); s is clamped to [s_0, s_{T-1}].
         """
+        k, t, u = self._locate(s_query)
+        return self.x[k] + self.dx[k] * t + 0.5 * u * t * t
+
+    def tangent_at(self, s_query: float | np.ndarray) -> np.ndarray:
+        """Tangents dx/ds (dimensionless) at arc lengths s_query, the derivative of :meth:`at`
+        (dx_k + u_k t; clamped as :meth:`at`)."""
+        k, t, u = self._locate(s_query)
+        return self.dx[k] + u * t
+
+    def _locate(self, s_query):
+        """(sample index k, t = s - s_k, u_k) of clamped arc lengths."""
         sq = np.clip(np.asarray(s_query, dtype=float), self.s[0], self.s[-1])
         k = np.clip(np.searchsorted(self.s, sq, side="right") - 1, 0, self.s.size - 1)
-        t = (sq - self.s[k])[..., None]
         # A zero control after the last sample makes s_{T-1} (and beyond) return x_{T-1} exactly.
         u = np.vstack([self.u, np.zeros((1, self.u.shape[1]))])
-        return self.x[k] + self.dx[k] * t + 0.5 * u[k] * t * t
+        return k, (sq - self.s[k])[..., None], u[k]
 
 
 @dataclass(frozen=True)

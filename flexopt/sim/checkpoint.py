@@ -68,7 +68,7 @@ def checkpoint_arrays(sim: Simulation, chunks: list[list[Any]],
 
 
 def _rows(sim: Simulation, first: int, end: int) -> dict[str, np.ndarray]:
-    return {key: np.asarray(values[first:end], dtype="U16" if key == "status" else None)
+    return {key: np.asarray(values[first:end], dtype="U24" if key == "status" else None)
             for key, values in sim.rows.items()}
 
 
@@ -152,6 +152,7 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
                 data["retraction.q0"], mixture, data["retraction.start_tip"],
                 float(data["retraction.distance0"]), float(data["retraction.distance"]),
                 int(data["retraction.k"]), int(data["retraction.first_row"]))
+            sim._straighten(True)  # the retraction's limit is the simulator's, not in the controller's state
     except KeyError as exc:
         raise ConfigError(f"{path}: checkpoint is missing {exc.args[0]}") from None
     if len(sim.rows["t"]) != meta["steps"] or sim.q.shape != (sim.robot.n_dof,):

@@ -150,7 +150,8 @@ def write_run(record: RunRecord, out_dir: str | Path) -> dict[str, Any]:
             [0.0, record.problem.robot.modules / 2, float(record.problem.robot.modules)]),
         trocar_error=a["trocar_error"], step_time=a["step_time"], limit_request=a["limit_request"],
         q_measured=a["q_measured"], model_error=a["model_error"], explored_slack=a["explored_slack"],
-        explored_distance=a["explored_distance"], forbidden_slack=a["forbidden_slack"], status=a["status"], obstacles=np.array(json.dumps([o.to_dict() for o in record.problem.obstacles])),
+        explored_distance=a["explored_distance"], forbidden_slack=a["forbidden_slack"], status=a["status"],
+        tip_direction_error=a["tip_direction_error"], obstacles=np.array(json.dumps([o.to_dict() for o in record.problem.obstacles])),
         robot=np.array(json.dumps(record.problem.robot.to_dict())),
         settings=np.array(json.dumps(record.settings.to_dict())),
         **record.final_mixture, **pack_history(record.mixture_history), **arm_arrays(record))

@@ -20,7 +20,9 @@ import casadi as ca
 import numpy as np
 
 from ..control import ControllerSettings, make_controller
+from ..control.base import StepResult
 from ..control.limits import limit_violation, project_to_limits
+from ..control.limits.port import StraightAtPortLimit
 from ..control.zones import Zone
 from ..compiled import Buffered
 from ..robot import Robot, pcc
@@ -198,7 +200,7 @@ class Simulation:
     COLUMNS = ("t", "q", "tip", "tip_ref", "backbone", "backbone_s", "module_lengths", "bending",
                "phase", "clearance", "point_clearance", "trocar_error", "step_time", "limit_request",
                "tip_scaled", "trocar_relaxed", "tube_slack", "explored_slack", "explored_distance",
-               "forbidden_slack", "status", "q_measured", "model_error")
+               "forbidden_slack", "status", "q_measured", "model_error", "tip_direction_error")
     #: Duration (s) of the retraction's first phase, which brings the tip onto the learned path.
     ALIGN = 1.0
     #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
@@ -236,6 +238,7 @@ class Simulation:
         self.reference = self.tip.copy()
         self.retraction_state: RetractionState | None = None
         self.retraction: dict[str, Any] = {}
+        self._port_limit: StraightAtPortLimit | None = None
         #: [first row, end row, file name] of the row chunks its checkpoints wrote so far
         #: (flexopt.sim.checkpoint): a checkpoint writes only the rows after the last one
         self.row_chunks: list[list[Any]] = []
@@ -294,17 +297,22 @@ class Simulation:
     def record(self) -> RunRecord:
         """The record of the steps so far."""
         arrays = {k: np.asarray(v) for k, v in self.rows.items() if k != "status"}
-        arrays["status"] = np.asarray(self.rows["status"], dtype="U16")
+        arrays["status"] = np.asarray(self.rows["status"], dtype="U24")
         phase_names = [f"{i}-{s.kind}" for i, s in enumerate(self.problem.tip_path)]
         return RunRecord(arrays, phase_names, self.problem, self.controller_name, self.settings,
                          mixture_arrays(self.ctrl.model), self.retraction, list(self.mixture_history))
 
-    def advance(self, ref_now: np.ndarray, ref_next: np.ndarray, phase: int) -> None:
-        """One control step toward the reference, the physics, and the record of it."""
+    def advance(self, ref_now: np.ndarray, ref_next: np.ndarray, phase: int,
+                direction: np.ndarray | None = None, planned: bool = False) -> StepResult:
+        """One control step toward the reference (and the tip tangent ``direction``, for a
+        controller that takes one; ``planned``: the simulator's own motion, which the controller
+        may slow), the physics, and the record of it; the controller's step result."""
         robot, dt = self.robot, self.problem.dt
         v = tip_command(ref_now, ref_next, self.tip, dt, self.problem.feedback_gain)
         self._give_zones()
-        step = self.ctrl.step(self.q_measured, v, dt)
+        if direction is not None and not self.ctrl.orients:
+            direction = None  # the oracle holds the tip's position only
+        step = self.ctrl.step(self.q_measured, v, dt, tip_direction=direction, planned=planned)
         # the command integrates the controller's increments: on a rod, the measured q (sag read
         # as bending) fed back into the command would make the body sag further every period
         wanted = self.q + step.dq
@@ -321,15 +329,22 @@ class Simulation:
             point_clear[body.track_inside] = self.clearance.points(body.track[body.track_inside])
         self.tip = body.points[-1]
         bending = np.hypot(q[self._bending_idx[:, 0]], q[self._bending_idx[:, 1]])  # robot.bending_angles
+        # the tip's tangent against the commanded one, on the body (the last chord on a rod)
+        turn_error = np.nan
+        if direction is not None:
+            tangent = robot.frame(q, self.m)[0][:, 2] if self._exact else body.points[-1] - body.points[-2]
+            turn_error = math.atan2(np.linalg.norm(np.cross(tangent, direction)), tangent @ direction)
         row = (self.t, q.copy(), self.tip, ref_next, body.points, body.s, q[self._length_idx], bending,
                phase, self.clearance.minimum(body.inside), point_clear, body.trocar_error, step.time_s,
                request, step.scaled, step.trocar_relaxed, step.tube_slack, step.explored_slack,
-               step.explored_distance, step.forbidden_slack, step.status, q_measured.copy(), model_error)
+               step.explored_distance, step.forbidden_slack, step.status, q_measured.copy(), model_error,
+               turn_error)
         rows = self.rows
         for key, value in zip(self.COLUMNS, row):
             rows[key].append(value)
         if self.steps % self.HISTORY_EVERY == 0:
             self.mixture_history.append((self.steps, mixture_arrays(self.ctrl.model)))
+        return step
 
     def _give_zones(self) -> None:
         """Tell the controller the forbidden zones whose time has come (problem.forbidden), once
@@ -344,15 +359,33 @@ class Simulation:
             forbid(zone)
 
     def _begin_retraction(self) -> RetractionState:
-        """Align the tip with the learned path (ALIGN s), then drive it back along it until the
-        tip has left through the port (its distance from the trocar <= 0), or until
-        ``segment.duration`` (default: ALIGN + twice the tip's distance at ``segment.speed`` +
-        5 s). The path is parametrised by the distance from the trocar along the manipulator; the
-        reference distance recedes at ``segment.speed`` (m/s)."""
+        """Align the tip with the learned path (ALIGN s: onto it, its tangent on the path's),
+        then drive it back along it, its tangent on the path's, until the tip has left through
+        the port (its distance from the trocar <= 0), or until ``segment.duration`` (default:
+        ALIGN + twice the tip's distance at ``segment.speed`` + 5 s). Paper §6.2, follow the
+        leader. The path is parametrised by the distance from the trocar along the manipulator;
+        the reference distance recedes at ``segment.speed`` (m/s) times the fraction of the
+        command the controller executed: the motion is planned, and the controller slows it
+        rather than relax the trocar; the modules straighten before they reach the port
+        (limits.port.StraightAtPortLimit, for a controller that takes limits)."""
         distance = self.robot.distance_from_trocar(self.q, self.m)
         self._path = None
+        self._straighten(True)
         return RetractionState(self.q_measured.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
                                distance, distance, 0, self.steps)
+
+    def _straighten(self, on: bool) -> None:
+        """Add (or remove) the straight-at-the-port limit of the retraction on a controller that
+        takes limits."""
+        if not hasattr(self.ctrl, "add_limit"):
+            return
+        if on and self._port_limit is None:
+            self._port_limit = StraightAtPortLimit(self.robot.rest_length, self.settings.bending_rate,
+                                                   self.settings.polygon_sides)
+            self.ctrl.add_limit(self._port_limit)
+        elif not on and self._port_limit is not None:
+            self.ctrl.remove_limit(self._port_limit)
+            self._port_limit = None
 
     def _retract_step(self, segment, phase: int) -> dict[str, Any] | None:
         """One step of the retraction in progress; its result once it is over, else None."""
@@ -361,14 +394,15 @@ class Simulation:
             path = _remember_last(self.ctrl.learned_path(r.q0, r.mixture))
             self._path = (path, path(r.distance0))
         path, goal = self._path
+        learned = path.__wrapped__
         if r.k < int(round(self.ALIGN / dt)):
             now = r.start_tip + min_jerk(r.k * dt / self.ALIGN) * (goal - r.start_tip)
             nxt = r.start_tip + min_jerk((r.k + 1) * dt / self.ALIGN) * (goal - r.start_tip)
+            self.advance(now, nxt, phase, learned.direction(r.distance0), planned=True)
         else:
-            now = path(r.distance)
-            r.distance -= segment.speed * dt
-            nxt = path(r.distance)
-        self.advance(now, nxt, phase)
+            step = self.advance(path(r.distance), path(r.distance - segment.speed * dt), phase,
+                                learned.direction(r.distance - segment.speed * dt), planned=True)
+            r.distance -= segment.speed * dt * step.tip_scale
         r.k += 1
         done = self.robot.distance_from_trocar(self.q, self.m) <= 0
         limit = segment.duration or self.ALIGN + 2 * r.distance0 / segment.speed + 5.0
@@ -379,19 +413,21 @@ class Simulation:
         min_clear = float(finite.min()) if finite.size else None
         self.retraction_state = None
         self._path = None
+        self._straighten(False)
         return {"done": bool(done), "success": bool(done and (min_clear is None or min_clear >= 0)),
                 "min_clearance": min_clear, "duration": r.k * dt}
 
 
 def _remember_last(path: Callable[[float], np.ndarray]) -> Callable[[float], np.ndarray]:
     """``path`` with its last value kept: a step asks for the reference at the start of its
-    interval, which the step before asked for at the end of its own."""
+    interval, which the step before asked for at the end of its own (``__wrapped__``: path)."""
     last: list[Any] = [None, None]
 
     def remembered(x: float) -> np.ndarray:
         if x != last[0]:
             last[:] = x, path(x)
         return last[1]
+    remembered.__wrapped__ = path
     return remembered
 
 

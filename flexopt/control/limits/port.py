@@ -1,0 +1,84 @@
+"""Straight at the port: a module reaches the trocar straight (issue 14, the retraction).
+
+A constant-curvature module cannot slide through a point-like port bent: the part outside would
+have to swing about the arc's centre, which the carrier's pivot about the port cannot do for
+long. So while the body leaves, every module is straightened *before* its base reaches the
+port, planned ahead, by a cone in (bending, distance):
+
+    |theta_m| <= max_bending * d_m / horizon,
+
+d_m the distance of module m's base from the trocar along the manipulator (m), ``horizon`` the
+distance over which the cone opens to the whole bending range (m). Linearised in the step, it
+couples the two: the base may approach the port only as fast as the module straightens, and it
+reaches the port straight. Where q lies outside the cone (a retraction that starts bent near the
+port), the rows ask the module to straighten by half its bending rate per step, and let it: they
+are feasible from any q. The module lengths are kept inside the middle of their range
+(``length_margin`` of it from either limit; where q is already beyond, it may not go further),
+so that the body does not shorten its modules to their limits in place of leaving. What the body
+cannot do in time, the tip's planned motion waits for: a planned command is slowed before the
+trocar gives way (flexopt.control.priorities).
+
+Rows: per module, the inscribed polygon of the bending limits (limits.polygon), vertex toward
+the current bending, n' (theta + dtheta) <= cos(pi / K) (c (d + J_d dq) + e), c = max_bending /
+horizon, e the excess allowed at q; then the length band. A user limit (``inequalities(robot,
+q, dt)``): the retraction adds it and removes it again. Units: m, rad, s.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class StraightAtPortLimit:
+    """The cone |theta_m| <= max_bending d_m / horizon for every module m and the length band
+    (see the module docstring); ``horizon`` (m, > 0), ``bending_rate`` the controller's (rad/s),
+    ``length_margin`` a fraction of the length range in [0, 0.5), ``sides`` of the polygons."""
+
+    name = "straight_at_port"
+
+    def __init__(self, horizon: float, bending_rate: float, sides: int = 16, length_margin: float = 0.05):
+        if not horizon > 0:
+            raise ValueError(f"horizon must be > 0 m, got {horizon!r}")
+        if not 0 <= length_margin < 0.5:
+            raise ValueError(f"length_margin must be in [0, 0.5), got {length_margin!r}")
+        self.horizon, self.bending_rate, self.sides = float(horizon), float(bending_rate), int(sides)
+        self.length_margin = float(length_margin)
+
+    def inequalities(self, robot, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        layout, sides, n = robot.layout, self.sides, robot.n_modules
+        bending = q[layout.bending]  # (M, 2)
+        angle = np.hypot(bending[:, 0], bending[:, 1])
+        slope = robot.max_bending / self.horizon
+        base = layout.distance(q, np.arange(n, dtype=float))
+        rows_d = base_distance_rows(robot, q)  # (M, n_dof)
+        excess = np.maximum(angle - slope * base, 0.0)
+        phase = np.arctan2(bending[:, 1], bending[:, 0])
+        side = 2 * np.pi * np.arange(sides) / sides + np.pi / sides
+        normals = np.stack([np.cos(phase[:, None] + side), np.sin(phase[:, None] + side)], axis=-1)  # (M, K, 2)
+        cos_k = np.cos(np.pi / sides)
+        g = np.zeros((n, sides, robot.n_dof))
+        for m, (ix, iy) in enumerate(layout.bending):
+            g[m, :, ix], g[m, :, iy] = normals[m, :, 0], normals[m, :, 1]
+        g -= (cos_k * slope) * rows_d[:, None, :]
+        h = cos_k * (slope * base + excess)[:, None] - np.einsum("mkc,mc->mk", normals, bending)
+        # the length band: L + dL <= max(upper - margin, L) and -(L + dL) <= -min(lower + margin, L)
+        lengths = q[layout.lengths]
+        margin = self.length_margin * (robot.max_length - robot.rest_length)
+        band = np.zeros((2 * n, robot.n_dof))
+        band[np.arange(n), layout.lengths] = 1.0
+        band[n + np.arange(n), layout.lengths] = -1.0
+        band_h = np.concatenate([np.maximum(robot.max_length - margin, lengths) - lengths,
+                                 lengths - np.minimum(robot.rest_length + margin, lengths)])
+        return np.vstack([g.reshape(-1, robot.n_dof), band]), np.concatenate([h.ravel(), band_h])
+
+
+def base_distance_rows(robot, q: np.ndarray) -> np.ndarray:
+    """(M, n_dof) d d_m / dq of every module's base distance from the trocar (Layout.distance_row;
+    on an arm the insertion's row from the flange's Jacobian, as StepContext.distance_row)."""
+    layout = robot.layout
+    insertion_row = None
+    if robot.arm is not None:
+        f = robot.arm.frames(q[:layout.n_carrier])
+        z = f.R[:, 2]
+        base = f.p + robot.arm.shaft_length * z
+        insertion_row = z @ f.J[:3] + np.cross(z, base) @ f.J[3:]
+    return np.array([layout.distance_row(float(m), insertion_row) for m in range(robot.n_modules)])
