@@ -76,6 +76,7 @@ def summarise(controller: str, overrides: dict[str, Any], ms: list[dict[str, Any
         return np.array([m[key] for m in ms if m.get(key) is not None], float)
 
     ratios = [m["length_ratio"] for m in ms if m.get("length_ratio")]
+    trocar = vals("trocar_error_max")  # while the body is inside (none: it never was)
     return {
         "label": run_label(controller, overrides),
         "controller": controller,
@@ -91,7 +92,7 @@ def summarise(controller: str, overrides: dict[str, Any], ms: list[dict[str, Any
         "limit_requests": float(vals("limit_requests").mean()),
         "tip_error_rms": float(np.mean([m["tip_error"]["rms"] for m in ms])),
         "tip_error_max": float(max(m["tip_error"]["max"] for m in ms)),
-        "trocar_error_max": float(vals("trocar_error_max").max()),
+        "trocar_error_max": float(trocar.max()) if trocar.size else None,
         "step_time_median_ms": float(np.median([m["step_time_ms"]["median"] for m in ms])),
         "retraction_success": int(sum(bool(m["retraction"].get("success")) for m in ms)),
         "model_error_max": max(m["model_error"]["max"] for m in ms),
@@ -109,11 +110,16 @@ def table_rows(summary: list[dict[str, Any]]) -> list[tuple[str, ...]]:
         lr = s["length_ratio"]
         out.append((
             s["label"], f"{100 * s['collision_probability']:.1f}", f"{s['runs_with_collision']}/{s['trials']}",
-            "-" if s["min_clearance"] is None else f"{1e3 * s['min_clearance']:.1f}",
+            _mm(s["min_clearance"], 1),
             "-" if lr is None else f"{lr['mean']:.2f} [{lr['min']:.2f}, {lr['max']:.2f}]",
             f"{s['limit_requests']:.0f}", f"{1e3 * s['tip_error_rms']:.2f}/{1e3 * s['tip_error_max']:.2f}",
-            f"{1e3 * s['trocar_error_max']:.2f}", f"{s['step_time_median_ms']:.2f}"))
+            _mm(s["trocar_error_max"], 2), f"{s['step_time_median_ms']:.2f}"))
     return out
+
+
+def _mm(x: float | None, digits: int) -> str:
+    """A length in m as mm with ``digits`` decimals, "-" for None."""
+    return "-" if x is None else f"{1e3 * x:.{digits}f}"
 
 
 #: The column a comparison on a measured plant adds (its model error is 0 on the kinematic one).

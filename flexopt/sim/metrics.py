@@ -3,7 +3,10 @@
 Clearance is the smallest signed distance (m) between the body tube (the part inside the
 patient, rigid shaft included) and any organ; negative = penetration; a step is a collision step
 when it is negative. ``limit_requests`` counts the steps at which the controller's command would
-have broken a hard limit before the simulator clamped it.
+have broken a hard limit before the simulator clamped it. The trocar error counts only while the
+body is inside the patient (the tip's distance from the trocar along the manipulator > 0): once the
+body has left, nothing crosses the port (on a carrier arm the error is then the distance of the
+shaft's line from the port, which the port no longer constrains).
 """
 from __future__ import annotations
 
@@ -28,6 +31,34 @@ def _finite_mean(x: np.ndarray) -> float | None:
     return float(x.mean()) if x.size else None
 
 
+def inside(a: dict[str, np.ndarray]) -> np.ndarray:
+    """(T,) bool: the steps at which some of the soft body is inside the patient (the tip's signed
+    distance from the trocar along the manipulator, the last column of ``backbone_s``, > 0)."""
+    return a["backbone_s"][:, -1] > 0
+
+
+def distance_left(a: dict[str, np.ndarray]) -> np.ndarray:
+    """(T,) m: the tip's signed distance from the trocar along the manipulator (negative outside)."""
+    return a["backbone_s"][:, -1]
+
+
+def trocar_error_max(a: dict[str, np.ndarray], rows: np.ndarray) -> float | None:
+    """Largest trocar error (m) over the steps of ``rows`` at which the body is inside the patient;
+    None when it is outside at all of them."""
+    err = a["trocar_error"][rows & inside(a)]
+    return float(err.max()) if err.size else None
+
+
+#: How close to a length limit (m) a module counts as at it.
+LIMIT_TOLERANCE = 1e-6
+
+
+def at_length_limit(lengths: np.ndarray, rest: float, top: float) -> np.ndarray:
+    """(T,) bool: steps at which any module of ``lengths`` (T, M) m is within LIMIT_TOLERANCE of
+    its shortest (``rest``) or longest (``top``) length."""
+    return np.any((lengths <= rest + LIMIT_TOLERANCE) | (lengths >= top - LIMIT_TOLERANCE), axis=1)
+
+
 def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows: np.ndarray) -> dict[str, Any]:
     """The metrics over the steps selected by the boolean mask ``rows``."""
     steps = int(rows.sum())
@@ -36,7 +67,7 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
     clear = a["clearance"][rows]
     lengths = a["module_lengths"][rows]
     ratio = lengths[:, 1:] / lengths[:, :-1]
-    at_limit = np.any((lengths <= robot_rest + 1e-6) | (lengths >= robot_max - 1e-6), axis=1)
+    at_limit = at_length_limit(lengths, robot_rest, robot_max)
     tip_err = np.linalg.norm(a["tip"][rows] - a["tip_ref"][rows], axis=1)
     times = a["step_time"][rows] * 1e3
     hit = clear < 0
@@ -52,7 +83,7 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
                          if ratio.size else None),
         "length_out_of_range_steps": int(at_limit.sum()),
         "tip_error": {"max": float(tip_err.max()), "rms": float(np.sqrt(np.mean(tip_err ** 2)))},
-        "trocar_error_max": float(a["trocar_error"][rows].max()),
+        "trocar_error_max": trocar_error_max(a, rows),  # while the body is inside
         "step_time_ms": {"median": float(np.median(times)), "p99": float(np.percentile(times, 99))},
         "tip_scaled_steps": int(a["tip_scaled"][rows].sum()),
         "trocar_relaxed_steps": int(a["trocar_relaxed"][rows].sum()),
@@ -68,6 +99,32 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
         # the true body against the PCC body of the measured q (0 on the kinematic plant read exactly)
         "model_error": {"max": float(a["model_error"][rows].max()), "mean": float(a["model_error"][rows].mean())},
     }
+
+
+def _second_difference_max(x: np.ndarray) -> float | None:
+    """max over columns and steps k of |x[k+1] - 2 x[k] + x[k-1]| of x (T, M); None for T < 3."""
+    return float(np.abs(np.diff(x, 2, axis=0)).max()) if len(x) >= 3 else None
+
+
+def retraction_figures(a: dict[str, np.ndarray], rest: float, top: float, rows: np.ndarray) -> dict[str, Any]:
+    """How the retraction (the steps of ``rows``) went, from the arrays: its steps, the largest
+    trocar error while the body is inside (m, None when it never is), the steps at which the
+    controller relaxed the trocar, the steps (and their fraction) with a module within
+    LIMIT_TOLERANCE of a length limit, the largest second difference over the steps of the module
+    lengths (m) and of the bending angles (rad) (chattering; None under 3 steps), and the largest
+    tip direction error (rad) when the run records ``tip_direction_error``."""
+    steps = int(rows.sum())
+    at_limit = int(at_length_limit(a["module_lengths"][rows], rest, top).sum())
+    out = {"steps": steps, "trocar_error_max": trocar_error_max(a, rows),
+           "trocar_relaxed_steps": int(a["trocar_relaxed"][rows].sum()),
+           "length_limit_steps": at_limit, "length_limit_fraction": at_limit / steps if steps else None,
+           "max_length_second_difference": _second_difference_max(a["module_lengths"][rows]),
+           "max_bending_second_difference": _second_difference_max(a["bending"][rows])}
+    if "tip_direction_error" in a:  # a controller with a tip direction task records it
+        err = a["tip_direction_error"][rows]
+        err = err[np.isfinite(err)]
+        out["tip_direction_error_max"] = float(err.max()) if err.size else None
+    return out
 
 
 def arm_arrays(record: RunRecord) -> dict[str, np.ndarray]:
@@ -128,7 +185,10 @@ def run_metrics(record: RunRecord) -> dict[str, Any]:
     out["plant"] = record.problem.plant.to_dict()
     out["sensing"] = record.problem.sensing_settings().to_dict()
     out.update(figures(a, rest, top, np.ones(len(a["t"]), bool)))
-    out["retraction"] = record.retraction or {"done": False, "success": False, "min_clearance": None}
+    out["retraction"] = dict(record.retraction or {"done": False, "success": False, "min_clearance": None})
+    retract = [i for i, segment in enumerate(record.problem.tip_path) if segment.kind == "retract"]
+    if retract and np.any(a["phase"] == retract[0]):  # the last segment, once it has begun
+        out["retraction"].update(retraction_figures(a, rest, top, a["phase"] == retract[0]))
     out["phases"] = {name: figures(a, rest, top, a["phase"] == i) for i, name in enumerate(record.phase_names)}
     arm = arm_figures(record)
     if arm is not None:
