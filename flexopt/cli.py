@@ -292,7 +292,7 @@ def _controllers(text: str) -> list[str]:
 def _cmd_montecarlo(args: argparse.Namespace) -> None:
     from . import outputs
     from .robot import available_models, load_spec
-    from .sim.montecarlo import format_summary, montecarlo, write_montecarlo
+    from .sim.montecarlo import check_retract_speed, format_retraction, format_summary, montecarlo, write_montecarlo
 
     robots = [r.strip() for r in args.robots.split(",") if r.strip()] if args.robots else available_models()
     for r in robots:
@@ -300,11 +300,18 @@ def _cmd_montecarlo(args: argparse.Namespace) -> None:
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
     controllers = _controllers(args.controllers)
+    retract = args.retract_speed if args.retract else None
+    check_retract_speed(retract)  # before the output folder is cleared
     out = outputs.prepare(Path(args.out or "runs/montecarlo"), "montecarlo", args.force)
-    result = montecarlo(robots, controllers, args.trials, args.jobs, scheduler=args.scheduler, family=args.family)
+    result = montecarlo(robots, controllers, args.trials, args.jobs, scheduler=args.scheduler, family=args.family,
+                        retract=retract)
     write_montecarlo(result, out)
-    print(f"{args.trials} random {args.family} scenes per robot, {result['seconds']:.0f} s")
+    ending = "" if retract is None else f", each ending with a retraction at {retract:g} m/s"
+    print(f"{args.trials} random {args.family} scenes per robot{ending}, {result['seconds']:.0f} s")
     print(format_summary(result))
+    if retract is not None:
+        print(f"\nretraction at {retract:g} m/s:")
+        print(format_retraction(result))
     print(f"written {out}/montecarlo.json, {out}/montecarlo.md")
 
 
@@ -448,6 +455,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--family", default="corner", choices=("corner", "corridor"),
                    help="the scene family: corner (an organ on each side of a corner) or corridor "
                         "(a narrow corridor around an organ ahead: flexopt.sim.scenegen.corridor_scene)")
+    p.add_argument("--retract", action="store_true",
+                   help="end every scene with the automatic retraction and report its done and success "
+                        "rates (95 %% Wilson intervals), trocar relaxations and trocar error")
+    p.add_argument("--retract-speed", type=float, default=0.02, metavar="M_PER_S",
+                   help="the retraction's speed with --retract, m/s")
     p.add_argument("--robots", help="comma-separated model names (default: every shipped model)")
     p.add_argument("--controllers", default="qp,pinv,closest,ik", help="comma-separated controllers")
     p.add_argument("--jobs", type=int, default=-1, help="parallel processes (joblib; -1 = all cores)")

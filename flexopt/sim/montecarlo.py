@@ -5,7 +5,9 @@ machine, or the workers of a Dask cluster (``scheduler``: an address such as tcp
 "local" for a LocalCluster here). A task depends only on (robot, seed, controller), so every
 backend gives the same runs in the same order.
 Results carry 95 % confidence intervals: Wilson's for the probability that a run collides,
-Student's t for the means.
+Student's t for the means. With ``retract`` (a speed, m/s) every scene ends with the automatic
+retraction, and the summary adds its ``done`` and ``success`` rates (Wilson intervals), the runs
+and steps with the trocar relaxed and the largest trocar error while the body is inside.
 """
 from __future__ import annotations
 
@@ -29,13 +31,21 @@ from .simulator import simulate
 CONNECT_TIMEOUT = 30
 
 
-def _trial(robot: str, seed: int, controller: str, family: str = "corner") -> dict[str, Any]:
-    problem = FAMILIES[family](load_spec(robot), seed)
+#: What a run with a retraction keeps of its metrics.json ``retraction`` (flexopt.sim.metrics).
+RETRACTION_KEYS = ("done", "success", "steps", "trocar_relaxed_steps", "trocar_error_max", "length_limit_fraction",
+                   "max_length_second_difference", "max_bending_second_difference")
+
+
+def _trial(robot: str, seed: int, controller: str, family: str = "corner",
+           retract: float | None = None) -> dict[str, Any]:
+    problem = FAMILIES[family](load_spec(robot), seed, retract=retract)
     m = run_metrics(simulate(problem, controller))
     keep = ("collision_steps", "collision_fraction", "min_clearance", "limit_requests", "steps")
     out = {k: m[k] for k in keep}
     out.update(robot=robot, seed=seed, controller=controller, family=family, tip_error_max=m["tip_error"]["max"],
                length_ratio_min=m["length_ratio"]["min"], length_ratio_max=m["length_ratio"]["max"])
+    if retract is not None:
+        out["retraction"] = {k: m["retraction"].get(k) for k in RETRACTION_KEYS}
     return out
 
 
@@ -61,14 +71,38 @@ def mean_ci(values: Sequence[float]) -> dict[str, float]:
     return {"mean": mean, "low": mean - half, "high": mean + half}
 
 
-def _local(tasks: list[tuple[str, int, str, str]], jobs: int) -> Iterator[tuple[int, dict[str, Any]]]:
+def check_retract_speed(speed: float | None) -> None:
+    """Refuse a retraction speed (m/s) that is not > 0 (None: no retraction) in one line."""
+    if speed is not None and not speed > 0:
+        raise ConfigError(f"--retract-speed must be > 0 m/s, got {speed}")
+
+
+def retraction_summary(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The retractions of ``runs`` (their ``retraction`` entries): how many ended with the body
+    out (``done``) and without collision (``success``), each as a rate with its 95 % Wilson
+    interval; the runs and the steps in all with the trocar relaxed; the largest trocar error
+    while the body was inside (m, None when it never was)."""
+    rs = [x["retraction"] for x in runs]
+    n = len(rs)
+    out: dict[str, Any] = {}
+    for key in ("done", "success"):
+        k = sum(bool(r[key]) for r in rs)
+        out.update({key: k, f"{key}_rate": k / n if n else None, f"{key}_ci": wilson(k, n)})
+    errors = [r["trocar_error_max"] for r in rs if r["trocar_error_max"] is not None]
+    out.update(trocar_relaxed_runs=sum((r["trocar_relaxed_steps"] or 0) > 0 for r in rs),
+               trocar_relaxed_steps=sum(r["trocar_relaxed_steps"] or 0 for r in rs),
+               trocar_error_max=max(errors) if errors else None)
+    return out
+
+
+def _local(tasks: list[tuple], jobs: int) -> Iterator[tuple[int, dict[str, Any]]]:
     """(task index, result) of every task, run by joblib processes on this machine."""
     from joblib import Parallel, delayed
 
     yield from enumerate(Parallel(n_jobs=jobs, return_as="generator")(delayed(_trial)(*t) for t in tasks))
 
 
-def _cluster(tasks: list[tuple[str, int, str, str]], scheduler: str, jobs: int
+def _cluster(tasks: list[tuple], scheduler: str, jobs: int
              ) -> Iterator[tuple[int, dict[str, Any]]]:
     """(task index, result) of every task, as the workers of the Dask cluster at ``scheduler``
     finish them ("local": a LocalCluster of ``jobs`` one-thread worker processes here)."""
@@ -98,15 +132,19 @@ def _cluster(tasks: list[tuple[str, int, str, str]], scheduler: str, jobs: int
 
 
 def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, jobs: int = -1,
-               progress: bool = True, scheduler: str | None = None, family: str = "corner") -> dict[str, Any]:
+               progress: bool = True, scheduler: str | None = None, family: str = "corner",
+               retract: float | None = None) -> dict[str, Any]:
     """``trials`` seeded random scenes of ``family`` (scenegen.FAMILIES: "corner", "corridor")
     per robot (seeds 0 .. trials - 1), every controller on each; returns the runs and a summary
     per (robot, controller). ``scheduler``: run them on a Dask cluster (an address, or "local"
     for a LocalCluster of ``jobs`` workers) instead of ``jobs`` joblib processes; the result is
-    the same (``seconds`` aside)."""
+    the same (``seconds`` aside). ``retract`` (m/s): every scene ends with the automatic
+    retraction at that speed; the runs and the summary rows then carry ``retraction``
+    (RETRACTION_KEYS, :func:`retraction_summary`) and the result ``retract_speed``."""
     if family not in FAMILIES:
         raise ConfigError(f"--family: unknown scene family {family!r}; choose one of {', '.join(FAMILIES)}")
-    tasks = [(r, s, c, family) for r in robots for s in range(trials) for c in controllers]
+    check_retract_speed(retract)
+    tasks = [(r, s, c, family, retract) for r in robots for s in range(trials) for c in controllers]
     start = time.perf_counter()
     results: list[dict[str, Any] | None] = [None] * len(tasks)
     source = _local(tasks, jobs) if scheduler is None else _cluster(tasks, scheduler, jobs)
@@ -132,8 +170,13 @@ def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, j
                 "min_clearance": mean_ci([x["min_clearance"] for x in rs]),
                 "limit_requests": mean_ci([x["limit_requests"] for x in rs]),
             })
-    return {"robots": list(robots), "controllers": list(controllers), "trials": trials, "family": family,
-            "scheduler": scheduler, "seconds": time.perf_counter() - start, "summary": summary, "runs": runs}
+            if retract is not None:
+                summary[-1]["retraction"] = retraction_summary(rs)
+    result = {"robots": list(robots), "controllers": list(controllers), "trials": trials, "family": family,
+              "scheduler": scheduler, "seconds": time.perf_counter() - start, "summary": summary, "runs": runs}
+    if retract is not None:
+        result["retract_speed"] = retract
+    return result
 
 
 def _num(value: float, digits: int) -> str:
@@ -142,27 +185,53 @@ def _num(value: float, digits: int) -> str:
     return text[1:] if text.startswith("-") and float(text) == 0 else text
 
 
+def _rate(k: int, n: int, ci: Sequence[float]) -> str:
+    """"k/n = p % [low, high]" (the 95 % interval, in %)."""
+    lo, hi = ci
+    return f"{k}/{n} = {_num(100 * k / n if n else float('nan'), 1)} % [{_num(100 * lo, 1)}, {_num(100 * hi, 1)}]"
+
+
+def _table(rows: list[tuple[str, ...]], markdown: bool) -> str:
+    """Rows (the first the header) as Markdown or as plain text in aligned columns."""
+    if markdown:
+        lines = ["| " + " | ".join(r) + " |" for r in rows]
+        lines.insert(1, "|" + "|".join("---" for _ in rows[0]) + "|")
+        return "\n".join(lines)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows)
+
+
 def format_summary(result: dict[str, Any], markdown: bool = False) -> str:
     """The Monte Carlo table: collision probability with its 95 % interval, means with theirs."""
     head = ("robot", "controller", "runs colliding [95 % CI]", "collision % of steps",
             "min clearance [mm]", "limit requests")
     rows = [head]
     for s in result["summary"]:
-        lo, hi = s["collision_probability_ci"]
         cf, mc, lr = s["collision_fraction"], s["min_clearance"], s["limit_requests"]
         hits = round(s["collision_probability"] * s["trials"])
-        rows.append((s["robot"], s["controller"],
-                     f"{hits}/{s['trials']} = {_num(100 * s['collision_probability'], 1)} % "
-                     f"[{_num(100 * lo, 1)}, {_num(100 * hi, 1)}]",
+        rows.append((s["robot"], s["controller"], _rate(hits, s["trials"], s["collision_probability_ci"]),
                      f"{_num(100 * cf['mean'], 2)} [{_num(100 * cf['low'], 2)}, {_num(100 * cf['high'], 2)}]",
                      f"{_num(1e3 * mc['mean'], 1)} [{_num(1e3 * mc['low'], 1)}, {_num(1e3 * mc['high'], 1)}]",
                      f"{_num(lr['mean'], 0)} [{_num(lr['low'], 0)}, {_num(lr['high'], 0)}]"))
-    if markdown:
-        lines = ["| " + " | ".join(r) + " |" for r in rows]
-        lines.insert(1, "|" + "|".join("---" for _ in head) + "|")
-        return "\n".join(lines)
-    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
-    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows)
+    return _table(rows, markdown)
+
+
+def format_retraction(result: dict[str, Any], markdown: bool = False) -> str:
+    """The retraction table of a Monte Carlo with ``retract``: runs done (the body out) and
+    successful (out without collision) with their 95 % Wilson intervals, the runs (and steps in
+    all) with the trocar relaxed, the largest trocar error while inside; "" without a retraction."""
+    if "retract_speed" not in result:
+        return ""
+    rows = [("robot", "controller", "retraction done [95 % CI]", "success [95 % CI]",
+             "trocar relaxed: runs (steps)", "trocar error max inside [mm]")]
+    for s in result["summary"]:
+        rt, n = s["retraction"], s["trials"]
+        worst = rt["trocar_error_max"]
+        rows.append((s["robot"], s["controller"], _rate(rt["done"], n, rt["done_ci"]),
+                     _rate(rt["success"], n, rt["success_ci"]),
+                     f"{rt['trocar_relaxed_runs']}/{n} ({rt['trocar_relaxed_steps']})",
+                     "-" if worst is None else _num(1e3 * worst, 2)))
+    return _table(rows, markdown)
 
 
 def write_montecarlo(result: dict[str, Any], out_dir: str | Path) -> None:
@@ -170,7 +239,9 @@ def write_montecarlo(result: dict[str, Any], out_dir: str | Path) -> None:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "montecarlo.json").write_text(json.dumps(result, indent=2))
+    retraction = format_retraction(result, markdown=True)
     (out / "montecarlo.md").write_text(
         f"# Monte Carlo: {result['trials']} random {result.get('family', 'corner')} scenes per robot, "
         f"{result['seconds']:.0f} s\n\n"
-        + format_summary(result, markdown=True) + "\n")
+        + format_summary(result, markdown=True) + "\n"
+        + (f"\nRetraction at {result['retract_speed']:g} m/s:\n\n{retraction}\n" if retraction else ""))

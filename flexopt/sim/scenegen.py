@@ -6,7 +6,8 @@ little in, explores, then sideways and deep, with an organ on the inside of the 
 its outside, so that a body cutting the corner meets the inner one. The corridor is kept wide
 enough for the tip: every point of the surgeon's path stays at least one body radius plus a
 random margin from every organ, and no organ comes near the trocar; the whole tip path, the random
-motions included, keeps at least PATH_MARGIN body radii of clearance (sampled densely).
+motions included, keeps at least PATH_MARGIN body radii of clearance (sampled densely). With
+``retract`` (a speed, m/s) a scene of either family ends with the automatic retraction.
 """
 from __future__ import annotations
 
@@ -25,13 +26,15 @@ from .surgeon import tip_trace
 PATH_MARGIN = 0.25
 
 
-def random_scene(spec: RobotSpec, seed: int, dt: float = 0.01, random_motions: int = 3) -> Problem:
+def random_scene(spec: RobotSpec, seed: int, dt: float = 0.01, random_motions: int = 3,
+                 retract: float | None = None) -> Problem:
     """A random corner scene for the robot ``spec`` (seeded: the same seed gives the same scene).
 
     Sizes scale with the robot: r its radius, L the nominal body length M L0 (1 + e). The final
     tip depth is 0.75 to 1.1 L, the corner at 0.3 to 0.45 of it, the lateral offset 1.5 to 3 r in
     a random direction, the corridor 2 r plus 0.6 to 1.6 r wide; ``random_motions`` seeded random
-    tip motions of radius r / 2 end the path (0 for none).
+    tip motions of radius r / 2 end the path (0 for none); with ``retract`` (m/s), then the
+    automatic retraction at that speed (the layout drawn is the same).
     """
     rng = np.random.default_rng(seed)
     r = spec.radius
@@ -65,7 +68,7 @@ def random_scene(spec: RobotSpec, seed: int, dt: float = 0.01, random_motions: i
         if _path_is_clear(path, clearance, PATH_MARGIN * r, source=f"scene {seed}") and not any(
                 o.contains(np.zeros(3), margin=3 * r) for o in organs):
             return Problem(name=f"random-{spec.name}-{seed}", robot=spec, dt=dt, obstacles=tuple(organs),
-                           tip_path=tuple(path), source=f"random scene {seed}",
+                           tip_path=_ending(path, retract), source=f"random scene {seed}",
                            description="seeded random corner scene (flexopt.sim.scenegen)")
     raise ConfigError(f"random scene {seed}: no clear layout found for robot {spec.name}")
 
@@ -85,7 +88,7 @@ def _path_is_clear(path: list[Segment], clearance: ClearanceModel, margin: float
 CORRIDOR_MARGINS = (0.006, 0.012)
 
 
-def corridor_scene(spec: RobotSpec, seed: int, dt: float = 0.01) -> Problem:
+def corridor_scene(spec: RobotSpec, seed: int, dt: float = 0.01, retract: float | None = None) -> Problem:
     """A random narrow-corridor scene for the robot ``spec`` (seeded), the class of reference
     notes §12: the tip goes in along the axis, sideways over an organ that lies straight ahead,
     then deep along the corridor between that organ (on the inside of the bend) and a second one
@@ -96,7 +99,8 @@ def corridor_scene(spec: RobotSpec, seed: int, dt: float = 0.01) -> Problem:
 
     Sizes scale with the robot (r its radius, L its nominal body length M L0 (1 + e)): the
     sideways move at depth 0.25 to 0.35 L, the deep end 0.3 to 0.45 L below it, the organ ahead
-    0.5 to 1 r wide (semi-axis) about the axis, all in a random direction about the axis."""
+    0.5 to 1 r wide (semi-axis) about the axis, all in a random direction about the axis. With
+    ``retract`` (m/s) the path ends with the automatic retraction at that speed."""
     rng = np.random.default_rng(seed)
     r = spec.radius
     body = spec.modules * spec.rest_length * (1 + spec.nominal_elongation)
@@ -128,9 +132,15 @@ def corridor_scene(spec: RobotSpec, seed: int, dt: float = 0.01) -> Problem:
         if _path_is_clear(path, clearance, min(m_ahead, m_outside) - 0.001, source=f"corridor {seed}") and not any(
                 o.contains(np.zeros(3), margin=3 * r) for o in organs):
             return Problem(name=f"corridor-{spec.name}-{seed}", robot=spec, dt=dt, obstacles=organs,
-                           tip_path=tuple(path), source=f"corridor scene {seed}",
+                           tip_path=_ending(path, retract), source=f"corridor scene {seed}",
                            description="seeded random narrow-corridor scene (flexopt.sim.scenegen)")
     raise ConfigError(f"corridor scene {seed}: no clear layout found for robot {spec.name}")
+
+
+def _ending(path: list[Segment], retract: float | None) -> tuple[Segment, ...]:
+    """The checked tip path, then the automatic retraction at ``retract`` m/s (None: none; its
+    path is the learned one, known only during the run, so the check above cannot see it)."""
+    return tuple(path) if retract is None else (*path, Segment("retract", None, speed=float(retract)))
 
 
 def _point(p: np.ndarray) -> tuple[float, float, float]:
