@@ -17,7 +17,7 @@ from .errors import ConfigError
 #: What ``flexopt run`` (and ``flexopt plot`` into a run folder) writes: data, checkpoint, figures
 #: (flexopt.viz.plot's names).
 RUN = ("trajectory.npz", "metrics.json", "checkpoint.npz", "checkpoint.rows", "scene.png", "clearance.png",
-       "length_ratio.png", "retraction.png", "view.html", "animation.gif")
+       "length_ratio.png", "retraction.png", "retraction_port.png", "view.html", "animation.gif")
 #: What ``flexopt compare`` writes; ``runs/`` holds one run folder per row (RUN files).
 COMPARE = ("comparison.json", "comparison.md", "compare_scene.png", "compare_clearance.png",
            "compare_length_ratio.png", "runs")

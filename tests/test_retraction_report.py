@@ -15,6 +15,11 @@ from flexopt.sim import problem_from_dict, simulate
 from flexopt.sim.metrics import figures, retraction_figures, run_metrics, write_run
 from flexopt.sim.montecarlo import format_retraction, format_summary, montecarlo, wilson
 from flexopt.sim.scenegen import corridor_scene, random_scene
+from flexopt.outputs import RUN
+from flexopt.viz import load_run, plot_run
+from flexopt.viz.plot import PORT, RETRACTION
+from flexopt.viz.retraction import PORT_SIZE, port_figure, retraction_figure, tip_tangents
+from flexopt.viz.scene import SCENE_SIZE
 
 from scenes import short_scene
 
@@ -145,3 +150,31 @@ def test_montecarlo_refuses_a_speed_not_above_zero(tmp_path):
     assert main(["montecarlo", "--retract", "--retract-speed", "0", "--trials", "1", "--robots", "stiff-flop-2",
                  "--out", str(tmp_path / "mc")]) == 2
     assert not (tmp_path / "mc").exists()
+
+
+def test_tip_tangents_are_the_last_segments_direction():
+    backbone = np.array([[[0, 0, 0], [0, 0, 1.0], [0, 0, 3.0]], [[0, 0, 0], [1.0, 0, 0], [1.0, 2.0, 0]]])
+    np.testing.assert_allclose(tip_tangents(backbone), [[0, 0, 1.0], [0, 1.0, 0]])
+
+
+def test_retraction_figures_show_the_port_and_the_tip_direction(tiny_run, tmp_path):
+    from test_viz import assert_picture
+
+    _, out = tiny_run
+    written = {p.name for p in plot_run(out, tmp_path, html=False)}
+    assert {RETRACTION, PORT} <= written and PORT in RUN
+    assert_picture(tmp_path / RETRACTION, SCENE_SIZE)
+    assert_picture(tmp_path / PORT, PORT_SIZE)
+    run = load_run(out)
+    rows = np.flatnonzero(run.arrays["phase"] == run.retract_phase)
+    fig = retraction_figure(run)
+    ax = fig.axes[0]
+    assert any(h.get_label().startswith("tip direction") for h in fig.legends[0].legend_handles)
+    assert len(ax.collections) > 0  # the quiver among them
+    top, bottom = port_figure(run).axes
+    error = top.lines[0].get_ydata()
+    inside = run.arrays["backbone_s"][rows, -1] > 0
+    assert np.isnan(error[~inside]).all() and np.isfinite(error[inside]).all()
+    np.testing.assert_allclose(error[inside], 1e3 * run.arrays["trocar_error"][rows][inside])
+    np.testing.assert_allclose(bottom.lines[0].get_ydata(), 1e3 * run.arrays["backbone_s"][rows, -1])
+    assert not inside[-1]  # the run ended with the body out: the last error is not drawn

@@ -12,10 +12,11 @@ from .run import load_run
 from .scene import scene_figure
 from .series import clearance_figure, lengths_figure
 from .history import history_figure
-from .retraction import retraction_figure
+from .retraction import port_figure, retraction_figure
 from .shape import learned_shape
 
 SCENE, CLEARANCE, LENGTHS, RETRACTION = "scene.png", "clearance.png", "length_ratio.png", "retraction.png"
+PORT = "retraction_port.png"
 HISTORY = "mixture_history.png"
 ANIMATION, VIDEO, VIEW = "animation.gif", "animation.mp4", "view.html"
 
@@ -24,7 +25,8 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, *, html: bo
              animate: bool = False, spec: RobotSpec | None = None,
              settings: ControllerSettings | Mapping[str, Any] | None = None) -> list[Path]:
     """Write the figures of the run in ``run_dir`` into ``out_dir`` (default: the run folder):
-    scene.png, clearance.png, length_ratio.png, retraction.png (runs with a retract phase),
+    scene.png, clearance.png, length_ratio.png, retraction.png and retraction_port.png (runs with
+    a retract phase),
     mixture_history.png (runs that recorded it),
     view.html (``html``), animation.gif and animation.mp4 (``animate``; without an MP4 encoder a
     one-line note on stderr says why there is no MP4). Returns the written paths."""
@@ -36,6 +38,7 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, *, html: bo
                save_png(lengths_figure(run), out / LENGTHS)]
     if run.retract_phase is not None:
         written.append(save_png(retraction_figure(run, shape), out / RETRACTION))
+        written.append(save_png(port_figure(run), out / PORT))
     if run.mixture_history:
         written.append(save_png(history_figure(run), out / HISTORY))
     if html:

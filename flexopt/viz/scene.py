@@ -70,6 +70,21 @@ class SceneAxes:
         self.ax.plot(r * np.cos(phi), r * np.sin(phi), 0 * phi, color=TROCAR_COLOUR, lw=2.5)
         self.handles.append(Line2D([], [], color=TROCAR_COLOUR, lw=2.5, label="trocar port"))
 
+    def port_axis(self, depth: float, outside: float) -> None:
+        """The trocar point (the origin) and the port's axis (z, into the patient) from ``outside``
+        m outside the patient to ``depth`` m inside."""
+        self.ax.plot([0.0, 0.0], [0.0, 0.0], [-outside * MM, depth * MM], color=TROCAR_COLOUR, lw=1, ls="-.")
+        self.ax.scatter([0.0], [0.0], [0.0], color=TROCAR_COLOUR, marker="x", s=60, depthshade=False, zorder=6)
+        self.handles.append(Line2D([], [], color=TROCAR_COLOUR, lw=1, ls="-.", marker="x",
+                                   label="trocar point, port axis (z)"))
+
+    def arrows(self, points: np.ndarray, directions: np.ndarray, length: float, colour, label: str) -> None:
+        """Arrows of ``length`` m from ``points`` (N, 3) m along the unit ``directions`` (N, 3)."""
+        p, d = points * MM, directions * (length * MM)
+        self.ax.quiver(*p.T, *d.T, color=colour, lw=1.1, arrow_length_ratio=0.25)
+        self.handles.append(Line2D([], [], color=colour, lw=1.2, marker=">", ms=5, label=label))
+        self.include(*(p + d).T)
+
     def body(self, backbone: np.ndarray, s: np.ndarray, radius: float, colour, label: str | None = None,
              alpha: float = 0.4) -> None:
         """The tube around the backbone (S, 3) m, from OUTSIDE_RADII radii outside the port to the tip."""
