@@ -2,7 +2,8 @@
 
 Trials run as independent tasks (one scene x one controller each): joblib processes on this
 machine, or the workers of a Dask cluster (``scheduler``: an address such as tcp://host:8786, or
-"local" for a LocalCluster here). A task depends only on (robot, seed, controller), so every
+"local" for a LocalCluster here). A task depends only on (robot, seed, controller, scene family,
+retraction speed), so every
 backend gives the same runs in the same order.
 Results carry 95 % confidence intervals: Wilson's for the probability that a run collides,
 Student's t for the means. With ``retract`` (a speed, m/s) every scene ends with the automatic
@@ -33,7 +34,8 @@ CONNECT_TIMEOUT = 30
 
 #: What a run with a retraction keeps of its metrics.json ``retraction`` (flexopt.sim.metrics).
 RETRACTION_KEYS = ("done", "success", "steps", "trocar_relaxed_steps", "trocar_error_max", "length_limit_fraction",
-                   "max_length_second_difference", "max_bending_second_difference")
+                   "max_length_second_difference", "max_bending_second_difference",
+                   "tip_direction_error_max")  # None when the run does not record it
 
 
 def _trial(robot: str, seed: int, controller: str, family: str = "corner",
