@@ -133,32 +133,54 @@ def _check_envelope(problem: Any, variants: Sequence[dict[str, Any]], trials: in
         check_tip_path(problem.with_seed_offset(trial))
 
 
-def _summary(metrics: dict[str, Any]) -> str:
-    def mm(x):
-        return "-" if x is None else f"{1e3 * x:.1f} mm"
+def _mm(x: float | None, digits: int = 1) -> str:
+    """A length in m as "12.3 mm", "-" for None."""
+    return "-" if x is None else f"{1e3 * x:.{digits}f} mm"
 
+
+def _rad(x: float | None) -> str:
+    """An angle in rad, "-" for None."""
+    return "-" if x is None else f"{x:.4f} rad"
+
+
+def _summary(metrics: dict[str, Any]) -> str:
     lr = metrics.get("length_ratio") or {}
     rt = metrics["retraction"]
     lines = [
         f"{metrics['problem']} with {metrics['controller']}: {metrics['steps']} steps",
         f"  collisions        {metrics['collision_steps']} steps ({100 * metrics['collision_fraction']:.1f} %)",
-        f"  clearance         min {mm(metrics['min_clearance'])}, mean {mm(metrics['mean_clearance'])}",
+        f"  clearance         min {_mm(metrics['min_clearance'])}, mean {_mm(metrics['mean_clearance'])}",
         f"  length ratio      mean {lr.get('mean', float('nan')):.2f}, range [{lr.get('min', float('nan')):.2f}, "
         f"{lr.get('max', float('nan')):.2f}]; steps at a length limit {metrics['length_out_of_range_steps']}",
         f"  limit requests    {metrics['limit_requests']}",
         f"  tip error         rms {1e3 * metrics['tip_error']['rms']:.3f} mm, max {1e3 * metrics['tip_error']['max']:.3f} mm",
-        f"  trocar error max  {1e3 * metrics['trocar_error_max']:.3f} mm",
+        f"  trocar error max  {_mm(metrics['trocar_error_max'], 3)} while inside",
         f"  step time         median {metrics['step_time_ms']['median']:.2f} ms, p99 {metrics['step_time_ms']['p99']:.2f} ms",
         f"  fallbacks         tip scaled {metrics['tip_scaled_steps']}, trocar relaxed {metrics['trocar_relaxed_steps']}, "
         f"tube slack {metrics['tube_slack_steps']} steps",
     ]
     model = metrics["model_error"]
     if model["max"] > 0:  # a rod plant, or measured with noise: the controller's model is off
-        lines.append(f"  model error       mean {mm(model['mean'])}, max {mm(model['max'])} "
+        lines.append(f"  model error       mean {_mm(model['mean'])}, max {_mm(model['max'])} "
                      f"({metrics['plant']['type']} plant, {metrics['sensing']['type']} sensing)")
     if "retract" in " ".join(metrics["phases"]):
-        lines.append(f"  retraction        done {rt['done']}, success {rt['success']}, min clearance {mm(rt['min_clearance'])}")
+        lines.append(f"  retraction        done {rt['done']}, success {rt['success']}, min clearance {_mm(rt['min_clearance'])}")
+        if "steps" in rt:  # the retraction has begun (flexopt.sim.metrics.retraction_figures)
+            lines.extend(_retraction_lines(rt))
     return "\n".join(lines)
+
+
+def _retraction_lines(rt: dict[str, Any]) -> list[str]:
+    """The summary's retraction figures after its first line: trocar, length limits, chattering."""
+    fraction = rt["length_limit_fraction"]
+    at_limit = f"{rt['length_limit_steps']} steps" + ("" if fraction is None else f" ({100 * fraction:.1f} %)")
+    lines = [f"                    {rt['steps']} steps, trocar relaxed {rt['trocar_relaxed_steps']} steps, trocar error "
+             f"max {_mm(rt['trocar_error_max'], 3)} while inside, a module at a length limit {at_limit}",
+             f"                    largest second difference: module lengths {_mm(rt['max_length_second_difference'], 3)}, "
+             f"bending {_rad(rt['max_bending_second_difference'])}"]
+    if "tip_direction_error_max" in rt:
+        lines[-1] += f"; tip direction error max {_rad(rt['tip_direction_error_max'])}"
+    return lines
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -270,7 +292,7 @@ def _controllers(text: str) -> list[str]:
 def _cmd_montecarlo(args: argparse.Namespace) -> None:
     from . import outputs
     from .robot import available_models, load_spec
-    from .sim.montecarlo import format_summary, montecarlo, write_montecarlo
+    from .sim.montecarlo import check_retract_speed, format_retraction, format_summary, montecarlo, write_montecarlo
 
     robots = [r.strip() for r in args.robots.split(",") if r.strip()] if args.robots else available_models()
     for r in robots:
@@ -278,11 +300,18 @@ def _cmd_montecarlo(args: argparse.Namespace) -> None:
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
     controllers = _controllers(args.controllers)
+    retract = args.retract_speed if args.retract else None
+    check_retract_speed(retract)  # before the output folder is cleared
     out = outputs.prepare(Path(args.out or "runs/montecarlo"), "montecarlo", args.force)
-    result = montecarlo(robots, controllers, args.trials, args.jobs, scheduler=args.scheduler, family=args.family)
+    result = montecarlo(robots, controllers, args.trials, args.jobs, scheduler=args.scheduler, family=args.family,
+                        retract=retract)
     write_montecarlo(result, out)
-    print(f"{args.trials} random {args.family} scenes per robot, {result['seconds']:.0f} s")
+    ending = "" if retract is None else f", each ending with a retraction at {retract:g} m/s"
+    print(f"{args.trials} random {args.family} scenes per robot{ending}, {result['seconds']:.0f} s")
     print(format_summary(result))
+    if retract is not None:
+        print(f"\nretraction at {retract:g} m/s:")
+        print(format_retraction(result))
     print(f"written {out}/montecarlo.json, {out}/montecarlo.md")
 
 
@@ -426,6 +455,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--family", default="corner", choices=("corner", "corridor"),
                    help="the scene family: corner (an organ on each side of a corner) or corridor "
                         "(a narrow corridor around an organ ahead: flexopt.sim.scenegen.corridor_scene)")
+    p.add_argument("--retract", action="store_true",
+                   help="end every scene with the automatic retraction and report its done and success "
+                        "rates (95 %% Wilson intervals), trocar relaxations and trocar error")
+    p.add_argument("--retract-speed", type=float, default=0.02, metavar="M_PER_S",
+                   help="the retraction's speed with --retract, m/s")
     p.add_argument("--robots", help="comma-separated model names (default: every shipped model)")
     p.add_argument("--controllers", default="qp,pinv,closest,ik", help="comma-separated controllers")
     p.add_argument("--jobs", type=int, default=-1, help="parallel processes (joblib; -1 = all cores)")
