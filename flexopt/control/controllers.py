@@ -49,6 +49,8 @@ class QPController(Controller):
     def __init__(self, robot: Robot, settings: ControllerSettings | None = None, limits=()):
         super().__init__(robot, settings)
         check_solver(self.settings.solver)
+        if self.settings.backup_solver is not None:
+            check_solver(self.settings.backup_solver)
         self.limits: list = []
         for limit in limits:
             self.add_limit(limit)
@@ -194,7 +196,7 @@ class QPController(Controller):
             problem = self._build(numbers, user, points, attempt, turn)
             if timer:
                 timer.lap("qp_build")
-            x = solve_qp(problem, self.settings.solver)
+            x = self._solve(problem)
             if timer:
                 timer.lap("qp_solve")
             if x is None:
@@ -206,7 +208,7 @@ class QPController(Controller):
             alpha = float(np.clip(x[problem.alpha_index], 0.0, 1.0))
             inside = alpha * (1 - 1e-6)
             stage2 = self._build(numbers, user, points, Attempt(attempt.status, attempt.relax), turn, inside)
-            x2 = solve_qp(stage2, self.settings.solver)
+            x2 = self._solve(stage2)
             if x2 is not None:
                 return self._result(q, v, dt, x2, stage2, numbers, attempt, points, turn, inside)
             return self._result(q, v, dt, x, problem, numbers, attempt, points, turn, alpha)
@@ -215,6 +217,14 @@ class QPController(Controller):
         jac = numbers.kinematics.tip_jacobian
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="solver_failed",
                           tip_scale=0.0, scaled=True, targets=numbers.targets)
+
+    def _solve(self, problem: QPProblem) -> np.ndarray | None:
+        """The solver's answer, or the backup solver's when it has none (settings.backup_solver)."""
+        s = self.settings
+        x = solve_qp(problem, s.solver)
+        if x is None and s.backup_solver is not None and s.backup_solver != s.solver:
+            x = solve_qp(problem, s.backup_solver)
+        return x
 
     def _result(self, q, v, dt, x, problem: QPProblem, numbers: StepNumbers, attempt: Attempt,
                 points: dict[str, PointRows], turn: TipTurn | None, alpha: float = 1.0) -> StepResult:

@@ -75,6 +75,11 @@ class ControllerSettings:
             orientation, rad/s.
         polygon_sides: sides of the inscribed polygons that linearise the bending and tilt limits.
         solver: qpsolvers backend ("daqp" default; "osqp", "quadprog", "piqp", "clarabel", ...).
+        backup_solver: backend asked when ``solver`` reports no solution, before the step falls
+            back to relaxing anything ("quadprog" default, a dual active-set method; None: none).
+            An active-set solver can report a degenerate feasible problem infeasible (several
+            rows through one vertex: a limit at its bound where the trocar's rows hold too); the
+            fallback order is for problems that are infeasible, not for a backend's failure.
     Evaluation (``qp`` and ``pinv``):
         compiled: run the step's CasADi functions (kinematics, GMR, LQR, tasks and limits:
             flexopt.control.stepfunction) as generated C, cached on disk (~1 s to compile a new
@@ -111,6 +116,7 @@ class ControllerSettings:
     turn_rate: float = 1.0
     polygon_sides: int = 16
     solver: str = "daqp"
+    backup_solver: str | None = "quadprog"
     compiled: bool = True
     pivot_rate: float = 1.0
     insertion_rate: float = 0.1
@@ -153,7 +159,9 @@ def _check(source: str, key: str, value: Any) -> Any:
         if not isinstance(value, bool):
             raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
         return value
-    if key == "solver":
+    if key == "backup_solver" and value is None:
+        return None
+    if key in ("solver", "backup_solver"):
         if not isinstance(value, str) or value not in SOLVERS:
             raise ConfigError(f"{source}: {key} must be one of {', '.join(SOLVERS)}, got {value!r}")
         return value

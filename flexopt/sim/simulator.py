@@ -30,6 +30,7 @@ from ..robot.configuration import Layout
 from .geometry import ClearanceModel
 from .plant import Sensor, make_plant
 from .problem import Problem
+from .retraction import RetractionPath
 from .surgeon import min_jerk, segment_path, tip_command
 
 
@@ -203,6 +204,9 @@ class Simulation:
                "forbidden_slack", "status", "q_measured", "model_error", "tip_direction_error")
     #: Duration (s) of the retraction's first phase, which brings the tip onto the learned path.
     ALIGN = 1.0
+    #: The retraction's exit ray tilts at most this fraction of the carrier's largest tilt
+    #: (flexopt.sim.retraction): room left for the body to reach it.
+    EXIT_TILT = 0.8
     #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
     HISTORY_EVERY = 100
 
@@ -391,17 +395,29 @@ class Simulation:
         """One step of the retraction in progress; its result once it is over, else None."""
         r, dt = self.retraction_state, self.problem.dt
         if self._path is None:
-            path = _remember_last(self.ctrl.learned_path(r.q0, r.mixture))
+            robot = self.robot
+            planned = RetractionPath.plan(self.ctrl.learned_path(r.q0, r.mixture), robot.nominal_length,
+                                          robot.nominal_length, self.EXIT_TILT * robot.max_pivot)
+            path = _remember_last(planned)
             self._path = (path, path(r.distance0))
         path, goal = self._path
-        learned = path.__wrapped__
+        planned = path.__wrapped__
         if r.k < int(round(self.ALIGN / dt)):
             now = r.start_tip + min_jerk(r.k * dt / self.ALIGN) * (goal - r.start_tip)
             nxt = r.start_tip + min_jerk((r.k + 1) * dt / self.ALIGN) * (goal - r.start_tip)
-            self.advance(now, nxt, phase, learned.direction(r.distance0), planned=True)
+            self.advance(now, nxt, phase, planned.direction(r.distance0), planned=True)
         else:
-            step = self.advance(path(r.distance), path(r.distance - segment.speed * dt), phase,
-                                learned.direction(r.distance - segment.speed * dt), planned=True)
+            nxt = r.distance - segment.speed * dt
+            last_base = self.robot.layout.distance(self.q_measured, self.m - 1.0)[0]
+            if nxt < 0 or last_base <= 0:
+                # once the last module's base is out, the rest is that module, straight: the tip
+                # leaves along its own tangent, from where it is (at the port the trocar rows
+                # and the tip's are one point's, and a reference off that line contradicts them)
+                tangent = self.robot.frame(self.q_measured, self.m)[0][:, 2]
+                ends, direction = (self.tip, self.tip - segment.speed * dt * tangent), tangent
+            else:
+                ends, direction = (path(r.distance), path(nxt)), planned.direction(nxt)
+            step = self.advance(*ends, phase, direction, planned=True)
             r.distance -= segment.speed * dt * step.tip_scale
         r.k += 1
         done = self.robot.distance_from_trocar(self.q, self.m) <= 0

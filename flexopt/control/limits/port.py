@@ -10,7 +10,8 @@ port, planned ahead, by a cone in (bending, distance):
 d_m the distance of module m's base from the trocar along the manipulator (m), ``horizon`` the
 distance over which the cone opens to the whole bending range (m). Linearised in the step, it
 couples the two: the base may approach the port only as fast as the module straightens, and it
-reaches the port straight. Where q lies outside the cone (a retraction that starts bent near the
+reaches the port straight; a base at or past the port keeps its module straight (rows on the
+bending alone: the cone's linearisation would forbid the base to pass the port). Where q lies outside the cone (a retraction that starts bent near the
 port), the rows ask the module to straighten by half its bending rate per step, and let it: they
 are feasible from any q. The module lengths are kept inside the middle of their range
 (``length_margin`` of it from either limit; where q is already beyond, it may not go further),
@@ -26,6 +27,10 @@ q, dt)``): the retraction adds it and removes it again. Units: m, rad, s.
 from __future__ import annotations
 
 import numpy as np
+
+
+#: Room (rad, m) left on the rows that fix a value where it is (see below).
+SLACK = 1e-10
 
 
 class StraightAtPortLimit:
@@ -50,7 +55,6 @@ class StraightAtPortLimit:
         slope = robot.max_bending / self.horizon
         base = layout.distance(q, np.arange(n, dtype=float))
         rows_d = base_distance_rows(robot, q)  # (M, n_dof)
-        excess = np.maximum(angle - slope * base, 0.0)
         phase = np.arctan2(bending[:, 1], bending[:, 0])
         side = 2 * np.pi * np.arange(sides) / sides + np.pi / sides
         normals = np.stack([np.cos(phase[:, None] + side), np.sin(phase[:, None] + side)], axis=-1)  # (M, K, 2)
@@ -58,17 +62,37 @@ class StraightAtPortLimit:
         g = np.zeros((n, sides, robot.n_dof))
         for m, (ix, iy) in enumerate(layout.bending):
             g[m, :, ix], g[m, :, iy] = normals[m, :, 0], normals[m, :, 1]
-        g -= (cos_k * slope) * rows_d[:, None, :]
-        h = cos_k * (slope * base + excess)[:, None] - np.einsum("mkc,mc->mk", normals, bending)
+        # a base at or past the port: straight (radius 0), whatever the base then does; inside,
+        # the cone couples the base's approach to the straightening
+        inside = base > 0
+        g -= (cos_k * slope) * (rows_d * inside[:, None])[:, None, :]
+        # what q holds beyond the cone: kept inside (it may not grow), shrunk by half the
+        # bending rate per step past the port
+        reach = np.where(inside, np.maximum(angle, slope * base),
+                         np.maximum(angle - 0.5 * self.bending_rate * dt, 0.0))
+        h = cos_k * reach[:, None] - np.einsum("mkc,mc->mk", normals, bending)
+        # a module to be straight after this step: +-(theta + dtheta) <= SLACK per coordinate,
+        # not a polygon of radius 0: K rows through one point, or rows that repeat the trocar's
+        # (a straight module at the port), are degenerate vertices that an active-set solver
+        # may report infeasible; SLACK keeps the rows off the solution they fix
+        straight = reach <= 0.0
+        g, h = g[~straight].reshape(-1, robot.n_dof), h[~straight].ravel()
+        if straight.any():
+            cols = layout.bending[straight].ravel()
+            pairs = np.zeros((2 * len(cols), robot.n_dof))
+            pairs[np.arange(len(cols)), cols] = 1.0
+            pairs[len(cols) + np.arange(len(cols)), cols] = -1.0
+            g = np.vstack([g, pairs])
+            h = np.concatenate([h, SLACK - q[cols], SLACK + q[cols]])
         # the length band: L + dL <= max(upper - margin, L) and -(L + dL) <= -min(lower + margin, L)
         lengths = q[layout.lengths]
         margin = self.length_margin * (robot.max_length - robot.rest_length)
         band = np.zeros((2 * n, robot.n_dof))
         band[np.arange(n), layout.lengths] = 1.0
         band[n + np.arange(n), layout.lengths] = -1.0
-        band_h = np.concatenate([np.maximum(robot.max_length - margin, lengths) - lengths,
-                                 lengths - np.minimum(robot.rest_length + margin, lengths)])
-        return np.vstack([g.reshape(-1, robot.n_dof), band]), np.concatenate([h.ravel(), band_h])
+        band_h = SLACK + np.concatenate([np.maximum(robot.max_length - margin, lengths) - lengths,
+                                         lengths - np.minimum(robot.rest_length + margin, lengths)])
+        return np.vstack([g, band]), np.concatenate([h, band_h])
 
 
 def base_distance_rows(robot, q: np.ndarray) -> np.ndarray:

@@ -1,0 +1,11 @@
+# Written from the README's model format alone (issue 14: retraction on robots of 2-8 modules).
+name: chain-4
+modules: 4
+rest_length: 0.03
+radius: 0.008
+max_elongation: 0.8
+max_bending: 3.14
+nominal_elongation: 0.4
+insertion: [-0.3, 0.3]
+pivot: 0.6
+description: 4 modules of 30 mm, 16 mm diameter
