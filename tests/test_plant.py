@@ -133,7 +133,7 @@ def test_a_rod_that_blows_up_stops_the_run_before_the_controller_sees_it(rod_com
     sim = Simulation(problem, "pinv")
     seen = []
     step = sim.ctrl.step
-    monkeypatch.setattr(sim.ctrl, "step", lambda q, v, dt: seen.append(q.copy()) or step(q, v, dt))
+    monkeypatch.setattr(sim.ctrl, "step", lambda q, v, dt, **command: seen.append(q.copy()) or step(q, v, dt, **command))
     for _ in range(3):
         sim.step()
     sim.plant.rod.velocity_collection[0, 5] = np.nan

@@ -332,9 +332,14 @@ def inserted():
     return robot, ctrl.state(), q
 
 
-def fresh(inserted):
+def fresh(inserted, backup=True):
+    """The inserted controller, afresh; without its backup solver when ``backup`` is False (so
+    that a fault injected into daqp reaches the fallback order)."""
     robot, state, q = inserted
-    return robot, controller_from_state(state, robot), q.copy()
+    ctrl = controller_from_state(state, robot)
+    if not backup:
+        ctrl.settings = ctrl.settings.replace(backup_solver=None)
+    return robot, ctrl, q.copy()
 
 
 def assert_safe(robot, q, result) -> None:
@@ -352,7 +357,7 @@ def garbage(kind):
 
 @pytest.mark.parametrize("kind", ["none", "nan", "huge", "zero-off-constraints"])
 def test_solver_garbage_gives_a_safe_flagged_command_then_recovers(inserted, monkeypatch, kind):
-    robot, ctrl, q = fresh(inserted)
+    robot, ctrl, q = fresh(inserted, backup=False)
     v = np.array([0.01, 0.0, 0.01])
     monkeypatch.setattr(qp_module, "_solve_daqp", garbage(kind))
     result = ctrl.step(q, v, DT)
@@ -368,7 +373,7 @@ def test_solver_garbage_gives_a_safe_flagged_command_then_recovers(inserted, mon
 
 @pytest.mark.parametrize("fault", ["raise", "nan"])
 def test_backend_exception_or_nan_is_a_solver_failure(inserted, monkeypatch, fault):
-    robot, ctrl, q = fresh(inserted)
+    robot, ctrl, q = fresh(inserted, backup=False)
 
     def backend(problem):
         if fault == "raise":
@@ -378,6 +383,16 @@ def test_backend_exception_or_nan_is_a_solver_failure(inserted, monkeypatch, fau
     result = ctrl.step(q, [0.0, 0.01, 0.0], DT)
     assert_safe(robot, q, result)
     assert result.status == "solver_failed"
+
+
+def test_a_step_daqp_cannot_answer_is_the_backup_solvers(inserted, monkeypatch):
+    """daqp reports some degenerate feasible problems infeasible (rows through one vertex); the
+    backup solver answers them before the fallback order relaxes anything."""
+    robot, ctrl, q = fresh(inserted)
+    monkeypatch.setattr(qp_module, "_solve_daqp", lambda problem: None)
+    result = ctrl.step(q, [0.0, 0.01, 0.0], DT)
+    assert_safe(robot, q, result)
+    assert result.status == "optimal" and result.tip_residual <= 1e-9
 
 
 def degenerate_models(robot, q):

@@ -384,7 +384,7 @@ class Simulation:
         if not hasattr(self.ctrl, "add_limit"):
             return
         if on and self._port_limit is None:
-            self._port_limit = StraightAtPortLimit(self.robot.rest_length, self.settings.bending_rate,
+            self._port_limit = StraightAtPortLimit(self.robot.rest_length,
                                                    self.settings.polygon_sides)
             self.ctrl.add_limit(self._port_limit)
         elif not on and self._port_limit is not None:

@@ -11,9 +11,9 @@ d_m the distance of module m's base from the trocar along the manipulator (m), `
 distance over which the cone opens to the whole bending range (m). Linearised in the step, it
 couples the two: the base may approach the port only as fast as the module straightens, and it
 reaches the port straight; a base at or past the port keeps its module straight (rows on the
-bending alone: the cone's linearisation would forbid the base to pass the port). Where q lies outside the cone (a retraction that starts bent near the
-port), the rows ask the module to straighten by half its bending rate per step, and let it: they
-are feasible from any q. The module lengths are kept inside the middle of their range
+bending alone: the cone's linearisation would forbid the base to pass the port). Where q lies
+outside the cone (a retraction that starts bent near or across the port), the bending may not
+grow: the rows are feasible from any q. The module lengths are kept inside the middle of their range
 (``length_margin`` of it from either limit; where q is already beyond, it may not go further),
 so that the body does not shorten its modules to their limits in place of leaving. What the body
 cannot do in time, the tip's planned motion waits for: a planned command is slowed before the
@@ -35,17 +35,16 @@ SLACK = 1e-10
 
 class StraightAtPortLimit:
     """The cone |theta_m| <= max_bending d_m / horizon for every module m and the length band
-    (see the module docstring); ``horizon`` (m, > 0), ``bending_rate`` the controller's (rad/s),
-    ``length_margin`` a fraction of the length range in [0, 0.5), ``sides`` of the polygons."""
+    (see the module docstring); ``horizon`` (m, > 0), ``length_margin`` a fraction of the length range in [0, 0.5), ``sides`` of the polygons."""
 
     name = "straight_at_port"
 
-    def __init__(self, horizon: float, bending_rate: float, sides: int = 16, length_margin: float = 0.05):
+    def __init__(self, horizon: float, sides: int = 16, length_margin: float = 0.05):
         if not horizon > 0:
             raise ValueError(f"horizon must be > 0 m, got {horizon!r}")
         if not 0 <= length_margin < 0.5:
             raise ValueError(f"length_margin must be in [0, 0.5), got {length_margin!r}")
-        self.horizon, self.bending_rate, self.sides = float(horizon), float(bending_rate), int(sides)
+        self.horizon, self.sides = float(horizon), int(sides)
         self.length_margin = float(length_margin)
 
     def inequalities(self, robot, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -66,10 +65,10 @@ class StraightAtPortLimit:
         # the cone couples the base's approach to the straightening
         inside = base > 0
         g -= (cos_k * slope) * (rows_d * inside[:, None])[:, None, :]
-        # what q holds beyond the cone: kept inside (it may not grow), shrunk by half the
-        # bending rate per step past the port
-        reach = np.where(inside, np.maximum(angle, slope * base),
-                         np.maximum(angle - 0.5 * self.bending_rate * dt, 0.0))
+        # what q holds beyond the cone, inside or past the port (a retraction that starts with a
+        # module across the port bent): it may not grow. Not forced to shrink: past the port that
+        # would move the tip sideways, against the tip's own task
+        reach = np.where(inside, np.maximum(angle, slope * base), angle)
         h = cos_k * reach[:, None] - np.einsum("mkc,mc->mk", normals, bending)
         # a module to be straight after this step: +-(theta + dtheta) <= SLACK per coordinate,
         # not a polygon of radius 0: K rows through one point, or rows that repeat the trocar's
