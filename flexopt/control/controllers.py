@@ -42,7 +42,9 @@ class QPController(Controller):
     null space), with its fallback order when the hard level is infeasible.
 
     ``limits``: user limits, objects with ``inequalities(robot, q, dt) -> (G, h)`` meaning
-    ``G @ dq <= h`` (see :class:`flexopt.control.limits.UserLimit`), enforced as hard rows."""
+    ``G @ dq <= h`` (see :class:`flexopt.control.limits.UserLimit`), enforced as hard rows.
+    User tasks (:meth:`add_task`): objects with ``residual(robot, q, dt) -> (A, b)`` or None and
+    a ``weight``, meaning ``weight ||A dq - b||^2`` (m) at the soft level."""
 
     name = "qp"
 
@@ -54,6 +56,7 @@ class QPController(Controller):
         self.limits: list = []
         for limit in limits:
             self.add_limit(limit)
+        self.tasks: list = []
         k = self.settings.safety_points
         self.safety_sigma = np.arange(0, k * robot.n_modules + 1) / k  # the base: the shaft's end
         #: distance (m) of the explored-space rule (settings.explored_delta; default r / 4)
@@ -136,6 +139,38 @@ class QPController(Controller):
                 return
         raise ConfigError(f"limit {limit_name(limit)!r} is not one of this controller's limits")
 
+    def add_task(self, task) -> None:
+        """Track ``task`` (``residual(robot, q, dt) -> (A (k, n_dof), b (k,))`` in m, or None for
+        no rows this step, and a ``weight``) at the soft level from the next step on."""
+        if not callable(getattr(task, "residual", None)) or not hasattr(task, "weight"):
+            raise ConfigError(f"a task needs a method residual(robot, q, dt) -> (A, b) and a weight; got {task!r}")
+        self.tasks.append(task)
+
+    def remove_task(self, task) -> None:
+        """Stop tracking ``task`` (one added before: ConfigError otherwise)."""
+        for i, mine in enumerate(self.tasks):
+            if mine is task:
+                del self.tasks[i]
+                return
+        raise ConfigError(f"task {limit_name(task)!r} is not one of this controller's tasks")
+
+    def _user_costs(self, q: np.ndarray, dt: float) -> list[tuple[str, np.ndarray, np.ndarray, float]]:
+        """Every user task's rows at q, checked as the user limits' are."""
+        out = []
+        for task in self.tasks:
+            rows = task.residual(self.robot, q.copy(), dt)
+            if rows is None:
+                continue
+            name = limit_name(task)
+            a, b = np.atleast_2d(np.asarray(rows[0], float)), np.atleast_1d(np.asarray(rows[1], float))
+            if a.shape != (len(b), self.robot.n_dof) or b.ndim != 1:
+                raise InputError(f"task {name!r}: residual must return A of shape (k, {self.robot.n_dof}) "
+                                 f"and b of shape (k,), got {a.shape} and {b.shape}")
+            if not (np.isfinite(a).all() and np.isfinite(b).all()):
+                raise InputError(f"task {name!r}: residual returned a value that is not finite")
+            out.append((name, a, b, float(task.weight)))
+        return out
+
     def _user_rows(self, q: np.ndarray, dt: float) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """Every user limit's rows at q, checked: finite, G (k, n_dof), h (k,)."""
         out = []
@@ -161,7 +196,8 @@ class QPController(Controller):
         q, v, dt = self._check_step(q, tip_velocity, dt)
         turn = tip_turn(tip_direction, tip_orientation, tip_angular_velocity)
         numbers = self._numbers(q, dt, v * dt, turn)
-        return self._build(numbers, self._user_rows(q, dt), self.point_rows(q, numbers), attempt, turn, tip_scale)
+        return self._build(numbers, self._user_rows(q, dt), self.point_rows(q, numbers), attempt, turn, tip_scale,
+                           self._user_costs(q, dt))
 
     def orientation_hard(self, turn: TipTurn) -> bool:
         """Whether ``turn``'s rows are hard (settings.orientation_priority; "auto": when two
@@ -172,17 +208,18 @@ class QPController(Controller):
         return priority == "hard"
 
     def _build(self, numbers: StepNumbers, user, points, attempt: Attempt, turn: TipTurn | None,
-               tip_scale: float = 1.0) -> QPProblem:
+               tip_scale: float = 1.0, costs=()) -> QPProblem:
         return build_qp(numbers.rows, self._step_function().row_layout, crossing=numbers.crossing, attempt=attempt,
                         settings=self.settings, length_unit=self.robot.rest_length, user=user,
                         tip_scale=tip_scale, targets=numbers.targets, points=points,
                         orientation=None if turn is None else turn.task,
-                        orientation_hard=turn is not None and self.orientation_hard(turn))
+                        orientation_hard=turn is not None and self.orientation_hard(turn), costs=costs)
 
     def _step(self, q, v, dt, turn=None, planned=False):
         timer = self.timer
         numbers = self._numbers(q, dt, v * dt, turn)
         user = self._user_rows(q, dt)
+        costs = self._user_costs(q, dt)
         points = self.point_rows(q, numbers)
         present = {"trocar": numbers.crossing, "user": bool(user),
                    "orientation": turn is not None and self.orientation_hard(turn)}
@@ -193,7 +230,7 @@ class QPController(Controller):
             if key in tried or (attempt.planned_only and not planned):
                 continue
             tried.add(key)
-            problem = self._build(numbers, user, points, attempt, turn)
+            problem = self._build(numbers, user, points, attempt, turn, costs=costs)
             if timer:
                 timer.lap("qp_build")
             x = self._solve(problem)
@@ -207,7 +244,7 @@ class QPController(Controller):
             # (so that the second stage is not degenerate)
             alpha = float(np.clip(x[problem.alpha_index], 0.0, 1.0))
             inside = alpha * (1 - 1e-6)
-            stage2 = self._build(numbers, user, points, Attempt(attempt.status, attempt.relax), turn, inside)
+            stage2 = self._build(numbers, user, points, Attempt(attempt.status, attempt.relax), turn, inside, costs)
             x2 = self._solve(stage2)
             if x2 is not None:
                 return self._result(q, v, dt, x2, stage2, numbers, attempt, points, turn, inside)

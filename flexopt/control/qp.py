@@ -101,7 +101,7 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
              length_unit: float, user: list[tuple[str, np.ndarray, np.ndarray]] = (),
              tip_scale: float = 1.0, targets: BodyTargets | None = None,
              points: Mapping[str, PointRows] | None = None, orientation: str | None = None,
-             orientation_hard: bool = True) -> QPProblem:
+             orientation_hard: bool = True, costs: list[tuple[str, np.ndarray, np.ndarray, float]] = ()) -> QPProblem:
     """Assemble the QP of one control step from the step function's named ``rows`` (no solving):
     see the module docstring. ``layout``: where the stacked rows come from (stepfunction.RowLayout);
     ``crossing``: a soft body crosses the port (the trocar rows apply);
@@ -111,7 +111,8 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
     command when it is not a variable; ``orientation``: the orientation task of the step's
     command ("direction", "orientation"; priorities.ORIENTATION) or None, hard with the tip when
     ``orientation_hard`` and the attempt does not relax it, else a penalty of weight
-    orientation_weight on its rows times L0. The tip-scaling stage adds alpha in [0, 1]
+    orientation_weight on its rows times L0; ``costs``: the user tasks' soft rows (name, A, b in
+    m, weight), added to the least squares. The tip-scaling stage adds alpha in [0, 1]
     (J_tip dq = alpha v dt) and makes (1 - alpha)^2 dominate the rest of the cost, scaled by 1e-6:
     the first stage of the lexicographic fallback."""
     n = len(rows["bounds.lb"])
@@ -122,6 +123,8 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
         w = weight_value(RELAXED_WEIGHT["trocar"], settings)
         a_t, b_t = rows["trocar.A"], rows["trocar.b"]
         hess, grad = hess + w * a_t.T @ a_t, grad + w * a_t.T @ b_t
+    for _, a_u, b_u, w in costs:
+        hess, grad = hess + w * a_u.T @ a_u, grad + w * a_u.T @ b_u
     orientation_rows = None
     if orientation is not None:
         a_o, b_o = rows[f"{orientation}.A"], rows[f"{orientation}.b"]

@@ -23,6 +23,7 @@ from ..control import ControllerSettings, make_controller
 from ..control.base import StepResult
 from ..control.limits import limit_violation, project_to_limits
 from ..control.limits.port import StraightAtPortLimit
+from ..control.tasks.smoothing import StepSmoothingTask
 from ..control.zones import Zone
 from ..compiled import Buffered
 from ..robot import Robot, pcc
@@ -207,6 +208,8 @@ class Simulation:
     #: The retraction's exit ray tilts at most this fraction of the carrier's largest tilt
     #: (flexopt.sim.retraction): room left for the body to reach it.
     EXIT_TILT = 0.8
+    #: Weight of the retraction's smooth-step task (tasks.smoothing), against the body rows.
+    SMOOTHING = 10.0
     #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
     HISTORY_EVERY = 100
 
@@ -243,6 +246,7 @@ class Simulation:
         self.retraction_state: RetractionState | None = None
         self.retraction: dict[str, Any] = {}
         self._port_limit: StraightAtPortLimit | None = None
+        self._smoothing: StepSmoothingTask | None = None
         #: [first row, end row, file name] of the row chunks its checkpoints wrote so far
         #: (flexopt.sim.checkpoint): a checkpoint writes only the rows after the last one
         self.row_chunks: list[list[Any]] = []
@@ -379,17 +383,19 @@ class Simulation:
                                distance, distance, 0, self.steps)
 
     def _straighten(self, on: bool) -> None:
-        """Add (or remove) the straight-at-the-port limit of the retraction on a controller that
-        takes limits."""
+        """Add (or remove) the retraction's own limit and task on a controller that takes them:
+        straight at the port (limits.port) and smooth steps (tasks.smoothing)."""
         if not hasattr(self.ctrl, "add_limit"):
             return
         if on and self._port_limit is None:
-            self._port_limit = StraightAtPortLimit(self.robot.rest_length,
-                                                   self.settings.polygon_sides)
+            self._port_limit = StraightAtPortLimit(self.robot.rest_length, self.settings.polygon_sides)
+            self._smoothing = StepSmoothingTask(self.SMOOTHING)
             self.ctrl.add_limit(self._port_limit)
+            self.ctrl.add_task(self._smoothing)
         elif not on and self._port_limit is not None:
             self.ctrl.remove_limit(self._port_limit)
-            self._port_limit = None
+            self.ctrl.remove_task(self._smoothing)
+            self._port_limit = self._smoothing = None
 
     def _retract_step(self, segment, phase: int) -> dict[str, Any] | None:
         """One step of the retraction in progress; its result once it is over, else None."""
@@ -405,7 +411,7 @@ class Simulation:
         if r.k < int(round(self.ALIGN / dt)):
             now = r.start_tip + min_jerk(r.k * dt / self.ALIGN) * (goal - r.start_tip)
             nxt = r.start_tip + min_jerk((r.k + 1) * dt / self.ALIGN) * (goal - r.start_tip)
-            self.advance(now, nxt, phase, planned.direction(r.distance0), planned=True)
+            step = self.advance(now, nxt, phase, planned.direction(r.distance0), planned=True)
         else:
             nxt = r.distance - segment.speed * dt
             last_base = self.robot.layout.distance(self.q_measured, self.m - 1.0)[0]
@@ -419,6 +425,8 @@ class Simulation:
                 ends, direction = (path(r.distance), path(nxt)), planned.direction(nxt)
             step = self.advance(*ends, phase, direction, planned=True)
             r.distance -= segment.speed * dt * step.tip_scale
+        if self._smoothing is not None:
+            self._smoothing.previous = step.dq
         r.k += 1
         done = self.robot.distance_from_trocar(self.q, self.m) <= 0
         limit = segment.duration or self.ALIGN + 2 * r.distance0 / segment.speed + 5.0
