@@ -12,8 +12,9 @@ distance over which the cone opens to the whole bending range (m). Linearised in
 couples the two: the base may approach the port only as fast as the module straightens, and it
 reaches the port straight; a base at or past the port keeps its module straight (rows on the
 bending alone: the cone's linearisation would forbid the base to pass the port). Where q lies
-outside the cone (a retraction that starts bent near or across the port), the bending may not
-grow: the rows are feasible from any q. The module lengths are kept inside the middle of their range
+outside the cone (a retraction that starts bent near or across the port), it may get no further
+outside (inside: its excess over the cone may not grow; past the port: its bending may not
+grow): the rows are feasible from any q. The module lengths are kept inside the middle of their range
 (``length_margin`` of it from either limit; where q is already beyond, it may not go further),
 so that the body does not shorten its modules to their limits in place of leaving. What the body
 cannot do in time, the tip's planned motion waits for: a planned command is slowed before the
