@@ -152,3 +152,34 @@ def test_bad_orientation_commands_are_refused_by_name():
     with pytest.raises(ConfigError, match="takes no tip orientation"):
         oracle.step(q, np.zeros(3), DT, tip_direction=[0, 0, 1])
     assert ctrl.steps == 0  # nothing was learned from a refused step
+
+
+def test_a_to_segment_may_give_the_tip_direction_and_the_run_reaches_it():
+    from flexopt.sim.problem import problem_from_dict
+    from flexopt.sim.simulator import simulate
+
+    scene = {"name": "turn", "robot": "stiff-flop-3", "dt": 0.02,
+             "obstacles": [{"type": "sphere", "center": [0.1, 0.0, 0.1], "radius": 0.02}],
+             "tip_path": [{"to": [0.0, 0.0, 0.06], "duration": 2.0},
+                          {"to": [0.01, 0.0, 0.07], "direction": [0.3, 0.0, 1.0], "duration": 2.0}]}
+    problem = problem_from_dict(scene)
+    np.testing.assert_allclose(np.linalg.norm(problem.tip_path[1].tip_direction), 1.0)
+    a = simulate(problem, "qp").arrays
+    turning = a["tip_direction_error"][a["phase"] == 1]
+    assert np.isnan(a["tip_direction_error"][a["phase"] == 0]).all()  # no command there
+    assert turning[0] > 0.2 and turning[-1] <= 1e-3
+    bad = dict(scene, tip_path=[{"to": [0.0, 0.0, 0.06], "direction": [0, 0, 0], "duration": 2.0}])
+    with pytest.raises(ConfigError, match=r"tip_path\[0\]\.direction must not be zero"):
+        problem_from_dict(bad)
+
+
+@pytest.mark.parametrize("name", ["pinv", "ik"])
+def test_the_pseudo_inverse_controllers_take_the_orientation_into_their_primary_task(name):
+    robot = make_robot(3)
+    rng = np.random.default_rng(12)
+    q = inside_configuration(robot, rng)
+    ctrl = make_controller(name, robot)
+    ctrl.reset(q)
+    goal = turned(robot.frame(q, 3.0)[0][:, 2], 0.005, rng)  # within one step's turn
+    result = ctrl.step(q, np.zeros(3), DT, tip_direction=goal)
+    assert result.tip_residual <= 1e-12 and result.orientation_error <= 1e-9

@@ -40,7 +40,9 @@ class Segment:
     ``radius`` m of the current point that keep one body radius from every organ, ``seed``),
     "cut" (back and forth along ``direction``, ``amplitude`` m, ``cycles``) or "retract"
     (automatic retraction along the learned path at ``speed`` m/s). duration in s (for retract:
-    the largest time allowed, None = automatic).
+    the largest time allowed, None = automatic). ``tip_direction``: for "to", the unit tangent
+    the tip turns toward during the segment (the file's ``direction``, normalised; None: the
+    tip's position alone is commanded).
     """
 
     kind: str
@@ -54,6 +56,7 @@ class Segment:
     seed: int = 0
     direction: tuple[float, float, float] | None = None
     speed: float = 0.02
+    tip_direction: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -249,7 +252,7 @@ def _segment(source: str, where: str, data: Any) -> Segment:
         raise ConfigError(f"{source}: {where} must have exactly one of {', '.join(SEGMENT_KINDS)}, "
                           f"got keys {sorted(map(str, data))}")
     kind = kinds[0]
-    optional = {"to": ("via",), "retract": ("duration",)}.get(kind, ())
+    optional = {"to": ("via", "direction"), "retract": ("duration",)}.get(kind, ())
     required = (kind,) if kind == "retract" else (kind, "duration")
     check_keys(source, data, required, optional, prefix=f"{where}.")
     duration = data.get("duration")
@@ -261,7 +264,13 @@ def _segment(source: str, where: str, data: Any) -> Segment:
         if not isinstance(via, list):
             raise ConfigError(f"{source}: {where}.via must be a list of points, got {via!r}")
         vias = tuple(tuple(vector(source, f"{where}.via[{j}]", p, 3)) for j, p in enumerate(via))
-        return Segment(kind, duration, target=target, via=vias)
+        tip_direction = None
+        if data.get("direction") is not None:
+            d = vector(source, f"{where}.direction", data["direction"], 3)
+            if np.linalg.norm(d) == 0:
+                raise ConfigError(f"{source}: {where}.direction must not be zero, got {d.tolist()}")
+            tip_direction = tuple(d / np.linalg.norm(d))
+        return Segment(kind, duration, target=target, via=vias, tip_direction=tip_direction)
     body = data[kind] if data[kind] is not None else {}
     if not isinstance(body, dict):
         raise ConfigError(f"{source}: {where}.{kind} must be a mapping, got {body!r}")

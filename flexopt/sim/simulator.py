@@ -289,7 +289,8 @@ class Simulation:
             self._path = (_remember_last(segment_path(segment, self.reference, self.clearance,
                                                       self.problem.source, f"tip_path[{index}]")), None)
         path, dt = self._path[0], self.problem.dt
-        self.advance(path(self.k * dt), path((self.k + 1) * dt), index)
+        direction = None if segment.tip_direction is None else np.array(segment.tip_direction)
+        self.advance(path(self.k * dt), path((self.k + 1) * dt), index, direction)
         self.k += 1
         if self.k == max(1, int(round(segment.duration / dt))):
             self._next_segment(path(self.k * dt))
