@@ -182,4 +182,5 @@ def test_the_pseudo_inverse_controllers_take_the_orientation_into_their_primary_
     ctrl.reset(q)
     goal = turned(robot.frame(q, 3.0)[0][:, 2], 0.005, rng)  # within one step's turn
     result = ctrl.step(q, np.zeros(3), DT, tip_direction=goal)
-    assert result.tip_residual <= 1e-12 and result.orientation_error <= 1e-9
+    # the whole turn in one step, to second order (the error of linearising the rotation)
+    assert result.tip_residual <= 1e-12 and result.orientation_error <= 1e-4
