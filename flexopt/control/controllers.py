@@ -133,11 +133,7 @@ class QPController(Controller):
 
     def remove_limit(self, limit) -> None:
         """Stop enforcing ``limit`` (one added before: ConfigError otherwise)."""
-        for i, mine in enumerate(self.limits):
-            if mine is limit:
-                del self.limits[i]
-                return
-        raise ConfigError(f"limit {limit_name(limit)!r} is not one of this controller's limits")
+        _remove_same(self.limits, limit, "limit")
 
     def add_task(self, task) -> None:
         """Track ``task`` (``residual(robot, q, dt) -> (A (k, n_dof), b (k,))`` in m, or None for
@@ -148,11 +144,7 @@ class QPController(Controller):
 
     def remove_task(self, task) -> None:
         """Stop tracking ``task`` (one added before: ConfigError otherwise)."""
-        for i, mine in enumerate(self.tasks):
-            if mine is task:
-                del self.tasks[i]
-                return
-        raise ConfigError(f"task {limit_name(task)!r} is not one of this controller's tasks")
+        _remove_same(self.tasks, task, "task")
 
     def _user_costs(self, q: np.ndarray, dt: float) -> list[tuple[str, np.ndarray, np.ndarray, float]]:
         """Every user task's rows at q, checked as the user limits' are."""
@@ -293,6 +285,15 @@ class QPController(Controller):
             active=active_limits(self.layout.names, lb, ub, problem.G[keep, :n], problem.h[keep],
                                  problem.g_names[keep], dq),
             relaxed=relaxed, targets=numbers.targets)
+
+
+def _remove_same(items: list, item, kind: str) -> None:
+    """Remove ``item`` itself (not an equal one) from ``items``; ConfigError naming ``kind`` if absent."""
+    for i, mine in enumerate(items):
+        if mine is item:
+            del items[i]
+            return
+    raise ConfigError(f"{kind} {limit_name(item)!r} is not one of this controller's {kind}s")
 
 
 CONTROLLERS: dict[str, type[Controller]] = {
