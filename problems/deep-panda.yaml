@@ -2,8 +2,8 @@ name: deep-panda
 description: >
   The 2-module body on a Franka Panda goes deep: past an organ on one side and under another, so
   far that the rigid shaft enters the port (the arm must then pivot it about the trocar point,
-  a remote centre of motion), and cuts there. (No retraction: from this deep, with the shaft
-  inside, the automatic retraction relaxes the trocar on the ideal carrier too.)
+  a remote centre of motion), and cuts there. The same with the automatic retraction after it:
+  deep-panda-retraction (and deep-retraction on the ideal carrier).
 robot: stiff-flop-2-panda
 dt: 0.01
 obstacles:

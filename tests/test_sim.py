@@ -239,8 +239,10 @@ def test_qp_is_collision_free_on_every_shipped_scene(name):
     assert m["tip_error"]["max"] < 1e-3
     if name in ("insertion", "random-motion"):
         assert 0.8 <= m["length_ratio"]["min"] and m["length_ratio"]["max"] <= 1.25
-    if name == "retraction":
-        assert m["retraction"]["success"]
+    if name == "retraction":  # issue 14: out through the port, the trocar held, no module at a limit
+        rt = m["retraction"]
+        assert rt["success"] and rt["trocar_relaxed_steps"] == 0 and rt["trocar_error_max"] <= 0.5e-3
+        assert rt["length_limit_fraction"] <= 0.01
 
 
 @pytest.mark.parametrize("name", ["insertion", "obstacle-cutting"])

@@ -112,7 +112,7 @@ class ControllerSettings:
     safety_points: int = 4
     shape_weight: float = 0.0
     orientation_priority: str = "auto"
-    orientation_weight: float = 1e3
+    orientation_weight: float = 10.0
     turn_rate: float = 1.0
     polygon_sides: int = 16
     solver: str = "daqp"

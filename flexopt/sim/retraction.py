@@ -55,11 +55,14 @@ class RetractionPath:
         on_ray = max(distance, 0.0) * self.ray
         return on_ray if w >= 1.0 else (1.0 - w) * self.learned(distance) + w * on_ray
 
-    def direction(self, distance: float, step: float = 1e-4) -> np.ndarray:
-        """The unit tangent of the reference at ``distance`` (m), pointing away from the port."""
-        if self.weight(distance + step) >= 1.0:
+    def direction(self, distance: float) -> np.ndarray:
+        """The unit tangent the tip is commanded at ``distance`` (m), pointing away from the port:
+        the learned path's, the ray, or between them by the blend's weight (the blended
+        position's own derivative would add the weight's rate times the gap between the two, a
+        turn that no body could follow)."""
+        w = self.weight(distance)
+        if w >= 1.0:
             return self.ray.copy()
-        if self.weight(distance) <= 0.0 and self.weight(distance + step) <= 0.0:
-            return self.learned.direction(distance)
-        d = self(distance + step) - self(max(distance - step, 0.0))
-        return d / np.linalg.norm(d)
+        d = (1.0 - w) * self.learned.direction(distance) + w * self.ray
+        norm = float(np.linalg.norm(d))
+        return d / norm if norm > 1e-9 else self.ray.copy()
