@@ -96,7 +96,10 @@ def main(argv: list[str] | None = None) -> dict:
     for path in CHAINS:
         runs = [r["retraction"] for r in result["runs"] if Path(r["robot"]).stem == path.stem and r["controller"] == "qp"]
         rows.append(robot_row(path.stem, runs))
-    out = {"trials": result["trials"], "speed": result["retract_speed"], "rows": rows, "seconds": result.get("seconds")}
+    runs = [{"robot": Path(r["robot"]).stem, "seed": r["seed"], "min_clearance": r["min_clearance"],
+             "collision_steps": r["collision_steps"], **r["retraction"]} for r in result["runs"]]
+    out = {"trials": result["trials"], "speed": result["retract_speed"], "rows": rows, "seconds": result.get("seconds"),
+           "runs": runs}
     Path(args.out).write_text(json.dumps(out, indent=1))
     print(markdown(rows))
     return out
