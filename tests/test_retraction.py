@@ -159,3 +159,27 @@ def test_a_model_written_from_the_readme_retracts_cleanly(model, seed):
     rt = assert_clean_retraction(simulate(problem, "qp"))
     # no chattering: no length reverses at its full rate (0.1 m/s over 20 ms) in one step
     assert rt["max_length_second_difference"] <= 0.1 * 0.02
+
+
+def test_the_step_change_limit_bounds_the_second_difference_and_admits_stopping():
+    from flexopt.control.limits.smooth import StepChangeLimit
+    from flexopt.control.settings import ControllerSettings
+
+    robot = make_robot(3)
+    q = robot.initial_configuration()
+    settings = ControllerSettings()
+    limit = StepChangeLimit(settings, fraction=0.25)
+    assert limit.inequalities(robot, q, DT)[0].shape[0] == 0  # no previous step yet
+    rng = np.random.default_rng(4)
+    lay = robot.layout
+    cols = np.concatenate([lay.bending.ravel(), lay.lengths])
+    rate = np.where(np.isin(cols, lay.lengths), settings.length_rate, settings.bending_rate) * DT
+    limit.previous = rng.uniform(-1, 1, robot.n_dof) * np.concatenate([[0.01, 0.01, 0.001], np.tile([0.04, 0.04, 0.001], 3)])
+    g, h = limit.inequalities(robot, q, DT)
+    assert np.all(h >= 0)  # stopping is admitted
+    reversal = -limit.previous  # the full reversal: refused wherever the previous step was not tiny
+    big = np.abs(limit.previous[cols]) > 0.25 * rate
+    assert (g @ reversal > h).any() == big.any()
+    worst = limit.previous.copy()
+    worst[cols] += np.maximum(0.25 * rate, np.abs(limit.previous[cols]))  # the largest change admitted
+    assert np.all(g @ worst <= h + 1e-12)

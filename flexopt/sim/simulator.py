@@ -23,6 +23,7 @@ from ..control import ControllerSettings, make_controller
 from ..control.base import StepResult
 from ..control.limits import limit_violation, project_to_limits
 from ..control.limits.port import StraightAtPortLimit
+from ..control.limits.smooth import StepChangeLimit
 from ..control.tasks.smoothing import StepSmoothingTask
 from ..control.zones import Zone
 from ..compiled import Buffered
@@ -247,6 +248,7 @@ class Simulation:
         self.retraction: dict[str, Any] = {}
         self._port_limit: StraightAtPortLimit | None = None
         self._smoothing: StepSmoothingTask | None = None
+        self._step_change: StepChangeLimit | None = None
         #: [first row, end row, file name] of the row chunks its checkpoints wrote so far
         #: (flexopt.sim.checkpoint): a checkpoint writes only the rows after the last one
         self.row_chunks: list[list[Any]] = []
@@ -384,19 +386,23 @@ class Simulation:
                                distance, distance, 0, self.steps)
 
     def _straighten(self, on: bool) -> None:
-        """Add (or remove) the retraction's own limit and task on a controller that takes them:
-        straight at the port (limits.port) and smooth steps (tasks.smoothing)."""
+        """Add (or remove) the retraction's own limits and task on a controller that takes them:
+        straight at the port (limits.port), a bounded second difference of the modules'
+        coordinates (limits.smooth) and smooth steps (tasks.smoothing)."""
         if not hasattr(self.ctrl, "add_limit"):
             return
         if on and self._port_limit is None:
             self._port_limit = StraightAtPortLimit(self.robot.rest_length, self.settings.polygon_sides)
+            self._step_change = StepChangeLimit(self.settings)
             self._smoothing = StepSmoothingTask(self.SMOOTHING)
             self.ctrl.add_limit(self._port_limit)
+            self.ctrl.add_limit(self._step_change)
             self.ctrl.add_task(self._smoothing)
         elif not on and self._port_limit is not None:
             self.ctrl.remove_limit(self._port_limit)
+            self.ctrl.remove_limit(self._step_change)
             self.ctrl.remove_task(self._smoothing)
-            self._port_limit = self._smoothing = None
+            self._port_limit = self._step_change = self._smoothing = None
 
     def _retract_step(self, segment, phase: int) -> dict[str, Any] | None:
         """One step of the retraction in progress; its result once it is over, else None."""
@@ -427,7 +433,7 @@ class Simulation:
             step = self.advance(*ends, phase, direction, planned=True)
             r.distance -= segment.speed * dt * step.tip_scale
         if self._smoothing is not None:
-            self._smoothing.previous = step.dq
+            self._smoothing.previous = self._step_change.previous = step.dq
         r.k += 1
         done = self.robot.distance_from_trocar(self.q, self.m) <= 0
         limit = segment.duration or self.ALIGN + 2 * r.distance0 / segment.speed + 5.0
