@@ -242,6 +242,7 @@ def test_the_fallback_order_is_the_priorities_table():
     # a planned command (the retraction) is slowed before the port gives way
     first_trocar = next(i for i, a in enumerate(priorities.FALLBACK) if "trocar" in a.relax)
     assert any(a.planned_only and a.scale_tip for a in priorities.FALLBACK[:first_trocar])
+    assert any(a.planned_only and "user" in a.relax for a in priorities.FALLBACK[:first_trocar])
     soft = dict(priorities.SOFT)
     assert soft["follow_the_leader"] == "lateral_weight" and soft["body"] == 1.0
 

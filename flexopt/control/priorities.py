@@ -17,8 +17,9 @@ Read top to bottom, this is the controller (paper §5.1 with our QP, reference n
   what it relaxes to a heavy penalty (RELAXED_WEIGHT), and whether the tip command is scaled
   (J_tip dq = alpha v dt, the largest feasible alpha in [0, 1]: a two-stage lexicographic QP that
   keeps the direction of the surgeon's command). The orientation gives way first: the surgeon
-  commands the tip's position. A planned command (the retraction's, not the surgeon's) is slowed
-  before the trocar is relaxed: the port is never torn to keep to a schedule. An attempt that
+  commands the tip's position. A planned command (the retraction's, not the surgeon's) is slowed,
+  and then its user limits (the retraction's own) relaxed, before the trocar is: the port is
+  never torn to keep to a schedule or a shape. An attempt that
   relaxes nothing present in the step (no body at the port, no user limit, no hard orientation)
   is the problem before it, and is skipped. If none is answered, the controller steps back
   inside the limits and reports ``solver_failed``.
@@ -68,6 +69,7 @@ FALLBACK = (
     Attempt("optimal"),
     Attempt("orientation_relaxed", relax=("orientation",)),
     Attempt("tip_scaled", relax=("orientation",), scale_tip=True, planned_only=True),
+    Attempt("limits_relaxed", relax=("orientation", "user"), scale_tip=True, planned_only=True),
     Attempt("trocar_relaxed", relax=("orientation", "trocar")),
     Attempt("tip_scaled", relax=("orientation", "trocar"), scale_tip=True),
     Attempt("limits_relaxed", relax=("orientation", "trocar", "user"), scale_tip=True),
