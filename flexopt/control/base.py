@@ -9,6 +9,7 @@ Units: q in rad and m, tip velocity in m/s, dt in s, dq per step in q's units.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -19,7 +20,7 @@ from ..errors import ConfigError, InputError
 from ..learning import OnlineGMM, initial_model
 from ..robot import Robot
 from ..validation import as_array
-from .limits import project_to_limits
+from .limits import clip, project_to_limits
 from .orientation import TipTurn, tip_turn, turn_error
 from .reference import LearnedPath
 from .settings import ControllerSettings
@@ -27,6 +28,11 @@ from .state import ControllerState
 from .stepfunction import CompiledStep, StepNumbers
 from .targets import BodyTargets, default_body_points
 from .timing import StepTimer
+
+
+def norm(v: np.ndarray) -> float:
+    """np.linalg.norm of a vector, the same number (it is sqrt(v . v)) without its overhead."""
+    return math.sqrt(v.dot(v))
 
 
 @dataclass
@@ -159,7 +165,7 @@ class Controller:
         if turn is not None and not self.orients:
             raise ConfigError(f"controller {self.name!r} takes no tip orientation command")
         result = self._step(q, v, dt, turn, bool(planned))
-        if not np.all(np.isfinite(result.dq)):  # never emit NaN, whatever happened inside
+        if not np.isfinite(result.dq).all():  # never emit NaN, whatever happened inside
             # the safe command: stay, or step back inside when q was measured outside its limits
             result = StepResult(project_to_limits(self.robot, q) - q, float(np.linalg.norm(v * dt)),
                                 status="solver_failed", tip_scale=0.0, scaled=True)
@@ -262,4 +268,4 @@ def trocar_residual(numbers: StepNumbers, dq: np.ndarray) -> float:
     """Distance (m) of the body from the port after dq, to first order (0 if none crosses it)."""
     if not numbers.crossing:
         return 0.0
-    return float(np.linalg.norm(numbers.rows["trocar.A"] @ dq - numbers.rows["trocar.b"]))
+    return norm(numbers.rows["trocar.A"] @ dq - numbers.rows["trocar.b"])

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from ..robot import Robot, RobotSpec
-from .base import Controller, StepResult, orientation_error, trocar_residual
+from .base import Controller, StepResult, clip, norm, orientation_error, trocar_residual
 from .baselines import ClosestController, IKController, PinvController
 from ..learning.explored import ExploredPath
 from .limits import UserLimit, active_limits, limit_name, limit_violation, project_to_limits
@@ -220,7 +220,7 @@ class QPController(Controller):
                 points: dict[str, PointRows], turn: TipTurn | None, alpha: float = 1.0) -> StepResult:
         n = problem.n_dq
         lb, ub = problem.lb[:n], problem.ub[:n]
-        dq = np.clip(x[:n], lb, ub)
+        dq = clip(x[:n], lb, ub)
         if limit_violation(self.robot, q + dq) > 1e-12:
             # the inscribed polygons make this unreachable from inside the limits; kept as the
             # last guard of the contract "never emit a command that breaks a hard limit"
@@ -237,7 +237,7 @@ class QPController(Controller):
             relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})
         keep = problem.hard_rows
         return StepResult(
-            dq=dq, tip_residual=float(np.linalg.norm(jac @ dq - v * dt)),
+            dq=dq, tip_residual=norm(jac @ dq - v * dt),
             trocar_residual=trocar_residual(numbers, dq), status=attempt.status, tip_scale=alpha,
             scaled=attempt.scale_tip, trocar_relaxed="trocar" in attempt.relax and numbers.crossing,
             tube_slack=largest("tube"), explored_slack=largest("explored"),

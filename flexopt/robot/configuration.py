@@ -98,6 +98,11 @@ class Layout:
         return np.stack([first, first + 1], 1)
 
     @cached_property
+    def bending_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """The columns of :attr:`bending` as two contiguous index arrays (theta_x's, theta_y's)."""
+        return np.ascontiguousarray(self.bending[:, 0]), np.ascontiguousarray(self.bending[:, 1])
+
+    @cached_property
     def angles(self) -> np.ndarray:
         """Indices of every angle of q (pivot or the arm's joints, and bending, rad): the
         coordinates that a length scale turns into metres (damping, reporting)."""

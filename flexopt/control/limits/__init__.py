@@ -16,33 +16,45 @@ from .tube import TubeLimit
 __all__ = ["BendingLimit", "Limit", "OutsideLimit", "StepBounds", "TiltLimit", "TubeLimit", "UserLimit",
            "active_limits", "limit_name", "limit_violation", "project_to_limits", "rate_bounds"]
 
-
-def _circles(robot: Robot):
-    """(index pair, radius) of every round limit: the tilt (none on an arm), then each module's
-    bending."""
-    layout = robot.layout
-    tilt = [(layout.pivot, robot.max_pivot)] if layout.pivot else []
-    return tilt + [(tuple(p), robot.max_bending) for p in layout.bending]
+try:  # np.clip's ufunc, without np.clip's Python wrapper: the same numbers, a few us less a step
+    from numpy._core.umath import clip
+except ImportError:  # numpy < 2
+    from numpy.core.umath import clip
 
 
 def limit_violation(robot: Robot, q: np.ndarray) -> float:
     """Largest violation of any hard limit at q (0 inside): box in q's units, circles in rad."""
     layout = robot.layout
     box = max(float((robot.lower - q).max()), float((q - robot.upper).max()))
-    bend = float(np.hypot(q[layout.bending[:, 0]], q[layout.bending[:, 1]]).max()) - robot.max_bending
-    tilt = math.hypot(*q[list(layout.pivot)]) - robot.max_pivot if layout.pivot else 0.0
+    bx, by = layout.bending_columns
+    bend = float(np.hypot(q[bx], q[by]).max()) - robot.max_bending
+    if layout.pivot:
+        ix, iy = layout.pivot
+        tilt = math.hypot(q[ix], q[iy]) - robot.max_pivot
+    else:
+        tilt = 0.0
     return max(box, bend, tilt, 0.0)
 
 
 def project_to_limits(robot: Robot, q: np.ndarray) -> np.ndarray:
     """The nearest-by-coordinates configuration inside every hard limit (clip the box, shrink
     bending and tilt vectors radially onto their circles)."""
-    out = np.clip(q, robot.lower, robot.upper)
-    for idx, radius in _circles(robot):
-        v = out[list(idx)]
-        norm = np.hypot(*v)
-        if norm > radius:
-            out[list(idx)] = v * (radius / norm)
+    out = clip(q, robot.lower, robot.upper)
+    layout = robot.layout
+    if layout.pivot:
+        ix, iy = layout.pivot
+        norm = np.hypot(out[ix], out[iy])
+        if norm > robot.max_pivot:
+            scale = robot.max_pivot / norm
+            out[ix], out[iy] = out[ix] * scale, out[iy] * scale
+    # the modules' circles at once (disjoint pairs: the same numbers as one circle at a time)
+    bx, by = layout.bending_columns
+    x, y = out[bx], out[by]
+    norm = np.hypot(x, y)
+    over = norm > robot.max_bending
+    if over.any():
+        scale = robot.max_bending / norm[over]
+        out[bx[over]], out[by[over]] = x[over] * scale, y[over] * scale
     return out
 
 
@@ -50,6 +62,8 @@ def active_limits(names: list[str], lb: np.ndarray, ub: np.ndarray, G: np.ndarra
                   row_names: list[str], dq: np.ndarray, tol: float = 1e-9) -> list[str]:
     """Names of the limits that bind the step dq: coordinates at a bound (by their names), then
     the distinct limits with a row of G dq <= h at its value."""
-    at_bound = [names[j] for j in np.flatnonzero((dq <= lb + tol) | (dq >= ub - tol))]
-    slack = h - G @ dq
-    return at_bound + sorted({row_names[i] for i in np.flatnonzero(slack <= tol)})
+    bound = dq <= lb + tol
+    bound |= dq >= ub - tol
+    at_bound = [names[j] for j in bound.nonzero()[0].tolist()] if bound.any() else []
+    binding = (h - G @ dq <= tol).nonzero()[0].tolist()
+    return at_bound + sorted({row_names[i] for i in binding}) if binding else at_bound
