@@ -90,6 +90,8 @@ class Buffered:
             self._slices.append((start, stop))
             start = stop
         self._own_slices = [(self.names_out[i], a, b) for i, (a, b) in enumerate(self._slices) if i in self._own]
+        #: where each output in the block lies in it, by name: (start, stop)
+        self.slices = {name: (a, b) for name, a, b in self._own_slices}
         for i, arr in enumerate(self.args):
             assert arr.dtype == np.float64 and arr.size == fun.nnz_in(i) and arr.flags.c_contiguous
             self._buf.set_arg(i, memoryview(arr))

@@ -157,20 +157,27 @@ def row_major(expr: ca.SX) -> ca.SX:
 
 class Outputs(Mapping):
     """A function's flat outputs by name, read as numpy arrays of their shapes (vectors stay
-    1-D), each reshaped when first asked for: a step reads a few of them."""
+    1-D): views into one ``block`` (a copy of the function's outputs), ``layout`` giving each
+    name's (start, stop, (rows, cols)) in it; each view is made when first asked for (a step
+    reads a few of them)."""
 
-    def __init__(self, values: dict[str, np.ndarray], shapes: dict[str, tuple[int, int]]):
-        self._values, self._shapes, self._read = values, shapes, {}
+    __slots__ = ("_block", "_layout", "_read")
+
+    def __init__(self, block: np.ndarray, layout: dict[str, tuple[int, int, tuple[int, int]]]):
+        self._block, self._layout, self._read = block, layout, {}
 
     def __getitem__(self, name: str) -> np.ndarray:
         arr = self._read.get(name)
         if arr is None:
-            arr, shape = self._values[name], self._shapes[name]
-            arr = self._read[name] = arr.reshape(shape) if shape[1] > 1 else arr
+            start, stop, shape = self._layout[name]
+            arr = self._block[start:stop]
+            if shape[1] > 1:
+                arr = arr.reshape(shape)
+            self._read[name] = arr
         return arr
 
     def __iter__(self):
-        return iter(self._shapes)
+        return iter(self._layout)
 
     def __len__(self) -> int:
-        return len(self._shapes)
+        return len(self._layout)

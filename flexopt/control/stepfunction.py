@@ -21,6 +21,7 @@ library serves every robot and setting of a size. Generated as C and compiled on
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -227,6 +228,20 @@ class CompiledStep:
                 self._tasks.arg(name)[:] = values[name]
             elif name not in bind and name not in ("gain_dt", "L_tip", "tip_step", "rate", "tip_rotation"):
                 raise AssertionError(f"tasks function input {name!r} has no source")
+        # where the kinematic outputs lie in the kinematics function's block, with their shapes
+        n, n_dof = len(self.sigma), layout.n_dof
+        shapes = {"P": (n, 3), "J": (n, 3, n_dof), "tip": (3,), "J_tip": (3, n_dof), "axis": (3,), "tangent": (n, 3),
+                  "p_t": (3,), "R_t": (3, 3), "J_t": (3, n_dof), "R_tip": (3, 3), "W_tip": (3, n_dof),
+                  "P_safety": (len(self.safety), 3), "J_safety": (len(self.safety), 3, n_dof)}
+        self._kin_views = [kin.slices[name] + (shapes[name],) for name in
+                           ("P", "J", "tip", "J_tip", "axis", "tangent", "p_t", "R_t", "J_t", "R_tip", "W_tip")]
+        self._safety_views = ([kin.slices[name] + (shapes[name],) for name in ("P_safety", "J_safety")]
+                              if len(self.safety) else [])
+        # the tasks function's outputs in its block: (start, stop, numpy shape)
+        self._rows_layout = {name: self._tasks.slices[name] + (self._shapes[name],) for name in self._tasks.names_out}
+        #: the tasks function's per-step inputs (written in place at every step)
+        self._step_inputs = tuple(self._tasks.arg(name) for name in ("gain_dt", "L_tip", "tip_step", "tip_rotation",
+                                                                     "rate"))
         self._models: dict[tuple[int, int], Buffered] = {}
         self._rates: tuple[float, np.ndarray] | None = None
         self._crossing = False
@@ -240,6 +255,9 @@ class CompiledStep:
             model.arg("gmr_reg")[0], model.arg("length_scale")[0], model.arg("R")[0] = (
                 GMR_REG, self.robot.rest_length, self.settings.R)
             model.arg("covs").reshape(k, 16)[:] = np.eye(4).ravel()  # padding: any SPD covariance
+            ma = model.args
+            # the inputs a step writes, as the views it writes them through (made once)
+            model.views = (ma[0], ma[1].reshape(k, 4), ma[2].reshape(k, 16), ma[3])
             self._models[(k, t)] = model
         return self._models[(k, t)]
 
@@ -261,7 +279,7 @@ class CompiledStep:
         (np.linspace(0, tip_distance, n) in spacing): used while the tip is inside and a
         controlled point is (or, ``whole_path``, in any case)."""
         active = tip_distance > 0 and (whole_path or bool((self._delta > 0).any()))
-        n_grid = max(2, int(np.ceil(tip_distance / self.ds)) + 1) if active else 2
+        n_grid = max(2, math.ceil(tip_distance / self.ds) + 1) if active else 2
         return n_grid, (tip_distance / (n_grid - 1) if active else self.ds), active
 
     def _evaluate_model(self, q: np.ndarray, priors, means, covariances, whole_path: bool = False,
@@ -287,12 +305,12 @@ class CompiledStep:
         k_count = len(priors)
         k_cap, t_cap = capacities(k_count, n_grid)
         model = self._model(k_cap, t_cap)
-        ma = model.args
-        ma[0][:k_count] = priors
-        ma[0][k_count:] = 0.0  # log 0 = -inf: no responsibility
-        ma[1].reshape(k_cap, 4)[:k_count] = means
-        ma[2].reshape(k_cap, 16)[:k_count] = covariances.reshape(k_count, 16)
-        ma[3][:] = (n_grid, ds)
+        m_priors, m_means, m_covs, m_grid = model.views
+        m_priors[:k_count] = priors
+        m_priors[k_count:] = 0.0  # log 0 = -inf: no responsibility
+        m_means[:k_count] = means
+        m_covs[:k_count] = covariances.reshape(k_count, 16)
+        m_grid[0], m_grid[1] = n_grid, ds
         model.evaluate()
         return model, n_grid, active, tip_distance
 
@@ -309,57 +327,63 @@ class CompiledStep:
                                                                    reference=reference)
         if timer:
             timer.lap("model")
-        tasks = self._tasks
-        tasks.arg("gain_dt")[0] = min(self.settings.gain * dt, 1.0)
-        tasks.arg("L_tip")[0] = tip_distance
-        tasks.arg("tip_step")[:] = tip_step
+        gain_dt, l_tip, step, rotation, rate = self._step_inputs
+        gain_dt[0] = min(self.settings.gain * dt, 1.0)
+        l_tip[0] = tip_distance
+        step[:] = tip_step
         if turn is None:
-            tasks.arg("tip_rotation")[:] = 0.0
+            rotation[:] = 0.0
         else:
             tip_frame = self._kin.output("R_tip").reshape(3, 3)
-            tasks.arg("tip_rotation")[:] = rotation_step(tip_frame, turn, dt, self.settings.turn_rate)
+            rotation[:] = rotation_step(tip_frame, turn, dt, self.settings.turn_rate)
         if self._rates is None or self._rates[0] != dt:
             self._rates = (dt, rate_bounds(self.layout, self.settings, dt))
-        tasks.arg("rate")[:] = self._rates[1]
-        tasks.evaluate()
+            rate[:] = self._rates[1]
+        self._tasks.evaluate()
         numbers = self._numbers(model, n_grid, active, tip_distance)
         if timer:
             timer.lap("tasks")
         return numbers
 
     def _numbers(self, model: Buffered | None, n_grid: int, active: bool, tip_distance: float) -> StepNumbers:
-        n, n_dof = len(self.sigma), self.layout.n_dof
-        ko = self._kin.snapshot()
-        P, J, tangent = ko["P"].reshape(n, 3), ko["J"].reshape(n, 3, n_dof), ko["tangent"].reshape(n, 3)
-        step_kin = StepKinematics(P, J, ko["tip"], ko["J_tip"].reshape(3, n_dof), ko["axis"],
-                                  ko["R_t"].reshape(3, 3), ko["p_t"], ko["J_t"].reshape(3, n_dof), tangent,
-                                  ko["R_tip"].reshape(3, 3), ko["W_tip"].reshape(3, n_dof))
-        rows = Outputs(self._tasks.snapshot(), self._shapes)
+        n = len(self.sigma)
+        block = self._kin.block.copy()  # one copy of every kinematic output, read through views
+        P, J, tip, J_tip, axis, tangent, p_t, R_t, J_t, R_tip, W_tip = (
+            block[a:b].reshape(shape) for a, b, shape in self._kin_views)
+        step_kin = StepKinematics(P, J, tip, J_tip, axis, R_t, p_t, J_t, tangent, R_tip, W_tip)
+        rows = Outputs(self._tasks.block.copy(), self._rows_layout)
         safety = None
-        if len(self.safety):
-            s = len(self.safety)
-            safety = (ko["P_safety"].reshape(s, 3), ko["J_safety"].reshape(s, 3, n_dof))
+        if self._safety_views:
+            (a, b, p_shape), (c, d, j_shape) = self._safety_views
+            safety = (block[a:b].reshape(p_shape), block[c:d].reshape(j_shape))
         if model is None:
             return StepNumbers(step_kin, rows, None, self._crossing, safety)
-        curve_s, curve, mean_path = self._curve(model, n_grid, active, tip_distance)
+        curve_s, curve, mean_path = self._curve(model, n_grid, active, tip_distance, ("curve",))
         targets = BodyTargets(self.sigma, self._delta.copy(), P, J, rows["target"], rows["covariance"].reshape(n, 3, 3),
                               rows["error"], rows["mahalanobis"], rows["weight"], rows["V"], curve_s, curve["curve"],
                               mean_path, tangent, tip_distance, float(self._shared["learned"][0]))
         return StepNumbers(step_kin, rows, targets, self._crossing, safety)
 
     @staticmethod
-    def _curve(model: Buffered, n_grid: int, active: bool, tip_distance: float):
-        """(grid s (S,), {curve, curve_dx, curve_u} (S, 3) each, GMR mean (S, 3)) of the reference."""
-        names = ("curve", "curve_dx", "curve_u")
+    def _curve(model: Buffered, n_grid: int, active: bool, tip_distance: float,
+               names: tuple[str, ...] = ("curve", "curve_dx", "curve_u")):
+        """(grid s (S,), {name: (S, 3)} of ``names`` (curve, curve_dx, curve_u), GMR mean (S, 3)) of
+        the reference."""
         if not active:
             return np.zeros(1), {name: np.zeros((1, 3)) for name in names}, np.zeros((1, 3))
-        mo = model.snapshot()
+        block = model.block.copy()
         ds = tip_distance / (n_grid - 1)
         curve_s = ds * np.arange(n_grid)
         curve_s[-1] = tip_distance  # as np.linspace(0, tip_distance, n_grid)
-        t_cap = len(mo["curve"]) // 3
-        return (curve_s, {name: mo[name].reshape(t_cap, 3)[:n_grid] for name in names},
-                mo["gmr_mean"].reshape(t_cap, 3)[:n_grid])
+        slices = model.slices
+        a, b = slices["curve"]
+        t_cap = (b - a) // 3
+        out = {}
+        for name in names:
+            a, b = slices[name]
+            out[name] = block[a:b].reshape(t_cap, 3)[:n_grid]
+        a, b = slices["gmr_mean"]
+        return curve_s, out, block[a:b].reshape(t_cap, 3)[:n_grid]
 
     def learned_path(self, q: np.ndarray, priors: np.ndarray, means: np.ndarray,
                      covariances: np.ndarray) -> LearnedPath:

@@ -8,6 +8,7 @@ lengths in metres, so the Euclidean distance in the full D-dimensional space use
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -139,14 +140,18 @@ class OnlineGMM:
             if x.shape[0] == 0:
                 raise InputError("x must have at least one coordinate, got shape (0,)")
             self._allocate(x.shape[0])
-        else:
+        elif not (type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (self._dim,)
+                  and np.isfinite(x).all()):  # the control loop's x passes as it is (as as_array)
             x = as_array("x", x, (self._dim,))
         self._n += 1
         n, k_count = self._n, self._k
+        # Python floats for the scalars (the same IEEE arithmetic as numpy's, without its
+        # per-operation overhead: this runs at every control step)
         if k_count:
-            d2 = np.einsum("kd,kd->k", self._mu[:k_count] - x, self._mu[:k_count] - x)
-            k = int(np.argmin(d2))
-            create = np.sqrt(d2[k]) > self._lam
+            diff = self._mu[:k_count] - x
+            d2 = np.einsum("kd,kd->k", diff, diff)
+            k = int(d2.argmin())
+            create = math.sqrt(d2[k]) > self._lam
         else:
             create = True
         if create:
@@ -159,13 +164,15 @@ class OnlineGMM:
             self._counts[k] = 1.0
             self._pi[k] = 1.0 / n
         else:
-            self._counts[k] += 1.0
+            count = float(self._counts[k]) + 1.0
+            self._counts[k] = count
             if self._exact:
-                a = (self._counts[k] - 1.0) / self._counts[k]
-                b = 1.0 / self._counts[k]
+                a = (count - 1.0) / count
+                b = 1.0 / count
             else:
-                pi_star = self._pi[k] + 1.0 / n
-                a = self._pi[k] / pi_star
+                prior = float(self._pi[k])
+                pi_star = prior + 1.0 / n
+                a = prior / pi_star
                 b = 1.0 / (n * pi_star)
                 self._pi[k] = pi_star
             mu_old = self._mu[k].copy()
@@ -173,13 +180,16 @@ class OnlineGMM:
             d_old = mu_old - mu_new
             d_x = x - mu_new
             self._mu[k] = mu_new
-            self._cov[k] = (a * (self._cov[k] + np.outer(d_old, d_old))
-                            + b * (self._sigma_hat + np.outer(d_x, d_x)))
+            # outer products as broadcasts (np.outer's numbers)
+            self._cov[k] = (a * (self._cov[k] + d_old[:, None] * d_old)
+                            + b * (self._sigma_hat + d_x[:, None] * d_x))
         kk = self._k
         if self._exact:
-            self._pi[:kk] = self._counts[:kk] / np.sum(self._counts[:kk])
+            counts = self._counts[:kk]
+            self._pi[:kk] = counts / counts.sum()
         else:
-            self._pi[:kk] /= np.sum(self._pi[:kk])
+            priors = self._pi[:kk]
+            priors /= priors.sum()
         return k
 
     # ----------------------------------------------------------------------------- read-out
