@@ -61,6 +61,8 @@ class QPProblem:
     user_names: list[str] = field(default_factory=list)
     targets: BodyTargets | None = None
     cost_blocks: dict[str, slice] = field(default_factory=dict)
+    #: [G; A] as one matrix, G and A its views (build_qp): what daqp takes, without a copy
+    stacked: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def hard_rows(self) -> slice:
@@ -75,15 +77,13 @@ class QPProblem:
         return None if block is None else block.start
 
 
-def _stack(pieces: list[tuple[str, np.ndarray, np.ndarray]], n: int):
-    """Rows (A, b) stacked from named pieces, with the slice of each name."""
+def _slices(pieces: list[tuple[str, np.ndarray, np.ndarray]]) -> tuple[dict[str, slice], int]:
+    """The rows of each named piece (name, A, b) when they are stacked, and their total."""
     slices, start = {}, 0
     for name, a, _ in pieces:
         slices[name] = slice(start, start + len(a))
         start += len(a)
-    if not pieces:
-        return np.zeros((0, n)), np.zeros(0), slices
-    return np.vstack([a for _, a, _ in pieces]), np.concatenate([b for _, _, b in pieces]), slices
+    return slices, start
 
 
 def _widen(a: np.ndarray, cols: int, rows: int | None = None) -> np.ndarray:
@@ -155,7 +155,11 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
             names += labels
             count = 1 if name in SHARED_SLACK else len(h_rows)
             slacked.append((name, count, weight_value(weight, settings) / unit, unit))
-    g_dq, h, g_rows = _stack(pieces, n)
+    # the inequality rows and then the equality rows are written into one matrix [G; A] (as the
+    # solver takes them; G and A are views of it): one allocation, the slacks' columns included
+    piece_rows, n_g = _slices(pieces)
+    g_rows = dict(piece_rows)
+    h = np.concatenate([b for _, _, b in pieces]) if len(pieces) > 1 else pieces[0][2].copy()
     del g_rows["hard"]
     g_rows.update(layout.hard_blocks)  # the built-in limits within it, by name
     # variables: dq, then the slacks of the slacked blocks, then alpha
@@ -173,11 +177,33 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
         start += 1
     n_x = start
     P, c = (2.0 / unit2) * hess, (-2.0 / unit2) * grad
-    lb, ub, G, a_tip = rows["bounds.lb"], rows["bounds.ub"], g_dq, rows["tip.A"]
+    lb, ub = rows["bounds.lb"], rows["bounds.ub"]
     if n_x > n:  # room for the slacks and alpha
-        P, c, G, a_tip = _widen(P, n_x, n_x), _widen(c, n_x), _widen(G, n_x), _widen(a_tip, n_x)
+        P, c = _widen(P, n_x, n_x), _widen(c, n_x)
         lb = np.concatenate([lb, np.zeros(n_x - n)])
         ub = np.concatenate([ub, np.full(n_x - n, np.inf)])
+    # equalities: the tip, then the orientation while it is hard, then the trocar while it is hard
+    b_tip = rows["tip.b"]
+    eq = [("tip", rows["tip.A"], b_tip if attempt.scale_tip else tip_scale * b_tip)]
+    if orientation_rows is not None:
+        eq.append(("orientation",) + orientation_rows)
+    if crossing and "trocar" not in attempt.relax:
+        # rows scaled to unit norm: near the base of module 1 the port point barely moves
+        # (rows of 1e-7 m/rad), and a solver's tolerance on such a row is no tolerance at all;
+        # a row that nothing moves and that holds already (0 = 0) is left out
+        a_t, b_t = rows["trocar.A_unit"], rows["trocar.b_unit"]
+        if rows["trocar.norms"].min() <= 1e-12:
+            keep = (rows["trocar.norms"] > 1e-12) | (np.abs(rows["trocar.b"]) > 1e-12)
+            a_t, b_t = a_t[keep], b_t[keep]
+        eq.append(("trocar", a_t, b_t))
+    eq_rows, n_eq = _slices(eq)
+    stacked = np.zeros((n_g + n_eq, n_x))
+    for rows_of, (_, a, _) in zip(piece_rows.values(), pieces):
+        stacked[rows_of, :a.shape[1]] = a
+    for rows_of, (_, a, _) in zip(eq_rows.values(), eq):
+        stacked[n_g + rows_of.start:n_g + rows_of.stop, :a.shape[1]] = a
+    G, a_eq = stacked[:n_g], stacked[n_g:]
+    b_eq = np.concatenate([b for _, _, b in eq])
     for name, count, w, unit in slacked:
         if name in blocks:
             block, rows_of = blocks[name], g_rows[name]
@@ -185,12 +211,10 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
             c[block] = w
             # one slack per row, or one for the whole block (its largest violation)
             G[np.arange(rows_of.start, rows_of.stop), np.arange(block.start, block.stop) if count > 1 else block.start] = -1.0
-    # equalities: the tip, then the trocar while it is hard
-    b_tip = rows["tip.b"]
     if attempt.scale_tip:
         alpha = blocks["alpha"].start
-        a_tip[:, alpha] = -b_tip
-        b_tip = np.zeros(3)
+        a_eq[eq_rows["tip"], alpha] = -b_tip
+        b_eq[eq_rows["tip"]] = 0.0
         # keeping a limit's rows costs more than scaling the tip: the slacks of the limits on
         # places (user limits, explored space, forbidden zones) are exempt from the 1e-6
         scaled = np.ones(n_x, bool)
@@ -201,24 +225,9 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
         c[scaled] *= 1e-6
         P[alpha, alpha], c[alpha] = 2.0, -2.0
         ub[alpha] = 1.0
-    else:
-        b_tip = tip_scale * b_tip
-    eq = [("tip", a_tip, b_tip)]
-    if orientation_rows is not None:
-        a_o, b_o = orientation_rows
-        eq.append(("orientation", _widen(a_o, n_x) if n_x > n else a_o, b_o))
-    if crossing and "trocar" not in attempt.relax:
-        # rows scaled to unit norm: near the base of module 1 the port point barely moves
-        # (rows of 1e-7 m/rad), and a solver's tolerance on such a row is no tolerance at all;
-        # a row that nothing moves and that holds already (0 = 0) is left out
-        a_t, b_t = rows["trocar.A_unit"], rows["trocar.b_unit"]
-        if rows["trocar.norms"].min() <= 1e-12:
-            keep = (rows["trocar.norms"] > 1e-12) | (np.abs(rows["trocar.b"]) > 1e-12)
-            a_t, b_t = a_t[keep], b_t[keep]
-        eq.append(("trocar", _widen(a_t, n_x) if n_x > n else a_t, b_t))
-    a_eq, b_eq, eq_rows = _stack(eq, n_x)
     return QPProblem(P, c, G, h, a_eq, b_eq, lb, ub, n, blocks, eq_rows, g_rows, names,
-                     (rows["cost.A"], rows["cost.b"]), tube_pts, user_names, targets, dict(layout.cost_blocks))
+                     (rows["cost.A"], rows["cost.b"]), tube_pts, user_names, targets, dict(layout.cost_blocks),
+                     stacked)
 
 
 #: Tolerances that make the iterative backends accurate enough for hard limits (reference notes §5).
@@ -244,14 +253,23 @@ def _solve_daqp(problem: QPProblem) -> np.ndarray | None:
     import daqp
 
     n_box, n_in = len(problem.lb), len(problem.h)
+    n_rows = n_box + n_in + len(problem.b)
     big = 1e30
-    upper = np.concatenate([np.minimum(problem.ub, big), problem.h, problem.b])
-    lower = np.concatenate([np.maximum(problem.lb, -big), np.full(n_in, -big), problem.b])
-    sense = np.zeros(len(upper), dtype=np.intc)
+    upper, lower = np.empty(n_rows), np.empty(n_rows)
+    np.minimum(problem.ub, big, out=upper[:n_box])
+    np.maximum(problem.lb, -big, out=lower[:n_box])
+    upper[n_box:n_box + n_in] = problem.h
+    lower[n_box:n_box + n_in] = -big
+    upper[n_box + n_in:] = lower[n_box + n_in:] = problem.b
+    sense = np.zeros(n_rows, dtype=np.intc)
     sense[n_box + n_in:] = 5  # active + immutable: equality
+    rows = problem.stacked
+    if (rows is None or problem.G.base is not rows or problem.A.base is not rows
+            or len(problem.G) + len(problem.A) != len(rows) or problem.G.shape[1] != rows.shape[1]):
+        # not build_qp's stacking (or G or A replaced since)
+        rows = np.vstack([problem.G, problem.A])
     # primal_tol: daqp's default (1e-6) lets a step overshoot a bound by up to that much
-    x, _, exitflag, _ = daqp.solve(problem.P, problem.c, np.vstack([problem.G, problem.A]),
-                                   upper, lower, sense, primal_tol=1e-11)
+    x, _, exitflag, _ = daqp.solve(problem.P, problem.c, rows, upper, lower, sense, primal_tol=1e-11)
     return x if exitflag > 0 else None
 
 
