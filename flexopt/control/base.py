@@ -30,6 +30,12 @@ from .targets import BodyTargets, default_body_points
 from .timing import StepTimer
 
 
+def _plain(value, n: int) -> bool:
+    """Whether ``value`` is already what validation.as_array makes of a checked (n,) argument: a
+    finite float64 array of that shape (as_array returns it as it is)."""
+    return type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,) and np.isfinite(value).all()
+
+
 def norm(v: np.ndarray) -> float:
     """np.linalg.norm of a vector, the same number (it is sqrt(v . v)) without its overhead."""
     return math.sqrt(v.dot(v))
@@ -136,9 +142,13 @@ class Controller:
         self._numbers_of = None
 
     def _check_step(self, q, tip_velocity, dt) -> tuple[np.ndarray, np.ndarray, float]:
-        q = self.robot.check_q(q)
-        v = as_array("tip_velocity", tip_velocity, (3,))
-        if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+        # a control loop's arguments pass as they are (what the checks would return), the others
+        # through the checks
+        if not _plain(q, self.robot.n_dof):
+            q = self.robot.check_q(q)
+        v = tip_velocity if _plain(tip_velocity, 3) else as_array("tip_velocity", tip_velocity, (3,))
+        if not (type(dt) is float and math.isfinite(dt) and dt > 0) and (
+                isinstance(dt, bool) or not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0)):
             raise InputError(f"dt must be a positive number of seconds, got {dt!r}")
         if self.model is None or self.model.n_components == 0:
             # no model yet, or an empty one (restored or assigned): start from the backbone as
@@ -194,8 +204,8 @@ class Controller:
         """The step function at q with this step's mixture (and orientation command), kept for
         the rest of the step (the model update asks for the tip again); step() and build()
         start without them."""
-        m = self.model
-        numbers = self._step_function()(q, dt, tip_step, m.priors, m.means, m.covariances, self.timer,
+        priors, means, covariances = self.model.arrays()  # copied into the step function's buffers
+        numbers = self._step_function()(q, dt, tip_step, priors, means, covariances, self.timer,
                                         reference=self.uses_reference, turn=turn)
         self._numbers_of = (q.tobytes(), numbers)
         return numbers
@@ -209,8 +219,12 @@ class Controller:
     def _learn(self, q: np.ndarray) -> np.ndarray:
         """Add the tip sample xi = [L_tip, P_tip] (m) of q to the model; return it."""
         xi = np.empty(4)
-        xi[0] = self.layout.tip_distance(q)
-        xi[1:] = self._tip(q)
+        if self._numbers_of is not None and self._numbers_of[0] == q.tobytes():  # this step's numbers
+            numbers = self._numbers_of[1]
+            xi[0], xi[1:] = numbers.tip_distance, numbers.kinematics.tip
+        else:
+            xi[0] = self.layout.tip_distance(q)
+            xi[1:] = self._tip(q)
         self.model.update(xi)
         self.steps += 1
         return xi

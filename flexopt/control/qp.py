@@ -318,10 +318,15 @@ def _polish(problem: QPProblem, x: np.ndarray) -> np.ndarray:
 
 
 def _feasible(problem: QPProblem, x: np.ndarray, tol: float) -> bool:
-    # array methods, not np.all / np.max: this runs on every accepted step
-    return bool(np.isfinite(x).all() and (problem.G @ x - problem.h <= tol).all()
-                and (np.abs(problem.A @ x - problem.b) <= tol).all()
-                and (x >= problem.lb - tol).all() and (x <= problem.ub + tol).all())
+    # array methods, not np.all / np.max: this runs on every accepted step; a row's largest
+    # residual <= tol is every residual <= tol (and NaN fails both)
+    if not np.isfinite(x).all():
+        return False
+    if len(problem.h) and not (problem.G @ x - problem.h).max() <= tol:
+        return False
+    if len(problem.b) and not np.abs(problem.A @ x - problem.b).max() <= tol:
+        return False
+    return bool((x >= problem.lb - tol).all() and (x <= problem.ub + tol).all())
 
 
 def solve_qp(problem: QPProblem, solver: str) -> np.ndarray | None:

@@ -176,13 +176,15 @@ class StepNumbers:
     (None when the step was evaluated without the learned reference: then the rows that depend on
     it are stale, the others hold), whether the trocar rows apply (a soft body crosses the port;
     on an arm: always, on the body there or else on the shaft's line), and the safety points'
-    positions (S, 3) m and Jacobians (S, 3, n_dof) (None without safety points)."""
+    positions (S, 3) m and Jacobians (S, 3, n_dof) (None without safety points); the tip's
+    distance from the trocar at q (Layout.tip_distance), m."""
 
     kinematics: StepKinematics
     rows: Outputs
     targets: BodyTargets | None
     crossing: bool
     safety: tuple[np.ndarray, np.ndarray] | None = None
+    tip_distance: float = 0.0
 
 
 class CompiledStep:
@@ -204,6 +206,7 @@ class CompiledStep:
         self.ds = settings.ds or robot.rest_length / 5
         self._c = settings.compiled
         self._offsets = nominal_length * (layout.n_modules - self.sigma)
+        self._min_offset = float(self._offsets.min()) if len(self.sigma) else np.inf
         key = tuple(self.sigma.tolist())
         self._kin = kin = Buffered(_compiled(kinematics_function(layout, key, tuple(self.safety.tolist())), self._c))
         tasks = tasks_function(layout, key, settings.polygon_sides)
@@ -278,7 +281,9 @@ class CompiledStep:
         """(points, step, whether the grid is used) of the LQR grid from the trocar to the tip
         (np.linspace(0, tip_distance, n) in spacing): used while the tip is inside and a
         controlled point is (or, ``whole_path``, in any case)."""
-        active = tip_distance > 0 and (whole_path or bool((self._delta > 0).any()))
+        # a point is inside when delta_i = tip_distance - offset_i > 0 (self._delta), i.e. for the
+        # smallest offset (the same rounded difference: rounding is monotonic)
+        active = tip_distance > 0 and (whole_path or tip_distance - self._min_offset > 0)
         n_grid = max(2, math.ceil(tip_distance / self.ds) + 1) if active else 2
         return n_grid, (tip_distance / (n_grid - 1) if active else self.ds), active
 
@@ -357,12 +362,12 @@ class CompiledStep:
             (a, b, p_shape), (c, d, j_shape) = self._safety_views
             safety = (block[a:b].reshape(p_shape), block[c:d].reshape(j_shape))
         if model is None:
-            return StepNumbers(step_kin, rows, None, self._crossing, safety)
+            return StepNumbers(step_kin, rows, None, self._crossing, safety, tip_distance)
         curve_s, curve, mean_path = self._curve(model, n_grid, active, tip_distance, ("curve",))
         targets = BodyTargets(self.sigma, self._delta.copy(), P, J, rows["target"], rows["covariance"].reshape(n, 3, 3),
                               rows["error"], rows["mahalanobis"], rows["weight"], rows["V"], curve_s, curve["curve"],
                               mean_path, tangent, tip_distance, float(self._shared["learned"][0]))
-        return StepNumbers(step_kin, rows, targets, self._crossing, safety)
+        return StepNumbers(step_kin, rows, targets, self._crossing, safety, tip_distance)
 
     @staticmethod
     def _curve(model: Buffered, n_grid: int, active: bool, tip_distance: float,

@@ -228,6 +228,15 @@ class OnlineGMM:
             return np.zeros((0,) + tail)
         return getattr(self, name)[: self._k].copy()
 
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(priors (K,), means (K, D), covariances (K, D, D)) as views of the model's own arrays,
+        without the copies of the properties: for a caller that reads them before the next
+        update and never writes into them (the control step copies them into its buffers)."""
+        if self._dim is None:
+            return np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0, 0))
+        k = self._k
+        return self._pi[:k], self._mu[:k], self._cov[:k]
+
     @property
     def priors(self) -> np.ndarray:
         """Priors pi (K,), summing to 1 (copy)."""
