@@ -139,10 +139,12 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
         pieces.append(("user", np.vstack([g for _, g, _ in user]), np.concatenate([h for _, _, h in user])))
         names += user_names
     # the slacked rows last, in the order of priorities.SLACKED: (name, rows, weight, unit)
-    tube_pts = np.flatnonzero(rows["tube.active"] > 0.5)
+    tube_pts = (rows["tube.active"] > 0.5).nonzero()[0]
     slacked = []
     for name, weight in SLACKED.items():
         if name == "tube":  # the rows near their bound only
+            if not len(tube_pts):
+                continue
             g, h_rows, unit = rows["tube.G"][tube_pts], rows["tube.h"][tube_pts], 1.0
             labels = [f"tube{i}" for i in tube_pts]
         elif points and name in points and len(points[name].h):
