@@ -22,8 +22,9 @@ library serves every robot and setting of a size. Generated as C and compiled on
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from functools import lru_cache
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache, partial
 
 import casadi as ca
 import numpy as np
@@ -46,14 +47,8 @@ from ..learning.lqr import LQRResult
 
 
 @lru_cache(maxsize=64)
-def kinematics_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...] = ()) -> ca.Function:
-    """Points, Jacobians and tangents at the body indices sigma, the tip, the carrier axis, and at
-    the body index sigma_t (an input) the frame, position and Jacobian. Outputs row-major, named
-    as StepContext reads them: P (N, 3), J (3N, n_dof), tip, J_tip (3, n_dof), axis, tangent
-    (N, 3), p_t, R_t (3, 3), J_t (3, n_dof); with ``safety`` body indices (the point limits'),
-    also P_safety (S, 3) and J_safety (3S, n_dof), from the same expressions (the module frames
-    are shared). On an arm the input ``carrier`` follows, and sigma_t < 0 means the shaft's point
-    nearest the trocar (pcc.build_step_function)."""
+def _kinematics(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...]):
+    """The symbols and outputs of kinematics_function and safety_function, built once."""
     q, sigma_t = ca.SX.sym("q", layout.n_dof), ca.SX.sym("sigma_t")
     extra = pcc.carrier_input(layout)
     n = len(sigma)
@@ -62,10 +57,33 @@ def kinematics_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[
     outputs = {"P": points[:, :n], "J": row_major(jac[:3 * n, :]), "tip": tip, "J_tip": row_major(jac_tip),
                "axis": axis, "tangent": tangent[:, :n], "p_t": p_t, "R_t": row_major(rot_t),
                "J_t": row_major(jac_t), "R_tip": row_major(rot_tip), "W_tip": row_major(w_tip)}
-    if safety:
-        outputs.update(P_safety=points[:, n:], J_safety=row_major(jac[3 * n:, :]))
-    return ca.Function("flexopt_kinematics", [q, sigma_t, *extra], [ca.densify(v) for v in outputs.values()],
-                       ["q", "sigma_t"] + ["carrier"] * len(extra), list(outputs))
+    safe = {"P_safety": points[:, n:], "J_safety": row_major(jac[3 * n:, :])} if safety else {}
+    return [q, sigma_t, *extra], ["q", "sigma_t"] + ["carrier"] * len(extra), outputs, safe
+
+
+@lru_cache(maxsize=64)
+def kinematics_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...] = ()) -> ca.Function:
+    """Points, Jacobians and tangents at the body indices sigma, the tip, the carrier axis, and at
+    the body index sigma_t (an input) the frame, position and Jacobian. Outputs row-major, named
+    as StepContext reads them: P (N, 3), J (3N, n_dof), tip, J_tip (3, n_dof), axis, tangent
+    (N, 3), p_t, R_t (3, 3), J_t (3, n_dof), R_tip (3, 3), W_tip (3, n_dof). With ``safety``
+    body indices (the point limits'), the expressions are those of one graph with the safety
+    points (the module frames shared), whose own outputs are :func:`safety_function`'s: a step
+    evaluates them only when a point limit is in force. On an arm the input ``carrier``
+    follows, and sigma_t < 0 means the shaft's point nearest the trocar
+    (pcc.build_step_function)."""
+    inputs, names, outputs, _ = _kinematics(layout, sigma, safety)
+    return ca.Function("flexopt_kinematics", inputs, [ca.densify(v) for v in outputs.values()], names, list(outputs))
+
+
+@lru_cache(maxsize=64)
+def safety_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...]) -> ca.Function:
+    """The safety points' P_safety (S, 3) and J_safety (3S, n_dof), row-major, at the body
+    indices ``safety``: the outputs that kinematics_function(layout, sigma, safety) leaves out,
+    from the same expressions (the same numbers as one function with all of them). Inputs as
+    kinematics_function's (sigma_t does not enter them)."""
+    inputs, names, _, safe = _kinematics(layout, sigma, safety)
+    return ca.Function("flexopt_safety", inputs, [ca.densify(v) for v in safe.values()], names, list(safe))
 
 
 #: The built-in tasks and limits of the step (the priorities place them).
@@ -175,16 +193,22 @@ class StepNumbers:
     function in numpy shapes (``rows``: e.g. rows["tip.A"], rows["bending.G"]), the body targets
     (None when the step was evaluated without the learned reference: then the rows that depend on
     it are stale, the others hold), whether the trocar rows apply (a soft body crosses the port;
-    on an arm: always, on the body there or else on the shaft's line), and the safety points'
-    positions (S, 3) m and Jacobians (S, 3, n_dof) (None without safety points); the tip's
-    distance from the trocar at q (Layout.tip_distance), m."""
+    on an arm: always, on the body there or else on the shaft's line), the tip's distance from
+    the trocar at q (Layout.tip_distance), m, and ``safety``: the safety points' positions
+    (S, 3) m and Jacobians (S, 3, n_dof) at q, evaluated when first asked for (by
+    ``safety_points``; None without safety points)."""
 
     kinematics: StepKinematics
     rows: Outputs
     targets: BodyTargets | None
     crossing: bool
-    safety: tuple[np.ndarray, np.ndarray] | None = None
     tip_distance: float = 0.0
+    safety_points: Callable[[], tuple[np.ndarray, np.ndarray]] | None = field(default=None, repr=False)
+
+    @cached_property
+    def safety(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(P (S, 3) m, J (S, 3, n_dof)) of the safety points at the step's q, or None."""
+        return None if self.safety_points is None else self.safety_points()
 
 
 class CompiledStep:
@@ -208,7 +232,12 @@ class CompiledStep:
         self._offsets = nominal_length * (layout.n_modules - self.sigma)
         self._min_offset = float(self._offsets.min()) if len(self.sigma) else np.inf
         key = tuple(self.sigma.tolist())
-        self._kin = kin = Buffered(_compiled(kinematics_function(layout, key, tuple(self.safety.tolist())), self._c))
+        safety_key = tuple(self.safety.tolist())
+        self._kin = kin = Buffered(_compiled(kinematics_function(layout, key, safety_key), self._c))
+        # the safety points (the point limits'), evaluated only at the steps that need them
+        self._safety_fun = (Buffered(_compiled(safety_function(layout, key, safety_key), self._c))
+                            if safety_key else None)
+        self._carrier_now: np.ndarray | None = None
         tasks = tasks_function(layout, key, settings.polygon_sides)
         self._shapes, self.row_layout = tasks.shapes, tasks.layout
         fun = _compiled(tasks.function, self._c)
@@ -238,8 +267,8 @@ class CompiledStep:
                   "P_safety": (len(self.safety), 3), "J_safety": (len(self.safety), 3, n_dof)}
         self._kin_views = [kin.slices[name] + (shapes[name],) for name in
                            ("P", "J", "tip", "J_tip", "axis", "tangent", "p_t", "R_t", "J_t", "R_tip", "W_tip")]
-        self._safety_views = ([kin.slices[name] + (shapes[name],) for name in ("P_safety", "J_safety")]
-                              if len(self.safety) else [])
+        self._safety_views = ([self._safety_fun.slices[name] + (shapes[name],) for name in ("P_safety", "J_safety")]
+                              if self._safety_fun is not None else [])
         # the tasks function's outputs in its block: (start, stop, numpy shape)
         self._rows_layout = {name: self._tasks.slices[name] + (self._shapes[name],) for name in self._tasks.names_out}
         #: the tasks function's per-step inputs (written in place at every step)
@@ -302,7 +331,8 @@ class CompiledStep:
             kin.args[1][0] = 0.0 if sigma_t is None else sigma_t
         else:  # the port's rows hold always: on the body crossing it, else on the shaft's line
             self._crossing = True
-            self._carrier[:] = self.robot.carrier_inputs(q)[0]
+            self._carrier_now = self.robot.carrier_inputs(q)[0]  # the arm's frames of q (never modified)
+            self._carrier[:] = self._carrier_now
             kin.args[1][0] = -1.0 if sigma_t is None else sigma_t
         kin.evaluate()
         if not reference:
@@ -358,16 +388,27 @@ class CompiledStep:
         step_kin = StepKinematics(P, J, tip, J_tip, axis, R_t, p_t, J_t, tangent, R_tip, W_tip)
         rows = Outputs(self._tasks.block.copy(), self._rows_layout)
         safety = None
-        if self._safety_views:
-            (a, b, p_shape), (c, d, j_shape) = self._safety_views
-            safety = (block[a:b].reshape(p_shape), block[c:d].reshape(j_shape))
+        if self._safety_fun is not None:  # evaluated if asked for, at this q
+            safety = partial(self._safety_points, self._kin.args[0].copy(), self._carrier_now)
         if model is None:
-            return StepNumbers(step_kin, rows, None, self._crossing, safety, tip_distance)
+            return StepNumbers(step_kin, rows, None, self._crossing, tip_distance, safety)
         curve_s, curve, mean_path = self._curve(model, n_grid, active, tip_distance, ("curve",))
         targets = BodyTargets(self.sigma, self._delta.copy(), P, J, rows["target"], rows["covariance"].reshape(n, 3, 3),
                               rows["error"], rows["mahalanobis"], rows["weight"], rows["V"], curve_s, curve["curve"],
                               mean_path, tangent, tip_distance, float(self._shared["learned"][0]))
-        return StepNumbers(step_kin, rows, targets, self._crossing, safety, tip_distance)
+        return StepNumbers(step_kin, rows, targets, self._crossing, tip_distance, safety)
+
+    def _safety_points(self, q: np.ndarray, carrier: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(P (S, 3) m, J (S, 3, n_dof)) of the safety points at q (with the arm's ``carrier``
+        input of q)."""
+        fun = self._safety_fun
+        fun.args[0][:] = q
+        if carrier is not None:
+            fun.args[2][:] = carrier
+        fun.evaluate()
+        block = fun.block.copy()
+        (a, b, p_shape), (c, d, j_shape) = self._safety_views
+        return block[a:b].reshape(p_shape), block[c:d].reshape(j_shape)
 
     @staticmethod
     def _curve(model: Buffered, n_grid: int, active: bool, tip_distance: float,
