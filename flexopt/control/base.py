@@ -37,7 +37,9 @@ def _plain(value, n: int) -> bool:
 
 
 def norm(v: np.ndarray) -> float:
-    """np.linalg.norm of a vector, the same number (it is sqrt(v . v)) without its overhead."""
+    """np.linalg.norm of a vector, the same number (it is sqrt(v . v)) without its overhead.
+    (The step's products are ndarray.dot, not @: the same BLAS call for a matrix and a vector,
+    without the matmul ufunc's overhead.)"""
     return math.sqrt(v.dot(v))
 
 
@@ -282,4 +284,4 @@ def trocar_residual(numbers: StepNumbers, dq: np.ndarray) -> float:
     """Distance (m) of the body from the port after dq, to first order (0 if none crosses it)."""
     if not numbers.crossing:
         return 0.0
-    return norm(numbers.rows["trocar.A"] @ dq - numbers.rows["trocar.b"])
+    return norm(numbers.rows["trocar.A"].dot(dq) - numbers.rows["trocar.b"])

@@ -106,7 +106,7 @@ class QPController(Controller):
         """The rows of the point limits at q (the explored-space rule, the forbidden zones)."""
         out = {}
         explored = self.settings.explored_rule and self.explored is not None
-        if numbers.safety is None or not (explored or self._zones):
+        if not (explored or self._zones) or numbers.safety is None:  # (safety: evaluated when asked for)
             return out
         P, J = numbers.safety
         radius, sigma = self.robot.radius, self.safety_sigma
@@ -237,7 +237,7 @@ class QPController(Controller):
             relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})
         keep = problem.hard_rows
         return StepResult(
-            dq=dq, tip_residual=norm(jac @ dq - v * dt),
+            dq=dq, tip_residual=norm(jac.dot(dq) - v * dt),
             trocar_residual=trocar_residual(numbers, dq), status=attempt.status, tip_scale=alpha,
             scaled=attempt.scale_tip, trocar_relaxed="trocar" in attempt.relax and numbers.crossing,
             tube_slack=largest("tube"), explored_slack=largest("explored"),

@@ -117,7 +117,8 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
     n = len(rows["bounds.lb"])
     unit2 = length_unit ** 2
     a_ls, b_ls = rows["cost.A"], rows["cost.b"]
-    hess, grad = a_ls.T @ a_ls, a_ls.T @ b_ls
+    a_lt = a_ls.T
+    hess, grad = a_lt.dot(a_ls), a_lt.dot(b_ls)  # (ndarray.dot: matmul's numbers, less overhead)
     if crossing and "trocar" in attempt.relax:
         w = weight_value(RELAXED_WEIGHT["trocar"], settings)
         a_t, b_t = rows["trocar.A"], rows["trocar.b"]
@@ -324,9 +325,9 @@ def _feasible(problem: QPProblem, x: np.ndarray, tol: float) -> bool:
     # residual <= tol is every residual <= tol (and NaN fails both)
     if not np.isfinite(x).all():
         return False
-    if len(problem.h) and not (problem.G @ x - problem.h).max() <= tol:
+    if len(problem.h) and not (problem.G.dot(x) - problem.h).max() <= tol:
         return False
-    if len(problem.b) and not np.abs(problem.A @ x - problem.b).max() <= tol:
+    if len(problem.b) and not np.abs(problem.A.dot(x) - problem.b).max() <= tol:
         return False
     return bool((x >= problem.lb - tol).all() and (x <= problem.ub + tol).all())
 

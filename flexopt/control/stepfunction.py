@@ -383,8 +383,8 @@ class CompiledStep:
     def _numbers(self, model: Buffered | None, n_grid: int, active: bool, tip_distance: float) -> StepNumbers:
         n = len(self.sigma)
         block = self._kin.block.copy()  # one copy of every kinematic output, read through views
-        P, J, tip, J_tip, axis, tangent, p_t, R_t, J_t, R_tip, W_tip = (
-            block[a:b].reshape(shape) for a, b, shape in self._kin_views)
+        P, J, tip, J_tip, axis, tangent, p_t, R_t, J_t, R_tip, W_tip = [
+            block[a:b].reshape(shape) for a, b, shape in self._kin_views]
         step_kin = StepKinematics(P, J, tip, J_tip, axis, R_t, p_t, J_t, tangent, R_tip, W_tip)
         rows = Outputs(self._tasks.block.copy(), self._rows_layout)
         safety = None

@@ -65,5 +65,5 @@ def active_limits(names: list[str], lb: np.ndarray, ub: np.ndarray, G: np.ndarra
     bound = dq <= lb + tol
     bound |= dq >= ub - tol
     at_bound = [names[j] for j in bound.nonzero()[0].tolist()] if bound.any() else []
-    binding = (h - G @ dq <= tol).nonzero()[0].tolist()
+    binding = (h - G.dot(dq) <= tol).nonzero()[0].tolist()
     return at_bound + sorted({row_names[i] for i in binding}) if binding else at_bound
