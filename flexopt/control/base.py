@@ -30,10 +30,14 @@ from .targets import BodyTargets, default_body_points
 from .timing import StepTimer
 
 
+#: numpy's float64 (native byte order): one instance, compared by identity
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _plain(value, n: int) -> bool:
     """Whether ``value`` is already what validation.as_array makes of a checked (n,) argument: a
     finite float64 array of that shape (as_array returns it as it is)."""
-    return type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,) and np.isfinite(value).all()
+    return type(value) is np.ndarray and value.dtype is _FLOAT64 and value.shape == (n,) and np.isfinite(value).all()
 
 
 def norm(v: np.ndarray) -> float:

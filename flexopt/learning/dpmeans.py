@@ -21,6 +21,9 @@ from ..validation import as_array
 #: L (or any coordinate) has zero spread, e.g. a group of one point, still gives an SPD matrix.
 COVARIANCE_FLOOR = 1e-12
 
+#: numpy's float64 (native byte order): one instance, compared by identity
+_FLOAT64 = np.dtype(np.float64)
+
 _STATE_KEYS = ("lam", "sigma_hat", "exact_counts", "n_points", "priors", "means", "covariances",
                "counts")
 
@@ -140,7 +143,7 @@ class OnlineGMM:
             if x.shape[0] == 0:
                 raise InputError("x must have at least one coordinate, got shape (0,)")
             self._allocate(x.shape[0])
-        elif not (type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (self._dim,)
+        elif not (type(x) is np.ndarray and x.dtype is _FLOAT64 and x.shape == (self._dim,)
                   and np.isfinite(x).all()):  # the control loop's x passes as it is (as as_array)
             x = as_array("x", x, (self._dim,))
         self._n += 1

@@ -17,6 +17,8 @@ polyline's nearest-segment queries fast (KD-trees index points; the segment step
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -80,10 +82,10 @@ class ExploredPath:
         point = np.asarray(point, float)
         if n:
             step = point - self._buffer[n - 1]
-            length = float(np.sqrt(step @ step))
+            length = math.sqrt(step.dot(step))  # (np.sqrt's number: both are IEEE square roots)
             if length < self.spacing:
                 return False
-            pieces = int(np.ceil(length / self.spacing))
+            pieces = math.ceil(length / self.spacing)
             for k in range(1, pieces):
                 self._append(self._buffer[n - 1] + (k / pieces) * step)
         self._append(point)

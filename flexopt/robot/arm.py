@@ -247,14 +247,16 @@ class Arm:
         J = pin.getFrameJacobian(model, data, self.flange_id, pin.LOCAL_WORLD_ALIGNED)
         p = place.translation
         n_w = len(self.watched_joints)
-        z, Jz = np.empty(n_w + 1), np.empty((n_w + 1, self.n_joints))
+        # Jz column-major, as the vector packs it (its ravel is then a view)
+        z, Jz = np.empty(n_w + 1), np.empty((n_w + 1, self.n_joints), order="F")
+        placements, world = data.oMi, pin.LOCAL_WORLD_ALIGNED
         for i, j in enumerate(self.watched_joints):  # only the height (the trocar frame's z) matters
-            z[i] = data.oMi[j].translation[2]
-            Jz[i] = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)[2]
+            z[i] = placements[j].translation[2]
+            Jz[i] = pin.getJointJacobian(model, data, j, world)[2]
         z[n_w], Jz[n_w] = p[2], J[2]
         rot = place.rotation
         vector = np.concatenate([rot.ravel(order="F"), p, J.ravel(order="F"), z, Jz.ravel(order="F")])
-        out = ArmFrames(rot, p, J, z, Jz, vector, float(p @ rot[:, 2]) + self.shaft_length)
+        out = ArmFrames(rot, p, J, z, Jz, vector, float(p.dot(rot[:, 2])) + self.shaft_length)
         self._last = (key, out)
         return out
 
