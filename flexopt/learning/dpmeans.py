@@ -24,6 +24,10 @@ COVARIANCE_FLOOR = 1e-12
 #: numpy's float64 (native byte order): one instance, compared by identity
 _FLOAT64 = np.dtype(np.float64)
 
+#: Points of up to this dimension are merged in Python floats (OnlineGMM.update), larger ones
+#: with numpy: the same numbers either way.
+SMALL_DIM = 8
+
 _STATE_KEYS = ("lam", "sigma_hat", "exact_counts", "n_points", "priors", "means", "covariances",
                "counts")
 
@@ -121,6 +125,7 @@ class OnlineGMM:
         self._dim = dim
         self._sigma_hat = (self._sigma_hat_arg if self._sigma_hat_arg.ndim == 2
                            else float(self._sigma_hat_arg) * np.eye(dim))
+        self._sigma_hat_rows = self._sigma_hat.tolist()  # for the update's Python arithmetic
         cap = self._capacity0
         self._pi = np.zeros(cap)
         self._counts = np.zeros(cap)
@@ -178,14 +183,27 @@ class OnlineGMM:
                 a = prior / pi_star
                 b = 1.0 / (n * pi_star)
                 self._pi[k] = pi_star
-            mu_old = self._mu[k].copy()
-            mu_new = a * mu_old + b * x
-            d_old = mu_old - mu_new
-            d_x = x - mu_new
-            self._mu[k] = mu_new
-            # outer products as broadcasts (np.outer's numbers)
-            self._cov[k] = (a * (self._cov[k] + d_old[:, None] * d_old)
-                            + b * (self._sigma_hat + d_x[:, None] * d_x))
+            if self._dim <= SMALL_DIM:
+                # element by element in Python floats: numpy's operations in numpy's order (the
+                # same numbers), without the overhead of a dozen array operations on 4 x 4
+                mu_old, xs = self._mu[k].tolist(), x.tolist()
+                mu_new = [a * m + b * v for m, v in zip(mu_old, xs)]
+                d_old = [m - w for m, w in zip(mu_old, mu_new)]
+                d_x = [v - w for v, w in zip(xs, mu_new)]
+                self._mu[k] = mu_new
+                self._cov[k] = [[a * (c + di * dj) + b * (s + ei * ej)
+                                 for c, s, dj, ej in zip(c_row, s_row, d_old, d_x)]
+                                for c_row, s_row, di, ei in zip(self._cov[k].tolist(), self._sigma_hat_rows,
+                                                                d_old, d_x)]
+            else:
+                mu_old = self._mu[k].copy()
+                mu_new = a * mu_old + b * x
+                d_old = mu_old - mu_new
+                d_x = x - mu_new
+                self._mu[k] = mu_new
+                # outer products as broadcasts (np.outer's numbers)
+                self._cov[k] = (a * (self._cov[k] + d_old[:, None] * d_old)
+                                + b * (self._sigma_hat + d_x[:, None] * d_x))
         kk = self._k
         if self._exact:
             counts = self._counts[:kk]
