@@ -114,7 +114,8 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
     orientation_weight on its rows times L0. The tip-scaling stage adds alpha in [0, 1]
     (J_tip dq = alpha v dt) and makes (1 - alpha)^2 dominate the rest of the cost, scaled by 1e-6:
     the first stage of the lexicographic fallback."""
-    n = len(rows["bounds.lb"])
+    lb, ub = rows["bounds.lb"], rows["bounds.ub"]
+    n = len(lb)
     unit2 = length_unit ** 2
     a_ls, b_ls = rows["cost.A"], rows["cost.b"]
     a_lt = a_ls.T
@@ -180,7 +181,6 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
         start += 1
     n_x = start
     P, c = (2.0 / unit2) * hess, (-2.0 / unit2) * grad
-    lb, ub = rows["bounds.lb"], rows["bounds.ub"]
     if n_x > n:  # room for the slacks and alpha
         P, c = _widen(P, n_x, n_x), _widen(c, n_x)
         lb = np.concatenate([lb, np.zeros(n_x - n)])
@@ -194,9 +194,9 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
         # rows scaled to unit norm: near the base of module 1 the port point barely moves
         # (rows of 1e-7 m/rad), and a solver's tolerance on such a row is no tolerance at all;
         # a row that nothing moves and that holds already (0 = 0) is left out
-        a_t, b_t = rows["trocar.A_unit"], rows["trocar.b_unit"]
-        if rows["trocar.norms"].min() <= 1e-12:
-            keep = (rows["trocar.norms"] > 1e-12) | (np.abs(rows["trocar.b"]) > 1e-12)
+        a_t, b_t, norms = rows["trocar.A_unit"], rows["trocar.b_unit"], rows["trocar.norms"]
+        if norms.min() <= 1e-12:
+            keep = (norms > 1e-12) | (np.abs(rows["trocar.b"]) > 1e-12)
             a_t, b_t = a_t[keep], b_t[keep]
         eq.append(("trocar", a_t, b_t))
     eq_rows, n_eq = _slices(eq)
@@ -229,7 +229,7 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
         P[alpha, alpha], c[alpha] = 2.0, -2.0
         ub[alpha] = 1.0
     return QPProblem(P, c, G, h, a_eq, b_eq, lb, ub, n, blocks, eq_rows, g_rows, names,
-                     (rows["cost.A"], rows["cost.b"]), tube_pts, user_names, targets, dict(layout.cost_blocks),
+                     (a_ls, b_ls), tube_pts, user_names, targets, dict(layout.cost_blocks),
                      stacked)
 
 
