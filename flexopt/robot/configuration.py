@@ -162,12 +162,12 @@ class Layout:
         it (the base is inside, so the rigid shaft pivots about the port, or the tip has not
         entered yet). Module ends e_m = insertion + L_1 + ... + L_m are scanned for the first one
         past the port, then interpolated as np.interp does (a scalar loop: it runs every step)."""
-        insertion = self.insertion_of(q)
+        insertion = float(self.insertion_of(q))
         if insertion >= 0:
             return None
         done, before = 0.0, insertion
-        for m, index in enumerate(self.lengths):
-            done += q[index]
+        for m, length in enumerate(q[self.lengths].tolist()):  # Python floats: numpy's sums
+            done += length
             after = insertion + done
             if after > 0.0:
                 return float((1.0 / (after - before)) * (0.0 - before) + m)
