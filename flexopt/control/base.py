@@ -177,7 +177,8 @@ class Controller:
         start = time.perf_counter()
         self._numbers_of = None  # they depend on the model too, which changed since (or was replaced)
         q, v, dt = self._check_step(q, tip_velocity, dt)
-        turn = tip_turn(tip_direction, tip_orientation, tip_angular_velocity)
+        turn = (None if tip_direction is None and tip_orientation is None and tip_angular_velocity is None
+                else tip_turn(tip_direction, tip_orientation, tip_angular_velocity))
         if turn is not None and not self.orients:
             raise ConfigError(f"controller {self.name!r} takes no tip orientation command")
         result = self._step(q, v, dt, turn, bool(planned))
