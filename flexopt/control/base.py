@@ -9,6 +9,7 @@ Units: q in rad and m, tip velocity in m/s, dt in s, dq per step in q's units.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -19,7 +20,7 @@ from ..errors import ConfigError, InputError
 from ..learning import OnlineGMM, initial_model
 from ..robot import Robot
 from ..validation import as_array
-from .limits import project_to_limits
+from .limits import clip, project_to_limits
 from .orientation import TipTurn, tip_turn, turn_error
 from .reference import LearnedPath
 from .settings import ControllerSettings
@@ -27,6 +28,23 @@ from .state import ControllerState
 from .stepfunction import CompiledStep, StepNumbers
 from .targets import BodyTargets, default_body_points
 from .timing import StepTimer
+
+
+#: numpy's float64 (native byte order): one instance, compared by identity
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _plain(value, n: int) -> bool:
+    """Whether ``value`` is already what validation.as_array makes of a checked (n,) argument: a
+    finite float64 array of that shape (as_array returns it as it is)."""
+    return type(value) is np.ndarray and value.dtype is _FLOAT64 and value.shape == (n,) and np.isfinite(value).all()
+
+
+def norm(v: np.ndarray) -> float:
+    """np.linalg.norm of a vector, the same number (it is sqrt(v . v)) without its overhead.
+    (The step's products are ndarray.dot, not @: the same BLAS call for a matrix and a vector,
+    without the matmul ufunc's overhead.)"""
+    return math.sqrt(v.dot(v))
 
 
 @dataclass
@@ -130,9 +148,13 @@ class Controller:
         self._numbers_of = None
 
     def _check_step(self, q, tip_velocity, dt) -> tuple[np.ndarray, np.ndarray, float]:
-        q = self.robot.check_q(q)
-        v = as_array("tip_velocity", tip_velocity, (3,))
-        if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+        # a control loop's arguments pass as they are (what the checks would return), the others
+        # through the checks
+        if not _plain(q, self.robot.n_dof):
+            q = self.robot.check_q(q)
+        v = tip_velocity if _plain(tip_velocity, 3) else as_array("tip_velocity", tip_velocity, (3,))
+        if not (type(dt) is float and math.isfinite(dt) and dt > 0) and (
+                isinstance(dt, bool) or not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0)):
             raise InputError(f"dt must be a positive number of seconds, got {dt!r}")
         if self.model is None or self.model.n_components == 0:
             # no model yet, or an empty one (restored or assigned): start from the backbone as
@@ -155,11 +177,12 @@ class Controller:
         start = time.perf_counter()
         self._numbers_of = None  # they depend on the model too, which changed since (or was replaced)
         q, v, dt = self._check_step(q, tip_velocity, dt)
-        turn = tip_turn(tip_direction, tip_orientation, tip_angular_velocity)
+        turn = (None if tip_direction is None and tip_orientation is None and tip_angular_velocity is None
+                else tip_turn(tip_direction, tip_orientation, tip_angular_velocity))
         if turn is not None and not self.orients:
             raise ConfigError(f"controller {self.name!r} takes no tip orientation command")
         result = self._step(q, v, dt, turn, bool(planned))
-        if not np.all(np.isfinite(result.dq)):  # never emit NaN, whatever happened inside
+        if not np.isfinite(result.dq).all():  # never emit NaN, whatever happened inside
             # the safe command: stay, or step back inside when q was measured outside its limits
             result = StepResult(project_to_limits(self.robot, q) - q, float(np.linalg.norm(v * dt)),
                                 status="solver_failed", tip_scale=0.0, scaled=True)
@@ -188,8 +211,8 @@ class Controller:
         """The step function at q with this step's mixture (and orientation command), kept for
         the rest of the step (the model update asks for the tip again); step() and build()
         start without them."""
-        m = self.model
-        numbers = self._step_function()(q, dt, tip_step, m.priors, m.means, m.covariances, self.timer,
+        priors, means, covariances = self.model.arrays()  # copied into the step function's buffers
+        numbers = self._step_function()(q, dt, tip_step, priors, means, covariances, self.timer,
                                         reference=self.uses_reference, turn=turn)
         self._numbers_of = (q.tobytes(), numbers)
         return numbers
@@ -203,8 +226,12 @@ class Controller:
     def _learn(self, q: np.ndarray) -> np.ndarray:
         """Add the tip sample xi = [L_tip, P_tip] (m) of q to the model; return it."""
         xi = np.empty(4)
-        xi[0] = self.layout.tip_distance(q)
-        xi[1:] = self._tip(q)
+        if self._numbers_of is not None and self._numbers_of[0] == q.tobytes():  # this step's numbers
+            numbers = self._numbers_of[1]
+            xi[0], xi[1:] = numbers.tip_distance, numbers.kinematics.tip
+        else:
+            xi[0] = self.layout.tip_distance(q)
+            xi[1:] = self._tip(q)
         self.model.update(xi)
         self.steps += 1
         return xi
@@ -262,4 +289,4 @@ def trocar_residual(numbers: StepNumbers, dq: np.ndarray) -> float:
     """Distance (m) of the body from the port after dq, to first order (0 if none crosses it)."""
     if not numbers.crossing:
         return 0.0
-    return float(np.linalg.norm(numbers.rows["trocar.A"] @ dq - numbers.rows["trocar.b"]))
+    return norm(numbers.rows["trocar.A"].dot(dq) - numbers.rows["trocar.b"])

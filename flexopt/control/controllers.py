@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from ..robot import Robot, RobotSpec
-from .base import Controller, StepResult, orientation_error, trocar_residual
+from .base import Controller, StepResult, clip, norm, orientation_error, trocar_residual
 from .baselines import ClosestController, IKController, PinvController
 from ..learning.explored import ExploredPath
 from .limits import UserLimit, active_limits, limit_name, limit_violation, project_to_limits
@@ -111,7 +111,7 @@ class QPController(Controller):
         """The rows of the point limits at q (the explored-space rule, the forbidden zones)."""
         out = {}
         explored = self.settings.explored_rule and self.explored is not None
-        if numbers.safety is None or not (explored or self._zones):
+        if not (explored or self._zones) or numbers.safety is None:  # (safety: evaluated when asked for)
             return out
         P, J = numbers.safety
         radius, sigma = self.robot.radius, self.safety_sigma
@@ -259,7 +259,7 @@ class QPController(Controller):
                 points: dict[str, PointRows], turn: TipTurn | None, alpha: float = 1.0) -> StepResult:
         n = problem.n_dq
         lb, ub = problem.lb[:n], problem.ub[:n]
-        dq = np.clip(x[:n], lb, ub)
+        dq = clip(x[:n], lb, ub)
         if limit_violation(self.robot, q + dq) > 1e-12:
             # the inscribed polygons make this unreachable from inside the limits; kept as the
             # last guard of the contract "never emit a command that breaks a hard limit"
@@ -276,7 +276,7 @@ class QPController(Controller):
             relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})
         keep = problem.hard_rows
         return StepResult(
-            dq=dq, tip_residual=float(np.linalg.norm(jac @ dq - v * dt)),
+            dq=dq, tip_residual=norm(jac.dot(dq) - v * dt),
             trocar_residual=trocar_residual(numbers, dq), status=attempt.status, tip_scale=alpha,
             scaled=attempt.scale_tip, trocar_relaxed="trocar" in attempt.relax and numbers.crossing,
             tube_slack=largest("tube"), explored_slack=largest("explored"),

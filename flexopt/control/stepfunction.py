@@ -21,8 +21,10 @@ library serves every robot and setting of a size. Generated as C and compiled on
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import lru_cache
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache, partial
 
 import casadi as ca
 import numpy as np
@@ -45,14 +47,8 @@ from ..learning.lqr import LQRResult
 
 
 @lru_cache(maxsize=64)
-def kinematics_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...] = ()) -> ca.Function:
-    """Points, Jacobians and tangents at the body indices sigma, the tip, the carrier axis, and at
-    the body index sigma_t (an input) the frame, position and Jacobian. Outputs row-major, named
-    as StepContext reads them: P (N, 3), J (3N, n_dof), tip, J_tip (3, n_dof), axis, tangent
-    (N, 3), p_t, R_t (3, 3), J_t (3, n_dof); with ``safety`` body indices (the point limits'),
-    also P_safety (S, 3) and J_safety (3S, n_dof), from the same expressions (the module frames
-    are shared). On an arm the input ``carrier`` follows, and sigma_t < 0 means the shaft's point
-    nearest the trocar (pcc.build_step_function)."""
+def _kinematics(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...]):
+    """The symbols and outputs of kinematics_function and safety_function, built once."""
     q, sigma_t = ca.SX.sym("q", layout.n_dof), ca.SX.sym("sigma_t")
     extra = pcc.carrier_input(layout)
     n = len(sigma)
@@ -61,10 +57,33 @@ def kinematics_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[
     outputs = {"P": points[:, :n], "J": row_major(jac[:3 * n, :]), "tip": tip, "J_tip": row_major(jac_tip),
                "axis": axis, "tangent": tangent[:, :n], "p_t": p_t, "R_t": row_major(rot_t),
                "J_t": row_major(jac_t), "R_tip": row_major(rot_tip), "W_tip": row_major(w_tip)}
-    if safety:
-        outputs.update(P_safety=points[:, n:], J_safety=row_major(jac[3 * n:, :]))
-    return ca.Function("flexopt_kinematics", [q, sigma_t, *extra], [ca.densify(v) for v in outputs.values()],
-                       ["q", "sigma_t"] + ["carrier"] * len(extra), list(outputs))
+    safe = {"P_safety": points[:, n:], "J_safety": row_major(jac[3 * n:, :])} if safety else {}
+    return [q, sigma_t, *extra], ["q", "sigma_t"] + ["carrier"] * len(extra), outputs, safe
+
+
+@lru_cache(maxsize=64)
+def kinematics_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...] = ()) -> ca.Function:
+    """Points, Jacobians and tangents at the body indices sigma, the tip, the carrier axis, and at
+    the body index sigma_t (an input) the frame, position and Jacobian. Outputs row-major, named
+    as StepContext reads them: P (N, 3), J (3N, n_dof), tip, J_tip (3, n_dof), axis, tangent
+    (N, 3), p_t, R_t (3, 3), J_t (3, n_dof), R_tip (3, 3), W_tip (3, n_dof). With ``safety``
+    body indices (the point limits'), the expressions are those of one graph with the safety
+    points (the module frames shared), whose own outputs are :func:`safety_function`'s: a step
+    evaluates them only when a point limit is in force. On an arm the input ``carrier``
+    follows, and sigma_t < 0 means the shaft's point nearest the trocar
+    (pcc.build_step_function)."""
+    inputs, names, outputs, _ = _kinematics(layout, sigma, safety)
+    return ca.Function("flexopt_kinematics", inputs, [ca.densify(v) for v in outputs.values()], names, list(outputs))
+
+
+@lru_cache(maxsize=64)
+def safety_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...]) -> ca.Function:
+    """The safety points' P_safety (S, 3) and J_safety (3S, n_dof), row-major, at the body
+    indices ``safety``: the outputs that kinematics_function(layout, sigma, safety) leaves out,
+    from the same expressions (the same numbers as one function with all of them). Inputs as
+    kinematics_function's (sigma_t does not enter them)."""
+    inputs, names, _, safe = _kinematics(layout, sigma, safety)
+    return ca.Function("flexopt_safety", inputs, [ca.densify(v) for v in safe.values()], names, list(safe))
 
 
 #: The built-in tasks and limits of the step (the priorities place them).
@@ -174,14 +193,22 @@ class StepNumbers:
     function in numpy shapes (``rows``: e.g. rows["tip.A"], rows["bending.G"]), the body targets
     (None when the step was evaluated without the learned reference: then the rows that depend on
     it are stale, the others hold), whether the trocar rows apply (a soft body crosses the port;
-    on an arm: always, on the body there or else on the shaft's line), and the safety points'
-    positions (S, 3) m and Jacobians (S, 3, n_dof) (None without safety points)."""
+    on an arm: always, on the body there or else on the shaft's line), the tip's distance from
+    the trocar at q (Layout.tip_distance), m, and ``safety``: the safety points' positions
+    (S, 3) m and Jacobians (S, 3, n_dof) at q, evaluated when first asked for (by
+    ``safety_points``; None without safety points)."""
 
     kinematics: StepKinematics
     rows: Outputs
     targets: BodyTargets | None
     crossing: bool
-    safety: tuple[np.ndarray, np.ndarray] | None = None
+    tip_distance: float = 0.0
+    safety_points: Callable[[], tuple[np.ndarray, np.ndarray]] | None = field(default=None, repr=False)
+
+    @cached_property
+    def safety(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(P (S, 3) m, J (S, 3, n_dof)) of the safety points at the step's q, or None."""
+        return None if self.safety_points is None else self.safety_points()
 
 
 class CompiledStep:
@@ -203,8 +230,14 @@ class CompiledStep:
         self.ds = settings.ds or robot.rest_length / 5
         self._c = settings.compiled
         self._offsets = nominal_length * (layout.n_modules - self.sigma)
+        self._min_offset = float(self._offsets.min()) if len(self.sigma) else np.inf
         key = tuple(self.sigma.tolist())
-        self._kin = kin = Buffered(_compiled(kinematics_function(layout, key, tuple(self.safety.tolist())), self._c))
+        safety_key = tuple(self.safety.tolist())
+        self._kin = kin = Buffered(_compiled(kinematics_function(layout, key, safety_key), self._c))
+        # the safety points (the point limits'), evaluated only at the steps that need them
+        self._safety_fun = (Buffered(_compiled(safety_function(layout, key, safety_key), self._c))
+                            if safety_key else None)
+        self._carrier_now: np.ndarray | None = None
         tasks = tasks_function(layout, key, settings.polygon_sides)
         self._shapes, self.row_layout = tasks.shapes, tasks.layout
         fun = _compiled(tasks.function, self._c)
@@ -227,6 +260,20 @@ class CompiledStep:
                 self._tasks.arg(name)[:] = values[name]
             elif name not in bind and name not in ("gain_dt", "L_tip", "tip_step", "rate", "tip_rotation"):
                 raise AssertionError(f"tasks function input {name!r} has no source")
+        # where the kinematic outputs lie in the kinematics function's block, with their shapes
+        n, n_dof = len(self.sigma), layout.n_dof
+        shapes = {"P": (n, 3), "J": (n, 3, n_dof), "tip": (3,), "J_tip": (3, n_dof), "axis": (3,), "tangent": (n, 3),
+                  "p_t": (3,), "R_t": (3, 3), "J_t": (3, n_dof), "R_tip": (3, 3), "W_tip": (3, n_dof),
+                  "P_safety": (len(self.safety), 3), "J_safety": (len(self.safety), 3, n_dof)}
+        self._kin_views = [kin.slices[name] + (shapes[name],) for name in
+                           ("P", "J", "tip", "J_tip", "axis", "tangent", "p_t", "R_t", "J_t", "R_tip", "W_tip")]
+        self._safety_views = ([self._safety_fun.slices[name] + (shapes[name],) for name in ("P_safety", "J_safety")]
+                              if self._safety_fun is not None else [])
+        # the tasks function's outputs in its block: (start, stop, numpy shape)
+        self._rows_layout = {name: self._tasks.slices[name] + (self._shapes[name],) for name in self._tasks.names_out}
+        #: the tasks function's per-step inputs (written in place at every step)
+        self._step_inputs = tuple(self._tasks.arg(name) for name in ("gain_dt", "L_tip", "tip_step", "tip_rotation",
+                                                                     "rate"))
         self._models: dict[tuple[int, int], Buffered] = {}
         self._rates: tuple[float, np.ndarray] | None = None
         self._crossing = False
@@ -240,6 +287,9 @@ class CompiledStep:
             model.arg("gmr_reg")[0], model.arg("length_scale")[0], model.arg("R")[0] = (
                 GMR_REG, self.robot.rest_length, self.settings.R)
             model.arg("covs").reshape(k, 16)[:] = np.eye(4).ravel()  # padding: any SPD covariance
+            ma = model.args
+            # the inputs a step writes, as the views it writes them through (made once)
+            model.views = (ma[0], ma[1].reshape(k, 4), ma[2].reshape(k, 16), ma[3])
             self._models[(k, t)] = model
         return self._models[(k, t)]
 
@@ -260,8 +310,10 @@ class CompiledStep:
         """(points, step, whether the grid is used) of the LQR grid from the trocar to the tip
         (np.linspace(0, tip_distance, n) in spacing): used while the tip is inside and a
         controlled point is (or, ``whole_path``, in any case)."""
-        active = tip_distance > 0 and (whole_path or bool((self._delta > 0).any()))
-        n_grid = max(2, int(np.ceil(tip_distance / self.ds)) + 1) if active else 2
+        # a point is inside when delta_i = tip_distance - offset_i > 0 (self._delta), i.e. for the
+        # smallest offset (the same rounded difference: rounding is monotonic)
+        active = tip_distance > 0 and (whole_path or tip_distance - self._min_offset > 0)
+        n_grid = max(2, math.ceil(tip_distance / self.ds) + 1) if active else 2
         return n_grid, (tip_distance / (n_grid - 1) if active else self.ds), active
 
     def _evaluate_model(self, q: np.ndarray, priors, means, covariances, whole_path: bool = False,
@@ -279,7 +331,8 @@ class CompiledStep:
             kin.args[1][0] = 0.0 if sigma_t is None else sigma_t
         else:  # the port's rows hold always: on the body crossing it, else on the shaft's line
             self._crossing = True
-            self._carrier[:] = self.robot.carrier_inputs(q)[0]
+            self._carrier_now = self.robot.carrier_inputs(q)[0]  # the arm's frames of q (never modified)
+            self._carrier[:] = self._carrier_now
             kin.args[1][0] = -1.0 if sigma_t is None else sigma_t
         kin.evaluate()
         if not reference:
@@ -287,12 +340,12 @@ class CompiledStep:
         k_count = len(priors)
         k_cap, t_cap = capacities(k_count, n_grid)
         model = self._model(k_cap, t_cap)
-        ma = model.args
-        ma[0][:k_count] = priors
-        ma[0][k_count:] = 0.0  # log 0 = -inf: no responsibility
-        ma[1].reshape(k_cap, 4)[:k_count] = means
-        ma[2].reshape(k_cap, 16)[:k_count] = covariances.reshape(k_count, 16)
-        ma[3][:] = (n_grid, ds)
+        m_priors, m_means, m_covs, m_grid = model.views
+        m_priors[:k_count] = priors
+        m_priors[k_count:] = 0.0  # log 0 = -inf: no responsibility
+        m_means[:k_count] = means
+        m_covs[:k_count] = covariances.reshape(k_count, 16)
+        m_grid[0], m_grid[1] = n_grid, ds
         model.evaluate()
         return model, n_grid, active, tip_distance
 
@@ -309,57 +362,74 @@ class CompiledStep:
                                                                    reference=reference)
         if timer:
             timer.lap("model")
-        tasks = self._tasks
-        tasks.arg("gain_dt")[0] = min(self.settings.gain * dt, 1.0)
-        tasks.arg("L_tip")[0] = tip_distance
-        tasks.arg("tip_step")[:] = tip_step
+        gain_dt, l_tip, step, rotation, rate = self._step_inputs
+        gain_dt[0] = min(self.settings.gain * dt, 1.0)
+        l_tip[0] = tip_distance
+        step[:] = tip_step
         if turn is None:
-            tasks.arg("tip_rotation")[:] = 0.0
+            rotation[:] = 0.0
         else:
             tip_frame = self._kin.output("R_tip").reshape(3, 3)
-            tasks.arg("tip_rotation")[:] = rotation_step(tip_frame, turn, dt, self.settings.turn_rate)
+            rotation[:] = rotation_step(tip_frame, turn, dt, self.settings.turn_rate)
         if self._rates is None or self._rates[0] != dt:
             self._rates = (dt, rate_bounds(self.layout, self.settings, dt))
-        tasks.arg("rate")[:] = self._rates[1]
-        tasks.evaluate()
+            rate[:] = self._rates[1]
+        self._tasks.evaluate()
         numbers = self._numbers(model, n_grid, active, tip_distance)
         if timer:
             timer.lap("tasks")
         return numbers
 
     def _numbers(self, model: Buffered | None, n_grid: int, active: bool, tip_distance: float) -> StepNumbers:
-        n, n_dof = len(self.sigma), self.layout.n_dof
-        ko = self._kin.snapshot()
-        P, J, tangent = ko["P"].reshape(n, 3), ko["J"].reshape(n, 3, n_dof), ko["tangent"].reshape(n, 3)
-        step_kin = StepKinematics(P, J, ko["tip"], ko["J_tip"].reshape(3, n_dof), ko["axis"],
-                                  ko["R_t"].reshape(3, 3), ko["p_t"], ko["J_t"].reshape(3, n_dof), tangent,
-                                  ko["R_tip"].reshape(3, 3), ko["W_tip"].reshape(3, n_dof))
-        rows = Outputs(self._tasks.snapshot(), self._shapes)
+        n = len(self.sigma)
+        block = self._kin.block.copy()  # one copy of every kinematic output, read through views
+        P, J, tip, J_tip, axis, tangent, p_t, R_t, J_t, R_tip, W_tip = [
+            block[a:b].reshape(shape) for a, b, shape in self._kin_views]
+        step_kin = StepKinematics(P, J, tip, J_tip, axis, R_t, p_t, J_t, tangent, R_tip, W_tip)
+        rows = Outputs(self._tasks.block.copy(), self._rows_layout)
         safety = None
-        if len(self.safety):
-            s = len(self.safety)
-            safety = (ko["P_safety"].reshape(s, 3), ko["J_safety"].reshape(s, 3, n_dof))
+        if self._safety_fun is not None:  # evaluated if asked for, at this q
+            safety = partial(self._safety_points, self._kin.args[0].copy(), self._carrier_now)
         if model is None:
-            return StepNumbers(step_kin, rows, None, self._crossing, safety)
-        curve_s, curve, mean_path = self._curve(model, n_grid, active, tip_distance)
+            return StepNumbers(step_kin, rows, None, self._crossing, tip_distance, safety)
+        curve_s, curve, mean_path = self._curve(model, n_grid, active, tip_distance, ("curve",))
         targets = BodyTargets(self.sigma, self._delta.copy(), P, J, rows["target"], rows["covariance"].reshape(n, 3, 3),
                               rows["error"], rows["mahalanobis"], rows["weight"], rows["V"], curve_s, curve["curve"],
                               mean_path, tangent, tip_distance, float(self._shared["learned"][0]))
-        return StepNumbers(step_kin, rows, targets, self._crossing, safety)
+        return StepNumbers(step_kin, rows, targets, self._crossing, tip_distance, safety)
+
+    def _safety_points(self, q: np.ndarray, carrier: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(P (S, 3) m, J (S, 3, n_dof)) of the safety points at q (with the arm's ``carrier``
+        input of q)."""
+        fun = self._safety_fun
+        fun.args[0][:] = q
+        if carrier is not None:
+            fun.args[2][:] = carrier
+        fun.evaluate()
+        block = fun.block.copy()
+        (a, b, p_shape), (c, d, j_shape) = self._safety_views
+        return block[a:b].reshape(p_shape), block[c:d].reshape(j_shape)
 
     @staticmethod
-    def _curve(model: Buffered, n_grid: int, active: bool, tip_distance: float):
-        """(grid s (S,), {curve, curve_dx, curve_u} (S, 3) each, GMR mean (S, 3)) of the reference."""
-        names = ("curve", "curve_dx", "curve_u")
+    def _curve(model: Buffered, n_grid: int, active: bool, tip_distance: float,
+               names: tuple[str, ...] = ("curve", "curve_dx", "curve_u")):
+        """(grid s (S,), {name: (S, 3)} of ``names`` (curve, curve_dx, curve_u), GMR mean (S, 3)) of
+        the reference."""
         if not active:
             return np.zeros(1), {name: np.zeros((1, 3)) for name in names}, np.zeros((1, 3))
-        mo = model.snapshot()
+        block = model.block.copy()
         ds = tip_distance / (n_grid - 1)
         curve_s = ds * np.arange(n_grid)
         curve_s[-1] = tip_distance  # as np.linspace(0, tip_distance, n_grid)
-        t_cap = len(mo["curve"]) // 3
-        return (curve_s, {name: mo[name].reshape(t_cap, 3)[:n_grid] for name in names},
-                mo["gmr_mean"].reshape(t_cap, 3)[:n_grid])
+        slices = model.slices
+        a, b = slices["curve"]
+        t_cap = (b - a) // 3
+        out = {}
+        for name in names:
+            a, b = slices[name]
+            out[name] = block[a:b].reshape(t_cap, 3)[:n_grid]
+        a, b = slices["gmr_mean"]
+        return curve_s, out, block[a:b].reshape(t_cap, 3)[:n_grid]
 
     def learned_path(self, q: np.ndarray, priors: np.ndarray, means: np.ndarray,
                      covariances: np.ndarray) -> LearnedPath:

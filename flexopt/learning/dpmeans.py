@@ -8,6 +8,7 @@ lengths in metres, so the Euclidean distance in the full D-dimensional space use
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -19,6 +20,13 @@ from ..validation import as_array
 #: Absolute floor (m^2) added to the diagonal of every initial covariance so that a group whose
 #: L (or any coordinate) has zero spread, e.g. a group of one point, still gives an SPD matrix.
 COVARIANCE_FLOOR = 1e-12
+
+#: numpy's float64 (native byte order): one instance, compared by identity
+_FLOAT64 = np.dtype(np.float64)
+
+#: Points of up to this dimension are merged in Python floats (OnlineGMM.update), larger ones
+#: with numpy: the same numbers either way.
+SMALL_DIM = 8
 
 _STATE_KEYS = ("lam", "sigma_hat", "exact_counts", "n_points", "priors", "means", "covariances",
                "counts")
@@ -117,6 +125,7 @@ class OnlineGMM:
         self._dim = dim
         self._sigma_hat = (self._sigma_hat_arg if self._sigma_hat_arg.ndim == 2
                            else float(self._sigma_hat_arg) * np.eye(dim))
+        self._sigma_hat_rows = self._sigma_hat.tolist()  # for the update's Python arithmetic
         cap = self._capacity0
         self._pi = np.zeros(cap)
         self._counts = np.zeros(cap)
@@ -139,14 +148,18 @@ class OnlineGMM:
             if x.shape[0] == 0:
                 raise InputError("x must have at least one coordinate, got shape (0,)")
             self._allocate(x.shape[0])
-        else:
+        elif not (type(x) is np.ndarray and x.dtype is _FLOAT64 and x.shape == (self._dim,)
+                  and np.isfinite(x).all()):  # the control loop's x passes as it is (as as_array)
             x = as_array("x", x, (self._dim,))
         self._n += 1
         n, k_count = self._n, self._k
+        # Python floats for the scalars (the same IEEE arithmetic as numpy's, without its
+        # per-operation overhead: this runs at every control step)
         if k_count:
-            d2 = np.einsum("kd,kd->k", self._mu[:k_count] - x, self._mu[:k_count] - x)
-            k = int(np.argmin(d2))
-            create = np.sqrt(d2[k]) > self._lam
+            diff = self._mu[:k_count] - x
+            d2 = np.einsum("kd,kd->k", diff, diff)
+            k = int(d2.argmin())
+            create = math.sqrt(d2[k]) > self._lam
         else:
             create = True
         if create:
@@ -159,27 +172,45 @@ class OnlineGMM:
             self._counts[k] = 1.0
             self._pi[k] = 1.0 / n
         else:
-            self._counts[k] += 1.0
+            count = float(self._counts[k]) + 1.0
+            self._counts[k] = count
             if self._exact:
-                a = (self._counts[k] - 1.0) / self._counts[k]
-                b = 1.0 / self._counts[k]
+                a = (count - 1.0) / count
+                b = 1.0 / count
             else:
-                pi_star = self._pi[k] + 1.0 / n
-                a = self._pi[k] / pi_star
+                prior = float(self._pi[k])
+                pi_star = prior + 1.0 / n
+                a = prior / pi_star
                 b = 1.0 / (n * pi_star)
                 self._pi[k] = pi_star
-            mu_old = self._mu[k].copy()
-            mu_new = a * mu_old + b * x
-            d_old = mu_old - mu_new
-            d_x = x - mu_new
-            self._mu[k] = mu_new
-            self._cov[k] = (a * (self._cov[k] + np.outer(d_old, d_old))
-                            + b * (self._sigma_hat + np.outer(d_x, d_x)))
+            if self._dim <= SMALL_DIM:
+                # element by element in Python floats: numpy's operations in numpy's order (the
+                # same numbers), without the overhead of a dozen array operations on 4 x 4
+                mu_old, xs = self._mu[k].tolist(), x.tolist()
+                mu_new = [a * m + b * v for m, v in zip(mu_old, xs)]
+                d_old = [m - w for m, w in zip(mu_old, mu_new)]
+                d_x = [v - w for v, w in zip(xs, mu_new)]
+                self._mu[k] = mu_new
+                self._cov[k] = [[a * (c + di * dj) + b * (s + ei * ej)
+                                 for c, s, dj, ej in zip(c_row, s_row, d_old, d_x)]
+                                for c_row, s_row, di, ei in zip(self._cov[k].tolist(), self._sigma_hat_rows,
+                                                                d_old, d_x)]
+            else:
+                mu_old = self._mu[k].copy()
+                mu_new = a * mu_old + b * x
+                d_old = mu_old - mu_new
+                d_x = x - mu_new
+                self._mu[k] = mu_new
+                # outer products as broadcasts (np.outer's numbers)
+                self._cov[k] = (a * (self._cov[k] + d_old[:, None] * d_old)
+                                + b * (self._sigma_hat + d_x[:, None] * d_x))
         kk = self._k
         if self._exact:
-            self._pi[:kk] = self._counts[:kk] / np.sum(self._counts[:kk])
+            counts = self._counts[:kk]
+            self._pi[:kk] = counts / counts.sum()
         else:
-            self._pi[:kk] /= np.sum(self._pi[:kk])
+            priors = self._pi[:kk]
+            priors /= priors.sum()
         return k
 
     # ----------------------------------------------------------------------------- read-out
@@ -217,6 +248,15 @@ class OnlineGMM:
         if self._dim is None:
             return np.zeros((0,) + tail)
         return getattr(self, name)[: self._k].copy()
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(priors (K,), means (K, D), covariances (K, D, D)) as views of the model's own arrays,
+        without the copies of the properties: for a caller that reads them before the next
+        update and never writes into them (the control step copies them into its buffers)."""
+        if self._dim is None:
+            return np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0, 0))
+        k = self._k
+        return self._pi[:k], self._mu[:k], self._cov[:k]
 
     @property
     def priors(self) -> np.ndarray:
