@@ -35,8 +35,9 @@ def row(scene: str, label: str, m: dict) -> str:
         rcm = arm["rcm_error_max"]
         margins = (f"{arm['shaft_crossing_steps']} | {'-' if rcm is None else f'{rcm * 1e3:.4f}'} | "
                    f"{arm['min_position_margin']:.3f} ({arm['joint_names'][worst]}) | {arm['min_velocity_margin']:.3f}")
+    trocar = m["trocar_error_max"]  # while the body is inside: None when it never was
     return (f"| `{scene}` | {label} | {m['collision_steps']} | {m['min_clearance'] * 1e3:.2f} | "
-            f"{m['tip_error']['max'] * 1e3:.4f} | {m['trocar_error_max'] * 1e3:.4f} | {margins} | "
+            f"{m['tip_error']['max'] * 1e3:.4f} | {'-' if trocar is None else f'{trocar * 1e3:.4f}'} | {margins} | "
             f"{m['trocar_relaxed_steps']} | {m['step_time_ms']['median']:.2f} |")
 
 
