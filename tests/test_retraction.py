@@ -183,3 +183,19 @@ def test_the_step_change_limit_bounds_the_second_difference_and_admits_stopping(
     worst = limit.previous.copy()
     worst[cols] += np.maximum(0.25 * rate, np.abs(limit.previous[cols]))  # the largest change admitted
     assert np.all(g @ worst <= h + 1e-12)
+
+
+def test_a_run_resumed_mid_retraction_is_the_uninterrupted_run(tmp_path):
+    """The retraction's smoothness rows start from its last step: a checkpoint keeps it."""
+    from flexopt.sim.checkpoint import resume, save_checkpoint
+    from flexopt.sim.simulator import Simulation
+
+    problem = problem_from_dict(SMALL)
+    full = simulate(problem, "qp")
+    sim = Simulation(problem, "qp")
+    while sim.retraction_state is None or sim.retraction_state.k < 20:
+        sim.step()
+    save_checkpoint(sim, tmp_path / "checkpoint.npz")
+    resumed = resume(tmp_path / "checkpoint.npz", problem, "qp").run()
+    for key in ("q", "tip", "trocar_error"):
+        np.testing.assert_array_equal(resumed.arrays[key], full.arrays[key])

@@ -64,6 +64,8 @@ def checkpoint_arrays(sim: Simulation, chunks: list[list[Any]],
             out[f"retraction.{key}"] = np.array(getattr(r, key))
         for key, value in r.mixture.items():
             out[f"retraction.mixture.{key}"] = value
+        if r.previous is not None:
+            out["retraction.previous"] = r.previous
     return out
 
 
@@ -151,8 +153,10 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
             sim.retraction_state = RetractionState(
                 data["retraction.q0"], mixture, data["retraction.start_tip"],
                 float(data["retraction.distance0"]), float(data["retraction.distance"]),
-                int(data["retraction.k"]), int(data["retraction.first_row"]))
-            sim._straighten(True)  # the retraction's limit is the simulator's, not in the controller's state
+                int(data["retraction.k"]), int(data["retraction.first_row"]),
+                data["retraction.previous"] if "retraction.previous" in data else None)
+            # the retraction's limits and task are the simulator's, not in the controller's state
+            sim._straighten(True, sim.retraction_state.previous)
     except KeyError as exc:
         raise ConfigError(f"{path}: checkpoint is missing {exc.args[0]}") from None
     if len(sim.rows["t"]) != meta["steps"] or sim.q.shape != (sim.robot.n_dof,):

@@ -180,7 +180,8 @@ class RetractionState:
     configuration and the mixture of that instant; both are kept so that a resumed run rebuilds
     the very same path. q0 (n_dof,), mixture {gmm_priors, gmm_means, gmm_covariances} (m, m^2),
     start_tip (3,) m, distance0 and distance: the tip's distance from the trocar at the start and
-    the receding reference distance now (m), k: steps taken, first_row: its first row."""
+    the receding reference distance now (m), k: steps taken, first_row: its first row, previous:
+    its last step (n_dof,), which its smoothness rows start from (None before the first)."""
 
     q0: np.ndarray
     mixture: dict[str, np.ndarray]
@@ -189,6 +190,7 @@ class RetractionState:
     distance: float
     k: int
     first_row: int
+    previous: np.ndarray | None = None
 
 
 class Simulation:
@@ -385,16 +387,17 @@ class Simulation:
         return RetractionState(self.q_measured.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
                                distance, distance, 0, self.steps)
 
-    def _straighten(self, on: bool) -> None:
+    def _straighten(self, on: bool, previous: np.ndarray | None = None) -> None:
         """Add (or remove) the retraction's own limits and task on a controller that takes them:
         straight at the port (limits.port), a bounded second difference of the modules'
-        coordinates (limits.smooth) and smooth steps (tasks.smoothing)."""
+        coordinates (limits.smooth) and smooth steps (tasks.smoothing), the last two from the
+        step ``previous`` (a resumed retraction's)."""
         if not hasattr(self.ctrl, "add_limit"):
             return
         if on and self._port_limit is None:
             self._port_limit = StraightAtPortLimit(self.robot.rest_length, self.settings.polygon_sides)
-            self._step_change = StepChangeLimit(self.settings)
-            self._smoothing = StepSmoothingTask(self.SMOOTHING)
+            self._step_change = StepChangeLimit(self.settings, previous=previous)
+            self._smoothing = StepSmoothingTask(self.SMOOTHING, previous)
             self.ctrl.add_limit(self._port_limit)
             self.ctrl.add_limit(self._step_change)
             self.ctrl.add_task(self._smoothing)
@@ -432,6 +435,7 @@ class Simulation:
                 ends, direction = (path(r.distance), path(nxt)), planned.direction(nxt)
             step = self.advance(*ends, phase, direction, planned=True)
             r.distance -= segment.speed * dt * step.tip_scale
+        r.previous = step.dq
         if self._smoothing is not None:
             self._smoothing.previous = self._step_change.previous = step.dq
         r.k += 1
