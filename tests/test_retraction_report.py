@@ -12,7 +12,7 @@ from scipy.stats import binomtest
 from flexopt.cli import _summary
 from flexopt.robot import load_spec
 from flexopt.sim import problem_from_dict, simulate
-from flexopt.sim.metrics import figures, retraction_figures, run_metrics, write_run
+from flexopt.sim.metrics import figures, retraction_figures, write_run
 from flexopt.sim.montecarlo import format_retraction, format_summary, montecarlo, wilson
 from flexopt.sim.scenegen import corridor_scene, random_scene
 from flexopt.outputs import RUN
