@@ -20,7 +20,7 @@ from ..errors import ConfigError, InputError
 from ..learning import OnlineGMM, initial_model
 from ..robot import Robot
 from ..validation import as_array
-from .limits import project_to_limits
+from .limits import clip, project_to_limits
 from .orientation import TipTurn, tip_turn, turn_error
 from .reference import LearnedPath
 from .settings import ControllerSettings
