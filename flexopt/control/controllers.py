@@ -18,6 +18,7 @@ from ..robot import Robot, RobotSpec
 from .base import Controller, StepResult, clip, norm, orientation_error, trocar_residual
 from .baselines import ClosestController, IKController, PinvController
 from ..learning.explored import ExploredPath
+from ..learning.swept import SweptSpace
 from .limits import UserLimit, active_limits, limit_name, limit_violation, project_to_limits
 from .oracle import OracleController
 from .orientation import TipTurn, tip_turn
@@ -61,7 +62,11 @@ class QPController(Controller):
         self.safety_sigma = np.arange(0, k * robot.n_modules + 1) / k  # the base: the shaft's end
         #: distance (m) of the explored-space rule (settings.explored_delta; default r / 4)
         self.delta = self.settings.explored_delta or robot.radius / 4
+        #: distance (m) of the hold to the swept space (settings.swept_delta; default r / 8)
+        self.swept_delta = self.settings.swept_delta or robot.radius / 8
         self.explored: ExploredPath | None = None
+        self.swept = SweptSpace(self.swept_delta / 2, len(self.safety_sigma))
+        self.held = False
         self._zones: list[Zone] = []
 
     # -- what the controller is told and has seen ------------------------------------------
@@ -71,12 +76,27 @@ class QPController(Controller):
         super().reset(q0)
         # kept only for the rule (a setting, fixed for the controller's life)
         self.explored = ExploredPath(self.delta / 4, np.zeros((1, 3))) if self.settings.explored_rule else None
+        self.swept = SweptSpace(self.swept_delta / 2, len(self.safety_sigma))
+        self.held = False
 
     def _learn(self, q: np.ndarray) -> np.ndarray:
         xi = super()._learn(q)
         if self.explored is not None:
             self.explored.add(xi[1:])
+        if not self.held and self._numbers_of is not None and self._numbers_of[0] == q.tobytes():
+            safety = self._numbers_of[1].safety
+            if safety is not None:
+                self.swept.add(safety[0], self.layout.distance(q, self.safety_sigma) > 0)
         return xi
+
+    def hold_to_swept(self, on: bool = True) -> None:
+        """From the next step on (``on``), hold every safety point inside the patient, one body
+        radius or more behind the tip, within settings.swept_delta (m) of where the body has
+        been (:class:`flexopt.learning.swept.SweptSpace`, frozen while held): the explored-space
+        rule's rows and slack (``step.explored_slack``, ``step.explored_distance``), on the
+        body's own past instead of the tip's. The retraction holds it (flexopt.sim.simulator);
+        ``on=False`` lets the body go where the tip leads again, and the space grow."""
+        self.held = bool(on)
 
     @property
     def zones(self) -> tuple[Zone, ...]:
@@ -100,25 +120,30 @@ class QPController(Controller):
 
     def state(self) -> ControllerState:
         explored = None if self.explored is None else self.explored.vertices.copy()
-        return dataclasses.replace(super().state(), explored=explored, zones=[z.to_dict() for z in self._zones])
+        return dataclasses.replace(super().state(), explored=explored, zones=[z.to_dict() for z in self._zones],
+                                   swept=self.swept.to_dict(), held=self.held)
 
     def restore(self, state: ControllerState) -> None:
         super().restore(state)
         self.explored = None if state.explored is None else ExploredPath(self.delta / 4, state.explored)
         self._zones = [as_zone(z) for z in state.zones]
+        if state.swept is not None:
+            self.swept, self.held = SweptSpace.from_dict(state.swept), bool(state.held)
 
     def point_rows(self, q: np.ndarray, numbers: StepNumbers) -> dict[str, PointRows]:
         """The rows of the point limits at q (the explored-space rule, the forbidden zones)."""
         out = {}
         explored = self.settings.explored_rule and self.explored is not None
-        if not (explored or self._zones) or numbers.safety is None:  # (safety: evaluated when asked for)
+        if not (explored or self.held or self._zones) or numbers.safety is None:  # (evaluated when asked for)
             return out
         P, J = numbers.safety
         radius, sigma = self.robot.radius, self.safety_sigma
         distance = self.layout.distance(q, sigma)
-        if explored:
-            out["explored"] = ExploredLimit().rows(self.explored, P, J, distance, self.layout.tip_distance(q),
-                                                   self.delta, radius)
+        if explored or self.held:
+            # held, the body's own past replaces the tip's (it holds the tip's samples too: the
+            # tip is a safety point)
+            path, delta = (self.swept, self.swept_delta) if self.held else (self.explored, self.delta)
+            out["explored"] = ExploredLimit().rows(path, P, J, distance, self.layout.tip_distance(q), delta, radius)
         if self._zones:
             margin = sagitta_margin(self.layout, q, sigma, self.settings.safety_points, radius)
             out["forbidden"] = ForbiddenLimit().rows(self._zones, P, J, distance, radius, margin,

@@ -58,6 +58,12 @@ class ControllerSettings:
             is the clearance the rule may give away; r / 4 gives away little while leaving
             constant-curvature modules room to follow a curved path (a smaller delta makes the
             rule infeasible, i.e. slacked, on every bend).
+        swept_delta: how far (m) a body point may leave the space the body itself has swept
+            while the controller holds it there (QPController.hold_to_swept: the retraction);
+            None = an eighth of the body radius. The way in, reversed, keeps this distance 0;
+            delta is room for the linearised rows and for a tip that comes back on the learned
+            path rather than on its own, and the clearance the hold may give away (a generated
+            scene's way in passes as close as 1 mm to an organ: r / 8 is 1 mm at r = 8 mm).
         explored_weight, forbidden_weight: penalties (linear and quadratic, per L0 of the rows)
             on the slacks of the explored-space rule and of the forbidden zones.
         safety_points: safety points per module (evenly spaced, the tip included) where the
@@ -107,6 +113,7 @@ class ControllerSettings:
     damping: float = 1e-3
     explored_rule: bool = False
     explored_delta: float | None = None
+    swept_delta: float | None = None
     explored_weight: float = 1e4
     forbidden_weight: float = 1e4
     safety_points: int = 4
@@ -179,7 +186,7 @@ def _check(source: str, key: str, value: Any) -> Any:
         if not isinstance(value, (list, tuple)) or not value:
             raise ConfigError(f"{source}: {key} must be a non-empty list of body indices, got {value!r}")
         return tuple(real(source, f"{key}[{i}]", v, ge=0) for i, v in enumerate(value))
-    if key in ("lam", "ds", "nominal_elongation", "sample_std", "explored_delta"):
+    if key in ("lam", "ds", "nominal_elongation", "sample_std", "explored_delta", "swept_delta"):
         if value is None:
             return None
         return real(source, key, value, ge=0 if key == "nominal_elongation" else None,

@@ -43,6 +43,8 @@ class ControllerState:
     explored: (n, 3) vertices (m) of the path the tip explored (``qp``'s explored-space rule),
         None otherwise.
     zones: the forbidden zones in force, as mappings (Zone.to_dict()).
+    swept: where the body has been (``qp``: SweptSpace.to_dict(), m), None otherwise.
+    held: whether the body is held to it (QPController.hold_to_swept).
     """
 
     controller: str
@@ -53,13 +55,15 @@ class ControllerState:
     demos: np.ndarray | None = None
     explored: np.ndarray | None = None
     zones: list[dict[str, Any]] = field(default_factory=list)
+    swept: dict[str, Any] | None = None
+    held: bool = False
 
     def to_arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
         """Flat mapping of arrays for ``np.savez`` (keys start with ``prefix``)."""
         meta = {"version": STATE_VERSION, "controller": self.controller, "robot": self.robot,
                 "settings": self.settings, "steps": self.steps, "has_model": self.model is not None,
                 "has_demos": self.demos is not None, "has_explored": self.explored is not None,
-                "zones": list(self.zones)}
+                "zones": list(self.zones), "has_swept": self.swept is not None, "held": bool(self.held)}
         out = {prefix + "meta": np.array(json.dumps(meta))}
         for key, value in (self.model or {}).items():
             out[f"{prefix}model.{key}"] = np.asarray(value)
@@ -67,6 +71,8 @@ class ControllerState:
             out[prefix + "demos"] = np.asarray(self.demos, float)
         if self.explored is not None:
             out[prefix + "explored"] = np.asarray(self.explored, float)
+        for key, value in (self.swept or {}).items():
+            out[f"{prefix}swept.{key}"] = np.asarray(value, float)
         return out
 
     @classmethod
@@ -84,8 +90,12 @@ class ControllerState:
                 model = {key[len(head):]: np.asarray(data[key]) for key in data if key.startswith(head)}
             demos = np.asarray(data[prefix + "demos"], float) if meta["has_demos"] else None
             explored = np.asarray(data[prefix + "explored"], float) if meta.get("has_explored") else None
+            swept = None
+            if meta.get("has_swept"):
+                swept = {key: np.asarray(data[f"{prefix}swept.{key}"], float) for key in ("spacing", "vertices", "last")}
             return cls(str(meta["controller"]), dict(meta["robot"]), dict(meta["settings"]),
-                       int(meta["steps"]), model, demos, explored, list(meta.get("zones", [])))
+                       int(meta["steps"]), model, demos, explored, list(meta.get("zones", [])), swept,
+                       bool(meta.get("held", False)))
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
                 raise

@@ -33,7 +33,7 @@ CHECKPOINT = "checkpoint.npz"
 VERSION = 1
 
 _RETRACTION_ARRAYS = ("q0", "start_tip")
-_RETRACTION_NUMBERS = ("distance0", "distance", "k", "first_row")
+_RETRACTION_NUMBERS = ("distance0", "distance", "k", "first_row", "stalled")
 
 
 def fingerprint(problem: Problem) -> str:
@@ -154,9 +154,11 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
                 data["retraction.q0"], mixture, data["retraction.start_tip"],
                 float(data["retraction.distance0"]), float(data["retraction.distance"]),
                 int(data["retraction.k"]), int(data["retraction.first_row"]),
-                data["retraction.previous"] if "retraction.previous" in data else None)
-            # the retraction's limits and task are the simulator's, not in the controller's state
-            sim._straighten(True, sim.retraction_state.previous)
+                data["retraction.previous"] if "retraction.previous" in data else None,
+                int(data["retraction.stalled"]) if "retraction.stalled" in data else 0)
+            # the retraction's limits and task are the simulator's, not in the controller's state;
+            # its hold on the swept space is (it may have been let go)
+            sim._straighten(True, sim.retraction_state.previous, hold=getattr(sim.ctrl, "held", False))
     except KeyError as exc:
         raise ConfigError(f"{path}: checkpoint is missing {exc.args[0]}") from None
     if len(sim.rows["t"]) != meta["steps"] or sim.q.shape != (sim.robot.n_dof,):

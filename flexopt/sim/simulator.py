@@ -181,7 +181,8 @@ class RetractionState:
     the very same path. q0 (n_dof,), mixture {gmm_priors, gmm_means, gmm_covariances} (m, m^2),
     start_tip (3,) m, distance0 and distance: the tip's distance from the trocar at the start and
     the receding reference distance now (m), k: steps taken, first_row: its first row, previous:
-    its last step (n_dof,), which its smoothness rows start from (None before the first)."""
+    its last step (n_dof,), which its smoothness rows start from (None before the first),
+    stalled: the steps in a row the tip has barely moved (Simulation.STALL)."""
 
     q0: np.ndarray
     mixture: dict[str, np.ndarray]
@@ -191,6 +192,7 @@ class RetractionState:
     k: int
     first_row: int
     previous: np.ndarray | None = None
+    stalled: int = 0
 
 
 class Simulation:
@@ -213,6 +215,12 @@ class Simulation:
     EXIT_TILT = 0.8
     #: Weight of the retraction's smooth-step task (tasks.smoothing), against the body rows.
     SMOOTHING = 10.0
+    #: The retraction lets the body leave the space it swept (QPController.hold_to_swept) once
+    #: the tip has executed less than STALL_SCALE of its command for STALL seconds in a row: held
+    #: there, the body can reach a shape from which the port's and the length band's rows admit
+    #: no tip motion (seen on 1 in 30 generated scenes); out is worth more than off-path by mm.
+    STALL = 0.5
+    STALL_SCALE = 0.1
     #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
     HISTORY_EVERY = 100
 
@@ -387,13 +395,15 @@ class Simulation:
         return RetractionState(self.q_measured.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
                                distance, distance, 0, self.steps)
 
-    def _straighten(self, on: bool, previous: np.ndarray | None = None) -> None:
+    def _straighten(self, on: bool, previous: np.ndarray | None = None, hold: bool = True) -> None:
         """Add (or remove) the retraction's own limits and task on a controller that takes them:
         straight at the port (limits.port), a bounded second difference of the modules'
         coordinates (limits.smooth) and smooth steps (tasks.smoothing), the last two from the
-        step ``previous`` (a resumed retraction's)."""
+        step ``previous`` (a resumed retraction's); and, with ``hold``, hold the body to where
+        it has been (QPController.hold_to_swept: the way in, reversed, is a way out)."""
         if not hasattr(self.ctrl, "add_limit"):
             return
+        self.ctrl.hold_to_swept(on and hold)
         if on and self._port_limit is None:
             self._port_limit = StraightAtPortLimit(self.robot.rest_length, self.settings.polygon_sides)
             self._step_change = StepChangeLimit(self.settings, previous=previous)
@@ -435,6 +445,9 @@ class Simulation:
                 ends, direction = (path(r.distance), path(nxt)), planned.direction(nxt)
             step = self.advance(*ends, phase, direction, planned=True)
             r.distance -= segment.speed * dt * step.tip_scale
+            r.stalled = r.stalled + 1 if step.tip_scale < self.STALL_SCALE else 0
+            if r.stalled * dt >= self.STALL and getattr(self.ctrl, "held", False):
+                self.ctrl.hold_to_swept(False)
         r.previous = step.dq
         if self._smoothing is not None:
             self._smoothing.previous = self._step_change.previous = step.dq
