@@ -23,7 +23,7 @@ from .limits import UserLimit, active_limits, limit_name, limit_violation, proje
 from .oracle import OracleController
 from .orientation import TipTurn, tip_turn
 from .limits.points import ExploredLimit, ForbiddenLimit, PointRows, sagitta_margin
-from .priorities import FALLBACK, Attempt
+from .priorities import FALLBACK, LEAST_SLACK_ORDER, LEAST_SLACK_RATIO, Attempt
 from .qp import QPProblem, build_qp, check_solver, solve_qp
 from .settings import ControllerSettings
 from .state import ControllerState
@@ -273,12 +273,46 @@ class QPController(Controller):
                           tip_scale=0.0, scaled=True, targets=numbers.targets)
 
     def _solve(self, problem: QPProblem) -> np.ndarray | None:
+        """The answer, slacks lexicographically first (:meth:`_least_slack`), or None."""
+        x = self._answer(problem)
+        if x is None or "alpha" in problem.blocks:
+            return x
+        return self._least_slack(problem, x)
+
+    def _answer(self, problem: QPProblem) -> np.ndarray | None:
         """The solver's answer, or the backup solver's when it has none (settings.backup_solver)."""
         s = self.settings
         x = solve_qp(problem, s.solver)
         if x is None and s.backup_solver is not None and s.backup_solver != s.solver:
             x = solve_qp(problem, s.backup_solver)
         return x
+
+    def _least_slack(self, problem: QPProblem, x: np.ndarray) -> np.ndarray:
+        """``x``, or, when it has a slacked block's slack above 1e-9 although the rows can all be
+        kept, the least-cost step that keeps them: a penalty, however heavy, trades a little
+        slack for a lot of tracking when the tracking cost is large, and the rows are hard
+        (their slack is 0 whenever they can be kept). Two more QPs, only at such steps: the
+        slacks, weighed in priorities.LEAST_SLACK_ORDER, with the cost as a 1e-6 tie-break;
+        then the cost with the blocks that found at 0 held there. A block that cannot be kept
+        stays penalised: a least largest violation chased to the last millimetre swings the
+        body from one worst point to the next."""
+        names = [name for name in LEAST_SLACK_ORDER if name in problem.blocks]
+        if not names or max(float(x[problem.blocks[name]].max()) for name in names) <= 1e-9:
+            return x
+        c = 1e-6 * problem.c
+        for rank, name in enumerate(LEAST_SLACK_ORDER):
+            if name in problem.blocks:
+                unit = 1.0 if name == "tube" else self.robot.rest_length
+                c[problem.blocks[name]] += LEAST_SLACK_RATIO ** (len(LEAST_SLACK_ORDER) - 1 - rank) / unit
+        first = self._answer(dataclasses.replace(problem, P=1e-6 * problem.P, c=c))
+        kept = [problem.blocks[name] for name in names if first is not None and first[problem.blocks[name]].max() <= 1e-9]
+        if not kept:
+            return x
+        ub = problem.ub.copy()
+        for block in kept:
+            ub[block] = 1e-10
+        second = self._answer(dataclasses.replace(problem, ub=ub))
+        return second if second is not None else x
 
     def _result(self, q, v, dt, x, problem: QPProblem, numbers: StepNumbers, attempt: Attempt,
                 points: dict[str, PointRows], turn: TipTurn | None, alpha: float = 1.0) -> StepResult:

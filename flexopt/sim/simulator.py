@@ -22,7 +22,7 @@ import numpy as np
 from ..control import ControllerSettings, make_controller
 from ..control.base import StepResult
 from ..control.limits import limit_violation, project_to_limits
-from ..control.limits.port import StraightAtPortLimit
+from ..control.limits.port import AT_PORT, StraightAtPortLimit
 from ..control.limits.smooth import StepChangeLimit
 from ..control.tasks.smoothing import StepSmoothingTask
 from ..control.zones import Zone
@@ -435,8 +435,8 @@ class Simulation:
         else:
             nxt = r.distance - segment.speed * dt
             last_base = self.robot.layout.distance(self.q_measured, self.m - 1.0)[0]
-            if nxt < 0 or last_base <= 0:
-                # once the last module's base is out, the rest is that module, straight: the tip
+            if nxt < 0 or last_base <= AT_PORT:
+                # once the last module's base is out (or at the port: AT_PORT), the rest is that module, straight: the tip
                 # leaves along its own tangent, from where it is (at the port the trocar rows
                 # and the tip's are one point's, and a reference off that line contradicts them)
                 tangent = self.robot.frame(self.q_measured, self.m)[0][:, 2]

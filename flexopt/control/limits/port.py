@@ -32,6 +32,10 @@ import numpy as np
 
 #: Room (rad, m) left on the rows that fix a value where it is (see below).
 SLACK = 1e-10
+#: A base this close to the port (m) is at it: the trocar's rows hold a base there only to the
+#: solver's precision, and the cone's linearisation at a base 1e-7 m inside forbids it to pass
+#: (0 <= c (d + J_d dq) with the module straight): a retraction on an arm stalled there.
+AT_PORT = 1e-5
 
 
 class StraightAtPortLimit:
@@ -64,7 +68,7 @@ class StraightAtPortLimit:
             g[m, :, ix], g[m, :, iy] = normals[m, :, 0], normals[m, :, 1]
         # a base at or past the port: straight (radius 0), whatever the base then does; inside,
         # the cone couples the base's approach to the straightening
-        inside = base > 0
+        inside = base > AT_PORT
         g -= (cos_k * slope) * (rows_d * inside[:, None])[:, None, :]
         # what q holds beyond the cone, inside or past the port (a retraction that starts with a
         # module across the port bent): it may not grow. Not forced to shrink: past the port that

@@ -1,0 +1,164 @@
+"""Where the body has been (flexopt.learning.swept) and the retraction's hold to it: the index
+against brute force, the thinning per trace, the rows and their slack against an LP oracle, the
+state a controller keeps of it, and the hold during a retraction."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+from scipy.optimize import linprog
+
+import flexopt
+from flexopt.control import make_controller
+from flexopt.control.state import ControllerState
+from flexopt.learning.swept import SweptSpace
+from flexopt.robot import load_spec
+from flexopt.sim.scenegen import random_scene
+from flexopt.sim.simulator import Simulation
+from test_controllers import DT, Limits, make_robot, random_configuration, random_mixture
+from test_retraction import CHAINS
+
+
+@settings(max_examples=30, deadline=None)
+@given(steps=st.integers(1, 400), traces=st.integers(1, 12), seed=st.integers(0, 2 ** 31))
+def test_the_nearest_vertex_is_the_brute_force_one_and_a_trace_keeps_what_moved(steps, traces, seed):
+    rng = np.random.default_rng(seed)
+    space = SweptSpace(0.001, traces)
+    walk = np.cumsum(rng.normal(0, 0.0007, (steps, traces, 3)), 0)
+    inside = rng.random((steps, traces)) < 0.8
+    kept = []
+    last = np.full((traces, 3), np.nan)
+    for points, mask in zip(walk, inside):
+        # what a trace keeps: inside, and a spacing from its own last vertex (the first always)
+        far = mask & ~(np.linalg.norm(points - last, axis=1) < 0.001)
+        kept.extend(points[far])
+        last[far] = points[far]
+        assert space.add(points, mask) == far.sum()
+    assert np.array_equal(space.vertices, np.reshape(kept, (-1, 3)))
+    queries = rng.normal(0, 0.01, (25, 3)) + walk[-1, 0]
+    closest, d = space.nearest(queries)
+    if len(space):
+        brute = np.linalg.norm(queries[:, None] - space.vertices[None], axis=-1).min(1)
+        np.testing.assert_allclose(d, brute, atol=1e-15)
+        np.testing.assert_allclose(np.linalg.norm(queries - closest, axis=1), d, atol=1e-15)
+    else:
+        assert np.array_equal(d, np.zeros(25))  # nothing known: nothing is off
+    again = SweptSpace.from_dict(space.to_dict())
+    assert np.array_equal(again.nearest(queries)[1], d)
+    more = walk[-1] + 0.01
+    assert again.add(more, np.ones(traces, bool)) == space.add(more, np.ones(traces, bool))
+    assert np.array_equal(again.vertices, space.vertices)
+
+
+def test_a_body_at_rest_adds_nothing_and_bad_spacing_is_refused():
+    space = SweptSpace(0.002, 2)
+    points = np.array([[0.0, 0.0, 0.01], [0.0, 0.0, 0.02]])
+    assert space.add(points, np.array([True, False])) == 1  # outside the patient: not kept
+    assert space.add(points, np.array([True, True])) == 1  # the first trace has not moved
+    assert space.add(points + [0.0, 0.001, 0.0], np.array([True, True])) == 0
+    assert len(space) == 2
+    with pytest.raises(flexopt.InputError, match="spacing"):
+        SweptSpace(-1.0, 2)
+
+
+def held_case(rng, modules=3):
+    """A controller that has swept a noisy copy of its body around q, held to it."""
+    robot = make_robot(modules)
+    q = random_configuration(robot, rng, "random")
+    q[robot.layout.insertion] = rng.uniform(0.0, 0.1)
+    ctrl = make_controller("qp", robot)
+    ctrl.reset(q)
+    ctrl.model = random_mixture(robot, q, rng)
+    sigma = ctrl.safety_sigma
+    for _ in range(30):
+        ctrl.swept.add(robot.point(q, sigma) + rng.normal(0, 0.003, (len(sigma), 3)), np.ones(len(sigma), bool))
+    ctrl.hold_to_swept()
+    return robot, q, ctrl
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2 ** 31))
+def test_the_held_rows_have_zero_slack_whenever_they_can_be_kept(seed):
+    """An LP (HiGHS) over the hard rows with the held rows at zero slack decides (as for the
+    explored-space rule): when it finds a step, the QP's slack is 0; when it finds none, > 0."""
+    rng = np.random.default_rng(seed)
+    robot, q, ctrl = held_case(rng, int(rng.integers(2, 5)))
+    v = rng.normal(size=3) * 0.01
+    problem = ctrl.build(q, v, DT)
+    assert "explored" in problem.g_rows  # held, the rule's rows are there without explored_rule
+    limits, n, rows = Limits(problem), problem.n_dq, problem.g_rows["explored"]
+    res = linprog(np.zeros(n), A_ub=np.vstack([limits.G, problem.G[rows, :n]]),
+                  b_ub=np.concatenate([limits.h, problem.h[rows]]) - 1e-7, A_eq=problem.A[:, :n], b_eq=problem.b,
+                  bounds=list(zip(limits.lb + 1e-7, limits.ub - 1e-7)), method="highs")
+    result = ctrl.step(q, v, DT)
+    if result.status != "optimal":
+        return
+    if res.status == 0:
+        assert result.explored_slack <= 1e-9, result.explored_slack
+    elif res.status == 2:
+        assert result.explored_slack > 0
+    assert result.explored_distance > 0  # the noisy copy: the body is off it somewhere
+
+
+def test_held_the_space_is_frozen_and_the_state_keeps_it_and_the_hold():
+    rng = np.random.default_rng(3)
+    robot, q, ctrl = held_case(rng)
+    v = np.array([0.01, 0.0, 0.01])
+    n = len(ctrl.swept)
+    ctrl.step(q, v, DT)
+    assert len(ctrl.swept) == n  # held: the body's new places are not where it has been
+    state = ControllerState.from_arrays(ctrl.state().to_arrays())
+    assert state.held and np.array_equal(state.swept["vertices"], ctrl.swept.vertices)
+    other = make_controller("qp", robot, ctrl.settings)
+    other.restore(dataclasses.replace(state))
+    expected = ctrl.step(q, v, DT).dq
+    assert np.array_equal(other.step(q, v, DT).dq, expected)
+    ctrl.hold_to_swept(False)
+    assert "explored" not in ctrl.build(q, v, DT).g_rows
+    ctrl.step(q, v, DT)
+    assert len(ctrl.swept) > n  # let go, it grows again
+
+
+def test_an_unheld_controller_records_its_safety_points_inside_the_patient():
+    robot = make_robot(3)
+    ctrl = make_controller("qp", robot)
+    q = robot.initial_configuration()
+    ctrl.reset(q)
+    for _ in range(20):
+        q = q + ctrl.step(q, np.array([0.0, 0.0, 0.02]), DT).dq
+    v = ctrl.swept.vertices
+    assert len(v) > 0 and not ctrl.held
+    inside = robot.layout.distance(q, ctrl.safety_sigma) > 0
+    # the tip's last sample is among them (the step adds the q it was given, as the model does)
+    assert inside[-1] and np.min(np.linalg.norm(v - robot.point(q, ctrl.safety_sigma[-1]), axis=1)) < 2 * ctrl.swept.spacing
+
+
+def test_the_retraction_holds_the_body_and_lets_it_go_when_it_stalls_or_ends():
+    """A corner scene on a model written from the README (as test_retraction's). Held from the
+    retraction's first step; let go for good when the tip has stalled for Simulation.STALL (this
+    scene stalls: its last two modules shortened to the length band keeping the body on the
+    space) or when it ends; while held with zero slack, the next step is within swept_delta of
+    where the body has been, to second order."""
+    problem = random_scene(load_spec(CHAINS / "chain-3.yaml"), 2, dt=0.02, random_motions=0, retract=0.02)
+    sim = Simulation(problem, "qp")
+    held = []
+    sim.run(lambda s: held.append(s.ctrl.held))
+    held, phase = np.asarray(held), np.asarray(sim.rows["phase"])
+    retracting = phase == phase.max()
+    assert sim.retraction["done"] and sim.retraction["success"]
+    assert not held[~retracting].any() and held[retracting][0] and not held[-1]
+    first_free = np.flatnonzero(retracting & ~held)[0]
+    assert not held[first_free:].any()  # let go for good
+    scale = np.asarray(sim.rows["tip_scaled"])
+    steps = int(round(Simulation.STALL / problem.dt))
+    assert scale[first_free - steps + 1:first_free + 1].all()  # after a stall, not before
+    distance, slack = np.asarray(sim.rows["explored_distance"]), np.asarray(sim.rows["explored_slack"])
+    assert distance[retracting].max() > 0 and distance[~retracting].max() == 0
+    kept = (retracting & held & (slack <= 1e-9))[:-1]
+    assert kept.sum() > 0.5 * (retracting & held).sum()
+    # a distance is convex: its tangent row is a lower bound, and the step may end beyond delta
+    # by the second-order term (|lateral step|^2 / 2d), which the next step's rows take back
+    after = distance[1:][kept]
+    assert np.mean(after <= sim.ctrl.swept_delta + 1e-4) >= 0.9 and after.max() <= 1.5 * sim.ctrl.swept_delta
