@@ -52,8 +52,8 @@ class QPController(Controller):
     def __init__(self, robot: Robot, settings: ControllerSettings | None = None, limits=()):
         super().__init__(robot, settings)
         check_solver(self.settings.solver)
-        if self.settings.backup_solver is not None:
-            check_solver(self.settings.backup_solver)
+        for name in self._backups():
+            check_solver(name)
         self.limits: list = []
         for limit in limits:
             self.add_limit(limit)
@@ -280,12 +280,19 @@ class QPController(Controller):
         return self._least_slack(problem, x)
 
     def _answer(self, problem: QPProblem) -> np.ndarray | None:
-        """The solver's answer, or the backup solver's when it has none (settings.backup_solver)."""
-        s = self.settings
-        x = solve_qp(problem, s.solver)
-        if x is None and s.backup_solver is not None and s.backup_solver != s.solver:
-            x = solve_qp(problem, s.backup_solver)
+        """The solver's answer, or the first backup solver's that has one (settings.backup_solver)."""
+        x = solve_qp(problem, self.settings.solver)
+        for name in self._backups() if x is None else ():
+            x = solve_qp(problem, name)
+            if x is not None:
+                break
         return x
+
+    def _backups(self) -> tuple[str, ...]:
+        """settings.backup_solver as names, without the solver itself."""
+        backup = self.settings.backup_solver
+        names = () if backup is None else (backup,) if isinstance(backup, str) else tuple(backup)
+        return tuple(name for name in names if name != self.settings.solver)
 
     def _least_slack(self, problem: QPProblem, x: np.ndarray) -> np.ndarray:
         """``x``, or, when it has a slacked block's slack above 1e-9 although the rows can all be

@@ -172,8 +172,10 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
     # variables: dq, then the slacks of the slacked blocks, then alpha
     if "user" in attempt.relax and user_names:
         w = weight_value(RELAXED_WEIGHT["user"], settings) / length_unit  # per L0 of the rows
-        # breaking a user limit costs more than scaling the tip: exempt from the 1e-6 below
-        slacked.append(("user", len(user_names), w * (1e6 if attempt.scale_tip else 1.0), length_unit))
+        # breaking a user limit costs more than scaling the tip: exempt from the 1e-6 below (a
+        # micrometre of it already outweighs the whole of alpha's term; a weight 1e6 times more
+        # made P's diagonal 1e15 and every backend failed on problems an LP finds feasible)
+        slacked.append(("user", len(user_names), w, length_unit))
     blocks, start = {"dq": slice(0, n)}, n
     for name, count, _, _ in slacked:
         if count:

@@ -81,11 +81,14 @@ class ControllerSettings:
             orientation, rad/s.
         polygon_sides: sides of the inscribed polygons that linearise the bending and tilt limits.
         solver: qpsolvers backend ("daqp" default; "osqp", "quadprog", "piqp", "clarabel", ...).
-        backup_solver: backend asked when ``solver`` reports no solution, before the step falls
-            back to relaxing anything ("quadprog" default, a dual active-set method; None: none).
-            An active-set solver can report a degenerate feasible problem infeasible (several
-            rows through one vertex: a limit at its bound where the trocar's rows hold too); the
-            fallback order is for problems that are infeasible, not for a backend's failure.
+        backup_solver: backends asked in turn when ``solver`` reports no solution, before the
+            step falls back to relaxing anything (a name or a list of names; default quadprog, a
+            dual active-set method, then clarabel, an interior-point one; None: none). An
+            active-set solver can report a degenerate feasible problem infeasible (several rows
+            through one vertex: a limit at its bound where the trocar's rows hold too; a module's
+            base exactly at the port, where daqp and quadprog both failed and an LP and clarabel
+            found the step); the fallback order is for problems that are infeasible, not for a
+            backend's failure.
     Evaluation (``qp`` and ``pinv``):
         compiled: run the step's CasADi functions (kinematics, GMR, LQR, tasks and limits:
             flexopt.control.stepfunction) as generated C, cached on disk (~1 s to compile a new
@@ -123,7 +126,7 @@ class ControllerSettings:
     turn_rate: float = 1.0
     polygon_sides: int = 16
     solver: str = "daqp"
-    backup_solver: str | None = "quadprog"
+    backup_solver: str | tuple[str, ...] | None = ("quadprog", "clarabel")
     compiled: bool = True
     pivot_rate: float = 1.0
     insertion_rate: float = 0.1
@@ -145,8 +148,9 @@ class ControllerSettings:
     def to_dict(self) -> dict[str, Any]:
         """Plain mapping (``from_dict(to_dict())`` gives the same settings)."""
         d = dataclasses.asdict(self)
-        if d["body_points"] is not None:
-            d["body_points"] = list(d["body_points"])
+        for key in ("body_points", "backup_solver"):
+            if isinstance(d[key], tuple):
+                d[key] = list(d[key])
         return d
 
     def replace(self, **changes: Any) -> "ControllerSettings":
@@ -168,6 +172,8 @@ def _check(source: str, key: str, value: Any) -> Any:
         return value
     if key == "backup_solver" and value is None:
         return None
+    if key == "backup_solver" and isinstance(value, (list, tuple)):
+        return tuple(_check(source, "backup_solver", name) for name in value)
     if key in ("solver", "backup_solver"):
         if not isinstance(value, str) or value not in SOLVERS:
             raise ConfigError(f"{source}: {key} must be one of {', '.join(SOLVERS)}, got {value!r}")

@@ -215,12 +215,16 @@ class Simulation:
     EXIT_TILT = 0.8
     #: Weight of the retraction's smooth-step task (tasks.smoothing), against the body rows.
     SMOOTHING = 10.0
-    #: The retraction lets the body leave the space it swept (QPController.hold_to_swept) once
-    #: the tip has executed less than STALL_SCALE of its command for STALL seconds in a row: held
-    #: there, the body can reach a shape from which the port's and the length band's rows admit
-    #: no tip motion (seen on 1 in 30 generated scenes); out is worth more than off-path by mm.
+    #: The retraction lets the body leave the space it swept (QPController.hold_to_swept) for
+    #: good once the tip has executed less than STALL_SCALE of its command for STALL seconds in a
+    #: row, or once the hold's slack exceeds LOST body radii. Held there, the body can reach a
+    #: shape from which the port's and the length band's rows admit no tip motion (seen on 1 in
+    #: 30 generated scenes): out is worth more than off the path by mm. And a hold already off by
+    #: half a radius no longer tells where the body was: its nearest points jump from step to
+    #: step, and chasing the worst of them swung a 5-module body ever further off (226 mm).
     STALL = 0.5
     STALL_SCALE = 0.1
+    LOST = 0.5
     #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
     HISTORY_EVERY = 100
 
@@ -446,7 +450,8 @@ class Simulation:
             step = self.advance(*ends, phase, direction, planned=True)
             r.distance -= segment.speed * dt * step.tip_scale
             r.stalled = r.stalled + 1 if step.tip_scale < self.STALL_SCALE else 0
-            if r.stalled * dt >= self.STALL and getattr(self.ctrl, "held", False):
+            lost = step.explored_slack > self.LOST * self.robot.radius
+            if (lost or r.stalled * dt >= self.STALL) and getattr(self.ctrl, "held", False):
                 self.ctrl.hold_to_swept(False)
         r.previous = step.dq
         if self._smoothing is not None:
