@@ -162,3 +162,28 @@ def test_the_retraction_holds_the_body_and_lets_it_go_when_it_stalls_or_ends():
     # by the second-order term (|lateral step|^2 / 2d), which the next step's rows take back
     after = distance[1:][kept]
     assert np.mean(after <= sim.ctrl.swept_delta + 1e-4) >= 0.9 and after.max() <= 1.5 * sim.ctrl.swept_delta
+
+
+def test_the_retraction_never_bends_a_module_past_the_most_it_bent_on_the_way_in():
+    """StraightAtPortLimit's bending_cap closes the cone at each module's cap: a step toward more
+    bending than the cap is refused, the zero step is admitted, and a module already past its
+    cap may not bend further."""
+    from flexopt.control.limits.port import StraightAtPortLimit
+
+    robot = make_robot(3)
+    q = robot.initial_configuration()
+    lay = robot.layout
+    q[lay.insertion] = 3 * robot.rest_length  # every base well inside: the cone is wide open
+    q[lay.bending[0, 0]], q[lay.bending[1, 0]] = 0.2, 0.5
+    cap = np.array([0.3, 0.4, 0.3])
+    for limit, refused in ((StraightAtPortLimit(robot.rest_length), False), (StraightAtPortLimit(robot.rest_length, bending_cap=cap), True)):
+        g, h = limit.inequalities(robot, q, DT)
+        assert np.all(h >= 0)  # the zero step
+        more = np.zeros(robot.n_dof)
+        more[lay.bending[0, 0]] = 0.15  # module 1 to 0.35 rad: past its cap of 0.3
+        assert np.any(g @ more > h) == refused
+        grow = np.zeros(robot.n_dof)
+        grow[lay.bending[1, 0]] = 0.01  # module 2 is past its cap already: it may not grow
+        assert np.any(g @ grow > h) == refused
+        back = -grow
+        assert np.all(g @ back <= h + 1e-12)

@@ -66,6 +66,8 @@ class QPController(Controller):
         self.swept_delta = self.settings.swept_delta or robot.radius / 8
         self.explored: ExploredPath | None = None
         self.swept = SweptSpace(self.swept_delta / 2, len(self.safety_sigma))
+        #: the largest bending (rad) of each module while the swept space was recorded
+        self.swept_bending = np.zeros(robot.n_modules)
         self.held = False
         self._zones: list[Zone] = []
 
@@ -77,6 +79,7 @@ class QPController(Controller):
         # kept only for the rule (a setting, fixed for the controller's life)
         self.explored = ExploredPath(self.delta / 4, np.zeros((1, 3))) if self.settings.explored_rule else None
         self.swept = SweptSpace(self.swept_delta / 2, len(self.safety_sigma))
+        self.swept_bending = np.zeros(self.robot.n_modules)
         self.held = False
 
     def _learn(self, q: np.ndarray) -> np.ndarray:
@@ -87,6 +90,8 @@ class QPController(Controller):
             safety = self._numbers_of[1].safety
             if safety is not None:
                 self.swept.add(safety[0], self.layout.distance(q, self.safety_sigma) > 0)
+                bending = q[self.layout.bending]
+                np.maximum(self.swept_bending, np.hypot(bending[:, 0], bending[:, 1]), out=self.swept_bending)
         return xi
 
     def hold_to_swept(self, on: bool = True) -> None:
@@ -121,7 +126,8 @@ class QPController(Controller):
     def state(self) -> ControllerState:
         explored = None if self.explored is None else self.explored.vertices.copy()
         return dataclasses.replace(super().state(), explored=explored, zones=[z.to_dict() for z in self._zones],
-                                   swept=self.swept.to_dict(), held=self.held)
+                                   swept={**self.swept.to_dict(), "bending": self.swept_bending.copy()},
+                                   held=self.held)
 
     def restore(self, state: ControllerState) -> None:
         super().restore(state)
@@ -129,6 +135,7 @@ class QPController(Controller):
         self._zones = [as_zone(z) for z in state.zones]
         if state.swept is not None:
             self.swept, self.held = SweptSpace.from_dict(state.swept), bool(state.held)
+            self.swept_bending = np.array(state.swept["bending"], float)
 
     def point_rows(self, q: np.ndarray, numbers: StepNumbers) -> dict[str, PointRows]:
         """The rows of the point limits at q (the explored-space rule, the forbidden zones)."""
@@ -309,8 +316,7 @@ class QPController(Controller):
         c = 1e-6 * problem.c
         for rank, name in enumerate(LEAST_SLACK_ORDER):
             if name in problem.blocks:
-                unit = 1.0 if name == "tube" else self.robot.rest_length
-                c[problem.blocks[name]] += LEAST_SLACK_RATIO ** (len(LEAST_SLACK_ORDER) - 1 - rank) / unit
+                c[problem.blocks[name]] += LEAST_SLACK_RATIO ** (len(LEAST_SLACK_ORDER) - 1 - rank) / self.robot.rest_length
         first = self._answer(dataclasses.replace(problem, P=1e-6 * problem.P, c=c))
         kept = [problem.blocks[name] for name in names if first is not None and first[problem.blocks[name]].max() <= 1e-9]
         if not kept:

@@ -38,12 +38,13 @@ HARD_LIMITS = ("bounds", "tilt", "bending", "outside", "tube", "user", "explored
 #: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic), in the
 #: order the QP stacks them (last in G). The point limits' rows are in m, weighed per L0.
 SLACKED = {"explored": "explored_weight", "forbidden": "forbidden_weight", "tube": "tube_weight"}
-#: When a step has a slack, the controller makes the slacks least before it minimises the cost
-#: (QPController._least_slack), block by block in this order, approximately: each block's slack
-#: weighs LEAST_SLACK_RATIO times the next one's (per L0 of a point limit's rows; per unit of
-#: Mahalanobis distance of the tube's). A zone told by a surgeon or a sensor comes first, then
-#: where the tip or the body has been, then the tube learned around the mean.
-LEAST_SLACK_ORDER = ("forbidden", "explored", "tube")
+#: When a step has a slack on a point limit, the controller makes those slacks least before it
+#: minimises the cost (QPController._least_slack), block by block in this order, approximately:
+#: each block's slack weighs LEAST_SLACK_RATIO times the next one's (per L0 of the rows). A zone
+#: told by a surgeon or a sensor comes first, then where the tip or the body has been. The
+#: learned tube keeps its penalty alone (its slack is exact on tests/test_controllers.py's cases;
+#: held there too, it would change every insertion measured so far, not only the point limits').
+LEAST_SLACK_ORDER = ("forbidden", "explored")
 LEAST_SLACK_RATIO = 1e4
 #: Slacked blocks whose rows share one slack: the least largest violation, spread over the body,
 #: rather than the least sum (which lets a few points take it all: a body too short for the

@@ -43,7 +43,8 @@ class ControllerState:
     explored: (n, 3) vertices (m) of the path the tip explored (``qp``'s explored-space rule),
         None otherwise.
     zones: the forbidden zones in force, as mappings (Zone.to_dict()).
-    swept: where the body has been (``qp``: SweptSpace.to_dict(), m), None otherwise.
+    swept: where the body has been (``qp``: SweptSpace.to_dict(), m, and "bending": each
+        module's largest bending then, rad), None otherwise.
     held: whether the body is held to it (QPController.hold_to_swept).
     """
 
@@ -92,7 +93,7 @@ class ControllerState:
             explored = np.asarray(data[prefix + "explored"], float) if meta.get("has_explored") else None
             swept = None
             if meta.get("has_swept"):
-                swept = {key: np.asarray(data[f"{prefix}swept.{key}"], float) for key in ("spacing", "vertices", "last")}
+                swept = {key: np.asarray(data[f"{prefix}swept.{key}"], float) for key in ("spacing", "vertices", "last", "bending")}
             return cls(str(meta["controller"]), dict(meta["robot"]), dict(meta["settings"]),
                        int(meta["steps"]), model, demos, explored, list(meta.get("zones", [])), swept,
                        bool(meta.get("held", False)))

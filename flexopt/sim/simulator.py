@@ -409,7 +409,8 @@ class Simulation:
             return
         self.ctrl.hold_to_swept(on and hold)
         if on and self._port_limit is None:
-            self._port_limit = StraightAtPortLimit(self.robot.rest_length, self.settings.polygon_sides)
+            self._port_limit = StraightAtPortLimit(self.robot.rest_length, self.settings.polygon_sides,
+                                                   bending_cap=getattr(self.ctrl, "swept_bending", None))
             self._step_change = StepChangeLimit(self.settings, previous=previous)
             self._smoothing = StepSmoothingTask(self.SMOOTHING, previous)
             self.ctrl.add_limit(self._port_limit)

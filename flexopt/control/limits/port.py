@@ -40,17 +40,22 @@ AT_PORT = 1e-5
 
 class StraightAtPortLimit:
     """The cone |theta_m| <= max_bending d_m / horizon for every module m and the length band
-    (see the module docstring); ``horizon`` (m, > 0), ``length_margin`` a fraction of the length range in [0, 0.5), ``sides`` of the polygons."""
+    (see the module docstring); ``horizon`` (m, > 0), ``length_margin`` a fraction of the length
+    range in [0, 0.5), ``sides`` of the polygons; ``bending_cap`` (M,) rad, if given, closes the
+    cone at each module's cap (the retraction's: the most it bent on the way in, which the way
+    out, reversed, never needs to pass; held to the swept space without it, a 2-module body
+    curled its last module to the bending limit to fit inside what it had swept, and stalled)."""
 
     name = "straight_at_port"
 
-    def __init__(self, horizon: float, sides: int = 16, length_margin: float = 0.05):
+    def __init__(self, horizon: float, sides: int = 16, length_margin: float = 0.05, bending_cap=None):
         if not horizon > 0:
             raise ValueError(f"horizon must be > 0 m, got {horizon!r}")
         if not 0 <= length_margin < 0.5:
             raise ValueError(f"length_margin must be in [0, 0.5), got {length_margin!r}")
         self.horizon, self.sides = float(horizon), int(sides)
         self.length_margin = float(length_margin)
+        self.bending_cap = None if bending_cap is None else np.asarray(bending_cap, float)
 
     def inequalities(self, robot, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         layout, sides, n = robot.layout, self.sides, robot.n_modules
@@ -73,7 +78,8 @@ class StraightAtPortLimit:
         # what q holds beyond the cone, inside or past the port (a retraction that starts with a
         # module across the port bent): it may not grow. Not forced to shrink: past the port that
         # would move the tip sideways, against the tip's own task
-        reach = np.where(inside, np.maximum(angle, slope * base), angle)
+        cone = slope * base if self.bending_cap is None else np.minimum(slope * base, self.bending_cap)
+        reach = np.where(inside, np.maximum(angle, cone), angle)
         h = cos_k * reach[:, None] - np.einsum("mkc,mc->mk", normals, bending)
         # a module to be straight after this step: +-(theta + dtheta) <= SLACK per coordinate,
         # not a polygon of radius 0: K rows through one point, or rows that repeat the trocar's
