@@ -111,20 +111,24 @@ def test_the_explored_slack_is_zero_whenever_the_rule_can_be_kept(seed):
     rng = np.random.default_rng(seed)
     robot, q, ctrl = explored_case(rng, int(rng.integers(2, 5)))
     v = rng.normal(size=3) * 0.01
+    if "explored" in ctrl.build(q, v, DT).g_rows:
+        assert_explored_slack_as_the_lp_says(ctrl, q, v)
+
+
+def assert_explored_slack_as_the_lp_says(ctrl, q, v):
+    """The LP (HiGHS) over the hard rows with the explored rows at zero slack decides: when it
+    finds a step, the QP's explored slack is 0; when it finds none, > 0. Returns the step."""
     problem = ctrl.build(q, v, DT)
-    if "explored" not in problem.g_rows:
-        return
     limits, n, rows = Limits(problem), problem.n_dq, problem.g_rows["explored"]
     res = linprog(np.zeros(n), A_ub=np.vstack([limits.G, problem.G[rows, :n]]),
                   b_ub=np.concatenate([limits.h, problem.h[rows]]) - 1e-7, A_eq=problem.A[:, :n], b_eq=problem.b,
                   bounds=list(zip(limits.lb + 1e-7, limits.ub - 1e-7)), method="highs")
     result = ctrl.step(q, v, DT)
-    if result.status != "optimal":
-        return
-    if res.status == 0:
+    if result.status == "optimal" and res.status == 0:
         assert result.explored_slack <= 1e-9, result.explored_slack
-    elif res.status == 2:  # infeasible: the slack is what makes the step possible
+    elif result.status == "optimal" and res.status == 2:  # infeasible: the slack makes the step possible
         assert result.explored_slack > 0
+    return result
 
 
 def test_the_explored_slack_is_reported_when_the_body_is_off_the_path():

@@ -8,7 +8,6 @@ import dataclasses
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
-from scipy.optimize import linprog
 
 import flexopt
 from flexopt.control import make_controller
@@ -17,7 +16,8 @@ from flexopt.learning.swept import SweptSpace
 from flexopt.robot import load_spec
 from flexopt.sim.scenegen import random_scene
 from flexopt.sim.simulator import Simulation
-from test_controllers import DT, Limits, make_robot, random_configuration, random_mixture
+from test_controllers import DT, make_robot, random_configuration, random_mixture
+from test_explored import assert_explored_slack_as_the_lp_says
 from test_retraction import CHAINS
 
 
@@ -86,19 +86,8 @@ def test_the_held_rows_have_zero_slack_whenever_they_can_be_kept(seed):
     rng = np.random.default_rng(seed)
     robot, q, ctrl = held_case(rng, int(rng.integers(2, 5)))
     v = rng.normal(size=3) * 0.01
-    problem = ctrl.build(q, v, DT)
-    assert "explored" in problem.g_rows  # held, the rule's rows are there without explored_rule
-    limits, n, rows = Limits(problem), problem.n_dq, problem.g_rows["explored"]
-    res = linprog(np.zeros(n), A_ub=np.vstack([limits.G, problem.G[rows, :n]]),
-                  b_ub=np.concatenate([limits.h, problem.h[rows]]) - 1e-7, A_eq=problem.A[:, :n], b_eq=problem.b,
-                  bounds=list(zip(limits.lb + 1e-7, limits.ub - 1e-7)), method="highs")
-    result = ctrl.step(q, v, DT)
-    if result.status != "optimal":
-        return
-    if res.status == 0:
-        assert result.explored_slack <= 1e-9, result.explored_slack
-    elif res.status == 2:
-        assert result.explored_slack > 0
+    assert "explored" in ctrl.build(q, v, DT).g_rows  # held, the rule's rows are there without explored_rule
+    result = assert_explored_slack_as_the_lp_says(ctrl, q, v)
     assert result.explored_distance > 0  # the noisy copy: the body is off it somewhere
 
 

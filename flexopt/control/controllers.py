@@ -65,22 +65,24 @@ class QPController(Controller):
         #: distance (m) of the hold to the swept space (settings.swept_delta; default r / 8)
         self.swept_delta = self.settings.swept_delta or robot.radius / 8
         self.explored: ExploredPath | None = None
+        self._start_swept()
+        self._zones: list[Zone] = []
+
+    def _start_swept(self) -> None:
+        """An empty swept space, not held."""
         self.swept = SweptSpace(self.swept_delta / 2, len(self.safety_sigma))
         #: the largest bending (rad) of each module while the swept space was recorded
-        self.swept_bending = np.zeros(robot.n_modules)
+        self.swept_bending = np.zeros(self.robot.n_modules)
         self.held = False
-        self._zones: list[Zone] = []
 
     # -- what the controller is told and has seen ------------------------------------------
     def reset(self, q0) -> None:
-        """Start the online model at q0 (Algorithm 2) and, with the explored-space rule, the
-        explored path at the trocar point (the tip entered through it)."""
+        """Start the online model at q0 (Algorithm 2), with the explored-space rule the explored
+        path at the trocar point (the tip entered through it), and an empty swept space."""
         super().reset(q0)
         # kept only for the rule (a setting, fixed for the controller's life)
         self.explored = ExploredPath(self.delta / 4, np.zeros((1, 3))) if self.settings.explored_rule else None
-        self.swept = SweptSpace(self.swept_delta / 2, len(self.safety_sigma))
-        self.swept_bending = np.zeros(self.robot.n_modules)
-        self.held = False
+        self._start_swept()
 
     def _learn(self, q: np.ndarray) -> np.ndarray:
         xi = super()._learn(q)

@@ -404,13 +404,14 @@ class Simulation:
         straight at the port (limits.port), a bounded second difference of the modules'
         coordinates (limits.smooth) and smooth steps (tasks.smoothing), the last two from the
         step ``previous`` (a resumed retraction's); and, with ``hold``, hold the body to where
-        it has been (QPController.hold_to_swept: the way in, reversed, is a way out)."""
+        it has been (QPController.hold_to_swept: the way in, reversed, is a way out), bent no
+        more than it was then (StraightAtPortLimit's bending_cap)."""
         if not hasattr(self.ctrl, "add_limit"):
             return
         self.ctrl.hold_to_swept(on and hold)
         if on and self._port_limit is None:
             self._port_limit = StraightAtPortLimit(self.robot.rest_length, self.settings.polygon_sides,
-                                                   bending_cap=getattr(self.ctrl, "swept_bending", None))
+                                                   bending_cap=getattr(self.ctrl, "swept_bending", None) if hold else None)
             self._step_change = StepChangeLimit(self.settings, previous=previous)
             self._smoothing = StepSmoothingTask(self.SMOOTHING, previous)
             self.ctrl.add_limit(self._port_limit)
@@ -454,6 +455,7 @@ class Simulation:
             lost = step.explored_slack > self.LOST * self.robot.radius
             if (lost or r.stalled * dt >= self.STALL) and getattr(self.ctrl, "held", False):
                 self.ctrl.hold_to_swept(False)
+                self._port_limit.bending_cap = None  # the way in's bending goes with its space
         r.previous = step.dq
         if self._smoothing is not None:
             self._smoothing.previous = self._step_change.previous = step.dq

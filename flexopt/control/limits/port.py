@@ -44,7 +44,8 @@ class StraightAtPortLimit:
     range in [0, 0.5), ``sides`` of the polygons; ``bending_cap`` (M,) rad, if given, closes the
     cone at each module's cap (the retraction's: the most it bent on the way in, which the way
     out, reversed, never needs to pass; held to the swept space without it, a 2-module body
-    curled its last module to the bending limit to fit inside what it had swept, and stalled)."""
+    curled its last module to the bending limit to fit inside what it had swept, and stalled;
+    kept after the hold is let go, it stalled 5- and 8-module bodies instead)."""
 
     name = "straight_at_port"
 
