@@ -60,6 +60,9 @@ class QPController(Controller):
         self.tasks: list = []
         k = self.settings.safety_points
         self.safety_sigma = np.arange(0, k * robot.n_modules + 1) / k  # the base: the shaft's end
+        # each safety point's fraction of each module (Layout.distance's, made once: it is
+        # evaluated at every step to record the swept space)
+        self._safety_fraction = np.clip(self.safety_sigma[:, None] - np.arange(robot.n_modules)[None, :], 0.0, 1.0)
         #: distance (m) of the explored-space rule (settings.explored_delta; default r / 4)
         self.delta = self.settings.explored_delta or robot.radius / 4
         #: distance (m) of the hold to the swept space (settings.swept_delta; default r / 8)
@@ -91,7 +94,8 @@ class QPController(Controller):
         if not self.held and self._numbers_of is not None and self._numbers_of[0] == q.tobytes():
             safety = self._numbers_of[1].safety
             if safety is not None:
-                self.swept.add(safety[0], self.layout.distance(q, self.safety_sigma) > 0)
+                inside = self.layout.insertion_of(q) + self._safety_fraction @ q[self.layout.lengths] > 0
+                self.swept.add(safety[0], inside)
                 bending = q[self.layout.bending]
                 np.maximum(self.swept_bending, np.hypot(bending[:, 0], bending[:, 1]), out=self.swept_bending)
         return xi
