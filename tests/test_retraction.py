@@ -76,6 +76,31 @@ def test_a_base_reaches_the_port_only_with_its_module_straight():
     assert np.all(g @ out <= h + 1e-12)
 
 
+def test_a_module_past_the_port_left_bent_by_1e_10_rad_gets_a_box_not_a_degenerate_polygon():
+    """chain-4 seed 13 (benchmarks/retraction.py): modules past the port at 1e-10 rad, the
+    solver's precision, got polygons of radius 1e-10, 16 rows through nearly one point, and every
+    QP solver failed on steps an LP finds feasible, so the trocar was relaxed."""
+    robot = make_robot(3)
+    lay = robot.layout
+    q = robot.initial_configuration()
+    q[lay.lengths] = robot.nominal_length
+    q[lay.insertion] = -1.3 * robot.nominal_length  # module 1 past the port, module 2 across it
+    q[lay.bending[0]] = [6e-11, -1.7e-10]
+    q[lay.bending[1]] = [0.0, 0.0]
+    q[lay.bending[2]] = [0.2, 0.1]
+    g, h = StraightAtPortLimit(robot.rest_length).inequalities(robot, q, DT)
+    for m in (0, 1):
+        cols = list(lay.bending[m])
+        rows = np.flatnonzero(np.any(g[:, cols] != 0, axis=1))
+        assert len(rows) == 4 and np.all(np.count_nonzero(g[rows], axis=1) == 1)
+    assert h.min() >= 0  # the zero step is admitted
+    ctrl = make_controller("qp", robot, limits=[StraightAtPortLimit(robot.rest_length)])
+    result = ctrl.step(q, np.array([0.0, 0.0, -0.02]), DT, planned=True)
+    assert result.status in ("optimal", "tip_scaled")
+    new = q + result.dq
+    assert np.all(np.abs(new[lay.bending[:2]]) <= np.abs(q[lay.bending[:2]]) + SLACK)
+
+
 def test_the_length_band_keeps_the_modules_off_their_limits():
     robot = make_robot(2)
     q = robot.initial_configuration()

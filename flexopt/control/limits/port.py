@@ -36,6 +36,10 @@ SLACK = 1e-10
 #: solver's precision, and the cone's linearisation at a base 1e-7 m inside forbids it to pass
 #: (0 <= c (d + J_d dq) with the module straight): a retraction on an arm stalled there.
 AT_PORT = 1e-5
+#: A cone this narrow (rad) is a straight module: a polygon of a radius near 0 is K rows through
+#: nearly one point (a module past the port at 1e-10 rad, left by the solver's precision, made
+#: every solver fail on steps an LP finds feasible), so such a module gets a box instead.
+STRAIGHT = 1e-6
 
 
 class StraightAtPortLimit:
@@ -82,19 +86,21 @@ class StraightAtPortLimit:
         cone = slope * base if self.bending_cap is None else np.minimum(slope * base, self.bending_cap)
         reach = np.where(inside, np.maximum(angle, cone), angle)
         h = cos_k * reach[:, None] - np.einsum("mkc,mc->mk", normals, bending)
-        # a module to be straight after this step: +-(theta + dtheta) <= SLACK per coordinate,
-        # not a polygon of radius 0: K rows through one point, or rows that repeat the trocar's
-        # (a straight module at the port), are degenerate vertices that an active-set solver
-        # may report infeasible; SLACK keeps the rows off the solution they fix
-        straight = reach <= 0.0
+        # a module (nearly) straight, to stay so: +-(theta + dtheta) <= max(|theta|, SLACK) per
+        # coordinate (its bending may not grow), not a polygon of a radius near 0: K rows
+        # through one point, or rows that repeat the trocar's (a straight module at the port),
+        # are degenerate vertices that an active-set solver may report infeasible; SLACK keeps
+        # the rows off the solution they fix
+        straight = reach <= STRAIGHT
         g, h = g[~straight].reshape(-1, robot.n_dof), h[~straight].ravel()
         if straight.any():
             cols = layout.bending[straight].ravel()
             pairs = np.zeros((2 * len(cols), robot.n_dof))
             pairs[np.arange(len(cols)), cols] = 1.0
             pairs[len(cols) + np.arange(len(cols)), cols] = -1.0
+            room = np.maximum(np.abs(q[cols]), SLACK)
             g = np.vstack([g, pairs])
-            h = np.concatenate([h, SLACK - q[cols], SLACK + q[cols]])
+            h = np.concatenate([h, room - q[cols], room + q[cols]])
         # the length band: L + dL <= max(upper - margin, L) and -(L + dL) <= -min(lower + margin, L)
         lengths = q[layout.lengths]
         margin = self.length_margin * (robot.max_length - robot.rest_length)
