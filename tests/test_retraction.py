@@ -17,7 +17,8 @@ from flexopt.control.tasks.smoothing import StepSmoothingTask
 from flexopt.learning.lqr import LQRResult
 from flexopt.robot.spec import load_spec
 from flexopt.sim.metrics import run_metrics
-from flexopt.sim.retraction import RetractionPath
+from flexopt.learning.swept import SweptSpace
+from flexopt.sim.retraction import RetractionPath, SweptPath
 from flexopt.sim.scenegen import random_scene
 from flexopt.sim.simulator import simulate
 
@@ -138,6 +139,55 @@ def test_the_exit_path_is_the_learned_path_then_a_ray_within_the_tilt():
     assert jumps.max() < 5 * (grid[1] - grid[0])  # continuous
     for d in (0.02, 0.1, 0.15):
         assert np.linalg.norm(planned.direction(d)) == pytest.approx(1.0)
+
+
+def corner_path(s: np.ndarray, turn: float) -> np.ndarray:
+    """Points along the axis to ``turn`` (m), then along x: an L with a sharp corner."""
+    return np.where(s[:, None] < turn, s[:, None] * [0.0, 0.0, 1.0], [0.0, 0.0, turn] + (s[:, None] - turn) * np.array([1.0, 0.0, 0.0]))
+
+
+def test_the_path_brought_onto_the_swept_space_stays_within_it_and_is_the_path_where_it_was():
+    """A learned path that cuts the corner of an L-shaped swept space by 7 mm comes within the
+    distance of it everywhere (the tip's reference where the body has been); a path already
+    within it is unchanged."""
+    s = np.linspace(0.0, 0.15, 1501)
+    space = SweptSpace(2.5e-4, 1)
+    for point in corner_path(s, 0.08):
+        space.add(point[None], np.array([True]))
+    cut = np.array([0.0, 0.0, 0.0]) + corner_path(s, 0.08)
+    cut[:, 2] -= 0.02 * np.exp(-((s - 0.08) / 0.015) ** 2)  # 20 mm inside the corner at most
+    cut[:, 0] += 0.02 * np.exp(-((s - 0.08) / 0.015) ** 2)
+    within = 1e-3
+    assert space.nearest(cut)[1].max() > 7e-3
+    held = SweptPath.hold(straight_path(cut, s[1]), space, within, 0.15, within / 2)
+    grid = np.linspace(0.0, 0.15, 3001)
+    assert space.nearest(np.array([held(d) for d in grid]))[1].max() <= within + 1e-9
+    assert max(np.linalg.norm(held(d) - cut[np.searchsorted(s, d)]) for d in (0.0, 0.01, 0.145)) < 1e-3
+    jumps = np.linalg.norm(np.diff([held(d) for d in grid], axis=0), axis=1)
+    assert jumps.max() < 5 * (grid[1] - grid[0])  # continuous
+    on = SweptPath.hold(straight_path(corner_path(s, 0.08), s[1]), space, within, 0.15, within / 2)
+    np.testing.assert_allclose([on(d) for d in grid[::50]], [straight_path(corner_path(s, 0.08), s[1])(d) for d in grid[::50]], atol=1e-12)
+
+
+def test_with_a_swept_space_the_exit_ray_is_the_one_that_lies_in_it():
+    """The body has been along a ray tilted 0.15 rad (one shape of the way in) and along the
+    learned path (in along the axis, then turned 45 degrees the other way): the exit ray is the
+    tilted one, not the path's direction at the exit distance (tilted back to the largest tilt,
+    off all the body swept), and the blend stays within the distance of the space."""
+    s = np.linspace(0.0, 0.2, 2001)
+    tilted = np.array([np.sin(0.15), 0.0, np.cos(0.15)])
+    turned = np.array([-1.0, 0.0, 1.0]) / np.sqrt(2)
+    pts = np.where(s[:, None] < 0.03, s[:, None] * [0.0, 0.0, 1.0], [0.0, 0.0, 0.03] + (s[:, None] - 0.03) * turned)
+    space = SweptSpace(2.5e-4, 2)
+    for point, other in zip(pts, s[:, None] * tilted):
+        space.add(np.array([point, other]), np.array([True, True]))
+    learned = straight_path(pts, s[1])
+    plain = RetractionPath.plan(learned, exit=0.07, blend=0.05, tilt=0.3)
+    assert space.nearest(0.07 * plain.ray[None])[1][0] > 3e-3  # toward the path at 0.07: off the way in
+    planned = RetractionPath.plan(learned, exit=0.07, blend=0.05, tilt=0.3, space=space, within=1e-3)
+    assert np.arccos(np.clip(planned.ray @ tilted, -1, 1)) < 0.01
+    blend = np.array([planned(d) for d in np.linspace(0.07, 0.12, 101)])
+    assert space.nearest(blend)[1].max() <= 1e-3 + 1e-9
 
 
 def test_the_smoothing_task_is_a_user_task_that_pulls_the_step_to_the_previous_one():

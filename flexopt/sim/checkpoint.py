@@ -64,8 +64,9 @@ def checkpoint_arrays(sim: Simulation, chunks: list[list[Any]],
             out[f"retraction.{key}"] = np.array(getattr(r, key))
         for key, value in r.mixture.items():
             out[f"retraction.mixture.{key}"] = value
-        if r.previous is not None:
-            out["retraction.previous"] = r.previous
+        for key in ("previous", "swept"):
+            if getattr(r, key) is not None:
+                out[f"retraction.{key}"] = getattr(r, key)
     return out
 
 
@@ -155,7 +156,8 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
                 float(data["retraction.distance0"]), float(data["retraction.distance"]),
                 int(data["retraction.k"]), int(data["retraction.first_row"]),
                 data["retraction.previous"] if "retraction.previous" in data else None,
-                int(data["retraction.stalled"]) if "retraction.stalled" in data else 0)
+                int(data["retraction.stalled"]) if "retraction.stalled" in data else 0,
+                data["retraction.swept"] if "retraction.swept" in data else None)
             # the retraction's limits and task are the simulator's, not in the controller's state;
             # its hold on the swept space is (it may have been let go)
             sim._straighten(True, sim.retraction_state.previous, hold=getattr(sim.ctrl, "held", False))

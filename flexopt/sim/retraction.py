@@ -9,7 +9,13 @@ sideways), and a body held to it there has no way out. So the reference leaves t
 from the trocar, blending over the ``blend`` (m) before the distance ``exit`` (m, the last
 module's nominal length): the tip reaches the ray as the last module reaches the port, planned,
 not discovered when the rows become infeasible. The ray points where the path is at ``exit``,
-tilted back toward the insertion axis to within ``tilt`` (rad) of it. Distances are the tip's
+tilted back toward the insertion axis to within ``tilt`` (rad) of it.
+
+Where the body has been (flexopt.learning.swept) the learned path is brought within a distance of
+it (:class:`SweptPath`): the GMR mean averages the tip's samples, and at a corner the average
+lies inside the corner, nearer an organ than the tip ever went (4-5 mm off the tip's own samples
+in benchmarks/retraction.py's corner scenes, where the tip then touched the organ); and a tip
+reference off the swept space drags the body held to it off it too. Distances are the tip's
 distance from the trocar along the manipulator; units m, rad.
 """
 from __future__ import annotations
@@ -18,33 +24,93 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scipy.ndimage import gaussian_filter1d
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
 from ..control.reference import LearnedPath
+from ..learning.swept import SweptSpace
 from .surgeon import min_jerk
+
+
+@dataclass(frozen=True)
+class SweptPath:
+    """A learned path brought within ``within`` (m) of a swept space: distance (m) -> point (m)
+    and unit tangent, piecewise linear on the grid ``s`` (m) of ``points`` (m) with their
+    ``tangents`` (dimensionless); the carrier ``axis`` for distances < 0. Made by :meth:`hold`."""
+
+    s: np.ndarray
+    points: np.ndarray
+    tangents: np.ndarray
+    axis: np.ndarray
+
+    @classmethod
+    def hold(cls, learned: LearnedPath, space: SweptSpace, within: float, end: float, spacing: float) -> "SweptPath":
+        """The path ``learned`` sampled every ``spacing`` (m) from the port to ``end`` (m), with
+        every stretch further than ``within`` (m) from the swept ``space`` replaced by the
+        shortest way through the space between the stretch's ends (a graph on its vertices,
+        edges up to 2 ``within``: projecting each sample onto its nearest vertex instead jumps,
+        at a corner, from one leg to the other); then smoothed over ``within`` (a Gaussian of
+        that standard deviation) and each sample still further than ``within`` moved onto the
+        sphere of that radius about its nearest vertex, twice. A path within ``within``
+        everywhere is the path sampled."""
+        s = np.linspace(0.0, max(end, spacing), max(2, int(np.ceil(end / spacing)) + 1))
+        points = np.array([learned(d) for d in s])
+        far = space.nearest(points)[1] > within
+        if far.any():
+            for first, stop in _runs(far):
+                if first > 0 and stop < len(s):  # a stretch between two ends on the space
+                    route = _shortest_route(space, points[first - 1], points[stop], within)
+                    if route is not None:
+                        points[first:stop] = _resampled(route, stop - first)
+            for _ in range(2):
+                points = _within(space, gaussian_filter1d(points, within / (s[1] - s[0]), axis=0, mode="nearest"),
+                                 within)
+        return cls(s, points, np.gradient(points, s, axis=0), learned.axis.copy())
+
+    def __call__(self, distance: float) -> np.ndarray:
+        if distance < 0:
+            return distance * self.axis
+        return np.array([np.interp(distance, self.s, self.points[:, j]) for j in range(3)])
+
+    def direction(self, distance: float) -> np.ndarray:
+        """The unit tangent at ``distance`` (m), away from the port: the samples' central
+        differences, interpolated linearly (continuous); the axis outside."""
+        if distance < 0:
+            return self.axis.copy()
+        d = np.array([np.interp(distance, self.s, self.tangents[:, j]) for j in range(3)])
+        norm = float(np.linalg.norm(d))
+        return d / norm if norm > 1e-12 else self.axis.copy()
 
 
 @dataclass(frozen=True)
 class RetractionPath:
     """distance (m) -> tip reference (m), and its unit tangent: the learned path down to
-    ``exit + blend``, then blended into the ray ``distance * ray`` (see the module docstring)."""
+    ``exit + blend``, then blended into the ray ``distance * ray`` (see the module docstring),
+    the blend kept within ``within`` (m) of the swept ``space`` if one is given."""
 
-    learned: LearnedPath
+    learned: LearnedPath | SweptPath
     exit: float
     blend: float
     ray: np.ndarray
+    space: SweptSpace | None = None
+    within: float = 0.0
 
     @classmethod
-    def plan(cls, learned: LearnedPath, exit: float, blend: float, tilt: float) -> "RetractionPath":
+    def plan(cls, learned: LearnedPath | SweptPath, exit: float, blend: float, tilt: float,
+             space: SweptSpace | None = None, within: float = 0.0) -> "RetractionPath":
         """The path for a learned path, the last module's length ``exit`` (m), a ``blend`` (m)
-        and the largest tilt of the ray from the insertion axis (rad)."""
+        and the largest tilt of the ray from the insertion axis (rad). With the swept ``space``
+        (flexopt.learning.swept), the ray is the one within the tilt whose first ``exit`` lies
+        nearest it (the largest distance of its points, among the path's own ray and the
+        directions of the vertices there), and the blend is kept within ``within`` (m) of it."""
         axis = np.array([0.0, 0.0, 1.0])
         toward = learned(exit)
         norm = float(np.linalg.norm(toward))
-        ray = toward / norm if norm > 1e-9 else axis
-        angle = float(np.arccos(np.clip(ray @ axis, -1.0, 1.0)))
-        if angle > tilt:  # turned back toward the axis, in the plane of both
-            side = ray - (ray @ axis) * axis
-            ray = np.cos(tilt) * axis + np.sin(tilt) * side / np.linalg.norm(side)
-        return cls(learned, float(exit), float(blend), ray)
+        ray = _tilted(toward / norm if norm > 1e-9 else axis, axis, tilt)
+        if space is not None and len(space):
+            ray = _nearest_ray(space, ray, axis, exit, tilt)
+        return cls(learned, float(exit), float(blend), ray, space, float(within))
 
     def weight(self, distance: float) -> float:
         """How much of the ray the reference is at ``distance`` (0: the learned path, 1: the ray)."""
@@ -53,7 +119,12 @@ class RetractionPath:
     def __call__(self, distance: float) -> np.ndarray:
         w = self.weight(distance)
         on_ray = max(distance, 0.0) * self.ray
-        return on_ray if w >= 1.0 else (1.0 - w) * self.learned(distance) + w * on_ray
+        if w >= 1.0:
+            return on_ray
+        point = (1.0 - w) * self.learned(distance) + w * on_ray
+        if self.space is not None and w > 0.0:
+            return _within(self.space, point[None], self.within)[0]
+        return point
 
     def direction(self, distance: float) -> np.ndarray:
         """The unit tangent the tip is commanded at ``distance`` (m), pointing away from the port:
@@ -66,3 +137,77 @@ class RetractionPath:
         d = (1.0 - w) * self.learned.direction(distance) + w * self.ray
         norm = float(np.linalg.norm(d))
         return d / norm if norm > 1e-9 else self.ray.copy()
+
+
+def _within(space: SweptSpace, points: np.ndarray, within: float) -> np.ndarray:
+    """``points`` (n, 3) m, each further than ``within`` (m) from its nearest vertex of ``space``
+    moved onto the sphere of that radius about it."""
+    vertex, distance = space.nearest(points)
+    far = distance > within
+    out = points.copy()
+    out[far] = vertex[far] + within * (points[far] - vertex[far]) / distance[far, None]
+    return out
+
+
+def _tilted(ray: np.ndarray, axis: np.ndarray, tilt: float) -> np.ndarray:
+    """The unit ``ray`` turned back toward ``axis``, in the plane of both, to within ``tilt``
+    (rad) of it."""
+    angle = float(np.arccos(np.clip(ray @ axis, -1.0, 1.0)))
+    if angle <= tilt:
+        return ray
+    side = ray - (ray @ axis) * axis
+    return np.cos(tilt) * axis + np.sin(tilt) * side / np.linalg.norm(side)
+
+
+#: Points along a candidate exit ray, and candidate directions (at most), scored on the space.
+RAY_SAMPLES, RAY_CANDIDATES = 16, 400
+
+
+def _nearest_ray(space: SweptSpace, ray: np.ndarray, axis: np.ndarray, exit: float, tilt: float) -> np.ndarray:
+    """Of ``ray`` and the directions (tilted to within ``tilt`` rad of ``axis``) of the vertices
+    between exit / 2 and exit (m) from the trocar, the one whose points up to ``exit`` lie
+    nearest the swept ``space``: the least largest distance (``ray`` itself on a tie)."""
+    vertices = space.vertices
+    reach = np.linalg.norm(vertices, axis=1)
+    picked = vertices[(reach >= exit / 2) & (reach <= exit)]
+    if len(picked) > RAY_CANDIDATES:  # evenly over the space, not over the first traces
+        picked = picked[np.linspace(0, len(picked) - 1, RAY_CANDIDATES).astype(int)]
+    candidates = [ray] + [_tilted(v / np.linalg.norm(v), axis, tilt) for v in picked]
+    t = np.linspace(0.0, exit, RAY_SAMPLES + 1)[1:]
+    points = np.concatenate([t[:, None] * c for c in candidates])
+    worst = space.nearest(points)[1].reshape(len(candidates), RAY_SAMPLES).max(axis=1)
+    return candidates[int(np.argmin(worst))]
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, stop) of every run of True in ``mask``."""
+    edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
+
+
+def _shortest_route(space: SweptSpace, start: np.ndarray, goal: np.ndarray, within: float) -> np.ndarray | None:
+    """The vertices (k, 3) m of the shortest way through ``space`` from the vertex nearest
+    ``start`` to the one nearest ``goal`` (m), over edges up to 2 ``within`` (m) between
+    vertices, among those no further from the segment's midpoint than half its length plus
+    the segment's own length (the detour a corner needs); None if no way joins them."""
+    vertices = space.vertices
+    middle, span = (start + goal) / 2, float(np.linalg.norm(goal - start))
+    near = np.flatnonzero(np.linalg.norm(vertices - middle, axis=1) <= 1.5 * span + 2 * within)
+    local = vertices[near]
+    tree = cKDTree(local)
+    a, b = int(tree.query(start)[1]), int(tree.query(goal)[1])
+    graph = tree.sparse_distance_matrix(tree, 2 * within, output_type="coo_matrix").tocsr()
+    distance, before = dijkstra(graph, indices=a, return_predecessors=True)
+    if not np.isfinite(distance[b]):
+        return None
+    route = [b]
+    while route[-1] != a:
+        route.append(int(before[route[-1]]))
+    return local[route[::-1]]
+
+
+def _resampled(route: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points (n, 3) evenly along the polyline ``route`` (k, 3), its ends excluded."""
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
+    at = np.linspace(0.0, arc[-1], n + 2)[1:-1]
+    return np.stack([np.interp(at, arc, route[:, j]) for j in range(3)], axis=1)

@@ -26,13 +26,14 @@ from ..control.limits.port import AT_PORT, StraightAtPortLimit
 from ..control.limits.smooth import StepChangeLimit
 from ..control.tasks.smoothing import StepSmoothingTask
 from ..control.zones import Zone
+from ..learning.swept import SweptSpace
 from ..compiled import Buffered
 from ..robot import Robot, pcc
 from ..robot.configuration import Layout
 from .geometry import ClearanceModel
 from .plant import Sensor, make_plant
 from .problem import Problem
-from .retraction import RetractionPath
+from .retraction import RetractionPath, SweptPath
 from .surgeon import min_jerk, segment_path, tip_command
 
 
@@ -182,7 +183,9 @@ class RetractionState:
     start_tip (3,) m, distance0 and distance: the tip's distance from the trocar at the start and
     the receding reference distance now (m), k: steps taken, first_row: its first row, previous:
     its last step (n_dof,), which its smoothness rows start from (None before the first),
-    stalled: the steps in a row the tip has barely moved (Simulation.STALL)."""
+    stalled: the steps in a row the tip has barely moved (Simulation.STALL), swept: the swept
+    space's vertices (N, 3) m at the start, which the path is brought onto (retraction.SweptPath;
+    None for a controller that records none)."""
 
     q0: np.ndarray
     mixture: dict[str, np.ndarray]
@@ -193,6 +196,7 @@ class RetractionState:
     first_row: int
     previous: np.ndarray | None = None
     stalled: int = 0
+    swept: np.ndarray | None = None
 
 
 class Simulation:
@@ -396,8 +400,10 @@ class Simulation:
         distance = self.robot.distance_from_trocar(self.q, self.m)
         self._path = None
         self._straighten(True)
+        swept = getattr(self.ctrl, "swept", None)
         return RetractionState(self.q_measured.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
-                               distance, distance, 0, self.steps)
+                               distance, distance, 0, self.steps,
+                               swept=None if swept is None or not len(swept) else swept.vertices.copy())
 
     def _straighten(self, on: bool, previous: np.ndarray | None = None, hold: bool = True) -> None:
         """Add (or remove) the retraction's own limits and task on a controller that takes them:
@@ -428,8 +434,14 @@ class Simulation:
         r, dt = self.retraction_state, self.problem.dt
         if self._path is None:
             robot = self.robot
-            planned = RetractionPath.plan(self.ctrl.learned_path(r.q0, r.mixture), robot.nominal_length,
-                                          robot.nominal_length, self.EXIT_TILT * robot.max_pivot)
+            learned = self.ctrl.learned_path(r.q0, r.mixture)
+            space, within = None, 0.0
+            if r.swept is not None:  # where the body has been, the tip comes back (SweptPath)
+                within = self.ctrl.swept_delta
+                space = SweptSpace(within, 0, r.swept, np.zeros((0, 3)))
+                learned = SweptPath.hold(learned, space, within, r.distance0, within / 2)
+            planned = RetractionPath.plan(learned, robot.nominal_length, robot.nominal_length,
+                                          self.EXIT_TILT * robot.max_pivot, space, within)
             path = _remember_last(planned)
             self._path = (path, path(r.distance0))
         path, goal = self._path
