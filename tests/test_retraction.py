@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from flexopt import ConfigError
 from flexopt.control import make_controller
-from flexopt.control.limits.port import SLACK, StraightAtPortLimit
+from flexopt.control.limits.port import SLACK, STRAIGHT_ROOM, StraightAtPortLimit
 from flexopt.control.reference import LearnedPath
 from flexopt.control.tasks.smoothing import StepSmoothingTask
 from flexopt.learning.lqr import LQRResult
@@ -59,7 +59,7 @@ def test_the_port_rows_hold_at_q_and_keep_every_step_in_the_cone(modules, seed):
         inside = base > 0
         excess = np.maximum(angle - slope * base, 0.0)
         bound = np.where(inside, slope * moved + excess, angle) + 1e-9
-        assert np.all(bend <= bound + SLACK * 2)
+        assert np.all(bend <= bound + SLACK * 2 + np.sqrt(2) * STRAIGHT_ROOM)
 
 
 def test_a_base_reaches_the_port_only_with_its_module_straight():
@@ -99,7 +99,7 @@ def test_a_module_past_the_port_left_bent_by_1e_10_rad_gets_a_box_not_a_degenera
     result = ctrl.step(q, np.array([0.0, 0.0, -0.02]), DT, planned=True)
     assert result.status in ("optimal", "tip_scaled")
     new = q + result.dq
-    assert np.all(np.abs(new[lay.bending[:2]]) <= np.abs(q[lay.bending[:2]]) + SLACK)
+    assert np.all(np.abs(new[lay.bending[:2]]) <= np.maximum(np.abs(q[lay.bending[:2]]), STRAIGHT_ROOM) + SLACK)
 
 
 def test_the_length_band_keeps_the_modules_off_their_limits():

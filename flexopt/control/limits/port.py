@@ -40,6 +40,10 @@ AT_PORT = 1e-5
 #: nearly one point (a module past the port at 1e-10 rad, left by the solver's precision, made
 #: every solver fail on steps an LP finds feasible), so such a module gets a box instead.
 STRAIGHT = 1e-6
+#: Room (rad) of a straight module's box about 0: with SLACK's 1e-10, a module past the port held
+#: straight pinned the trocar's rows too (both fix the body at the port), a sliver 3e-10 thick
+#: that every solver refused on LP-feasible steps (chain-8 seed 23); 1e-8 rad is 0.5 nm at 50 mm.
+STRAIGHT_ROOM = 1e-8
 
 
 class StraightAtPortLimit:
@@ -86,11 +90,11 @@ class StraightAtPortLimit:
         cone = slope * base if self.bending_cap is None else np.minimum(slope * base, self.bending_cap)
         reach = np.where(inside, np.maximum(angle, cone), angle)
         h = cos_k * reach[:, None] - np.einsum("mkc,mc->mk", normals, bending)
-        # a module (nearly) straight, to stay so: +-(theta + dtheta) <= max(|theta|, SLACK) per
-        # coordinate (its bending may not grow), not a polygon of a radius near 0: K rows
-        # through one point, or rows that repeat the trocar's (a straight module at the port),
-        # are degenerate vertices that an active-set solver may report infeasible; SLACK keeps
-        # the rows off the solution they fix
+        # a module (nearly) straight, to stay so: +-(theta + dtheta) <= max(|theta|,
+        # STRAIGHT_ROOM) per coordinate (its bending may not grow), not a polygon of a radius
+        # near 0: K rows through one point, or rows that repeat the trocar's (a straight module
+        # at the port), are degenerate vertices that an active-set solver may report
+        # infeasible; the room keeps the rows off the solution they fix
         straight = reach <= STRAIGHT
         g, h = g[~straight].reshape(-1, robot.n_dof), h[~straight].ravel()
         if straight.any():
@@ -98,7 +102,7 @@ class StraightAtPortLimit:
             pairs = np.zeros((2 * len(cols), robot.n_dof))
             pairs[np.arange(len(cols)), cols] = 1.0
             pairs[len(cols) + np.arange(len(cols)), cols] = -1.0
-            room = np.maximum(np.abs(q[cols]), SLACK)
+            room = np.maximum(np.abs(q[cols]), STRAIGHT_ROOM)
             g = np.vstack([g, pairs])
             h = np.concatenate([h, room - q[cols], room + q[cols]])
         # the length band: L + dL <= max(upper - margin, L) and -(L + dL) <= -min(lower + margin, L)
