@@ -15,8 +15,10 @@ Where the body has been (flexopt.learning.swept) the learned path is brought wit
 it (:class:`SweptPath`): the GMR mean averages the tip's samples, and at a corner the average
 lies inside the corner, nearer an organ than the tip ever went (4-5 mm off the tip's own samples
 in benchmarks/retraction.py's corner scenes, where the tip then touched the organ); and a tip
-reference off the swept space drags the body held to it off it too. Distances are the tip's
-distance from the trocar along the manipulator; units m, rad.
+reference off the swept space drags the body held to it off it too. For the same reason the exit
+ray is then the one of the swept space (the body may have entered along another line than its
+last path's direction). Distances are the tip's distance from the trocar along the manipulator;
+units m, rad.
 """
 from __future__ import annotations
 
