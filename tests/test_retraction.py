@@ -18,7 +18,7 @@ from flexopt.learning.lqr import LQRResult
 from flexopt.robot.spec import load_spec
 from flexopt.sim.metrics import run_metrics
 from flexopt.learning.swept import SweptSpace
-from flexopt.sim.retraction import RetractionPath, SweptPath
+from flexopt.sim.retraction import RetractionPath
 from flexopt.sim.scenegen import random_scene
 from flexopt.sim.simulator import simulate
 
@@ -139,34 +139,6 @@ def test_the_exit_path_is_the_learned_path_then_a_ray_within_the_tilt():
     assert jumps.max() < 5 * (grid[1] - grid[0])  # continuous
     for d in (0.02, 0.1, 0.15):
         assert np.linalg.norm(planned.direction(d)) == pytest.approx(1.0)
-
-
-def corner_path(s: np.ndarray, turn: float) -> np.ndarray:
-    """Points along the axis to ``turn`` (m), then along x: an L with a sharp corner."""
-    return np.where(s[:, None] < turn, s[:, None] * [0.0, 0.0, 1.0], [0.0, 0.0, turn] + (s[:, None] - turn) * np.array([1.0, 0.0, 0.0]))
-
-
-def test_the_path_brought_onto_the_swept_space_stays_within_it_and_is_the_path_where_it_was():
-    """A learned path that cuts the corner of an L-shaped swept space by 7 mm comes within the
-    distance of it everywhere (the tip's reference where the body has been); a path already
-    within it is unchanged."""
-    s = np.linspace(0.0, 0.15, 1501)
-    space = SweptSpace(2.5e-4, 1)
-    for point in corner_path(s, 0.08):
-        space.add(point[None], np.array([True]))
-    cut = np.array([0.0, 0.0, 0.0]) + corner_path(s, 0.08)
-    cut[:, 2] -= 0.02 * np.exp(-((s - 0.08) / 0.015) ** 2)  # 20 mm inside the corner at most
-    cut[:, 0] += 0.02 * np.exp(-((s - 0.08) / 0.015) ** 2)
-    within = 1e-3
-    assert space.nearest(cut)[1].max() > 7e-3
-    held = SweptPath.hold(straight_path(cut, s[1]), space, within, 0.15, within / 2)
-    grid = np.linspace(0.0, 0.15, 3001)
-    assert space.nearest(np.array([held(d) for d in grid]))[1].max() <= within + 1e-9
-    assert max(np.linalg.norm(held(d) - cut[np.searchsorted(s, d)]) for d in (0.0, 0.01, 0.145)) < 1e-3
-    jumps = np.linalg.norm(np.diff([held(d) for d in grid], axis=0), axis=1)
-    assert jumps.max() < 5 * (grid[1] - grid[0])  # continuous
-    on = SweptPath.hold(straight_path(corner_path(s, 0.08), s[1]), space, within, 0.15, within / 2)
-    np.testing.assert_allclose([on(d) for d in grid[::50]], [straight_path(corner_path(s, 0.08), s[1])(d) for d in grid[::50]], atol=1e-12)
 
 
 def test_with_a_swept_space_the_exit_ray_is_the_one_that_lies_in_it():

@@ -11,13 +11,11 @@ module's nominal length): the tip reaches the ray as the last module reaches the
 not discovered when the rows become infeasible. The ray points where the path is at ``exit``,
 tilted back toward the insertion axis to within ``tilt`` (rad) of it.
 
-Where the body has been (flexopt.learning.swept) the learned path is brought within a distance of
-it (:class:`SweptPath`): the GMR mean averages the tip's samples, and at a corner the average
-lies inside the corner, nearer an organ than the tip ever went (4-5 mm off the tip's own samples
-in benchmarks/retraction.py's corner scenes, where the tip then touched the organ); and a tip
-reference off the swept space drags the body held to it off it too. For the same reason the exit
-ray is then the one of the swept space (the body may have entered along another line than its
-last path's direction). Distances are the tip's distance from the trocar along the manipulator;
+With the space the body swept on the way in (flexopt.learning.swept), the ray is the one of that
+space (the body may have entered along another line than its learned path's direction at the
+exit: blending toward that direction took a 2-module tip 4-5 mm off everything the body had
+swept, onto an organ, in benchmarks/retraction.py's corner scenes), and the blend is kept within
+a distance of the space. Distances are the tip's distance from the trocar along the manipulator;
 units m, rad.
 """
 from __future__ import annotations
@@ -26,63 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scipy.ndimage import gaussian_filter1d
-from scipy.sparse.csgraph import dijkstra
-from scipy.spatial import cKDTree
-
 from ..control.reference import LearnedPath
 from ..learning.swept import SweptSpace
 from .surgeon import min_jerk
-
-
-@dataclass(frozen=True)
-class SweptPath:
-    """A learned path brought within ``within`` (m) of a swept space: distance (m) -> point (m)
-    and unit tangent, piecewise linear on the grid ``s`` (m) of ``points`` (m) with their
-    ``tangents`` (dimensionless); the carrier ``axis`` for distances < 0. Made by :meth:`hold`."""
-
-    s: np.ndarray
-    points: np.ndarray
-    tangents: np.ndarray
-    axis: np.ndarray
-
-    @classmethod
-    def hold(cls, learned: LearnedPath, space: SweptSpace, within: float, end: float, spacing: float) -> "SweptPath":
-        """The path ``learned`` sampled every ``spacing`` (m) from the port to ``end`` (m), with
-        every stretch further than ``within`` (m) from the swept ``space`` replaced by the
-        shortest way through the space between the stretch's ends (a graph on its vertices,
-        edges up to 2 ``within``: projecting each sample onto its nearest vertex instead jumps,
-        at a corner, from one leg to the other); then smoothed over ``within`` (a Gaussian of
-        that standard deviation) and each sample still further than ``within`` moved onto the
-        sphere of that radius about its nearest vertex, twice. A path within ``within``
-        everywhere is the path sampled."""
-        s = np.linspace(0.0, max(end, spacing), max(2, int(np.ceil(end / spacing)) + 1))
-        points = np.array([learned(d) for d in s])
-        far = space.nearest(points)[1] > within
-        if far.any():
-            for first, stop in _runs(far):
-                if first > 0 and stop < len(s):  # a stretch between two ends on the space
-                    route = _shortest_route(space, points[first - 1], points[stop], within)
-                    if route is not None:
-                        points[first:stop] = _resampled(route, stop - first)
-            for _ in range(2):
-                points = _within(space, gaussian_filter1d(points, within / (s[1] - s[0]), axis=0, mode="nearest"),
-                                 within)
-        return cls(s, points, np.gradient(points, s, axis=0), learned.axis.copy())
-
-    def __call__(self, distance: float) -> np.ndarray:
-        if distance < 0:
-            return distance * self.axis
-        return np.array([np.interp(distance, self.s, self.points[:, j]) for j in range(3)])
-
-    def direction(self, distance: float) -> np.ndarray:
-        """The unit tangent at ``distance`` (m), away from the port: the samples' central
-        differences, interpolated linearly (continuous); the axis outside."""
-        if distance < 0:
-            return self.axis.copy()
-        d = np.array([np.interp(distance, self.s, self.tangents[:, j]) for j in range(3)])
-        norm = float(np.linalg.norm(d))
-        return d / norm if norm > 1e-12 else self.axis.copy()
 
 
 @dataclass(frozen=True)
@@ -91,7 +35,7 @@ class RetractionPath:
     ``exit + blend``, then blended into the ray ``distance * ray`` (see the module docstring),
     the blend kept within ``within`` (m) of the swept ``space`` if one is given."""
 
-    learned: LearnedPath | SweptPath
+    learned: LearnedPath
     exit: float
     blend: float
     ray: np.ndarray
@@ -99,7 +43,7 @@ class RetractionPath:
     within: float = 0.0
 
     @classmethod
-    def plan(cls, learned: LearnedPath | SweptPath, exit: float, blend: float, tilt: float,
+    def plan(cls, learned: LearnedPath, exit: float, blend: float, tilt: float,
              space: SweptSpace | None = None, within: float = 0.0) -> "RetractionPath":
         """The path for a learned path, the last module's length ``exit`` (m), a ``blend`` (m)
         and the largest tilt of the ray from the insertion axis (rad). With the swept ``space``
@@ -181,35 +125,3 @@ def _nearest_ray(space: SweptSpace, ray: np.ndarray, axis: np.ndarray, exit: flo
     return candidates[int(np.argmin(worst))]
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """(first, stop) of every run of True in ``mask``."""
-    edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
-
-
-def _shortest_route(space: SweptSpace, start: np.ndarray, goal: np.ndarray, within: float) -> np.ndarray | None:
-    """The vertices (k, 3) m of the shortest way through ``space`` from the vertex nearest
-    ``start`` to the one nearest ``goal`` (m), over edges up to 2 ``within`` (m) between
-    vertices, among those no further from the segment's midpoint than half its length plus
-    the segment's own length (the detour a corner needs); None if no way joins them."""
-    vertices = space.vertices
-    middle, span = (start + goal) / 2, float(np.linalg.norm(goal - start))
-    near = np.flatnonzero(np.linalg.norm(vertices - middle, axis=1) <= 1.5 * span + 2 * within)
-    local = vertices[near]
-    tree = cKDTree(local)
-    a, b = int(tree.query(start)[1]), int(tree.query(goal)[1])
-    graph = tree.sparse_distance_matrix(tree, 2 * within, output_type="coo_matrix").tocsr()
-    distance, before = dijkstra(graph, indices=a, return_predecessors=True)
-    if not np.isfinite(distance[b]):
-        return None
-    route = [b]
-    while route[-1] != a:
-        route.append(int(before[route[-1]]))
-    return local[route[::-1]]
-
-
-def _resampled(route: np.ndarray, n: int) -> np.ndarray:
-    """``n`` points (n, 3) evenly along the polyline ``route`` (k, 3), its ends excluded."""
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
-    at = np.linspace(0.0, arc[-1], n + 2)[1:-1]
-    return np.stack([np.interp(at, arc, route[:, j]) for j in range(3)], axis=1)

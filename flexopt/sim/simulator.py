@@ -33,7 +33,7 @@ from ..robot.configuration import Layout
 from .geometry import ClearanceModel
 from .plant import Sensor, make_plant
 from .problem import Problem
-from .retraction import RetractionPath, SweptPath
+from .retraction import RetractionPath
 from .surgeon import min_jerk, segment_path, tip_command
 
 
@@ -184,7 +184,7 @@ class RetractionState:
     the receding reference distance now (m), k: steps taken, first_row: its first row, previous:
     its last step (n_dof,), which its smoothness rows start from (None before the first),
     stalled: the steps in a row the tip has barely moved (Simulation.STALL), swept: the swept
-    space's vertices (N, 3) m at the start, which the path is brought onto (retraction.SweptPath;
+    space's vertices (N, 3) m at the start, where the exit ray is chosen (RetractionPath.plan;
     None for a controller that records none)."""
 
     q0: np.ndarray
@@ -436,10 +436,9 @@ class Simulation:
             robot = self.robot
             learned = self.ctrl.learned_path(r.q0, r.mixture)
             space, within = None, 0.0
-            if r.swept is not None:  # where the body has been, the tip comes back (SweptPath)
+            if r.swept is not None:  # the exit where the body has been (RetractionPath.plan)
                 within = self.ctrl.swept_delta
                 space = SweptSpace(within, 0, r.swept, np.zeros((0, 3)))
-                learned = SweptPath.hold(learned, space, within, r.distance0, within / 2)
             planned = RetractionPath.plan(learned, robot.nominal_length, robot.nominal_length,
                                           self.EXIT_TILT * robot.max_pivot, space, within)
             path = _remember_last(planned)
