@@ -19,16 +19,25 @@ surgeon's: the tip is on its command). t is capped at one body radius: a greedy 
 buys clearance it does not need (straight modules at full length, far from every organ) leaves
 the body where the rates cannot take it back when the tip later turns toward an organ (it did:
 7 mm against ik's 17 mm on a small scene, uncapped); below the cap, the module lengths are
-pulled to nominal as in the QP. Warm-started from the previous step's solution. When the command cannot be met, the tip and the trocar become heavy penalties
-(status "limits_relaxed"). Units: m, rad, s.
+pulled to nominal as in the QP.
+
+Each step is solved first by a warm-started SQP (WarmSQP: 2-4 QPs, daqp, from the previous step's
+solution and multipliers); when it fails (an infeasible QP, a stalled line search, no
+convergence) by IPOPT as before: warm-started from the previous step's solution, then cold. When
+the command cannot be met, the tip and the trocar become heavy penalties (status
+"limits_relaxed"). Both solve the same NLP to the same tolerance on its constraints. Units: m,
+rad, s.
 """
 from __future__ import annotations
 
+from collections import Counter
 from functools import lru_cache
 
 import casadi as ca
+import daqp
 import numpy as np
 
+from ..compiled import Buffered
 from ..errors import ConfigError
 from ..robot import Robot, pcc
 from ..robot.configuration import Layout
@@ -51,12 +60,31 @@ IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "ipopt.constr_viol_tol": 1e-10, "ipopt.max_iter": 200}
 
 
+#: The warm SQP (WarmSQP): at most SQP_MAX_ITER iterations; done after a full step no longer than
+#: SQP_STEP_TOL in the scaled variables (rad, and m / L0) that lands within SQP_VIOLATION_TOL of
+#: every constraint (m, rad^2: IPOPT's constr_viol_tol above). SQP_CONVEX_FLOOR: the smallest
+#: eigenvalue of its QPs' Hessian in the scaled variables, against the step weight's 2e-3.
+SQP_MAX_ITER, SQP_STEP_TOL, SQP_VIOLATION_TOL, SQP_CONVEX_FLOOR = 12, 1e-9, 1e-10, 1e-6
+#: Singular values of the equality rows' Jacobian (scaled variables) below this fraction of the
+#: largest are rank deficiency, their directions dropped from the QP.
+SQP_RANK_TOL = 1e-6
+#: A module counts as outside the port (held straight) when more than this fraction of it is.
+SQP_OUTSIDE_MIN = 1e-6
+#: Halvings of the SQP's line search, and its Armijo coefficient on the l1 merit function.
+SQP_BACKTRACKS, SQP_ARMIJO = 10, 1e-4
+#: daqp's primal tolerance: its default (1e-6) would let a step overshoot a bound by that much.
+QP_PRIMAL_TOL = 1e-11
+
+
 @lru_cache(maxsize=16)
 def oracle_problem(layout: Layout, n_organs: int, max_bending: float, max_pivot: float):
-    """(the NLP solver, its number of epigraph points, the bounds of its constraints g (lbg,
-    ubg), the body indices of its points) for a robot layout and a number of organs. Variables x = [dq (n), t, s, tip slack (3), trocar slack (3)]; parameters p = [q (n),
-    tip target (3), crossing (1), point weights (S), L0, radius, nominal length, organs (n_organs x 15: center,
-    semi-axes, rotation matrix row-major)]."""
+    """(the NLP solver (IPOPT), the SQP's derivatives and values, its number of epigraph points,
+    the bounds of its constraints g (lbg, ubg), the body indices of its points) for a robot layout
+    and a number of organs. Variables x = [dq (n), t, s, tip slack (3), trocar slack (3)];
+    parameters p = [q (n), tip target (3), crossing (1), point weights (S), L0, radius, nominal
+    length, organs (n_organs x 15: center, semi-axes, rotation matrix row-major)]. The SQP's
+    functions are those of the exact problem (slacks zero) over z = [dq, t, s]: derivatives (z, p,
+    lam) -> (f, g, grad f, jac g, hess of f + lam' g), dense; values (z, p) -> (f, g)."""
     n, m = layout.n_dof, layout.n_modules
     dq, t, s = ca.SX.sym("dq", n), ca.SX.sym("t"), ca.SX.sym("s")
     e_tip, e_troc = ca.SX.sym("e_tip", 3), ca.SX.sym("e_troc", 3)
@@ -103,9 +131,114 @@ def oracle_problem(layout: Layout, n_organs: int, max_bending: float, max_pivot:
                  + RELAXED * (ca.sumsqr(e_tip) + ca.sumsqr(e_troc)) / l0 ** 2)
     x = ca.vertcat(dq, t, s, e_tip, e_troc)
     p = ca.vertcat(q, target, crossing, weights, l0, radius, nominal, organs)
-    solver = ca.nlpsol("oracle", "ipopt", {"x": x, "p": p, "f": objective, "g": ca.vertcat(*g)},
-                       dict(IPOPT_OPTIONS, expand=True))
-    return solver, n_points, np.asarray(lbg, float), np.asarray(ubg, float), np.asarray(sigma)
+    g = ca.vertcat(*g)
+    solver = ca.nlpsol("oracle", "ipopt", {"x": x, "p": p, "f": objective, "g": g}, dict(IPOPT_OPTIONS, expand=True))
+    # the SQP's functions: the command exact, so the slacks are zero and left out (z = [dq, t, s])
+    z = ca.vertcat(dq, t, s)
+    slack = ca.vertcat(e_tip, e_troc)
+    f_z, g_z = (ca.substitute(e, slack, ca.SX.zeros(6)) for e in (objective, g))
+    lam = ca.SX.sym("lam", g.shape[0])
+    hessian = ca.densify(ca.hessian(f_z + ca.dot(lam, g_z), z)[0])
+    derivatives = ca.Function("oracle_sqp", [z, p, lam],
+                              [f_z, g_z, ca.densify(ca.gradient(f_z, z)), ca.densify(ca.jacobian(g_z, z)), hessian],
+                              ["z", "p", "lam"], ["f", "g", "grad", "jac", "hess"])
+    values = ca.Function("oracle_values", [z, p], [f_z, g_z], ["z", "p"], ["f", "g"])
+    return (solver, derivatives, values, n_points, np.asarray(lbg, float), np.asarray(ubg, float),
+            np.asarray(sigma))
+
+
+class WarmSQP:
+    """The oracle's NLP by sequential quadratic programming from a warm start: from one step to
+    the next the solution moves little, so a few Newton steps on the KKT conditions reach it
+    where IPOPT's barrier, which first pushes the warm start off its active bounds, took 10-40
+    iterations. Each iteration solves the QP of the Lagrangian's Hessian (made positive definite
+    by clipping its eigenvalues in scaled variables: the epigraph's rows curve the wrong way, and
+    t has none) and the linearised constraints (daqp), then backtracks on the l1 merit function.
+    ``derivatives``, ``values``: oracle_problem's; ``scale`` (n + 2,): the variables' scales to
+    a common unit (1 for rad, 1 / L0 for m); ``bending`` (M, 2): the modules' bending in z."""
+
+    def __init__(self, derivatives: ca.Function, values: ca.Function, lbg: np.ndarray, ubg: np.ndarray,
+                 scale: np.ndarray, bending: np.ndarray):
+        self._bending = np.asarray(bending, int)  # (M, 2): each module's bending in z
+        self._derivatives, self._values = Buffered(derivatives), Buffered(values)
+        self.lbg, self.ubg, self.scale = lbg, ubg, scale
+        self._outer = np.outer(scale, scale)
+        self._eq = lbg == ubg
+        self._ineq = ~self._eq
+        self.iterations = 0  # of the last solve
+        self.failure = ""  # why the last failed solve failed
+
+    def violation(self, g: np.ndarray) -> np.ndarray:
+        """Each row's distance from its bounds (m, rad^2; 0 inside)."""
+        return np.abs(g - np.clip(g, self.lbg, self.ubg))
+
+    def solve(self, z: np.ndarray, lam: np.ndarray, p: np.ndarray, lbz: np.ndarray,
+              ubz: np.ndarray, crossing: bool) -> tuple[np.ndarray, np.ndarray] | None:
+        """(z, the constraints' multipliers) at a KKT point from the start z (within lbz, ubz)
+        and multipliers lam (CasADi's sign: grad f + jac' lam = 0 on the rows); None when an
+        iteration's QP fails, the line search stalls or SQP_MAX_ITER iterations do not converge.
+        ``crossing``: whether the trocar's rows hold (a soft body crosses the port)."""
+        n_z, big = len(z), 1e30
+        z, lam, nu = z.copy(), lam.copy(), 0.0
+        eq, ineq, scale = self._eq, self._ineq, self.scale
+        n_eq = int(np.sum(eq))
+        lam_qp = np.zeros(len(self.lbg))
+        for self.iterations in range(1, SQP_MAX_ITER + 1):
+            f, g, grad, jac, hess = self._derivatives(z, p, lam)
+            f, jac, hess = float(f[0]), jac.reshape(n_z, -1).T, hess.reshape(n_z, n_z)
+            w, v = np.linalg.eigh(hess / self._outer)
+            hess = (v * np.maximum(w, SQP_CONVEX_FLOOR)) @ v.T * self._outer
+            # The trocar's rows (the point s on the port, its distance along the body zero) say
+            # that the body from the base to the port is as long as the straight line: every
+            # module with a part outside is straight. That is a minimum of arc minus chord,
+            # whose gradient vanishes: the QP cannot see it, and its steps bend those modules
+            # and are cut down by the line search to nothing. Its implied rows, those modules'
+            # bending held at zero, are linear: they go in with the equality rows.
+            held = self._bending[np.arange(len(self._bending)) < z[-1] - SQP_OUTSIDE_MIN].ravel() if crossing \
+                else self._bending[:0].ravel()
+            implied = np.zeros((len(held), n_z))
+            implied[np.arange(len(held)), held] = 1.0
+            # the equality rows on their range only: the trocar's four rows are one short of
+            # independent when the body is straight at the port, and all zero outside it;
+            # linearised, such rows contradict each other by rounding and the QP is infeasible
+            u, sv, vt = np.linalg.svd(np.vstack([jac[eq], implied]) / scale, full_matrices=False)
+            rank = int(np.sum(sv > SQP_RANK_TOL * sv[0]))
+            u = u[:, :rank]
+            rows = np.vstack([sv[:rank, None] * vt[:rank] * scale, jac[ineq]])
+            target = -u.T @ np.concatenate([g[eq], z[held]])
+            upper = np.concatenate([ubz - z, target, self.ubg[ineq] - g[ineq]])
+            lower = np.concatenate([lbz - z, target, self.lbg[ineq] - g[ineq]])
+            sense = np.zeros(len(upper), dtype=np.intc)
+            sense[n_z:n_z + rank] = 5  # equality rows: active and immutable
+            d, _, flag, info = daqp.solve(hess, grad.copy(), rows, np.clip(upper, -big, big),
+                                          np.clip(lower, -big, big), sense, primal_tol=QP_PRIMAL_TOL)
+            if flag < 1 or not np.all(np.isfinite(d)):
+                self.failure = f"qp exitflag {flag}"
+                return None
+            multipliers = np.asarray(info["lam"])[n_z:]
+            lam_qp[eq] = (u @ multipliers[:rank])[:n_eq]
+            lam_qp[ineq] = multipliers[rank:]
+            if (np.max(np.abs(d * self.scale)) <= SQP_STEP_TOL
+                    and np.max(self.violation(g), initial=0.0) <= SQP_VIOLATION_TOL):
+                # a KKT point: the step is rounding, which the merit function can no longer see
+                return np.clip(z + d, lbz, ubz), lam_qp.copy()
+            # the l1 merit's penalty must exceed every multiplier for the QP's step to descend on it
+            nu = max(nu, 1.1 * float(np.max(np.abs(lam_qp), initial=0.0)))
+            infeasible = float(np.sum(self.violation(g)))
+            merit, slope = f + nu * infeasible, float(grad @ d) - nu * infeasible
+            alpha = 1.0
+            for _ in range(SQP_BACKTRACKS):
+                f_new, g_new = self._values(z + alpha * d, p)
+                if f_new[0] + nu * np.sum(self.violation(g_new)) <= merit + SQP_ARMIJO * alpha * slope:
+                    break
+                alpha *= 0.5
+            else:
+                self.failure = "line search"
+                return None
+            z = np.clip(z + alpha * d, lbz, ubz)
+            lam += alpha * (lam_qp - lam)
+        self.failure = "iterations"
+        return None
 
 
 class OracleController(Controller):
@@ -127,8 +260,15 @@ class OracleController(Controller):
             if zone.type not in ("ellipsoid", "sphere"):
                 raise ConfigError(f"oracle: organs must be ellipsoids or spheres, got {zone.type!r}")
         self.organs = tuple(organs)
-        self._solver, self._n_points, self._lbg, self._ubg, self._sigma = oracle_problem(
-            robot.layout, len(self.organs), robot.max_bending, robot.max_pivot)
+        (self._solver, derivatives, values, self._n_points, self._lbg, self._ubg,
+         self._sigma) = oracle_problem(robot.layout, len(self.organs), robot.max_bending, robot.max_pivot)
+        layout = robot.layout
+        scale = np.full(layout.n_dof + 2, 1.0 / robot.rest_length)  # m -> L0; rad, t (m) and s as they are
+        scale[layout.angles] = 1.0
+        scale[layout.n_dof + 1] = 1.0
+        self._sqp = WarmSQP(derivatives, values, self._lbg, self._ubg, scale, layout.bending)
+        #: how each step was solved: "sqp", else IPOPT "warm", "cold" or "relaxed"
+        self.solves: Counter[str] = Counter()
         packed = []
         for zone in self.organs:
             axes = zone.semi_axes if zone.type == "ellipsoid" else (zone.radius,) * 3
@@ -136,10 +276,12 @@ class OracleController(Controller):
             packed.append(np.concatenate([zone.center, axes, rot.ravel()]))
         self._organs = np.concatenate(packed) if packed else np.zeros(0)
         self._warm: np.ndarray | None = None  # the previous step's solution x
+        self._lam = np.zeros(len(self._lbg))  # and its constraints' multipliers
 
     def reset(self, q0) -> None:
         super().reset(q0)
         self._warm = None
+        self._lam = np.zeros(len(self._lbg))
 
     def _weights(self, q: np.ndarray) -> np.ndarray:
         """1 for the epigraph's points inside the patient and one radius or more behind the tip."""
@@ -170,15 +312,24 @@ class OracleController(Controller):
         warm = cold if self._warm is None else dict(cold, x0=np.concatenate(
             [self._warm[:n].clip(lb, ub), self._warm[n:n + 1], [sigma_t or 0.0], np.zeros(6)]))
         status, relaxed = "optimal", False
-        # warm, then cold with the command exact; then the tip and the trocar as heavy penalties
-        for attempt, given in enumerate((warm, cold, cold)):
-            if attempt == 2:
-                lbx[n + 2:], ubx[n + 2:] = -big, big
-                status, relaxed = "limits_relaxed", True
-            out = self._solver(lbx=lbx, ubx=ubx, **given)
-            if self._solver.stats()["success"]:
-                break
-        x = np.asarray(out["x"]).ravel()
+        solved = self._sqp.solve(warm["x0"][:n + 2], self._lam, p, lbx[:n + 2], ubx[:n + 2], crossing)
+        if solved is not None:
+            x, self._lam = np.concatenate([solved[0], np.zeros(6)]), solved[1]
+            self.solves["sqp"] += 1
+        else:
+            # IPOPT: warm, then cold with the command exact; then the tip and the trocar as heavy
+            # penalties
+            for attempt, given in enumerate((warm, cold, cold)):
+                if attempt == 2:
+                    lbx[n + 2:], ubx[n + 2:] = -big, big
+                    status, relaxed = "limits_relaxed", True
+                out = self._solver(lbx=lbx, ubx=ubx, **given)
+                if self._solver.stats()["success"]:
+                    break
+            self.solves["relaxed" if attempt == 2 else "warm" if attempt == 0 and self._warm is not None
+                        else "cold"] += 1
+            x, lam = np.asarray(out["x"]).ravel(), np.asarray(out["lam_g"]).ravel()
+            self._lam = lam if np.all(np.isfinite(lam)) else np.zeros(len(self._lbg))
         self._warm = x
         dq = np.clip(x[:n], lb, ub)
         if not np.all(np.isfinite(dq)):
