@@ -10,7 +10,7 @@ from flexopt.control import make_controller
 from flexopt.control.limits import limit_violation
 from flexopt.robot import Robot
 from flexopt.sim.problem import problem_from_dict
-from flexopt.sim.simulator import simulate
+from flexopt.sim.simulator import Simulation, simulate
 
 # a small corridor: in, sideways over the organ, down beside it; the tip keeps >= 10 mm from it,
 # a body that cuts the corner comes nearer
@@ -26,14 +26,65 @@ def runs():
     return problem, {c: simulate(problem, c) for c in ("oracle", "qp", "ik")}
 
 
+def check_command_and_limits(problem, arrays) -> None:
+    robot = Robot(problem.robot)
+    assert max(limit_violation(robot, q) for q in arrays["q"]) <= 1e-9
+    assert set(arrays["status"]) <= {"optimal", "limits_relaxed"}
+    assert np.max(np.linalg.norm(arrays["tip"] - arrays["tip_ref"], axis=1)) < 5e-5
+    assert np.max(arrays["trocar_error"]) < 1e-4
+
+
 def test_the_oracle_meets_the_command_within_every_limit(runs):
     problem, records = runs
-    a = records["oracle"].arrays
-    robot = Robot(problem.robot)
-    assert max(limit_violation(robot, q) for q in a["q"]) <= 1e-9
-    assert set(a["status"]) <= {"optimal", "limits_relaxed"}
-    assert np.max(np.linalg.norm(a["tip"] - a["tip_ref"], axis=1)) < 5e-5
-    assert np.max(a["trocar_error"]) < 1e-4
+    check_command_and_limits(problem, records["oracle"].arrays)
+
+
+#: The scene's first segment, in: a command that can be met at every step. (Later about a third
+#: of the scene's steps cannot be met exactly, by either solver: the tip and trocar relaxed.)
+FIRST = dict(SCENE, tip_path=SCENE["tip_path"][:1])
+
+
+def test_the_warm_sqp_solves_nearly_every_step_whose_command_can_be_met():
+    # the fast path: IPOPT only as the fallback (it was 5-10x slower a step)
+    problem = problem_from_dict(FIRST)
+    sim = Simulation(problem, "oracle")
+    check_command_and_limits(problem, sim.run().arrays)
+    assert sim.ctrl.solves["sqp"] >= 0.9 * sim.steps, sim.ctrl.solves
+
+
+def test_the_warm_sqp_reaches_the_optimum_ipopt_reaches_from_the_same_start():
+    problem = problem_from_dict(SCENE)
+    sim = Simulation(problem, "oracle")
+    ctrl, sqp = sim.ctrl, sim.ctrl._sqp
+    solve, compared = sqp.solve, []
+
+    def both(z, lam, p, lbz, ubz, crossing):
+        out = solve(z, lam, p, lbz, ubz, crossing)
+        if out is not None and sim.steps % 10 == 0:
+            n = len(z)
+            ipopt = ctrl._solver(x0=np.concatenate([z, np.zeros(6)]), p=p, lbx=np.concatenate([lbz, np.zeros(6)]),
+                                 ubx=np.concatenate([ubz, np.zeros(6)]), lbg=ctrl._lbg, ubg=ctrl._ubg)
+            if ctrl._solver.stats()["success"]:
+                f, g = (np.array(a) for a in sqp._values(out[0], p))
+                compared.append((float(f[0]), float(ipopt["f"]), float(np.max(sqp.violation(g))),
+                                 float(np.max(np.abs(out[0][:n] - np.asarray(ipopt["x"]).ravel()[:n])))))
+        return out
+
+    sqp.solve = both
+    while not sim.finished and sim.steps < 300:
+        sim.step()
+    f_sqp, f_ipopt, violation, _ = np.array(compared).T
+    assert len(compared) >= 10
+    assert np.all(violation <= 1e-10)
+    assert np.all(f_sqp <= f_ipopt + 1e-8), np.max(f_sqp - f_ipopt)
+
+
+def test_without_the_sqp_ipopt_alone_meets_the_command():
+    problem = problem_from_dict(FIRST)
+    sim = Simulation(problem, "oracle")
+    sim.ctrl._sqp.solve = lambda *args: None  # every step falls back
+    check_command_and_limits(problem, sim.run().arrays)
+    assert "sqp" not in sim.ctrl.solves and sum(sim.ctrl.solves.values()) == sim.steps
 
 
 def test_the_oracle_keeps_at_least_the_clearance_of_the_controllers_blind_to_the_organs(runs):
