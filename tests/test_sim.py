@@ -56,6 +56,8 @@ def write(tmp_path: Path, data: dict) -> Path:
     (lambda d: d["tip_path"].insert(0, {"to": [0, 0, 0.05], "duration": None}),
      "tip_path[0].duration must be a number, got None"),
     (lambda d: d["tip_path"].insert(0, {"retract": {}}), "tip_path[0] retract must be the last segment"),
+    (lambda d: d["tip_path"][-1]["retract"].update(along="sideways"),
+     "retract.along must be one of recorded, learned, got 'sideways'"),
     (lambda d: d.update(robot="no-such"), "robot: unknown robot model 'no-such'"),
     (lambda d: d.update(controller={"R": 0}), "controller: R must be > 0, got 0"),
     (lambda d: d["obstacles"][0].update(radius="big"), "obstacles[0].radius must be a number, got 'big'"),

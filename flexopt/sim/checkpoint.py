@@ -33,7 +33,9 @@ CHECKPOINT = "checkpoint.npz"
 VERSION = 1
 
 _RETRACTION_ARRAYS = ("q0", "start_tip")
-_RETRACTION_NUMBERS = ("distance0", "distance", "k", "first_row", "stalled")
+_RETRACTION_NUMBERS = ("distance0", "distance", "k", "first_row", "stalled", "route_u")
+#: Kept only when set (None otherwise).
+_RETRACTION_OPTIONAL = ("previous", "swept", "route", "route_arc", "exit_u")
 
 
 def fingerprint(problem: Problem) -> str:
@@ -64,9 +66,9 @@ def checkpoint_arrays(sim: Simulation, chunks: list[list[Any]],
             out[f"retraction.{key}"] = np.array(getattr(r, key))
         for key, value in r.mixture.items():
             out[f"retraction.mixture.{key}"] = value
-        for key in ("previous", "swept"):
+        for key in _RETRACTION_OPTIONAL:
             if getattr(r, key) is not None:
-                out[f"retraction.{key}"] = getattr(r, key)
+                out[f"retraction.{key}"] = np.asarray(getattr(r, key))
     return out
 
 
@@ -151,16 +153,20 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
         if meta["retracting"]:
             head = "retraction.mixture."
             mixture = {key[len(head):]: data[key] for key in data if key.startswith(head)}
-            sim.retraction_state = RetractionState(
+            optional = {key: data.get(f"retraction.{key}") for key in _RETRACTION_OPTIONAL}
+            if optional["exit_u"] is not None:
+                optional["exit_u"] = float(optional["exit_u"])
+            sim.retraction_state = r = RetractionState(
                 data["retraction.q0"], mixture, data["retraction.start_tip"],
                 float(data["retraction.distance0"]), float(data["retraction.distance"]),
                 int(data["retraction.k"]), int(data["retraction.first_row"]),
-                data["retraction.previous"] if "retraction.previous" in data else None,
-                int(data["retraction.stalled"]) if "retraction.stalled" in data else 0,
-                data["retraction.swept"] if "retraction.swept" in data else None)
+                stalled=int(data["retraction.stalled"]) if "retraction.stalled" in data else 0,
+                route_u=float(data["retraction.route_u"]) if "retraction.route_u" in data else 0.0, **optional)
             # the retraction's limits and task are the simulator's, not in the controller's state;
             # its hold on the swept space is (it may have been let go)
-            sim._straighten(True, sim.retraction_state.previous, hold=getattr(sim.ctrl, "held", False))
+            sim._straighten(True, r.previous, hold=getattr(sim.ctrl, "held", False))
+            if r.route is not None:
+                sim._follow_route(r)
     except KeyError as exc:
         raise ConfigError(f"{path}: checkpoint is missing {exc.args[0]}") from None
     if len(sim.rows["t"]) != meta["steps"] or sim.q.shape != (sim.robot.n_dof,):

@@ -24,6 +24,9 @@ from .geometry import Obstacle, obstacle_from_dict
 from .plant.settings import PlantSettings, SensingSettings, check_pair, default_sensing
 
 SEGMENT_KINDS = ("to", "explore", "random", "cut", "retract")
+#: What a retraction follows back: the way in's configurations (flexopt.sim.retrace) or the
+#: learned path (paper §6.2; flexopt.sim.retraction).
+RETRACT_ALONG = ("recorded", "learned")
 #: Most control steps in one segment (a longer one is a typo in duration or dt, not a scene).
 MAX_SEGMENT_STEPS = 10_000_000
 #: Largest angle (rad) a joint may turn in one control step at its rate bound: a step
@@ -39,7 +42,8 @@ class Segment:
     the current point: ``amplitude`` m, ``cycles``), "random" (``count`` random tip targets within
     ``radius`` m of the current point that keep one body radius from every organ, ``seed``),
     "cut" (back and forth along ``direction``, ``amplitude`` m, ``cycles``) or "retract"
-    (automatic retraction along the learned path at ``speed`` m/s). duration in s (for retract:
+    (automatic retraction at ``speed`` m/s, ``along`` one of RETRACT_ALONG: the configurations
+    recorded on the way in, reversed, or the learned path; flexopt.sim.simulator). duration in s (for retract:
     the largest time allowed, None = automatic). ``tip_direction``: for "to", the unit tangent
     the tip turns toward during the segment (the file's ``direction``, normalised; None: the
     tip's position alone is commanded).
@@ -56,6 +60,7 @@ class Segment:
     seed: int = 0
     direction: tuple[float, float, float] | None = None
     speed: float = 0.02
+    along: str = "recorded"
     tip_direction: tuple[float, float, float] | None = None
 
 
@@ -292,5 +297,8 @@ def _segment(source: str, where: str, data: Any) -> Segment:
         return Segment(kind, duration, direction=tuple(direction / np.linalg.norm(direction)),
                        amplitude=real(source, p + "amplitude", body["amplitude"], gt=0),
                        cycles=real(source, p + "cycles", body["cycles"], gt=0))
-    check_keys(source, body, (), ("speed",), prefix=p)
-    return Segment(kind, duration, speed=real(source, p + "speed", body.get("speed", 0.02), gt=0))
+    check_keys(source, body, (), ("speed", "along"), prefix=p)
+    along = body.get("along", "recorded")
+    if along not in RETRACT_ALONG:
+        raise ConfigError(f"{source}: {p}along must be one of {', '.join(RETRACT_ALONG)}, got {along!r}")
+    return Segment(kind, duration, speed=real(source, p + "speed", body.get("speed", 0.02), gt=0), along=along)

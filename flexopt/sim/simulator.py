@@ -24,7 +24,7 @@ from ..control.base import StepResult
 from ..control.limits import limit_violation, project_to_limits
 from ..control.limits.port import AT_PORT, StraightAtPortLimit
 from ..control.limits.smooth import StepChangeLimit
-from ..control.tasks.smoothing import StepSmoothingTask
+from ..control.tasks.smoothing import ConfigurationTask, StepSmoothingTask
 from ..control.zones import Zone
 from ..learning.swept import SweptSpace
 from ..compiled import Buffered
@@ -32,7 +32,8 @@ from ..robot import Robot, pcc
 from ..robot.configuration import Layout
 from .geometry import ClearanceModel
 from .plant import Sensor, make_plant
-from .problem import Problem
+from .problem import Problem, Segment
+from .retrace import RecordedRoute
 from .retraction import RetractionPath
 from .surgeon import min_jerk, segment_path, tip_command
 
@@ -185,7 +186,10 @@ class RetractionState:
     its last step (n_dof,), which its smoothness rows start from (None before the first),
     stalled: the steps in a row the tip has barely moved (Simulation.STALL), swept: the swept
     space's vertices (N, 3) m at the start, where the exit ray is chosen (RetractionPath.plan;
-    None for a controller that records none)."""
+    None for a controller that records none); along the recorded route, route and route_arc:
+    its waypoints (K, n_dof) and arc (K,) m (flexopt.sim.retrace), route_u: how far along it
+    the reference is (m), exit_u: where it was left for the exit (m; None while on it); route
+    None along the learned path."""
 
     q0: np.ndarray
     mixture: dict[str, np.ndarray]
@@ -197,6 +201,10 @@ class RetractionState:
     previous: np.ndarray | None = None
     stalled: int = 0
     swept: np.ndarray | None = None
+    route: np.ndarray | None = None
+    route_arc: np.ndarray | None = None
+    route_u: float = 0.0
+    exit_u: float | None = None
 
 
 class Simulation:
@@ -229,6 +237,8 @@ class Simulation:
     STALL = 0.5
     STALL_SCALE = 0.1
     LOST = 0.5
+    #: Weight of the recorded route's configuration task (tasks.smoothing.ConfigurationTask).
+    ROUTE_WEIGHT = 100.0
     #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
     HISTORY_EVERY = 100
 
@@ -266,6 +276,7 @@ class Simulation:
         self.retraction: dict[str, Any] = {}
         self._port_limit: StraightAtPortLimit | None = None
         self._smoothing: StepSmoothingTask | None = None
+        self._configuration: ConfigurationTask | None = None
         self._step_change: StepChangeLimit | None = None
         #: [first row, end row, file name] of the row chunks its checkpoints wrote so far
         #: (flexopt.sim.checkpoint): a checkpoint writes only the rows after the last one
@@ -299,7 +310,7 @@ class Simulation:
         segment = self.problem.tip_path[index]
         if segment.kind == "retract":
             if self.retraction_state is None:
-                self.retraction_state = self._begin_retraction()
+                self.retraction_state = self._begin_retraction(segment)
             result = self._retract_step(segment, index)
             if result is not None:
                 self.retraction = result
@@ -387,12 +398,16 @@ class Simulation:
                 break
             forbid(zone)
 
-    def _begin_retraction(self) -> RetractionState:
-        """Align the tip with the learned path (ALIGN s: onto it, its tangent on the path's),
-        then drive it back along it, its tangent on the path's, until the tip has left through
-        the port (its distance from the trocar <= 0), or until ``segment.duration`` (default:
-        ALIGN + twice the tip's distance at ``segment.speed`` + 5 s). Paper §6.2, follow the
-        leader. The path is parametrised by the distance from the trocar along the manipulator;
+    def _begin_retraction(self, segment: Segment) -> RetractionState:
+        """``segment.along`` "learned" (the paper's): align the tip with the learned path (ALIGN
+        s: onto it, its tangent on the path's), then drive it back along it, its tangent on the
+        path's; "recorded" (the default): drive the whole configuration back along the recorded
+        route (flexopt.sim.retrace), the tip and its tangent the route's, until the route's tip
+        is within two nominal module lengths of the port, then the route's tip path on as the
+        learned one would be. Either until the tip has left through the port (its distance from
+        the trocar <= 0), or until ``segment.duration`` (default: ALIGN + twice the tip's
+        distance at ``segment.speed`` + 5 s, plus the route's arc at that speed). Paper §6.2,
+        follow the leader. The path is parametrised by the distance from the trocar along the manipulator;
         the reference distance recedes at ``segment.speed`` (m/s) times the fraction of the
         command the controller executed: the motion is planned, and the controller slows it
         rather than relax the trocar; the modules straighten before they reach the port
@@ -401,9 +416,12 @@ class Simulation:
         self._path = None
         self._straighten(True)
         swept = getattr(self.ctrl, "swept", None)
-        return RetractionState(self.q_measured.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
-                               distance, distance, 0, self.steps,
-                               swept=None if swept is None or not len(swept) else swept.vertices.copy())
+        r = RetractionState(self.q_measured.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
+                            distance, distance, 0, self.steps,
+                            swept=None if swept is None or not len(swept) else swept.vertices.copy())
+        if segment.along == "recorded" and self.steps:
+            self._plan_route(r)
+        return r
 
     def _straighten(self, on: bool, previous: np.ndarray | None = None, hold: bool = True) -> None:
         """Add (or remove) the retraction's own limits and task on a controller that takes them:
@@ -429,39 +447,102 @@ class Simulation:
             self.ctrl.remove_task(self._smoothing)
             self._port_limit = self._step_change = self._smoothing = None
 
+    def _plan_route(self, r: RetractionState) -> None:
+        """The recorded route (flexopt.sim.retrace) from the configuration now back through the
+        way in's, the run's rows before the retraction; its body points the controller's safety
+        points where it has them (else four a module), linked within its swept_delta (else r / 8)."""
+        sigma = self.ctrl.safety_sigma
+        if not len(sigma):
+            sigma = np.linspace(0.0, self.m, 4 * self.robot.n_modules + 1)
+        link = getattr(self.ctrl, "swept_delta", self.robot.radius / 8)
+        route = RecordedRoute.plan(self.robot, np.asarray(self.rows["q"][:r.first_row]), self.q,
+                                   tuple(float(x) for x in sigma), link)
+        r.route, r.route_arc, r.route_u = route.waypoints, route.arc, 0.0
+        self._follow_route(r)
+
+    def _follow_route(self, r: RetractionState) -> None:
+        """Add the configuration task toward the route on a controller that takes tasks (the
+        others follow its tip alone), while on it."""
+        if self._on_route(r) and self._configuration is None and hasattr(self.ctrl, "add_task"):
+            self._configuration = ConfigurationTask(self.ROUTE_WEIGHT)
+            self.ctrl.add_task(self._configuration)
+
+    def _on_route(self, r: RetractionState) -> bool:
+        """Whether the reference still drives the whole configuration along the recorded route
+        (until the route's tip comes within the exit's blend of the port, ``exit_u`` set then)."""
+        return r.route is not None and r.exit_u is None
+
+    def _route_ends(self, r: RetractionState, ds: float) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+        """The tip reference's ends and tangent for the step ``ds`` (m) along the recorded route,
+        the configuration task's target set to the route's configuration at the step's end."""
+        route = RecordedRoute(r.route, r.route_arc)
+        now, nxt = route(r.route_u), route(r.route_u + ds)
+        if self._configuration is not None:
+            self._configuration.target = nxt
+        m = self.m
+        return (self.robot.point(now, m), self.robot.point(nxt, m)), self.robot.frame(nxt, m)[0][:, 2]
+
+    def _leave_route(self, r: RetractionState) -> None:
+        """From the route's tip within the exit's blend of the port on, the exit (RetractionPath)
+        on the route's tip path from here: the modules straighten for the port (the way in may
+        have passed it bent, which a body leaving cannot), the tip blends into the exit ray."""
+        route = RecordedRoute(r.route, r.route_arc)
+        r.exit_u = r.route_u
+        r.distance = self.robot.distance_from_trocar(route(r.route_u), self.m)
+        self._path = None
+        if self._configuration is not None:
+            self.ctrl.remove_task(self._configuration)
+            self._configuration = None
+
+    def _exit_path(self, r: RetractionState) -> RetractionPath:
+        """The retraction's tip path from the learned path (``along: learned``) or the recorded
+        route's tip from where it was left (``recorded``), its exit where the body has been."""
+        robot = self.robot
+        if r.route is None:
+            learned = self.ctrl.learned_path(r.q0, r.mixture)
+        else:
+            learned = RecordedRoute(r.route, r.route_arc).tip_path(robot, r.exit_u)
+        space, within = None, 0.0
+        if r.swept is not None:  # the exit where the body has been (RetractionPath.plan)
+            within = self.ctrl.swept_delta
+            space = SweptSpace(within, 0, r.swept, np.zeros((0, 3)))
+        return RetractionPath.plan(learned, robot.nominal_length, robot.nominal_length,
+                                   self.EXIT_TILT * robot.max_pivot, space, within)
+
     def _retract_step(self, segment, phase: int) -> dict[str, Any] | None:
         """One step of the retraction in progress; its result once it is over, else None."""
         r, dt = self.retraction_state, self.problem.dt
-        if self._path is None:
-            robot = self.robot
-            learned = self.ctrl.learned_path(r.q0, r.mixture)
-            space, within = None, 0.0
-            if r.swept is not None:  # the exit where the body has been (RetractionPath.plan)
-                within = self.ctrl.swept_delta
-                space = SweptSpace(within, 0, r.swept, np.zeros((0, 3)))
-            planned = RetractionPath.plan(learned, robot.nominal_length, robot.nominal_length,
-                                          self.EXIT_TILT * robot.max_pivot, space, within)
-            path = _remember_last(planned)
+        ds = segment.speed * dt
+        if self._on_route(r) and self.robot.distance_from_trocar(
+                RecordedRoute(r.route, r.route_arc)(r.route_u), self.m) <= 2 * self.robot.nominal_length:
+            self._leave_route(r)
+        if self._path is None and not self._on_route(r):
+            path = _remember_last(self._exit_path(r))
             self._path = (path, path(r.distance0))
-        path, goal = self._path
-        planned = path.__wrapped__
-        if r.k < int(round(self.ALIGN / dt)):
+        if r.route is None and r.k < int(round(self.ALIGN / dt)):
+            path, goal = self._path
             now = r.start_tip + min_jerk(r.k * dt / self.ALIGN) * (goal - r.start_tip)
             nxt = r.start_tip + min_jerk((r.k + 1) * dt / self.ALIGN) * (goal - r.start_tip)
-            step = self.advance(now, nxt, phase, planned.direction(r.distance0), planned=True)
+            step = self.advance(now, nxt, phase, path.__wrapped__.direction(r.distance0), planned=True)
         else:
-            nxt = r.distance - segment.speed * dt
+            nxt = r.distance - ds
             last_base = self.robot.layout.distance(self.q_measured, self.m - 1.0)[0]
             if nxt < 0 or last_base <= AT_PORT:
                 # once the last module's base is out (or at the port: AT_PORT), the rest is that module, straight: the tip
                 # leaves along its own tangent, from where it is (at the port the trocar rows
                 # and the tip's are one point's, and a reference off that line contradicts them)
                 tangent = self.robot.frame(self.q_measured, self.m)[0][:, 2]
-                ends, direction = (self.tip, self.tip - segment.speed * dt * tangent), tangent
+                ends, direction = (self.tip, self.tip - ds * tangent), tangent
+            elif self._on_route(r):
+                ends, direction = self._route_ends(r, ds)
             else:
-                ends, direction = (path(r.distance), path(nxt)), planned.direction(nxt)
+                path = self._path[0]
+                ends, direction = (path(r.distance), path(nxt)), path.__wrapped__.direction(nxt)
             step = self.advance(*ends, phase, direction, planned=True)
-            r.distance -= segment.speed * dt * step.tip_scale
+            if self._on_route(r):
+                r.route_u += ds * step.tip_scale
+            else:
+                r.distance -= ds * step.tip_scale
             r.stalled = r.stalled + 1 if step.tip_scale < self.STALL_SCALE else 0
             lost = step.explored_slack > self.LOST * self.robot.radius
             if (lost or r.stalled * dt >= self.STALL) and getattr(self.ctrl, "held", False):
@@ -472,7 +553,8 @@ class Simulation:
             self._smoothing.previous = self._step_change.previous = step.dq
         r.k += 1
         done = self.robot.distance_from_trocar(self.q, self.m) <= 0
-        limit = segment.duration or self.ALIGN + 2 * r.distance0 / segment.speed + 5.0
+        limit = segment.duration or self.ALIGN + 2 * r.distance0 / segment.speed + 5.0 + (
+            0.0 if r.route_arc is None else float(r.route_arc[-1]) / segment.speed)
         if r.k * dt < limit and not done:
             return None
         clear = np.asarray(self.rows["clearance"][r.first_row:])
@@ -481,6 +563,9 @@ class Simulation:
         self.retraction_state = None
         self._path = None
         self._straighten(False)
+        if self._configuration is not None:
+            self.ctrl.remove_task(self._configuration)
+            self._configuration = None
         return {"done": bool(done), "success": bool(done and (min_clear is None or min_clear >= 0)),
                 "min_clearance": min_clear, "duration": r.k * dt}
 

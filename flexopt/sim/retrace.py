@@ -1,0 +1,158 @@
+"""The way in, reversed: a route over the configurations the run went through (SI units: m, rad).
+
+The retraction follows the learned path back (flexopt.sim.retraction, paper §6.2) with the body
+held where it has been (QPController.hold_to_swept). Where the body cannot follow its own past
+with the tip on that path (a smoothed path runs a few mm off where the tip was, and constant-
+curvature modules cannot take every shape), the hold's slack grows; let go, the body swung onto
+an organ in 4 of 500 generated scenes (benchmarks/retraction.py). The configurations of the way in
+are shapes that kept the trocar and every limit and touched nothing the body had not touched: a
+route back through them is a way out. So the retraction then drives the whole configuration
+along such a route, its tip and tangent those of the route's shapes.
+
+The route is a shortest path (scipy.sparse.csgraph) over the recorded configurations, thinned so
+that no body point moves more than ``link`` / 2 between two kept ones: consecutive ones are linked,
+and so are any two (a visit and a revisit) whose body points all lie within ``link`` of each
+other, so that the wiggles of a long operation are skipped, not replayed. An edge costs the
+largest distance a body point moves along it; the route is parametrised by that distance summed
+(m), so that no body point moves faster than the retraction's speed. Body points are the fixed
+body indices ``sigma`` (the controller's safety points), compared point by point. Hand-written:
+the graph search is scipy's, the graph of shapes is ours.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from ..errors import InputError
+
+
+@dataclass(frozen=True)
+class RecordedRoute:
+    """Configurations ``waypoints`` (K, n_dof) from the current one to the way in's first, and
+    ``arc`` (K,) m: the largest body-point distance moved up to each, summed (0 at the first)."""
+
+    waypoints: np.ndarray
+    arc: np.ndarray
+
+    @classmethod
+    def plan(cls, robot, history: np.ndarray, start: np.ndarray, sigma: tuple[float, ...],
+             link: float) -> "RecordedRoute":
+        """The route from ``start`` (n_dof,) back to ``history[0]`` through the recorded
+        configurations ``history`` (N, n_dof), in time order, of ``robot`` (flexopt.robot.Robot):
+        see the module docstring. It enters the history at the configuration whose body lies
+        nearest ``start``'s (the largest point distance); ``link`` (m, > 0)."""
+        history = np.asarray(history, float).reshape(-1, robot.n_dof)
+        if not (np.isfinite(link) and link > 0):
+            raise InputError(f"recorded route: link must be a positive distance in m, got {link!r}")
+        if len(sigma) == 0:
+            raise InputError("recorded route: sigma must name at least one body index")
+        if len(history) == 0:
+            raise InputError("recorded route: the history holds no configuration")
+        shapes = [robot.fixed_points(q, sigma) for q in history]
+        kept = [0]
+        for i in range(1, len(history)):  # thinned: a body at rest adds nothing
+            if _apart(shapes[i], shapes[kept[-1]]) >= link / 2:
+                kept.append(i)
+        if kept[-1] != len(history) - 1:
+            kept.append(len(history) - 1)
+        q_kept = history[kept]
+        flat = np.stack([shapes[i].ravel() for i in kept])
+        n = len(kept)
+        pairs = cKDTree(flat).query_pairs(link, p=np.inf, output_type="ndarray")
+        pairs = np.concatenate([np.stack([np.arange(n - 1), np.arange(1, n)], axis=1), pairs]).reshape(-1, 2)
+        cost = _apart_rows(flat[pairs[:, 0]], flat[pairs[:, 1]])
+        near = (cost <= link) | (pairs[:, 1] - pairs[:, 0] == 1)
+        pairs, cost = pairs[near], np.maximum(cost[near], 1e-12)  # 0 would drop the edge
+        graph = coo_matrix((cost, (pairs[:, 0], pairs[:, 1])), shape=(n, n)).tocsr()
+        here = robot.fixed_points(np.asarray(start, float), sigma).ravel()
+        entry = int(np.argmin(_apart_rows(flat, here[None])))
+        _, before = dijkstra(graph, directed=False, indices=entry, return_predecessors=True)
+        route = [0]
+        while route[-1] != entry:
+            route.append(int(before[route[-1]]))
+        route.reverse()  # entry ... 0
+        waypoints = np.concatenate([np.asarray(start, float)[None], q_kept[route]])
+        points = np.concatenate([here[None], flat[route]])
+        moved = _apart_rows(points[1:], points[:-1])
+        keep = np.concatenate([[True], moved > 0])  # the start is often the entry itself
+        return cls(waypoints[keep], np.concatenate([[0.0], np.cumsum(moved[moved > 0])]))
+
+    @property
+    def length(self) -> float:
+        """The route's arc (m): the largest body-point distance moved, summed over its edges."""
+        return float(self.arc[-1])
+
+    def tip_path(self, robot, u: float) -> "RecordedTipPath":
+        """The route's tip from ``u`` (m) on, as a path of the tip's distance from the trocar
+        (flexopt.sim.retraction.RetractionPath takes it for a learned path)."""
+        later = self.arc > u
+        qs = np.concatenate([self(u)[None], self.waypoints[later]])
+        m = float(robot.n_modules)
+        tips = np.stack([robot.point(q, m) for q in qs])
+        tangents = np.stack([robot.frame(q, m)[0][:, 2] for q in qs])
+        distance = np.array([robot.distance_from_trocar(q, m) for q in qs])
+        return RecordedTipPath.of(distance, tips, tangents)
+
+    def __call__(self, u: float) -> np.ndarray:
+        """The configuration (n_dof,) at ``u`` (m) along the route, linear between waypoints."""
+        if len(self.arc) == 1:
+            return self.waypoints[0].copy()
+        u = float(np.clip(u, 0.0, self.length))
+        i = int(np.clip(np.searchsorted(self.arc, u, side="right") - 1, 0, len(self.arc) - 2))
+        span = self.arc[i + 1] - self.arc[i]
+        w = 0.0 if span <= 0 else (u - self.arc[i]) / span
+        return (1.0 - w) * self.waypoints[i] + w * self.waypoints[i + 1]
+
+
+def _apart(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest distance (m) between corresponding points of (S, 3) ``a`` and ``b``."""
+    return float(np.sqrt(np.max(np.sum((a - b) ** 2, axis=1))))
+
+
+def _apart_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`_apart` of each row pair of flattened shapes (n, 3S) ``a`` and ``b``."""
+    d = a - b
+    d = d.reshape(len(d), -1, 3)
+    return np.sqrt(np.max(np.sum(d ** 2, axis=2), axis=1))
+
+
+@dataclass(frozen=True)
+class RecordedTipPath:
+    """The tip's distance from the trocar (m) -> its position (m) and unit tangent along a
+    recorded route, from where it starts to the port: ``distance`` (K,) strictly decreasing,
+    ``points`` (K, 3), ``tangents`` (K, 3). Beyond the first distance, the first point; below
+    the last, the carrier's axis line toward it (a route ends with the tip at the port)."""
+
+    distance: np.ndarray
+    points: np.ndarray
+    tangents: np.ndarray
+
+    @classmethod
+    def of(cls, distance: np.ndarray, points: np.ndarray, tangents: np.ndarray) -> "RecordedTipPath":
+        """The path of a route's tip samples in route order: a sample whose distance is not below
+        every earlier one's is dropped (a route may go back a little: only the way out is kept)."""
+        keep = [0]
+        for i in range(1, len(distance)):
+            if distance[i] < distance[keep[-1]]:
+                keep.append(i)
+        return cls(np.asarray(distance)[keep], np.asarray(points)[keep], np.asarray(tangents)[keep])
+
+    def _at(self, values: np.ndarray, distance: float) -> np.ndarray:
+        d = self.distance[::-1]  # increasing, for np.interp
+        return np.array([np.interp(distance, d, values[::-1, k]) for k in range(values.shape[1])])
+
+    def __call__(self, distance: float) -> np.ndarray:
+        if distance < self.distance[-1]:
+            end = self.points[-1]
+            tangent = self.tangents[-1]
+            return end + (distance - self.distance[-1]) * tangent
+        return self._at(self.points, distance)
+
+    def direction(self, distance: float) -> np.ndarray:
+        """The unit tangent (3,) at ``distance`` (m), pointing away from the port."""
+        t = self.tangents[-1] if distance < self.distance[-1] else self._at(self.tangents, distance)
+        return t / np.linalg.norm(t)
