@@ -1,8 +1,10 @@
 """The retraction's figures (issue 14): every shipped scene with a retraction, and seeded corner
 scenes on robots of 2, 3, 4, 5 and 8 modules written from the README's model format alone
-(benchmarks/retraction/chain-*.yaml), each ending with the automatic retraction, with ``qp``.
+(benchmarks/retraction/chain-*.yaml), each ending with the automatic retraction, with ``qp``,
+along the recorded route (the default) or, with ``--along learned``, the paper's learned path.
 
-    python benchmarks/retraction.py [--trials N] [--jobs J] [--out FILE.json] [--montecarlo FILE.json]
+    python benchmarks/retraction.py [--trials N] [--jobs J] [--along recorded|learned] [--out FILE.json]
+                                    [--montecarlo FILE.json]
 
 Per run: whether the whole body left through the port (``done``) without collision
 (``success``), the trocar error's largest value while any part of the body was inside, the steps
@@ -48,11 +50,11 @@ def robot_row(name: str, runs: list[dict]) -> dict:
     return row
 
 
-def shipped_scenes() -> list[dict]:
-    """Every shipped scene whose tip path ends with a retraction, run with qp."""
+def shipped_scenes(along: str) -> list[dict]:
+    """Every shipped scene whose tip path ends with a retraction, run with qp, along ``along``."""
     rows = []
     for path in sorted(problems_dir().glob("*.yaml")):
-        problem = load_problem(path)
+        problem = load_problem(path).with_retraction_along(along)
         if problem.tip_path[-1].kind != "retract":
             continue
         m = run_metrics(simulate(problem, "qp"))
@@ -84,21 +86,24 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--trials", type=int, default=100, help="corner scenes per robot")
     parser.add_argument("--jobs", type=int, default=-1)
     parser.add_argument("--speed", type=float, default=0.02, help="retraction speed, m/s")
+    parser.add_argument("--along", default="recorded", choices=("recorded", "learned"))
     parser.add_argument("--out", default=str(HERE / "retraction.json"))
     parser.add_argument("--montecarlo", help="a montecarlo.json of `flexopt montecarlo --retract` on the chain-*.yaml "
                                              "models with qp, to summarise instead of running the robots again")
     args = parser.parse_args(argv)
-    rows = shipped_scenes()
+    rows = shipped_scenes(args.along)
     if args.montecarlo:
         result = json.loads(Path(args.montecarlo).read_text())
     else:
-        result = montecarlo([str(p) for p in CHAINS], ["qp"], args.trials, args.jobs, retract=args.speed)
+        result = montecarlo([str(p) for p in CHAINS], ["qp"], args.trials, args.jobs, retract=args.speed,
+                            retract_along=args.along)
     for path in CHAINS:
         runs = [r["retraction"] for r in result["runs"] if Path(r["robot"]).stem == path.stem and r["controller"] == "qp"]
         rows.append(robot_row(path.stem, runs))
     runs = [{"robot": Path(r["robot"]).stem, "seed": r["seed"], "min_clearance": r["min_clearance"],
              "collision_steps": r["collision_steps"], **r["retraction"]} for r in result["runs"]]
-    out = {"trials": result["trials"], "speed": result["retract_speed"], "rows": rows, "seconds": result.get("seconds"),
+    out = {"trials": result["trials"], "speed": result["retract_speed"],
+           "along": result.get("retract_along", "learned"), "rows": rows, "seconds": result.get("seconds"),
            "runs": runs}
     Path(args.out).write_text(json.dumps(out, indent=1))
     print(markdown(rows))

@@ -304,9 +304,9 @@ def _cmd_montecarlo(args: argparse.Namespace) -> None:
     check_retract_speed(retract)  # before the output folder is cleared
     out = outputs.prepare(Path(args.out or "runs/montecarlo"), "montecarlo", args.force)
     result = montecarlo(robots, controllers, args.trials, args.jobs, scheduler=args.scheduler, family=args.family,
-                        retract=retract)
+                        retract=retract, retract_along=args.retract_along)
     write_montecarlo(result, out)
-    ending = "" if retract is None else f", each ending with a retraction at {retract:g} m/s"
+    ending = "" if retract is None else f", each ending with a retraction at {retract:g} m/s along the {args.retract_along} way"
     print(f"{args.trials} random {args.family} scenes per robot{ending}, {result['seconds']:.0f} s")
     print(format_summary(result))
     if retract is not None:
@@ -460,6 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "rates (95 %% Wilson intervals), trocar relaxations and trocar error")
     p.add_argument("--retract-speed", type=float, default=0.02, metavar="M_PER_S",
                    help="the retraction's speed with --retract, m/s")
+    p.add_argument("--retract-along", default="recorded", choices=("recorded", "learned"),
+                   help="what the retraction follows back with --retract: the way in's configurations "
+                        "(recorded, the default) or the learned path (the paper's)")
     p.add_argument("--robots", help="comma-separated model names (default: every shipped model)")
     p.add_argument("--controllers", default="qp,pinv,closest,ik", help="comma-separated controllers")
     p.add_argument("--jobs", type=int, default=-1, help="parallel processes (joblib; -1 = all cores)")

@@ -3,12 +3,10 @@ configurations, reversed, with its revisits skipped; a body that follows it stay
 been and leaves through the port; a run resumed on the route is the uninterrupted one."""
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from flexopt import InputError
+from flexopt import ConfigError, InputError
 from flexopt.robot.spec import load_spec
 from flexopt.sim.retrace import RecordedRoute
 from flexopt.sim.scenegen import random_scene
@@ -93,14 +91,16 @@ def test_a_route_refuses_what_it_cannot_plan_in_one_line(bad, message):
         RecordedRoute.plan(robot, args["history"], history[-1], SIGMA, args["link"])
 
 
-def along(problem, how: str):
-    """``problem`` with its retraction along ``how`` (recorded or learned)."""
-    last = dataclasses.replace(problem.tip_path[-1], along=how)
-    return dataclasses.replace(problem, tip_path=(*problem.tip_path[:-1], last))
-
-
 def corner(model: str = "chain-5.yaml", seed: int = 29):
     return random_scene(load_spec(CHAINS / model), seed, dt=0.02, random_motions=0, retract=0.02)
+
+
+def test_recorded_is_the_default_and_learned_the_paper_s_variant():
+    problem = corner()
+    assert problem.tip_path[-1].along == "recorded"
+    assert problem.with_retraction_along("learned").tip_path[-1].along == "learned"
+    with pytest.raises(ConfigError, match="retract.along must be one of recorded, learned, got 'back'"):
+        problem.with_retraction_along("back")
 
 
 def test_on_the_recorded_route_the_body_stays_where_it_has_been_and_leaves():

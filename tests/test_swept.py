@@ -18,7 +18,6 @@ from flexopt.sim.scenegen import random_scene
 from flexopt.sim.simulator import Simulation
 from test_controllers import DT, make_robot, random_configuration, random_mixture
 from test_explored import assert_explored_slack_as_the_lp_says
-from test_retrace import along
 from test_retraction import CHAINS
 
 
@@ -131,8 +130,8 @@ def test_the_retraction_holds_the_body_and_lets_it_go_when_it_stalls_or_ends():
     scene stalls along the learned path: its last two modules shortened to the length band keeping
     the body on the space) or when it ends; while held with zero slack, the next step is within
     swept_delta of where the body has been, to second order."""
-    problem = along(random_scene(load_spec(CHAINS / "chain-3.yaml"), 2, dt=0.02, random_motions=0, retract=0.02),
-                    "learned")
+    problem = random_scene(load_spec(CHAINS / "chain-3.yaml"), 2, dt=0.02, random_motions=0,
+                           retract=0.02).with_retraction_along("learned")
     sim = Simulation(problem, "qp")
     held = []
     sim.run(lambda s: held.append(s.ctrl.held))

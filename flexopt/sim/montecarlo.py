@@ -24,6 +24,7 @@ from scipy import stats
 from ..errors import ConfigError
 from ..robot import load_spec
 from .metrics import run_metrics
+from .problem import RETRACT_ALONG
 from .scenegen import FAMILIES
 from .simulator import simulate
 
@@ -39,8 +40,8 @@ RETRACTION_KEYS = ("done", "success", "steps", "trocar_relaxed_steps", "trocar_e
 
 
 def _trial(robot: str, seed: int, controller: str, family: str = "corner",
-           retract: float | None = None) -> dict[str, Any]:
-    problem = FAMILIES[family](load_spec(robot), seed, retract=retract)
+           retract: float | None = None, along: str = "recorded") -> dict[str, Any]:
+    problem = FAMILIES[family](load_spec(robot), seed, retract=retract).with_retraction_along(along)
     m = run_metrics(simulate(problem, controller))
     keep = ("collision_steps", "collision_fraction", "min_clearance", "limit_requests", "steps")
     out = {k: m[k] for k in keep}
@@ -135,18 +136,21 @@ def _cluster(tasks: list[tuple], scheduler: str, jobs: int
 
 def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, jobs: int = -1,
                progress: bool = True, scheduler: str | None = None, family: str = "corner",
-               retract: float | None = None) -> dict[str, Any]:
+               retract: float | None = None, retract_along: str = "recorded") -> dict[str, Any]:
     """``trials`` seeded random scenes of ``family`` (scenegen.FAMILIES: "corner", "corridor")
     per robot (seeds 0 .. trials - 1), every controller on each; returns the runs and a summary
     per (robot, controller). ``scheduler``: run them on a Dask cluster (an address, or "local"
     for a LocalCluster of ``jobs`` workers) instead of ``jobs`` joblib processes; the result is
     the same (``seconds`` aside). ``retract`` (m/s): every scene ends with the automatic
-    retraction at that speed; the runs and the summary rows then carry ``retraction``
-    (RETRACTION_KEYS, :func:`retraction_summary`) and the result ``retract_speed``."""
+    retraction at that speed, along ``retract_along`` (problem.RETRACT_ALONG); the runs and the
+    summary rows then carry ``retraction`` (RETRACTION_KEYS, :func:`retraction_summary`) and the
+    result ``retract_speed`` and ``retract_along``."""
     if family not in FAMILIES:
         raise ConfigError(f"--family: unknown scene family {family!r}; choose one of {', '.join(FAMILIES)}")
     check_retract_speed(retract)
-    tasks = [(r, s, c, family, retract) for r in robots for s in range(trials) for c in controllers]
+    if retract_along not in RETRACT_ALONG:
+        raise ConfigError(f"--retract-along must be one of {', '.join(RETRACT_ALONG)}, got {retract_along!r}")
+    tasks = [(r, s, c, family, retract, retract_along) for r in robots for s in range(trials) for c in controllers]
     start = time.perf_counter()
     results: list[dict[str, Any] | None] = [None] * len(tasks)
     source = _local(tasks, jobs) if scheduler is None else _cluster(tasks, scheduler, jobs)
@@ -178,6 +182,7 @@ def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, j
               "scheduler": scheduler, "seconds": time.perf_counter() - start, "summary": summary, "runs": runs}
     if retract is not None:
         result["retract_speed"] = retract
+        result["retract_along"] = retract_along
     return result
 
 

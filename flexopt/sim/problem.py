@@ -96,6 +96,14 @@ class Problem:
         check_pair(problem.source, problem.plant, problem.sensing_settings())
         return problem
 
+    def with_retraction_along(self, along: str) -> "Problem":
+        """The same scene, its retraction (if it ends with one) along ``along`` (RETRACT_ALONG)."""
+        if along not in RETRACT_ALONG:
+            raise ConfigError(f"{self.source}: retract.along must be one of {', '.join(RETRACT_ALONG)}, got {along!r}")
+        if not self.tip_path or self.tip_path[-1].kind != "retract":
+            return self
+        return dataclasses.replace(self, tip_path=(*self.tip_path[:-1], dataclasses.replace(self.tip_path[-1], along=along)))
+
     def with_seed_offset(self, offset: int) -> "Problem":
         """The same scene with every random phase reseeded (seed + offset): one Monte Carlo trial."""
         path = tuple(dataclasses.replace(s, seed=s.seed + offset) if s.kind == "random" else s

@@ -1,7 +1,9 @@
-"""The tip's reference of the automatic retraction (paper §6.2), planned at its start.
+"""The tip's reference of the automatic retraction's exit (paper §6.2), planned at its start.
 
-The tip comes back along the learned path (the LQR curve of the GMR, flexopt.control.reference),
-as the paper does, except at the end: constant-curvature modules leave through a point-like port
+The tip comes back along a path of its distance from the trocar: the learned path (the LQR curve
+of the GMR, flexopt.control.reference), as the paper does (``along: learned``), or the recorded
+route's own tip path over its last two module lengths (``along: recorded``, flexopt.sim.retrace),
+except at the end: constant-curvature modules leave through a point-like port
 straight (flexopt.control.limits.port), so once the last module's base is at the port the whole
 body inside is that one module, straight, and its tip lies on a ray from the trocar within the
 carrier's tilt. The learned path need not come back to such a ray (the tip may have entered

@@ -401,8 +401,8 @@ class Simulation:
     def _begin_retraction(self, segment: Segment) -> RetractionState:
         """``segment.along`` "learned" (the paper's): align the tip with the learned path (ALIGN
         s: onto it, its tangent on the path's), then drive it back along it, its tangent on the
-        path's; "recorded" (the default): drive the whole configuration back along the recorded
-        route (flexopt.sim.retrace), the tip and its tangent the route's, until the route's tip
+        path's; "recorded" (the default, on a controller that takes tasks: qp): drive the whole
+        configuration back along the recorded route (flexopt.sim.retrace), the tip and its tangent the route's, until the route's tip
         is within two nominal module lengths of the port, then the route's tip path on as the
         learned one would be. Either until the tip has left through the port (its distance from
         the trocar <= 0), or until ``segment.duration`` (default: ALIGN + twice the tip's
@@ -419,7 +419,9 @@ class Simulation:
         r = RetractionState(self.q_measured.copy(), mixture_arrays(self.ctrl.model), self.tip.copy(),
                             distance, distance, 0, self.steps,
                             swept=None if swept is None or not len(swept) else swept.vertices.copy())
-        if segment.along == "recorded" and self.steps:
+        # the route is driven through a configuration task, which only qp takes: the baselines
+        # (the paper's controllers) and the oracle retract along the learned path, the paper's
+        if segment.along == "recorded" and self.steps and hasattr(self.ctrl, "add_task"):
             self._plan_route(r)
         return r
 
@@ -450,20 +452,15 @@ class Simulation:
     def _plan_route(self, r: RetractionState) -> None:
         """The recorded route (flexopt.sim.retrace) from the configuration now back through the
         way in's, the run's rows before the retraction; its body points the controller's safety
-        points where it has them (else four a module), linked within its swept_delta (else r / 8)."""
-        sigma = self.ctrl.safety_sigma
-        if not len(sigma):
-            sigma = np.linspace(0.0, self.m, 4 * self.robot.n_modules + 1)
-        link = getattr(self.ctrl, "swept_delta", self.robot.radius / 8)
+        points, linked within its swept_delta."""
         route = RecordedRoute.plan(self.robot, np.asarray(self.rows["q"][:r.first_row]), self.q,
-                                   tuple(float(x) for x in sigma), link)
+                                   tuple(float(x) for x in self.ctrl.safety_sigma), self.ctrl.swept_delta)
         r.route, r.route_arc, r.route_u = route.waypoints, route.arc, 0.0
         self._follow_route(r)
 
     def _follow_route(self, r: RetractionState) -> None:
-        """Add the configuration task toward the route on a controller that takes tasks (the
-        others follow its tip alone), while on it."""
-        if self._on_route(r) and self._configuration is None and hasattr(self.ctrl, "add_task"):
+        """Add the configuration task toward the route, while on it."""
+        if self._on_route(r) and self._configuration is None:
             self._configuration = ConfigurationTask(self.ROUTE_WEIGHT)
             self.ctrl.add_task(self._configuration)
 
@@ -477,8 +474,7 @@ class Simulation:
         the configuration task's target set to the route's configuration at the step's end."""
         route = RecordedRoute(r.route, r.route_arc)
         now, nxt = route(r.route_u), route(r.route_u + ds)
-        if self._configuration is not None:
-            self._configuration.target = nxt
+        self._configuration.target = nxt
         m = self.m
         return (self.robot.point(now, m), self.robot.point(nxt, m)), self.robot.frame(nxt, m)[0][:, 2]
 
