@@ -1,54 +1,65 @@
-"""Smooth steps: the step stays near the previous one (a soft penalty on the second difference of
-q), for motions the controller plans itself (the retraction), where a change of regime (a body
-crossing the port, the tip's last stretch) would otherwise start a coordinate at its full rate in
-one step. A user task (QPController.add_task): rows D (dq - previous) ~ 0, D = L0 on angles and
-1 on lengths (m), as the damping task's (an arm's joints: the lever of the shaft and the body).
-``previous`` is the last step taken (rad and m), set by whoever applies the steps; no rows while
-it is None. Units: m.
+"""Steps the simulator plans itself (the retraction), as user tasks (QPController.add_task) on the
+step measured in metres: rows D dq ~ D wanted, D = L0 on angles and 1 on lengths (m), as the
+damping task's (an arm's joints: the lever of the shaft and the body).
+
+- Smooth steps: the step stays near the previous one (a soft penalty on the second difference of
+  q), where a change of regime (a body crossing the port, the tip's last stretch) would otherwise
+  start a coordinate at its full rate in one step. ``previous`` is the last step taken (rad and
+  m), set by whoever applies the steps.
+- A configuration target: the configuration toward ``target`` (rad and m), set by whoever moves
+  it (the retraction's recorded route, flexopt.sim.retrace).
+
+No rows while the value is None. Units: m.
 """
 from __future__ import annotations
 
 import numpy as np
 
 
-class StepSmoothingTask:
-    """weight ||D (dq - previous)||^2 (``weight`` dimensionless, against the body rows)."""
+class _StepTask:
+    """weight ||D (dq - wanted(q))||^2 (``weight`` dimensionless, against the body rows)."""
+
+    def __init__(self, weight: float):
+        if not weight > 0:
+            raise ValueError(f"weight must be > 0, got {weight!r}")
+        self.weight = float(weight)
+
+    def wanted(self, q: np.ndarray) -> np.ndarray | None:
+        raise NotImplementedError
+
+    def residual(self, robot, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """(A (n_dof, n_dof), b (n_dof,)) in m, or None while there is nothing to want."""
+        wanted = self.wanted(q)
+        if wanted is None:
+            return None
+        scale = step_scale(robot)
+        return np.diag(scale), scale * wanted
+
+
+class StepSmoothingTask(_StepTask):
+    """weight ||D (dq - previous)||^2."""
 
     name = "smoothing"
 
     def __init__(self, weight: float, previous: np.ndarray | None = None):
-        if not weight > 0:
-            raise ValueError(f"weight must be > 0, got {weight!r}")
-        self.weight = float(weight)
+        super().__init__(weight)
         self.previous = previous
 
-    def residual(self, robot, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """(A (n_dof, n_dof), b (n_dof,)) in m, or None without a previous step."""
-        if self.previous is None:
-            return None
-        scale = step_scale(robot)
-        return np.diag(scale), scale * self.previous
+    def wanted(self, q: np.ndarray) -> np.ndarray | None:
+        return self.previous
 
 
-class ConfigurationTask:
-    """weight ||D (q + dq - target)||^2: the configuration toward ``target`` (n_dof,) rad and m,
-    set by whoever moves it (the retraction's recorded route, flexopt.sim.retrace); no rows while
-    it is None. D as StepSmoothingTask's (m)."""
+class ConfigurationTask(_StepTask):
+    """weight ||D (q + dq - target)||^2: the configuration toward ``target`` (n_dof,)."""
 
     name = "configuration"
 
     def __init__(self, weight: float, target: np.ndarray | None = None):
-        if not weight > 0:
-            raise ValueError(f"weight must be > 0, got {weight!r}")
-        self.weight = float(weight)
+        super().__init__(weight)
         self.target = target
 
-    def residual(self, robot, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """(A (n_dof, n_dof), b (n_dof,)) in m, or None without a target."""
-        if self.target is None:
-            return None
-        scale = step_scale(robot)
-        return np.diag(scale), scale * (self.target - q)
+    def wanted(self, q: np.ndarray) -> np.ndarray | None:
+        return None if self.target is None else self.target - q
 
 
 def step_scale(robot) -> np.ndarray:
