@@ -269,6 +269,20 @@ class Robot:
             evaluator = cache[key] = Buffered(_points_function(self.layout, sigma))
         return evaluator(q, *self.carrier_inputs(q))[0].reshape(len(sigma), 3).copy()
 
+    def fixed_points_of(self, qs: np.ndarray, sigma: tuple[float, ...]) -> np.ndarray:
+        """(N, n, 3) positions (m) of the fixed body indices ``sigma`` at each of the finite
+        configurations ``qs`` (N, n_dof), in one mapped compiled call (a run's recorded shapes,
+        flexopt.sim.retrace: 20 000 of them one by one took 5 s). Not checked, as fixed_points."""
+        qs = np.asarray(qs, float).reshape(-1, self.n_dof)
+        if not len(qs):
+            return np.zeros((0, len(sigma), 3))
+        inputs = [qs.T]
+        if self.arm is not None:
+            inputs.append(np.stack([self.arm.carrier_vector(q[:self.layout.n_carrier]) for q in qs], axis=1))
+        mapped = _points_function(self.layout, sigma).map(len(qs))
+        out = np.asarray(mapped(*inputs))  # (3, n N): point j of q i in column i n + j
+        return out.T.reshape(len(qs), len(sigma), 3)
+
     def frame(self, q, sigma: float) -> tuple[np.ndarray, np.ndarray]:
         """(R (3, 3), p (3,)) of the backbone frame at body index sigma; R[:, 2] is the tangent."""
         q = self.check_q(q)

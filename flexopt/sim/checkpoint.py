@@ -30,7 +30,7 @@ from .simulator import RetractionState, Simulation
 
 CHECKPOINT = "checkpoint.npz"
 #: Version of the checkpoint layout; a file of another version is refused.
-VERSION = 1
+VERSION = 2
 
 _RETRACTION_ARRAYS = ("q0", "start_tip")
 _RETRACTION_NUMBERS = ("distance0", "distance", "k", "first_row", "stalled", "route_u")
@@ -58,6 +58,8 @@ def checkpoint_arrays(sim: Simulation, chunks: list[list[Any]],
                                   "reference": np.asarray(sim.reference, float), "t": np.array(sim.t)}
     out.update(sim.ctrl.state().to_arrays(prefix="ctrl."))
     out.update(pack_history(sim.mixture_history))
+    if sim.shapes is not None:
+        out["shape_rows"] = np.asarray(sim.shapes.rows, dtype=np.int64)
     r = sim.retraction_state
     if r is not None:
         for key in _RETRACTION_ARRAYS:
@@ -150,6 +152,9 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
                 raise ConfigError(f"{path}: row chunk {name} holds {len(chunk['t'])} rows, not {end - first}")
             for key in Simulation.COLUMNS:
                 sim.rows[key].extend(chunk[key])
+        if sim.shapes is not None:
+            kept = data["shape_rows"]
+            sim.shapes.restore(kept, sim.rows["q"][int(kept[-1])] if len(kept) else None)
         if meta["retracting"]:
             head = "retraction.mixture."
             mixture = {key[len(head):]: data[key] for key in data if key.startswith(head)}

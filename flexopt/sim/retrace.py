@@ -29,6 +29,9 @@ from scipy.spatial import cKDTree
 
 from ..errors import InputError
 
+#: Shortcuts kept per recorded shape: its nearest ones within the link.
+NEIGHBOURS = 8
+
 
 @dataclass(frozen=True)
 class RecordedRoute:
@@ -52,18 +55,35 @@ class RecordedRoute:
             raise InputError("recorded route: sigma must name at least one body index")
         if len(history) == 0:
             raise InputError("recorded route: the history holds no configuration")
-        shapes = [robot.fixed_points(q, sigma) for q in history]
-        kept = [0]
-        for i in range(1, len(history)):  # thinned: a body at rest adds nothing
-            if _apart(shapes[i], shapes[kept[-1]]) >= link / 2:
+        shapes = robot.fixed_points_of(history, sigma)
+        # thinned by the largest point motion summed since the last kept one (>= its distance
+        # from it): a body at rest adds nothing
+        flat_all = shapes.reshape(len(history), 3 * len(sigma))
+        moved = np.concatenate([[0.0], _apart_rows(flat_all[1:], flat_all[:-1])])
+        kept, since = [0], 0.0
+        for i, step in enumerate(moved[1:].tolist(), start=1):
+            since += step
+            if since >= link / 2:
                 kept.append(i)
+                since = 0.0
         if kept[-1] != len(history) - 1:
             kept.append(len(history) - 1)
         q_kept = history[kept]
-        flat = np.stack([shapes[i].ravel() for i in kept])
+        flat = flat_all[kept]
         n = len(kept)
-        pairs = cKDTree(flat).query_pairs(link, p=np.inf, output_type="ndarray")
-        pairs = np.concatenate([np.stack([np.arange(n - 1), np.arange(1, n)], axis=1), pairs]).reshape(-1, 2)
+        # each shape linked to its NEIGHBOURS nearest within the link (all of them would be
+        # quadratic where an operation dwells), and to the next one in time
+        k = min(NEIGHBOURS + 1, n)
+        _, near = cKDTree(flat).query(flat, k=k, p=np.inf, distance_upper_bound=link)
+        near = near.reshape(n, k)
+        rows = np.repeat(np.arange(n), k)
+        found = near.ravel() < n  # n: none that near
+        pairs = np.stack([rows[found], near.ravel()[found]], axis=1)
+        pairs = np.concatenate([np.sort(pairs, axis=1), np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)])
+        pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+        # (each once: a repeated entry would be summed into the graph's edge)
+        code = np.unique(pairs[:, 0] * n + pairs[:, 1])
+        pairs = np.stack([code // n, code % n], axis=1)
         cost = _apart_rows(flat[pairs[:, 0]], flat[pairs[:, 1]])
         near = (cost <= link) | (pairs[:, 1] - pairs[:, 0] == 1)
         pairs, cost = pairs[near], np.maximum(cost[near], 1e-12)  # 0 would drop the edge
@@ -108,15 +128,37 @@ class RecordedRoute:
         return (1.0 - w) * self.waypoints[i] + w * self.waypoints[i + 1]
 
 
-def _apart(a: np.ndarray, b: np.ndarray) -> float:
-    """The largest distance (m) between corresponding points of (S, 3) ``a`` and ``b``."""
-    return float(np.sqrt(np.max(np.sum((a - b) ** 2, axis=1))))
+class ShapeHistory:
+    """The rows of a run whose shapes a recorded route is planned over, kept as the run goes (a
+    plan over every row took 8 s for 20 000 of them): row k is kept when a point of the body at
+    its configuration lies ``link`` / 2 (m) or more from where it was at the last kept row. Body
+    points: the fixed body indices ``sigma``. ``rows`` the kept row indices, in order."""
+
+    def __init__(self, robot, sigma: tuple[float, ...], link: float):
+        self.robot, self.sigma, self.link = robot, tuple(sigma), float(link)
+        self.rows: list[int] = []
+        self._last: np.ndarray | None = None
+
+    def add(self, row: int, q: np.ndarray) -> bool:
+        """Consider row ``row`` with configuration ``q`` (n_dof,); whether it was kept."""
+        shape = self.robot.fixed_points(q, self.sigma)
+        if self._last is not None and np.max(np.sum((shape - self._last) ** 2, axis=1)) < (self.link / 2) ** 2:
+            return False
+        self.rows.append(int(row))
+        self._last = shape
+        return True
+
+    def restore(self, rows, q_last: np.ndarray | None) -> None:
+        """Continue from saved ``rows`` and the configuration of the last of them (None: none)."""
+        self.rows = [int(r) for r in rows]
+        self._last = None if q_last is None or not self.rows else self.robot.fixed_points(q_last, self.sigma)
 
 
 def _apart_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """:func:`_apart` of each row pair of flattened shapes (n, 3S) ``a`` and ``b``."""
+    """The largest distance (m) between corresponding points of each row pair of flattened
+    shapes (n, 3S) ``a`` and ``b`` (one of them may be a single row)."""
     d = a - b
-    d = d.reshape(len(d), -1, 3)
+    d = d.reshape(len(d), d.shape[1] // 3, 3)
     return np.sqrt(np.max(np.sum(d ** 2, axis=2), axis=1))
 
 

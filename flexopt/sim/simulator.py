@@ -33,7 +33,7 @@ from ..robot.configuration import Layout
 from .geometry import ClearanceModel
 from .plant import Sensor, make_plant
 from .problem import Problem, Segment
-from .retrace import RecordedRoute
+from .retrace import RecordedRoute, ShapeHistory
 from .retraction import RetractionPath
 from .surgeon import min_jerk, segment_path, tip_command
 
@@ -278,6 +278,9 @@ class Simulation:
         self._smoothing: StepSmoothingTask | None = None
         self._configuration: ConfigurationTask | None = None
         self._step_change: StepChangeLimit | None = None
+        #: the rows a retraction along the recorded route plans over (qp's: it alone follows one)
+        self.shapes = ShapeHistory(robot, tuple(float(x) for x in self.ctrl.safety_sigma), self.ctrl.swept_delta) \
+            if hasattr(self.ctrl, "add_task") else None
         #: [first row, end row, file name] of the row chunks its checkpoints wrote so far
         #: (flexopt.sim.checkpoint): a checkpoint writes only the rows after the last one
         self.row_chunks: list[list[Any]] = []
@@ -322,6 +325,8 @@ class Simulation:
         path, dt = self._path[0], self.problem.dt
         direction = None if segment.tip_direction is None else np.array(segment.tip_direction)
         self.advance(path(self.k * dt), path((self.k + 1) * dt), index, direction)
+        if self.shapes is not None:
+            self.shapes.add(self.steps - 1, self.q)
         self.k += 1
         if self.k == max(1, int(round(segment.duration / dt))):
             self._next_segment(path(self.k * dt))
@@ -421,7 +426,7 @@ class Simulation:
                             swept=None if swept is None or not len(swept) else swept.vertices.copy())
         # the route is driven through a configuration task, which only qp takes: the baselines
         # (the paper's controllers) and the oracle retract along the learned path, the paper's
-        if segment.along == "recorded" and self.steps and hasattr(self.ctrl, "add_task"):
+        if segment.along == "recorded" and self.steps and self.shapes is not None:
             self._plan_route(r)
         return r
 
@@ -451,10 +456,13 @@ class Simulation:
 
     def _plan_route(self, r: RetractionState) -> None:
         """The recorded route (flexopt.sim.retrace) from the configuration now back through the
-        way in's, the run's rows before the retraction; its body points the controller's safety
-        points, linked within its swept_delta."""
-        route = RecordedRoute.plan(self.robot, np.asarray(self.rows["q"][:r.first_row]), self.q,
-                                   tuple(float(x) for x in self.ctrl.safety_sigma), self.ctrl.swept_delta)
+        way in's, the rows before the retraction that ``shapes`` kept; its body points the
+        controller's safety points, linked within its swept_delta."""
+        kept = [k for k in self.shapes.rows if k < r.first_row]
+        if not kept or kept[-1] != r.first_row - 1:
+            kept.append(r.first_row - 1)  # the way in's last row
+        route = RecordedRoute.plan(self.robot, np.asarray([self.rows["q"][k] for k in kept]), self.q,
+                                   self.shapes.sigma, self.shapes.link)
         r.route, r.route_arc, r.route_u = route.waypoints, route.arc, 0.0
         self._follow_route(r)
 
