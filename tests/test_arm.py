@@ -151,6 +151,14 @@ def port_numbers(robot, q):
                                  ctrl.model.covariances)
 
 
+def test_fixed_points_of_many_configurations_on_the_arm_are_each_one_s(robot):
+    rng = np.random.default_rng(4)
+    qs = np.stack([random_q(robot, rng, inside=True) for _ in range(4)])
+    sigma = (0.0, 0.5, 2.0)
+    for q, points in zip(qs, robot.fixed_points_of(qs, sigma)):
+        np.testing.assert_allclose(points, robot.fixed_points(q, sigma), atol=1e-14)
+
+
 def test_the_port_rows_are_the_motion_of_the_body_or_the_shaft_at_the_port(robot):
     """On the body while it crosses the port, else on the shaft's line: the rows are the
     derivative of the normal offset of the manipulator's point at distance 0 from the trocar."""

@@ -8,7 +8,7 @@ import pytest
 
 from flexopt import ConfigError, InputError
 from flexopt.robot.spec import load_spec
-from flexopt.sim.retrace import RecordedRoute
+from flexopt.sim.retrace import RecordedRoute, ShapeHistory
 from flexopt.sim.scenegen import random_scene
 from flexopt.sim.simulator import Simulation, simulate
 from test_controllers import make_robot
@@ -76,6 +76,25 @@ def test_the_route_enters_the_history_at_its_nearest_shape():
     first = route.waypoints[1]
     nearest = min(history[:-1], key=lambda q: np.linalg.norm(points_of(robot, q) - points_of(robot, start), axis=1).max())
     np.testing.assert_array_equal(first, nearest)
+
+
+def test_the_shape_history_keeps_a_row_once_a_body_point_moved_half_the_link():
+    robot = make_robot(3)
+    history = way_in(robot, wiggles=1)
+    link = robot.radius / 8
+    shapes = ShapeHistory(robot, SIGMA, link)
+    kept = [k for k, q in enumerate(history) if shapes.add(k, q)]
+    assert kept == shapes.rows and kept[0] == 0 and len(kept) < len(history)
+    for a, b in zip(kept[:-1], kept[1:]):
+        last = points_of(robot, history[a])
+        moved = [np.linalg.norm(points_of(robot, history[k]) - last, axis=1).max() for k in range(a + 1, b + 1)]
+        assert max(moved[:-1], default=0.0) < link / 2 <= moved[-1]
+    again = ShapeHistory(robot, SIGMA, link)  # restored halfway, it goes on as the original did
+    half = len(history) // 2
+    again.restore([k for k in kept if k < half], history[max(k for k in kept if k < half)])
+    for k in range(half, len(history)):
+        again.add(k, history[k])
+    assert again.rows == kept
 
 
 @pytest.mark.parametrize("bad, message", [

@@ -223,3 +223,15 @@ def test_fixed_points_match_point():
     q = random_q(robot, np.random.default_rng(8))
     sigma = (0.0, 0.3, 1.0, 1.5, 2.75, 3.0)
     np.testing.assert_allclose(robot.fixed_points(q, sigma), robot.point(q, np.array(sigma)), atol=1e-15)
+
+
+def test_fixed_points_of_many_configurations_are_each_one_s():
+    robot = make_robot(3)
+    rng = np.random.default_rng(9)
+    qs = np.stack([random_q(robot, rng) for _ in range(7)])
+    sigma = (0.0, 0.3, 1.0, 2.75, 3.0)
+    many = robot.fixed_points_of(qs, sigma)
+    assert many.shape == (7, 5, 3)
+    for q, points in zip(qs, many):
+        np.testing.assert_allclose(points, robot.fixed_points(q, sigma), atol=1e-15)
+    assert robot.fixed_points_of(qs[:0], sigma).shape == (0, 5, 3)
