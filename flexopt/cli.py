@@ -310,7 +310,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> None:
     print(f"{args.trials} random {args.family} scenes per robot{ending}, {result['seconds']:.0f} s")
     print(format_summary(result))
     if retract is not None:
-        print(f"\nretraction at {retract:g} m/s:")
+        print(f"\nretraction at {retract:g} m/s along the {args.retract_along} way:")
         print(format_retraction(result))
     print(f"written {out}/montecarlo.json, {out}/montecarlo.md")
 

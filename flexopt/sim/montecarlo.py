@@ -251,4 +251,5 @@ def write_montecarlo(result: dict[str, Any], out_dir: str | Path) -> None:
         f"# Monte Carlo: {result['trials']} random {result.get('family', 'corner')} scenes per robot, "
         f"{result['seconds']:.0f} s\n\n"
         + format_summary(result, markdown=True) + "\n"
-        + (f"\nRetraction at {result['retract_speed']:g} m/s:\n\n{retraction}\n" if retraction else ""))
+        + (f"\nRetraction at {result['retract_speed']:g} m/s along the {result.get('retract_along', 'learned')} "
+           f"way:\n\n{retraction}\n" if retraction else ""))
