@@ -102,7 +102,8 @@ class Problem:
             raise ConfigError(f"{self.source}: retract.along must be one of {', '.join(RETRACT_ALONG)}, got {along!r}")
         if not self.tip_path or self.tip_path[-1].kind != "retract":
             return self
-        return dataclasses.replace(self, tip_path=(*self.tip_path[:-1], dataclasses.replace(self.tip_path[-1], along=along)))
+        last = dataclasses.replace(self.tip_path[-1], along=along)
+        return dataclasses.replace(self, tip_path=(*self.tip_path[:-1], last))
 
     def with_seed_offset(self, offset: int) -> "Problem":
         """The same scene with every random phase reseeded (seed + offset): one Monte Carlo trial."""

@@ -407,16 +407,17 @@ class Simulation:
         """``segment.along`` "learned" (the paper's): align the tip with the learned path (ALIGN
         s: onto it, its tangent on the path's), then drive it back along it, its tangent on the
         path's; "recorded" (the default, on a controller that takes tasks: qp): drive the whole
-        configuration back along the recorded route (flexopt.sim.retrace), the tip and its tangent the route's, until the route's tip
-        is within two nominal module lengths of the port, then the route's tip path on as the
-        learned one would be. Either until the tip has left through the port (its distance from
-        the trocar <= 0), or until ``segment.duration`` (default: ALIGN + twice the tip's
-        distance at ``segment.speed`` + 5 s, plus the route's arc at that speed). Paper §6.2,
-        follow the leader. The path is parametrised by the distance from the trocar along the manipulator;
-        the reference distance recedes at ``segment.speed`` (m/s) times the fraction of the
-        command the controller executed: the motion is planned, and the controller slows it
-        rather than relax the trocar; the modules straighten before they reach the port
-        (limits.port.StraightAtPortLimit, for a controller that takes limits)."""
+        configuration back along the recorded route (flexopt.sim.retrace), the tip and its
+        tangent the route's, until the route's tip is within two nominal module lengths of the
+        port, then on along the route's tip path as along the learned one. Either until the tip
+        has left through the port (its distance from the trocar <= 0), or until
+        ``segment.duration`` (default: ALIGN + twice the tip's distance at ``segment.speed`` +
+        5 s, plus the route's arc at that speed). Paper §6.2, follow the leader. The path is
+        parametrised by the distance from the trocar along the manipulator (the route by the
+        largest body-point motion); the reference recedes at ``segment.speed`` (m/s) times the
+        fraction of the command the controller executed: the motion is planned, and the
+        controller slows it rather than relax the trocar; the modules straighten before they
+        reach the port (limits.port.StraightAtPortLimit, for a controller that takes limits)."""
         distance = self.robot.distance_from_trocar(self.q, self.m)
         self._path = None
         self._straighten(True)
