@@ -10,7 +10,7 @@ from flexopt import ConfigError, InputError
 from flexopt.robot.spec import load_spec
 from flexopt.sim.retrace import RecordedRoute, ShapeHistory
 from flexopt.sim.scenegen import random_scene
-from flexopt.sim.simulator import Simulation, simulate
+from flexopt.sim.simulator import Simulation
 from test_controllers import make_robot
 from test_retraction import CHAINS, assert_clean_retraction
 
@@ -122,25 +122,32 @@ def test_recorded_is_the_default_and_learned_the_paper_s_variant():
         problem.with_retraction_along("back")
 
 
-def test_on_the_recorded_route_the_body_stays_where_it_has_been_and_leaves():
-    """A corner scene deeper than two module lengths: the retraction drives the configuration
-    along the route, then leaves it for the exit; held on the route, the body stays within a
-    few swept_delta of the space it swept, and the retraction is clean."""
-    sim = Simulation(corner(), "qp")
+@pytest.fixture(scope="module")
+def route_run():
+    """A corner scene deeper than two module lengths, run whole: (its problem, the simulation,
+    whether each step was on the route)."""
+    problem = corner("chain-3.yaml", 2)
+    sim = Simulation(problem, "qp")
     on_route = []
     sim.run(lambda s: on_route.append(s.retraction_state is not None and s._on_route(s.retraction_state)))
-    on_route = np.asarray(on_route)
+    return problem, sim, np.asarray(on_route)
+
+
+def test_on_the_recorded_route_the_body_stays_where_it_has_been_and_leaves(route_run):
+    """The retraction drives the configuration along the route, then leaves it for the exit;
+    held on the route, the body stays within a few swept_delta of the space it swept, and the
+    retraction is clean."""
+    _, sim, on_route = route_run
     assert on_route.sum() > 50
     assert_clean_retraction(sim.record())
     distance = np.asarray(sim.rows["explored_distance"])
     assert distance[on_route].max() <= 2 * sim.ctrl.swept_delta
 
 
-def test_a_run_resumed_on_the_recorded_route_is_the_uninterrupted_run(tmp_path):
+def test_a_run_resumed_on_the_recorded_route_is_the_uninterrupted_run(route_run, tmp_path):
     from flexopt.sim.checkpoint import resume, save_checkpoint
 
-    problem = corner("chain-3.yaml", 2)
-    full = simulate(problem, "qp")
+    problem, full, _ = route_run
     sim = Simulation(problem, "qp")
     while sim.retraction_state is None or sim.retraction_state.route_u < 0.01:
         sim.step()
@@ -148,4 +155,4 @@ def test_a_run_resumed_on_the_recorded_route_is_the_uninterrupted_run(tmp_path):
     save_checkpoint(sim, tmp_path / "checkpoint.npz")
     resumed = resume(tmp_path / "checkpoint.npz", problem, "qp").run()
     for key in ("q", "tip", "trocar_error"):
-        np.testing.assert_array_equal(resumed.arrays[key], full.arrays[key])
+        np.testing.assert_array_equal(resumed.arrays[key], np.asarray(full.rows[key]))
