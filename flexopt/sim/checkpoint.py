@@ -26,6 +26,7 @@ from ..control.state import ControllerState, atomic_savez, load_npz
 from ..errors import ConfigError
 from .history import pack_history, unpack_history
 from .problem import Problem
+from .retrace import RecordedRoute
 from .simulator import RetractionState, Simulation
 
 CHECKPOINT = "checkpoint.npz"
@@ -35,7 +36,7 @@ VERSION = 2
 _RETRACTION_ARRAYS = ("q0", "start_tip")
 _RETRACTION_NUMBERS = ("distance0", "distance", "k", "first_row", "stalled", "route_u")
 #: Kept only when set (None otherwise).
-_RETRACTION_OPTIONAL = ("previous", "swept", "route", "route_arc", "exit_u")
+_RETRACTION_OPTIONAL = ("previous", "swept", "exit_u")
 
 
 def fingerprint(problem: Problem) -> str:
@@ -71,6 +72,8 @@ def checkpoint_arrays(sim: Simulation, chunks: list[list[Any]],
         for key in _RETRACTION_OPTIONAL:
             if getattr(r, key) is not None:
                 out[f"retraction.{key}"] = np.asarray(getattr(r, key))
+        if r.route is not None:
+            out["retraction.route"], out["retraction.route_arc"] = r.route.waypoints, r.route.arc
     return out
 
 
@@ -161,6 +164,8 @@ def resume(path: str | Path, problem: Problem, controller: str = "qp",
             optional = {key: data.get(f"retraction.{key}") for key in _RETRACTION_OPTIONAL}
             if optional["exit_u"] is not None:
                 optional["exit_u"] = float(optional["exit_u"])
+            if "retraction.route" in data:
+                optional["route"] = RecordedRoute(data["retraction.route"], data["retraction.route_arc"])
             sim.retraction_state = r = RetractionState(
                 data["retraction.q0"], mixture, data["retraction.start_tip"],
                 float(data["retraction.distance0"]), float(data["retraction.distance"]),

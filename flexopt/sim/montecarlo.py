@@ -24,7 +24,7 @@ from scipy import stats
 from ..errors import ConfigError
 from ..robot import load_spec
 from .metrics import run_metrics
-from .problem import RETRACT_ALONG
+from .problem import check_along
 from .scenegen import FAMILIES
 from .simulator import simulate
 
@@ -148,8 +148,7 @@ def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, j
     if family not in FAMILIES:
         raise ConfigError(f"--family: unknown scene family {family!r}; choose one of {', '.join(FAMILIES)}")
     check_retract_speed(retract)
-    if retract_along not in RETRACT_ALONG:
-        raise ConfigError(f"--retract-along must be one of {', '.join(RETRACT_ALONG)}, got {retract_along!r}")
+    check_along("--retract-along", retract_along)
     tasks = [(r, s, c, family, retract, retract_along) for r in robots for s in range(trials) for c in controllers]
     start = time.perf_counter()
     results: list[dict[str, Any] | None] = [None] * len(tasks)

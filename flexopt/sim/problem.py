@@ -27,6 +27,13 @@ SEGMENT_KINDS = ("to", "explore", "random", "cut", "retract")
 #: What a retraction follows back: the way in's configurations (flexopt.sim.retrace) or the
 #: learned path (paper §6.2; flexopt.sim.retraction).
 RETRACT_ALONG = ("recorded", "learned")
+
+
+def check_along(where: str, along: Any) -> str:
+    """``along`` if it is one of RETRACT_ALONG, else a ConfigError naming ``where`` (the field)."""
+    if along not in RETRACT_ALONG:
+        raise ConfigError(f"{where} must be one of {', '.join(RETRACT_ALONG)}, got {along!r}")
+    return along
 #: Most control steps in one segment (a longer one is a typo in duration or dt, not a scene).
 MAX_SEGMENT_STEPS = 10_000_000
 #: Largest angle (rad) a joint may turn in one control step at its rate bound: a step
@@ -43,8 +50,8 @@ class Segment:
     ``radius`` m of the current point that keep one body radius from every organ, ``seed``),
     "cut" (back and forth along ``direction``, ``amplitude`` m, ``cycles``) or "retract"
     (automatic retraction at ``speed`` m/s, ``along`` one of RETRACT_ALONG: the configurations
-    recorded on the way in, reversed, or the learned path; flexopt.sim.simulator). duration in s (for retract:
-    the largest time allowed, None = automatic). ``tip_direction``: for "to", the unit tangent
+    recorded on the way in, reversed, or the learned path; flexopt.sim.simulator). duration in
+    s (for retract: the largest time allowed, None = automatic). ``tip_direction``: for "to", the unit tangent
     the tip turns toward during the segment (the file's ``direction``, normalised; None: the
     tip's position alone is commanded).
     """
@@ -98,8 +105,7 @@ class Problem:
 
     def with_retraction_along(self, along: str) -> "Problem":
         """The same scene, its retraction (if it ends with one) along ``along`` (RETRACT_ALONG)."""
-        if along not in RETRACT_ALONG:
-            raise ConfigError(f"{self.source}: retract.along must be one of {', '.join(RETRACT_ALONG)}, got {along!r}")
+        check_along(f"{self.source}: retract.along", along)
         if not self.tip_path or self.tip_path[-1].kind != "retract":
             return self
         last = dataclasses.replace(self.tip_path[-1], along=along)
@@ -307,7 +313,5 @@ def _segment(source: str, where: str, data: Any) -> Segment:
                        amplitude=real(source, p + "amplitude", body["amplitude"], gt=0),
                        cycles=real(source, p + "cycles", body["cycles"], gt=0))
     check_keys(source, body, (), ("speed", "along"), prefix=p)
-    along = body.get("along", "recorded")
-    if along not in RETRACT_ALONG:
-        raise ConfigError(f"{source}: {p}along must be one of {', '.join(RETRACT_ALONG)}, got {along!r}")
+    along = check_along(f"{source}: {p}along", body.get("along", "recorded"))
     return Segment(kind, duration, speed=real(source, p + "speed", body.get("speed", 0.02), gt=0), along=along)

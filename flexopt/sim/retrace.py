@@ -1,18 +1,19 @@
 """The way in, reversed: a route over the configurations the run went through (SI units: m, rad).
 
-The retraction follows the learned path back (flexopt.sim.retraction, paper §6.2) with the body
+Along the learned path (flexopt.sim.retraction, paper §6.2; ``along: learned``), with the body
 held where it has been (QPController.hold_to_swept). Where the body cannot follow its own past
 with the tip on that path (a smoothed path runs a few mm off where the tip was, and constant-
 curvature modules cannot take every shape), the hold's slack grows; let go, the body swung onto
 an organ in 4 of 500 generated scenes (benchmarks/retraction.py). The configurations of the way in
 are shapes that kept the trocar and every limit and touched nothing the body had not touched: a
-route back through them is a way out. So the retraction then drives the whole configuration
-along such a route, its tip and tangent those of the route's shapes.
+route back through them is a way out. So the retraction (``along: recorded``, the default)
+drives the whole configuration along such a route, its tip and tangent those of the route's shapes.
 
-The route is a shortest path (scipy.sparse.csgraph) over the recorded configurations, thinned so
-that no body point moves more than ``link`` / 2 between two kept ones: consecutive ones are linked,
-and so are any two (a visit and a revisit) whose body points all lie within ``link`` of each
-other, so that the wiggles of a long operation are skipped, not replayed. An edge costs the
+The route is a shortest path (scipy.sparse.csgraph) over the recorded configurations, kept as
+the run goes once a body point has moved ``link`` / 2 (ShapeHistory): consecutive ones are
+linked, and so is each to its NEIGHBOURS nearest (a visit and a revisit) whose body points all
+lie within ``link`` of its own, so that the wiggles of a long operation are skipped, not
+replayed. An edge costs the
 largest distance a body point moves along it; the route is parametrised by that distance summed
 (m), so that no body point moves faster than the retraction's speed. Body points are the fixed
 body indices ``sigma`` (the controller's safety points), compared point by point. Hand-written:

@@ -186,8 +186,8 @@ class RetractionState:
     its last step (n_dof,), which its smoothness rows start from (None before the first),
     stalled: the steps in a row the tip has barely moved (Simulation.STALL), swept: the swept
     space's vertices (N, 3) m at the start, where the exit ray is chosen (RetractionPath.plan;
-    None for a controller that records none); along the recorded route, route and route_arc:
-    its waypoints (K, n_dof) and arc (K,) m (flexopt.sim.retrace), route_u: how far along it
+    None for a controller that records none); along the recorded route, route: the route
+    (flexopt.sim.retrace.RecordedRoute), route_u: how far along it
     the reference is (m), exit_u: where it was left for the exit (m; None while on it); route
     None along the learned path."""
 
@@ -201,8 +201,7 @@ class RetractionState:
     previous: np.ndarray | None = None
     stalled: int = 0
     swept: np.ndarray | None = None
-    route: np.ndarray | None = None
-    route_arc: np.ndarray | None = None
+    route: RecordedRoute | None = None
     route_u: float = 0.0
     exit_u: float | None = None
 
@@ -464,7 +463,7 @@ class Simulation:
             kept.append(r.first_row - 1)  # the way in's last row
         route = RecordedRoute.plan(self.robot, np.asarray([self.rows["q"][k] for k in kept]), self.q,
                                    self.shapes.sigma, self.shapes.link)
-        r.route, r.route_arc, r.route_u = route.waypoints, route.arc, 0.0
+        r.route, r.route_u = route, 0.0
         self._follow_route(r)
 
     def _follow_route(self, r: RetractionState) -> None:
@@ -481,8 +480,7 @@ class Simulation:
     def _route_ends(self, r: RetractionState, ds: float) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
         """The tip reference's ends and tangent for the step ``ds`` (m) along the recorded route,
         the configuration task's target set to the route's configuration at the step's end."""
-        route = RecordedRoute(r.route, r.route_arc)
-        now, nxt = route(r.route_u), route(r.route_u + ds)
+        now, nxt = r.route(r.route_u), r.route(r.route_u + ds)
         self._configuration.target = nxt
         m = self.m
         return (self.robot.point(now, m), self.robot.point(nxt, m)), self.robot.frame(nxt, m)[0][:, 2]
@@ -491,9 +489,8 @@ class Simulation:
         """From the route's tip within the exit's blend of the port on, the exit (RetractionPath)
         on the route's tip path from here: the modules straighten for the port (the way in may
         have passed it bent, which a body leaving cannot), the tip blends into the exit ray."""
-        route = RecordedRoute(r.route, r.route_arc)
         r.exit_u = r.route_u
-        r.distance = self.robot.distance_from_trocar(route(r.route_u), self.m)
+        r.distance = self.robot.distance_from_trocar(r.route(r.route_u), self.m)
         self._path = None
         if self._configuration is not None:
             self.ctrl.remove_task(self._configuration)
@@ -506,7 +503,7 @@ class Simulation:
         if r.route is None:
             learned = self.ctrl.learned_path(r.q0, r.mixture)
         else:
-            learned = RecordedRoute(r.route, r.route_arc).tip_path(robot, r.exit_u)
+            learned = r.route.tip_path(robot, r.exit_u)
         space, within = None, 0.0
         if r.swept is not None:  # the exit where the body has been (RetractionPath.plan)
             within = self.ctrl.swept_delta
@@ -519,7 +516,7 @@ class Simulation:
         r, dt = self.retraction_state, self.problem.dt
         ds = segment.speed * dt
         if self._on_route(r) and self.robot.distance_from_trocar(
-                RecordedRoute(r.route, r.route_arc)(r.route_u), self.m) <= 2 * self.robot.nominal_length:
+                r.route(r.route_u), self.m) <= 2 * self.robot.nominal_length:
             self._leave_route(r)
         if self._path is None and not self._on_route(r):
             path = _remember_last(self._exit_path(r))
@@ -559,7 +556,7 @@ class Simulation:
         r.k += 1
         done = self.robot.distance_from_trocar(self.q, self.m) <= 0
         limit = segment.duration or self.ALIGN + 2 * r.distance0 / segment.speed + 5.0 + (
-            0.0 if r.route_arc is None else float(r.route_arc[-1]) / segment.speed)
+            0.0 if r.route is None else r.route.length / segment.speed)
         if r.k * dt < limit and not done:
             return None
         clear = np.asarray(self.rows["clearance"][r.first_row:])
