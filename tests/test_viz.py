@@ -19,6 +19,7 @@ from PIL import Image
 
 from flexopt.cli import main
 from flexopt.control import ControllerSettings
+from flexopt.control.controllers import make_controller
 from flexopt.errors import ConfigError
 from flexopt.sim import problem_from_dict, simulate
 from flexopt.sim.compare import compare, run_dir_name
@@ -188,8 +189,8 @@ def test_the_run_records_the_mixture_history(run_dir):
     assert steps == sorted(set([0] + ends + list(range(every, len(a["t"]) + 1, every))))
     # the first snapshot is Algorithm 2's model from the initial backbone; the last is the final mixture
     robot = Robot(run.spec)
-    std = run.settings.sample_std or robot.radius / 2
-    first = initial_model(robot, robot.initial_configuration(), lam=run.settings.lam, sigma_hat=std ** 2 * np.eye(4))
+    lam, std = make_controller(run.metrics["controller"], robot, run.settings).resolution()
+    first = initial_model(robot, robot.initial_configuration(), lam=lam, sigma_hat=std ** 2 * np.eye(4))
     np.testing.assert_array_equal(history[0][1]["gmm_means"], first.means)
     for key in ("gmm_priors", "gmm_means", "gmm_covariances"):
         np.testing.assert_array_equal(history[-1][1][key], a[key])

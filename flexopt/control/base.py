@@ -121,11 +121,22 @@ class Controller:
         #: Optional clock of the parts of each step (see :mod:`flexopt.control.timing`).
         self.timer: StepTimer | None = None
 
+    def default_resolution(self) -> tuple[float, float]:
+        """(lam, sample_std) in m when the settings leave them None: the paper's (§5.1), DP-means
+        grouping within one module rest length L0 and a tip sample spread by half a body radius."""
+        return float(self.robot.rest_length), self.robot.radius / 2
+
+    def resolution(self) -> tuple[float, float]:
+        """(lam, sample_std) in m of the online model: the settings', else :meth:`default_resolution`."""
+        lam, std = self.default_resolution()
+        s = self.settings
+        return (lam if s.lam is None else s.lam), (std if s.sample_std is None else s.sample_std)
+
     def reset(self, q0) -> None:
         """Initialise the online model from the robot's backbone at q0 (Algorithm 2)."""
         q0 = self.robot.check_q(q0, "q0")
-        std = self.settings.sample_std or self.robot.radius / 2
-        self.model = initial_model(self.robot, q0, lam=self.settings.lam, sigma_hat=std ** 2 * np.eye(4),
+        lam, std = self.resolution()
+        self.model = initial_model(self.robot, q0, lam=lam, sigma_hat=std ** 2 * np.eye(4),
                                    exact_counts=self.settings.exact_counts)
         self.steps = 0
 

@@ -49,6 +49,16 @@ class QPController(Controller):
 
     name = "qp"
 
+    def default_resolution(self) -> tuple[float, float]:
+        """(lam, sample_std) in m: the demonstrated geometry, not one module length (issue 13).
+        DP-means groups tip samples within one body radius r, so that a component spans no more
+        of the path than the tip's own cross-section and the GMR mean follows the path around a
+        bend instead of cutting it (one module length left three components over a whole
+        inserted corridor, whose mean passed 1.8-3.0 mm from an organ the tip passed 12 mm
+        from); a tip sample spreads by r / 4, so that the tube, tube_bound standard deviations
+        wide, stays inside the tube of radius r that the tip's cross-section swept (tested)."""
+        return self.robot.radius, self.robot.radius / 4
+
     def __init__(self, robot: Robot, settings: ControllerSettings | None = None, limits=()):
         super().__init__(robot, settings)
         check_solver(self.settings.solver)

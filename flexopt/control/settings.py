@@ -17,13 +17,16 @@ class ControllerSettings:
     """Settings shared by every controller (each uses the ones it needs).
 
     Learning (paper §4.2, §5.1):
-        lam: DP-means splitting distance lambda, m; None = the module rest length L0 (paper).
+        lam: DP-means splitting distance lambda, m; None = the controller's default
+            (Controller.default_resolution): the body radius r for ``qp`` (the demonstrated
+            geometry: issue 13), the module rest length L0 for the paper's controllers.
         exact_counts: use exact per-component counts instead of the authors' update (see OnlineGMM).
         sample_std: standard deviation (m) of the minimum covariance Sigma_hat = sample_std^2 I of
-            Algorithm 1, the spread given to one tip sample; None = half the body radius. The
-            tip is as thick as the body, so the places its centre visited are where the body's
-            centre line may go: a wider Sigma_hat inflates the learned free space (with r, a
-            3-module body grazed the organ of obstacle-cutting; with r / 2 it kept 4.8 mm).
+            Algorithm 1, the spread given to one tip sample; None = the controller's default: r / 4
+            for ``qp``, r / 2 for the paper's controllers. The tip is as thick as the body, so the
+            places its centre visited are where the body's centre line may go: a wider Sigma_hat
+            inflates the learned free space (with r, a 3-module body grazed the organ of
+            obstacle-cutting; with r / 2 it kept 4.8 mm).
     Body targets (paper Algorithm 3, eq. 11):
         body_points: body indices sigma of the controlled points; None = the middle and the end
             of every module but the tip (0.5, 1, ..., M - 0.5).
