@@ -128,11 +128,12 @@ def test_the_retraction_holds_the_body_and_lets_it_go_when_it_stalls_or_ends():
     """A corner scene on a model written from the README (as test_retraction's). Held from the
     retraction's first step; let go for good when the tip has stalled for Simulation.STALL (this
     scene stalls along the learned path: its last two modules shortened to the length band keeping
-    the body on the space) or when it ends; while held with zero slack, the next step is within
-    swept_delta of where the body has been, to second order."""
-    problem = random_scene(load_spec(CHAINS / "chain-3.yaml"), 2, dt=0.02, random_motions=0,
-                           retract=0.02).with_retraction_along("learned")
-    sim = Simulation(problem, "qp")
+    the body on the space; at the paper's resolution of the learned model, which this scene was
+    found with) or when it ends; while held with zero slack, the next step is within swept_delta
+    of where the body has been, to second order."""
+    spec = load_spec(CHAINS / "chain-3.yaml")
+    problem = random_scene(spec, 9, dt=0.02, random_motions=0, retract=0.02).with_retraction_along("learned")
+    sim = Simulation(problem, "qp", {"lam": spec.rest_length, "sample_std": spec.radius / 2})
     held = []
     sim.run(lambda s: held.append(s.ctrl.held))
     held, phase = np.asarray(held), np.asarray(sim.rows["phase"])

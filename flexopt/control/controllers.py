@@ -48,6 +48,8 @@ class QPController(Controller):
     a ``weight``, meaning ``weight ||A dq - b||^2`` (m) at the soft level."""
 
     name = "qp"
+    #: Tip miss (m) of a step's first-order solution above which it is corrected (_second_order).
+    SECOND_ORDER_TOL = 1e-6
 
     def default_resolution(self) -> tuple[float, float]:
         """(lam, sample_std) in m: the demonstrated geometry, not one module length (issue 13).
@@ -279,7 +281,8 @@ class QPController(Controller):
             if x is None:
                 continue
             if not attempt.scale_tip:
-                return self._result(q, v, dt, x, problem, numbers, attempt, points, turn)
+                x, miss = self._second_order(q, x, problem, numbers)
+                return self._result(q, v, dt, x, problem, numbers, attempt, points, turn, miss=miss)
             # lexicographic: the largest feasible fraction, then the body a hair inside it
             # (so that the second stage is not degenerate)
             alpha = float(np.clip(x[problem.alpha_index], 0.0, 1.0))
@@ -294,6 +297,24 @@ class QPController(Controller):
         jac = numbers.kinematics.tip_jacobian
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="solver_failed",
                           tip_scale=0.0, scaled=True, targets=numbers.targets)
+
+    def _second_order(self, q: np.ndarray, x: np.ndarray, problem: QPProblem,
+                      numbers: StepNumbers) -> tuple[np.ndarray, np.ndarray]:
+        """(x, the tip's second-order miss (3,) m that x's step was solved for): when the tip
+        at q + dq misses J_tip dq by more than SECOND_ORDER_TOL, the same QP once more with that
+        miss taken off the tip rows (a second-order correction, as in SQP): a fast null-space
+        motion on an arm's long lever moved the tip 0.16 mm off its command while every row
+        held to first order. One forward kinematics (~3 us) a step; one more QP at such steps."""
+        n, tip_rows = problem.n_dq, problem.eq_rows["tip"]
+        dq = x[:n]
+        reached = self.robot.fixed_points(q + dq, (float(self.robot.n_modules),))[0]
+        miss = reached - numbers.kinematics.tip - problem.A[tip_rows, :n].dot(dq)
+        if norm(miss) <= self.SECOND_ORDER_TOL:
+            return x, np.zeros(3)
+        b = problem.b.copy()
+        b[tip_rows] -= miss
+        corrected = self._solve(dataclasses.replace(problem, b=b))
+        return (x, np.zeros(3)) if corrected is None else (corrected, miss)
 
     def _solve(self, problem: QPProblem) -> np.ndarray | None:
         """The answer, slacks lexicographically first (:meth:`_least_slack`), or None."""
@@ -344,7 +365,8 @@ class QPController(Controller):
         return second if second is not None else x
 
     def _result(self, q, v, dt, x, problem: QPProblem, numbers: StepNumbers, attempt: Attempt,
-                points: dict[str, PointRows], turn: TipTurn | None, alpha: float = 1.0) -> StepResult:
+                points: dict[str, PointRows], turn: TipTurn | None, alpha: float = 1.0,
+                miss: np.ndarray | None = None) -> StepResult:
         n = problem.n_dq
         lb, ub = problem.lb[:n], problem.ub[:n]
         dq = clip(x[:n], lb, ub)
@@ -364,7 +386,7 @@ class QPController(Controller):
             relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})
         keep = problem.hard_rows
         return StepResult(
-            dq=dq, tip_residual=norm(jac.dot(dq) - v * dt),
+            dq=dq, tip_residual=norm(jac.dot(dq) - v * dt + (0.0 if miss is None else miss)),
             trocar_residual=trocar_residual(numbers, dq), status=attempt.status, tip_scale=alpha,
             scaled=attempt.scale_tip, trocar_relaxed="trocar" in attempt.relax and numbers.crossing,
             tube_slack=largest("tube"), explored_slack=largest("explored"),
