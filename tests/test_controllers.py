@@ -351,3 +351,31 @@ def test_trocar_sigma_is_the_body_index_at_the_port():
             else:
                 assert sigma == pytest.approx(float(robot.sigma_at_distance(q, 0.0)), abs=1e-12)
                 assert robot.distance_from_trocar(q, sigma) == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 4])
+def test_a_fast_null_space_step_puts_the_tip_on_its_command_to_second_order(seed, monkeypatch):
+    """Where the tip is at q + dq (forward kinematics), not only J dq, is what the command asks
+    for: a step that reshapes the body fast (targets far off, a high gain) misses the commanded
+    tip by the linearisation's second order, 50-150 um here; the second-order correction takes
+    it to the third order, a twentieth of that."""
+    from flexopt.control.controllers import QPController
+
+    robot = make_robot(3)
+    rng = np.random.default_rng(seed)
+    q = random_configuration(robot, rng, "random")
+    model = random_mixture(robot, q, rng)
+    v = np.array([0.01, 0.0, 0.0])
+
+    def miss() -> float:
+        ctrl = make_controller("qp", robot, gain=100.0)
+        ctrl.reset(q)
+        ctrl.model = OnlineGMM.from_dict(model.to_dict())
+        result = ctrl.step(q, v, DT)
+        assert result.status == "optimal"
+        return float(np.linalg.norm(robot.point(q + result.dq, 3.0) - robot.point(q, 3.0) - v * DT))
+
+    corrected = miss()
+    monkeypatch.setattr(QPController, "SECOND_ORDER_TOL", np.inf)  # first order only
+    first_order = miss()
+    assert first_order > 2e-5 and corrected <= first_order / 20

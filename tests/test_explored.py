@@ -240,3 +240,22 @@ def test_the_bending_energy_task_spreads_a_bend_over_the_modules():
     kept, energy0 = settle(0.0)
     spread, energy = settle(1.0)
     assert energy < 0.3 * energy0 and spread.max() < 0.5 * kept.max(), (kept, spread)
+
+
+def test_near_the_port_the_rule_agrees_with_the_trocar():
+    """The body enters on the trocar axis, where the tip went first: the explored path begins at
+    the port and runs along the axis, so a straight insertion, then a turn off the axis, keeps
+    the rule with zero slack at every step while the trocar holds exactly (never relaxed) and
+    the tip follows its command."""
+    problem = problem_from_dict(dict(
+        name="port", robot="stiff-flop-3", dt=0.01, obstacles=[],
+        tip_path=[{"to": [0.0, 0.0, 0.12], "duration": 4.0},
+                  {"to": [0.03, 0.0, 0.16], "duration": 3.0}]))
+    record = simulate(problem, "qp", {"explored_rule": True})
+    a = record.arrays
+    # the rule binds (a point at delta from the path) and is kept (at r / 40 it is slacked by 3 mm)
+    delta = record.problem.robot.radius / 4
+    assert a["explored_slack"].max() == 0.0 and a["explored_distance"].max() >= 0.99 * delta
+    assert (a["status"] == "optimal").all()
+    assert np.nanmax(a["trocar_error"]) <= 1e-6
+    assert np.linalg.norm(a["tip"] - a["tip_ref"], axis=1).max() <= 5e-5
