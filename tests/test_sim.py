@@ -21,6 +21,9 @@ from flexopt.sim.surgeon import random_targets, segment_path
 from scenes import short_scene
 
 SHIPPED = ["insertion", "random-motion", "retraction", "obstacle-cutting", "pelvis"]
+#: every scene in problems/ (the corridors and the deep ones, on the arm too): what the README's
+#: "no collision on any shipped scene" is checked on
+EVERY_SCENE = sorted((Path(__file__).parents[1] / "problems").glob("*.yaml"))
 
 SMALL = short_scene("small", 0.04, (0.6, 0.6, 0.6, 0.4), 2)
 
@@ -233,14 +236,13 @@ def test_compare_sweeps_and_tables():
         compare(problem, ["ik"], phase="2-random")
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", [path.stem for path in EVERY_SCENE])
 def test_qp_is_collision_free_on_every_shipped_scene(name):
     m = run_metrics(simulate(load_problem(name), "qp"))
     assert m["collision_steps"] == 0
     assert m["limit_requests"] == 0
-    assert m["tip_error"]["max"] < 1e-3
-    if name in ("insertion", "random-motion"):
-        assert 0.8 <= m["length_ratio"]["min"] and m["length_ratio"]["max"] <= 1.25
+    assert m["tip_error"]["max"] <= 5e-5  # the README's 0.05 mm
+    assert 0.9 <= m["length_ratio"]["min"] and m["length_ratio"]["max"] <= 1.15  # measured: [0.95, 1.13]
     if name == "retraction":  # issue 14: out through the port, the trocar held, no module at a limit
         rt = m["retraction"]
         assert rt["success"] and rt["trocar_relaxed_steps"] == 0 and rt["trocar_error_max"] <= 0.5e-3
