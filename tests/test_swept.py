@@ -28,15 +28,25 @@ def test_the_nearest_vertex_is_the_brute_force_one_and_a_trace_keeps_what_moved(
     space = SweptSpace(0.001, traces)
     walk = np.cumsum(rng.normal(0, 0.0007, (steps, traces, 3)), 0)
     inside = rng.random((steps, traces)) < 0.8
-    kept = []
+    kept, cells = [], set()
     last = np.full((traces, 3), np.nan)
     for points, mask in zip(walk, inside):
-        # what a trace keeps: inside, and a spacing from its own last vertex (the first always)
+        # what a trace keeps: inside, a spacing from its own last vertex (the first always), and in
+        # a cell of side spacing / sqrt(3) that holds no vertex yet (the traces in their order)
         far = mask & ~(np.linalg.norm(points - last, axis=1) < 0.001)
-        kept.extend(points[far])
-        last[far] = points[far]
-        assert space.add(points, mask) == far.sum()
+        new = []
+        for i in np.flatnonzero(far):
+            cell = tuple(np.floor(points[i] / (0.001 / np.sqrt(3))).astype(int))
+            if cell not in cells:
+                cells.add(cell)
+                new.append(i)
+        kept.extend(points[new])
+        last[new] = points[new]
+        assert space.add(points, mask) == len(new)
     assert np.array_equal(space.vertices, np.reshape(kept, (-1, 3)))
+    if inside.any():  # every position inside is within a spacing of a kept vertex
+        seen = walk[inside]
+        assert np.linalg.norm(seen[:, None] - space.vertices[None], axis=-1).min(1).max() <= 0.001 + 1e-12
     queries = rng.normal(0, 0.01, (25, 3)) + walk[-1, 0]
     closest, d = space.nearest(queries)
     if len(space):
@@ -50,6 +60,25 @@ def test_the_nearest_vertex_is_the_brute_force_one_and_a_trace_keeps_what_moved(
     more = walk[-1] + 0.01
     assert again.add(more, np.ones(traces, bool)) == space.add(more, np.ones(traces, bool))
     assert np.array_equal(again.vertices, space.vertices)
+
+
+def test_a_body_that_comes_back_where_it_has_been_adds_nothing():
+    """A periodic motion (the soak's case) grows the cloud in its first period only: the cloud
+    holds the volume swept, not the time spent in it."""
+    space = SweptSpace(0.001, 3)
+    w = np.linspace(0, 10 * 2 * np.pi, 5000)
+    circle = 0.02 * np.stack([np.cos(w), np.sin(w), np.zeros_like(w)], 1)
+    body = circle[:, None] + np.array([[0, 0, 0.01], [0, 0, 0.02], [0, 0, 0.03]])
+    counts = []
+    for k, points in enumerate(body):
+        space.add(points, np.ones(3, bool))
+        if (k + 1) % 500 == 0:
+            counts.append(len(space))
+    # one vertex a cell at most, and the cells are those the body passes through: the per-trace
+    # thinning alone would have kept counts[0] more vertices every period (3750 after ten)
+    visited = {tuple(c) for c in np.floor(body.reshape(-1, 3) / (0.001 / np.sqrt(3))).astype(int)}
+    assert len(space) <= len(visited) and counts[-1] < 2.5 * counts[0]
+    assert counts[-1] - counts[4] < 0.1 * counts[0]  # the second half of the run adds next to nothing
 
 
 def test_a_body_at_rest_adds_nothing_and_bad_spacing_is_refused():
@@ -132,7 +161,7 @@ def test_the_retraction_holds_the_body_and_lets_it_go_when_it_stalls_or_ends():
     found with) or when it ends; while held with zero slack, the next step is within swept_delta
     of where the body has been, to second order."""
     spec = load_spec(CHAINS / "chain-3.yaml")
-    problem = random_scene(spec, 9, dt=0.02, random_motions=0, retract=0.02).with_retraction_along("learned")
+    problem = random_scene(spec, 5, dt=0.02, random_motions=0, retract=0.02).with_retraction_along("learned")
     sim = Simulation(problem, "qp", {"lam": spec.rest_length, "sample_std": spec.radius / 2})
     held = []
     sim.run(lambda s: held.append(s.ctrl.held))

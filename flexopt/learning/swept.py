@@ -10,10 +10,14 @@ holding it to the tip's path alone cannot: constant-curvature modules straighten
 cannot lie along the tip's curve, but they were, one by one, on the way in.
 
 Each safety point (a fixed body index) leaves a trace; a trace keeps a new vertex when it is at
-least ``spacing`` from that trace's last one, so a body at rest adds nothing. Distances are to
-the nearest vertex of any trace: never less than the distance to the sampled traces, at most
-about ``spacing`` / 2 more along a trace. The cloud grows while the body moves and is frozen while
-it is held to; the index (a scipy cKDTree) is rebuilt at the first query after a growth.
+least ``spacing`` from that trace's last one, so a body at rest adds nothing, and when no vertex
+of any trace lies in its cell of a grid of side ``spacing`` / sqrt(3), so a body that comes back
+where it has been adds nothing either: the cloud grows with the volume swept, not with the time
+spent (a periodic motion of 100,000 steps would otherwise keep a vertex per moving point and
+step). Every sampled position is then within ``spacing`` of a vertex (its trace's last, or its
+cell's); distances are to the nearest vertex, never less than the distance to the sampled
+traces, at most ``spacing`` more. The cloud grows while the body moves and is frozen while it is
+held to; the index (a scipy cKDTree) is rebuilt at the first query after a growth.
 Hand-written for the same reason as flexopt.learning.explored: the thinning per trace is ours,
 the KD-tree scipy's.
 """
@@ -43,6 +47,9 @@ class SweptSpace:
         self._buffer = np.empty((max(4096, 2 * len(given)), 3))
         self._buffer[:len(given)] = given
         self._n = len(given)
+        # cells of a grid whose diagonal is the spacing, each holding at least one vertex
+        self._cell = self.spacing / np.sqrt(3.0)
+        self._cells = set(map(tuple, np.floor(given / self._cell).astype(np.int64).tolist()))
         self._tree: cKDTree | None = None
         self._n_tree = 0
 
@@ -55,19 +62,28 @@ class SweptSpace:
         return self._n
 
     def add(self, points: np.ndarray, inside: np.ndarray) -> int:
-        """Keep the safety points ``points`` (S, 3) m that are ``inside`` (S,) bool the patient
-        and at least ``spacing`` from their trace's last vertex; return how many were kept."""
+        """Keep the safety points ``points`` (S, 3) m that are ``inside`` (S,) bool the patient,
+        at least ``spacing`` from their trace's last vertex and in a grid cell with no vertex yet;
+        return how many were kept."""
         step = points - self.last
-        far = inside & ~(np.einsum("ij,ij->i", step, step) < self.spacing ** 2)  # NaN: a trace's first
-        k = int(np.count_nonzero(far))
+        far = np.flatnonzero(inside & ~(np.einsum("ij,ij->i", step, step) < self.spacing ** 2))  # NaN: a first
+        if not far.size:
+            return 0
+        new = []
+        for i, cell in zip(far.tolist(), np.floor(points[far] / self._cell).astype(np.int64).tolist()):
+            cell = tuple(cell)
+            if cell not in self._cells:
+                self._cells.add(cell)
+                new.append(i)
+        k = len(new)
         if k:
             if self._n + k > len(self._buffer):
                 grown = np.empty((2 * (self._n + k), 3))
                 grown[:self._n] = self._buffer[:self._n]
                 self._buffer = grown
-            self._buffer[self._n:self._n + k] = points[far]
+            self._buffer[self._n:self._n + k] = points[new]
             self._n += k
-            self.last[far] = points[far]
+            self.last[new] = points[new]
         return k
 
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
