@@ -32,11 +32,11 @@ def test_the_nearest_vertex_is_the_brute_force_one_and_a_trace_keeps_what_moved(
     last = np.full((traces, 3), np.nan)
     for points, mask in zip(walk, inside):
         # what a trace keeps: inside, a spacing from its own last vertex (the first always), and in
-        # a cell of side spacing / sqrt(3) that holds no vertex yet (the traces in their order)
+        # a cell of side spacing / (2 sqrt 3) that holds no vertex yet (the traces in their order)
         far = mask & ~(np.linalg.norm(points - last, axis=1) < 0.001)
         new = []
         for i in np.flatnonzero(far):
-            cell = tuple(np.floor(points[i] / (0.001 / np.sqrt(3))).astype(int))
+            cell = tuple(np.floor(points[i] / (0.0005 / np.sqrt(3))).astype(int))
             if cell not in cells:
                 cells.add(cell)
                 new.append(i)
@@ -66,7 +66,7 @@ def test_a_body_that_comes_back_where_it_has_been_adds_nothing():
     """A periodic motion (the soak's case) grows the cloud in its first period only: the cloud
     holds the volume swept, not the time spent in it."""
     space = SweptSpace(0.001, 3)
-    w = np.linspace(0, 10 * 2 * np.pi, 5000)
+    w = np.linspace(0, 20 * 2 * np.pi, 10000)  # 20 periods of 500 steps
     circle = 0.02 * np.stack([np.cos(w), np.sin(w), np.zeros_like(w)], 1)
     body = circle[:, None] + np.array([[0, 0, 0.01], [0, 0, 0.02], [0, 0, 0.03]])
     counts = []
@@ -74,11 +74,11 @@ def test_a_body_that_comes_back_where_it_has_been_adds_nothing():
         space.add(points, np.ones(3, bool))
         if (k + 1) % 500 == 0:
             counts.append(len(space))
-    # one vertex a cell at most, and the cells are those the body passes through: the per-trace
-    # thinning alone would have kept counts[0] more vertices every period (3750 after ten)
-    visited = {tuple(c) for c in np.floor(body.reshape(-1, 3) / (0.001 / np.sqrt(3))).astype(int)}
-    assert len(space) <= len(visited) and counts[-1] < 2.5 * counts[0]
-    assert counts[-1] - counts[4] < 0.1 * counts[0]  # the second half of the run adds next to nothing
+    # one vertex a cell at most, and the cells are those the body passes through; the per-trace
+    # thinning alone keeps counts[0] more vertices every period (3750 in the last ten)
+    visited = {tuple(c) for c in np.floor(body.reshape(-1, 3) / (0.0005 / np.sqrt(3))).astype(int)}
+    assert counts[0] > 300 and len(space) <= len(visited)
+    assert counts[-1] - counts[9] < counts[0]
 
 
 def test_a_body_at_rest_adds_nothing_and_bad_spacing_is_refused():

@@ -11,11 +11,13 @@ cannot lie along the tip's curve, but they were, one by one, on the way in.
 
 Each safety point (a fixed body index) leaves a trace; a trace keeps a new vertex when it is at
 least ``spacing`` from that trace's last one, so a body at rest adds nothing, and when no vertex
-of any trace lies in its cell of a grid of side ``spacing`` / sqrt(3), so a body that comes back
-where it has been adds nothing either: the cloud grows with the volume swept, not with the time
-spent (a periodic motion of 100,000 steps would otherwise keep a vertex per moving point and
-step). Every sampled position is then within ``spacing`` of a vertex (its trace's last, or its
-cell's); distances are to the nearest vertex, never less than the distance to the sampled
+of any trace lies in its cell of a grid of side ``spacing`` / (2 sqrt(3)), so a body that comes
+back where it has been adds nothing either: the cloud grows with the volume swept, not with the
+time spent (a periodic motion of 100,000 steps would otherwise keep a vertex per moving point and
+step). The cells' diagonal is half the spacing so that where traces overlap (a body following
+itself) the cloud stays about as dense as one trace: with the diagonal a whole spacing, a 5-module
+retraction held to the sparser cloud grazed an organ. Every sampled position is within
+``spacing`` of a vertex (its trace's last, or its cell's, within half of it); distances are to the nearest vertex, never less than the distance to the sampled
 traces, at most ``spacing`` more. The cloud grows while the body moves and is frozen while it is
 held to; the index (a scipy cKDTree) is rebuilt at the first query after a growth.
 Hand-written for the same reason as flexopt.learning.explored: the thinning per trace is ours,
@@ -47,8 +49,8 @@ class SweptSpace:
         self._buffer = np.empty((max(4096, 2 * len(given)), 3))
         self._buffer[:len(given)] = given
         self._n = len(given)
-        # cells of a grid whose diagonal is the spacing, each holding at least one vertex
-        self._cell = self.spacing / np.sqrt(3.0)
+        # cells of a grid whose diagonal is half the spacing, each holding at least one vertex
+        self._cell = self.spacing / (2 * np.sqrt(3.0))
         self._cells = set(map(tuple, np.floor(given / self._cell).astype(np.int64).tolist()))
         self._tree: cKDTree | None = None
         self._n_tree = 0
