@@ -1,5 +1,5 @@
 # Two commands do all set-up on a fresh machine (Python >= 3.10 with venv):
-#   make run    the main job: a shipped scene with the default controller, results printed
+#   make run    the main job: the shipped `insertion` scene, the default controller (qp) beside the baselines, results printed
 #   make test   the test suite (what CI runs)
 VENV ?= .venv
 PY := $(VENV)/bin/python
