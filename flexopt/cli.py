@@ -157,7 +157,8 @@ def _summary(metrics: dict[str, Any]) -> str:
         f"  trocar error max  {_mm(metrics['trocar_error_max'], 3)} while inside",
         f"  step time         median {metrics['step_time_ms']['median']:.2f} ms, p99 {metrics['step_time_ms']['p99']:.2f} ms",
         f"  fallbacks         tip scaled {metrics['tip_scaled_steps']}, trocar relaxed {metrics['trocar_relaxed_steps']}, "
-        f"tube slack {metrics['tube_slack_steps']} steps",
+        f"tube slack {metrics['tube_slack_steps']}, explored slack {metrics['explored_slack_steps']}, "
+        f"forbidden slack {metrics['forbidden_slack_steps']} steps",
     ]
     model = metrics["model_error"]
     if model["max"] > 0:  # a rod plant, or measured with noise: the controller's model is off
