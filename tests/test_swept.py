@@ -32,11 +32,11 @@ def test_the_nearest_vertex_is_the_brute_force_one_and_a_trace_keeps_what_moved(
     last = np.full((traces, 3), np.nan)
     for points, mask in zip(walk, inside):
         # what a trace keeps: inside, a spacing from its own last vertex (the first always), and in
-        # a cell of side spacing / (2 sqrt 3) that holds no vertex yet (the traces in their order)
+        # a cell of side spacing / sqrt 3 that holds none of its own vertices yet
         far = mask & ~(np.linalg.norm(points - last, axis=1) < 0.001)
         new = []
         for i in np.flatnonzero(far):
-            cell = tuple(np.floor(points[i] / (0.0005 / np.sqrt(3))).astype(int))
+            cell = (i, *np.floor(points[i] / (0.001 / np.sqrt(3))).astype(int))
             if cell not in cells:
                 cells.add(cell)
                 new.append(i)
@@ -76,7 +76,7 @@ def test_a_body_that_comes_back_where_it_has_been_adds_nothing():
             counts.append(len(space))
     # one vertex a cell at most, and the cells are those the body passes through; the per-trace
     # thinning alone keeps counts[0] more vertices every period (3750 in the last ten)
-    visited = {tuple(c) for c in np.floor(body.reshape(-1, 3) / (0.0005 / np.sqrt(3))).astype(int)}
+    visited = {tuple(c) for c in np.floor(body.reshape(-1, 3) / (0.001 / np.sqrt(3))).astype(int)}
     assert counts[0] > 300 and len(space) <= len(visited)
     assert counts[-1] - counts[9] < counts[0]
 
@@ -161,7 +161,7 @@ def test_the_retraction_holds_the_body_and_lets_it_go_when_it_stalls_or_ends():
     found with) or when it ends; while held with zero slack, the next step is within swept_delta
     of where the body has been, to second order."""
     spec = load_spec(CHAINS / "chain-3.yaml")
-    problem = random_scene(spec, 5, dt=0.02, random_motions=0, retract=0.02).with_retraction_along("learned")
+    problem = random_scene(spec, 13, dt=0.02, random_motions=0, retract=0.02).with_retraction_along("learned")
     sim = Simulation(problem, "qp", {"lam": spec.rest_length, "sample_std": spec.radius / 2})
     held = []
     sim.run(lambda s: held.append(s.ctrl.held))

@@ -94,6 +94,8 @@ class ControllerState:
             swept = None
             if meta.get("has_swept"):
                 swept = {key: np.asarray(data[f"{prefix}swept.{key}"], float) for key in ("spacing", "vertices", "last", "bending")}
+                if f"{prefix}swept.traces" in data:  # (states saved before the traces were kept have none)
+                    swept["traces"] = np.asarray(data[f"{prefix}swept.traces"], np.int64)
             return cls(str(meta["controller"]), dict(meta["robot"]), dict(meta["settings"]),
                        int(meta["steps"]), model, demos, explored, list(meta.get("zones", [])), swept,
                        bool(meta.get("held", False)))

@@ -10,16 +10,17 @@ holding it to the tip's path alone cannot: constant-curvature modules straighten
 cannot lie along the tip's curve, but they were, one by one, on the way in.
 
 Each safety point (a fixed body index) leaves a trace; a trace keeps a new vertex when it is at
-least ``spacing`` from that trace's last one, so a body at rest adds nothing, and when no vertex
-of any trace lies in its cell of a grid of side ``spacing`` / (2 sqrt(3)), so a body that comes
-back where it has been adds nothing either: the cloud grows with the volume swept, not with the
-time spent (a periodic motion of 100,000 steps would otherwise keep a vertex per moving point and
-step). The cells' diagonal is half the spacing so that where traces overlap (a body following
-itself) the cloud stays about as dense as one trace: with the diagonal a whole spacing, a 5-module
-retraction held to the sparser cloud grazed an organ. Every sampled position is within
-``spacing`` of a vertex (its trace's last, or its cell's, within half of it); distances are to the nearest vertex, never less than the distance to the sampled
-traces, at most ``spacing`` more. The cloud grows while the body moves and is frozen while it is
-held to; the index (a scipy cKDTree) is rebuilt at the first query after a growth.
+least ``spacing`` from that trace's last one, so a body at rest adds nothing, and when none of the
+same trace's vertices lies in its cell of a grid whose cells' diagonal is ``spacing``, so a point
+that comes back where it has been adds nothing either: each trace grows with the volume it swept,
+not with the time spent (a periodic motion of 100,000 steps would otherwise keep a vertex per
+moving point and step). The cells are a trace's own: where one trace passes where another has
+been (a body following itself, the retraction's case) both keep their vertices, as on a single
+pass, where the grid keeps everything the spacing keeps. Every sampled position is within
+``spacing`` of a vertex (its trace's last, or one in its cell); distances are to the nearest
+vertex, never less than the distance to the sampled traces, at most ``spacing`` more. The cloud
+grows while the body moves and is frozen while it is held to; the index (a scipy cKDTree) is
+rebuilt at the first query after a growth.
 Hand-written for the same reason as flexopt.learning.explored: the thinning per trace is ours,
 the KD-tree scipy's.
 """
@@ -38,7 +39,7 @@ class SweptSpace:
     Build with :meth:`add` (the safety points of one step); query with :meth:`nearest`. Saved and
     loaded as plain data (:meth:`to_dict`, :meth:`from_dict`)."""
 
-    def __init__(self, spacing: float, n_traces: int, vertices=None, last=None):
+    def __init__(self, spacing: float, n_traces: int, vertices=None, last=None, traces=None):
         if not (isinstance(spacing, (int, float)) and np.isfinite(spacing) and spacing > 0):
             raise InputError(f"swept space: spacing must be a positive number of metres, got {spacing!r}")
         self.spacing = float(spacing)
@@ -46,12 +47,19 @@ class SweptSpace:
         given = np.zeros((0, 3)) if vertices is None else np.asarray(vertices, float).reshape(-1, 3)
         if not (np.isfinite(given).all() and len(self.last) == n_traces):
             raise InputError(f"swept space: vertices must be finite (m) and last must have {n_traces} rows")
+        # each vertex's trace (a space saved before traces were kept: every vertex in every trace)
+        owner = np.full(len(given), -1, np.int64) if traces is None else np.asarray(traces, np.int64).reshape(-1)
+        if len(owner) != len(given) or np.any((owner < -1) | (owner >= n_traces)):
+            raise InputError(f"swept space: traces must give each of the {len(given)} vertices one of {n_traces} traces")
         self._buffer = np.empty((max(4096, 2 * len(given)), 3))
         self._buffer[:len(given)] = given
+        self._trace = np.empty(len(self._buffer), np.int64)
+        self._trace[:len(given)] = owner
         self._n = len(given)
-        # cells of a grid whose diagonal is half the spacing, each holding at least one vertex
-        self._cell = self.spacing / (2 * np.sqrt(3.0))
-        self._cells = set(map(tuple, np.floor(given / self._cell).astype(np.int64).tolist()))
+        # (trace, cell) of a grid whose diagonal is the spacing, for each vertex a trace kept
+        self._cell = self.spacing / np.sqrt(3.0)
+        self._cells = {(t, *c) for o, c in zip(owner.tolist(), np.floor(given / self._cell).astype(np.int64).tolist())
+                       for t in ((o,) if o >= 0 else range(n_traces))}
         self._tree: cKDTree | None = None
         self._n_tree = 0
 
@@ -65,25 +73,26 @@ class SweptSpace:
 
     def add(self, points: np.ndarray, inside: np.ndarray) -> int:
         """Keep the safety points ``points`` (S, 3) m that are ``inside`` (S,) bool the patient,
-        at least ``spacing`` from their trace's last vertex and in a grid cell with no vertex yet;
-        return how many were kept."""
+        at least ``spacing`` from their trace's last vertex and in a grid cell with none of that
+        trace's vertices yet; return how many were kept."""
         step = points - self.last
         far = np.flatnonzero(inside & ~(np.einsum("ij,ij->i", step, step) < self.spacing ** 2))  # NaN: a first
         if not far.size:
             return 0
         new = []
         for i, cell in zip(far.tolist(), np.floor(points[far] / self._cell).astype(np.int64).tolist()):
-            cell = tuple(cell)
+            cell = (i, *cell)
             if cell not in self._cells:
                 self._cells.add(cell)
                 new.append(i)
         k = len(new)
         if k:
             if self._n + k > len(self._buffer):
-                grown = np.empty((2 * (self._n + k), 3))
-                grown[:self._n] = self._buffer[:self._n]
-                self._buffer = grown
+                grown, owner = np.empty((2 * (self._n + k), 3)), np.empty(2 * (self._n + k), np.int64)
+                grown[:self._n], owner[:self._n] = self._buffer[:self._n], self._trace[:self._n]
+                self._buffer, self._trace = grown, owner
             self._buffer[self._n:self._n + k] = points[new]
+            self._trace[self._n:self._n + k] = new
             self._n += k
             self.last[new] = points[new]
         return k
@@ -100,11 +109,14 @@ class SweptSpace:
         return self._buffer[i], d
 
     def to_dict(self) -> dict[str, np.ndarray | float]:
-        """Plain data (copies): {spacing (m), vertices (N, 3) m, last (S, 3) m}."""
-        return {"spacing": self.spacing, "vertices": self.vertices.copy(), "last": self.last.copy()}
+        """Plain data (copies): {spacing (m), vertices (N, 3) m, last (S, 3) m, traces (N,): each
+        vertex's trace}."""
+        return {"spacing": self.spacing, "vertices": self.vertices.copy(), "last": self.last.copy(),
+                "traces": self._trace[:self._n].copy()}
 
     @classmethod
     def from_dict(cls, data) -> "SweptSpace":
         """The space of :meth:`to_dict`; it answers and grows as the saved one would."""
         last = np.asarray(data["last"], float).reshape(-1, 3)
-        return cls(float(np.asarray(data["spacing"])), len(last), np.asarray(data["vertices"], float), last)
+        traces = data.get("traces") if hasattr(data, "get") else None
+        return cls(float(np.asarray(data["spacing"])), len(last), np.asarray(data["vertices"], float), last, traces)
