@@ -314,7 +314,17 @@ class QPController(Controller):
         b = problem.b.copy()
         b[tip_rows] -= miss
         corrected = self._solve(dataclasses.replace(problem, b=b))
-        return (x, np.zeros(3)) if corrected is None else (corrected, miss)
+        if corrected is None or self._slacks_more(problem, corrected, x):
+            return x, np.zeros(3)
+        return corrected, miss
+
+    @staticmethod
+    def _slacks_more(problem: QPProblem, x: np.ndarray, than: np.ndarray) -> bool:
+        """Whether ``x`` slacks a hard block by more than 1e-9 past where ``than`` has it: the
+        hard rows outrank a second-order refinement of the tip, and the shifted tip rows can
+        make a row that the first-order step kept infeasible by a micrometre."""
+        return any(float(x[problem.blocks[name]].max()) > max(float(than[problem.blocks[name]].max()), 1e-9)
+                   for name in LEAST_SLACK_ORDER if name in problem.blocks)
 
     def _solve(self, problem: QPProblem) -> np.ndarray | None:
         """The answer, slacks lexicographically first (:meth:`_least_slack`), or None."""
