@@ -81,6 +81,25 @@ def test_a_body_that_comes_back_where_it_has_been_adds_nothing():
     assert counts[-1] - counts[9] < counts[0]
 
 
+def test_a_body_that_follows_itself_keeps_each_trace_as_on_a_single_pass():
+    """The retraction's case: where one safety point passes where another has been, the cells
+    are each trace's own, so the follower keeps as many vertices as the leader did; a space saved
+    before the traces were kept counts every vertex in every trace's cells."""
+    space = SweptSpace(0.001, 2)
+    path = np.stack([np.zeros(400), np.zeros(400), np.linspace(0.0, 0.1, 400)], 1)
+    for k in range(len(path)):
+        space.add(np.stack([path[k], path[max(k - 20, 0)]]), np.ones(2, bool))
+    traces = space.to_dict()["traces"]
+    leader, follower = (space.vertices[traces == i] for i in (0, 1))
+    # the follower stops 20 samples short of the leader: it has the leader's vertices up to there
+    assert len(leader) > 80
+    np.testing.assert_array_equal(follower, leader[leader[:, 2] <= path[-21, 2]])
+    legacy = {key: value for key, value in space.to_dict().items() if key != "traces"}
+    ahead = np.stack([leader[-1], leader[-1]])  # the follower jumps to the leader's last vertex
+    assert SweptSpace.from_dict(legacy).add(ahead, np.ones(2, bool)) == 0
+    assert SweptSpace.from_dict(space.to_dict()).add(ahead, np.ones(2, bool)) == 1
+
+
 def test_a_body_at_rest_adds_nothing_and_bad_spacing_is_refused():
     space = SweptSpace(0.002, 2)
     points = np.array([[0.0, 0.0, 0.01], [0.0, 0.0, 0.02]])
