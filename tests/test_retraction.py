@@ -204,8 +204,9 @@ def test_a_model_written_from_the_readme_retracts_cleanly(model, seed):
     model format alone (benchmarks/retraction/)."""
     problem = random_scene(load_spec(CHAINS / model), seed, dt=0.02, random_motions=0, retract=0.02)
     rt = assert_clean_retraction(simulate(problem, "qp"))
-    # no chattering: no length reverses at its full rate (0.1 m/s over 20 ms) in one step
-    assert rt["max_length_second_difference"] <= 0.1 * 0.02
+    # no chattering: no length reverses at its full rate (0.1 m/s over 20 ms) in one step (to the
+    # 1e-9 m that every hard row is held to: the solver's own tolerance)
+    assert rt["max_length_second_difference"] <= 0.1 * 0.02 + 1e-9
 
 
 def test_the_step_change_limit_bounds_the_second_difference_and_admits_stopping():

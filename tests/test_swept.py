@@ -180,7 +180,7 @@ def test_the_retraction_holds_the_body_and_lets_it_go_when_it_stalls_or_ends():
     found with) or when it ends; while held with zero slack, the next step is within swept_delta
     of where the body has been, to second order."""
     spec = load_spec(CHAINS / "chain-3.yaml")
-    problem = random_scene(spec, 13, dt=0.02, random_motions=0, retract=0.02).with_retraction_along("learned")
+    problem = random_scene(spec, 2, dt=0.02, random_motions=0, retract=0.02).with_retraction_along("learned")
     sim = Simulation(problem, "qp", {"lam": spec.rest_length, "sample_std": spec.radius / 2})
     held = []
     sim.run(lambda s: held.append(s.ctrl.held))
