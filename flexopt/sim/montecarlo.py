@@ -24,7 +24,7 @@ from scipy import stats
 from ..errors import ConfigError
 from ..robot import load_spec
 from .metrics import run_metrics
-from .problem import check_along
+from .problem import Problem, check_along
 from .scenegen import FAMILIES
 from .simulator import simulate
 
@@ -39,10 +39,16 @@ RETRACTION_KEYS = ("done", "success", "steps", "trocar_relaxed_steps", "trocar_e
                    "tip_direction_error_max")  # None when the run does not record it
 
 
+def trial_problem(robot: str, seed: int, family: str = "corner", retract: float | None = None,
+                  along: str = "recorded") -> Problem:
+    """The scene of one Monte Carlo trial: ``family``'s generated scene ``seed`` for the robot
+    file ``robot``, ending with a retraction at ``retract`` m/s (None: none) along ``along``."""
+    return FAMILIES[family](load_spec(robot), seed, retract=retract).with_retraction_along(along)
+
+
 def _trial(robot: str, seed: int, controller: str, family: str = "corner",
            retract: float | None = None, along: str = "recorded") -> dict[str, Any]:
-    problem = FAMILIES[family](load_spec(robot), seed, retract=retract).with_retraction_along(along)
-    m = run_metrics(simulate(problem, controller))
+    m = run_metrics(simulate(trial_problem(robot, seed, family, retract, along), controller))
     keep = ("collision_steps", "collision_fraction", "min_clearance", "limit_requests", "steps")
     out = {k: m[k] for k in keep}
     out.update(robot=robot, seed=seed, controller=controller, family=family, tip_error_max=m["tip_error"]["max"],
