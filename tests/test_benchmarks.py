@@ -40,3 +40,15 @@ def test_default_sizes_are_both_sweeps():
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import run
     assert set(run.sizes()) == {(m, 32) for m in (2, 3, 4, 6, 8)} | {(3, k) for k in (8, 32, 128, 256)}
+
+
+def test_a_retraction_run_is_replayed_phase_by_phase():
+    """benchmarks/retraction_seed.py: the README's way-in and way-out figures of a failing seed."""
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "retraction_seed.py"), "chain-2", "0"],
+                          check=True, capture_output=True, text=True, timeout=600)
+    line = done.stdout.strip()
+    assert line.startswith("chain-2 seed 0: min clearance [mm] 0-to ") and "4-retract " in line
+    assert "retraction done True" in line
+    bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "retraction_seed.py"), "chain-9", "0"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "chain-9" in bad.stderr.strip().splitlines()[-1]
