@@ -323,8 +323,8 @@ class QPController(Controller):
         """Whether ``x`` slacks a hard block by more than 1e-9 past where ``than`` has it: the
         hard rows outrank a second-order refinement of the tip, and the shifted tip rows can
         make a row that the first-order step kept infeasible by a micrometre."""
-        return any(float(x[problem.blocks[name]].max()) > max(float(than[problem.blocks[name]].max()), 1e-9)
-                   for name in LEAST_SLACK_ORDER if name in problem.blocks)
+        theirs = _largest_slacks(problem, than)
+        return any(slack > max(theirs[name], 1e-9) for name, slack in _largest_slacks(problem, x).items())
 
     def _solve(self, problem: QPProblem) -> np.ndarray | None:
         """The answer, slacks lexicographically first (:meth:`_least_slack`), or None."""
@@ -357,15 +357,16 @@ class QPController(Controller):
         then the cost with the blocks that found at 0 held there. A block that cannot be kept
         stays penalised: a least largest violation chased to the last millimetre swings the
         body from one worst point to the next."""
-        names = [name for name in LEAST_SLACK_ORDER if name in problem.blocks]
-        if not names or max(float(x[problem.blocks[name]].max()) for name in names) <= 1e-9:
+        slacks = _largest_slacks(problem, x)
+        if not slacks or max(slacks.values()) <= 1e-9:
             return x
         c = 1e-6 * problem.c
         for rank, name in enumerate(LEAST_SLACK_ORDER):
             if name in problem.blocks:
                 c[problem.blocks[name]] += LEAST_SLACK_RATIO ** (len(LEAST_SLACK_ORDER) - 1 - rank) / self.robot.rest_length
         first = self._answer(dataclasses.replace(problem, P=1e-6 * problem.P, c=c))
-        kept = [problem.blocks[name] for name in names if first is not None and first[problem.blocks[name]].max() <= 1e-9]
+        kept = [] if first is None else [problem.blocks[name] for name, slack in _largest_slacks(problem, first).items()
+                                         if slack <= 1e-9]
         if not kept:
             return x
         ub = problem.ub.copy()
@@ -456,3 +457,9 @@ def controller_from_state(state: ControllerState, robot: Robot | None = None) ->
     ctrl = make_controller(state.controller, robot, state.settings)
     ctrl.restore(state)
     return ctrl
+
+
+def _largest_slacks(problem: QPProblem, x: np.ndarray) -> dict[str, float]:
+    """The largest slack (m) of each point-limit block of ``problem`` in its answer ``x``, in
+    priorities.LEAST_SLACK_ORDER."""
+    return {name: float(x[problem.blocks[name]].max()) for name in LEAST_SLACK_ORDER if name in problem.blocks}
