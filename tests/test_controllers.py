@@ -6,6 +6,8 @@ Feasibility is decided independently of the QP path, by a linear program (scipy'
 """
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import qpsolvers
@@ -71,21 +73,33 @@ def random_mixture(robot, q, rng) -> OnlineGMM:
 
 class Limits:
     """The hard limits on dq of a step, read off its QP (bounds, polygons and user rows: the
-    rows without a slack)."""
+    rows without a slack; the trocar's slip rows are the trocar's, see trocar_rows)."""
 
     def __init__(self, problem):
         n = problem.n_dq
-        keep = problem.hard_rows
+        keep = np.zeros(len(problem.h), bool)
+        keep[problem.hard_rows] = True
+        keep[problem.g_rows.get("trocar_slip", slice(0))] = False
         self.lb, self.ub = problem.lb[:n], problem.ub[:n]
         self.G, self.h = problem.G[keep, :n], problem.h[keep]
 
+    def with_rows(self, g: np.ndarray, h: np.ndarray) -> "Limits":
+        """These limits and the rows g dq <= h."""
+        out = copy.copy(self)
+        out.G, out.h = np.vstack([self.G, g]), np.concatenate([self.h, h])
+        return out
+
 
 def trocar_rows(ctrl, q, v):
-    """(A, b) of the trocar constraint A dq = b of the step at q, or None when no body crosses
-    the port (checked against finite differences in test_stepfunction)."""
+    """(A, b, G, h) of the trocar constraint A dq = b and its slip bound G dq <= h of the step
+    at q, or None when no body crosses the port (checked against finite differences in
+    test_stepfunction)."""
     problem = ctrl.build(q, v, DT)
     rows = problem.eq_rows.get("trocar")
-    return None if rows is None else (problem.A[rows, :problem.n_dq], problem.b[rows])
+    if rows is None:
+        return None
+    slip, n = problem.g_rows["trocar_slip"], problem.n_dq
+    return problem.A[rows, :n], problem.b[rows], problem.G[slip, :n], problem.h[slip]
 
 
 def lp_feasible(a_eq, b_eq, limits, margin: float = 1e-7) -> bool:
@@ -135,8 +149,9 @@ def test_qp_keeps_hard_limits_and_meets_feasible_tasks(data):
         assert result.tip_residual <= 1e-9, result.status
         assert not result.scaled
         if trocar is not None and lp_feasible(np.vstack([jac, trocar[0]]), np.concatenate([v * DT, trocar[1]]),
-                                              limits):
+                                              limits.with_rows(trocar[2], trocar[3])):
             assert np.linalg.norm(trocar[0] @ dq - trocar[1]) <= 1e-9
+            assert np.all(trocar[2] @ dq <= trocar[3] + 1e-9)  # the port point's slip bound
             assert result.status == "optimal"
     else:
         assert result.scaled

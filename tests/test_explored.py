@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from scipy.optimize import linprog
 
 import flexopt
-from flexopt.control import make_controller
+from flexopt.control import ControllerSettings, make_controller
 from flexopt.control.limits.points import ExploredLimit, ForbiddenLimit, sagitta_margin
 from flexopt.control.zones import zone_from_dict
 from flexopt.learning.explored import ExploredPath
@@ -259,3 +259,22 @@ def test_near_the_port_the_rule_agrees_with_the_trocar():
     assert (a["status"] == "optimal").all()
     assert np.nanmax(a["trocar_error"]) <= 1e-6
     assert np.linalg.norm(a["tip"] - a["tip_ref"], axis=1).max() <= 5e-5
+
+
+def test_a_slacked_rule_does_not_slide_the_body_through_the_port():
+    """benchmarks/explored-near-port (a 4-module body exploring 5 cm inside the port, written
+    from the README alone): with the rule on, its slack bent the two modules outside the patient
+    and the body point at distance 0 slid 15 mm out of the port. The trocar's slip bound
+    (tasks.trocar) keeps it within trocar_slip along the body, plus the normal rows' second-order
+    residual (measured: 0.13 mm over the whole run, for a bound of 0.1 mm)."""
+    from pathlib import Path
+
+    from flexopt.sim.metrics import run_metrics
+    from flexopt.sim.problem import load_problem
+
+    problem = load_problem(Path(__file__).parents[1] / "benchmarks" / "explored-near-port" / "scene.yaml")
+    problem = dataclasses.replace(problem, tip_path=problem.tip_path[:3])  # to the slip, and on
+    record = simulate(problem, "qp", {"explored_rule": True})
+    m = run_metrics(record)
+    assert record.arrays["explored_slack"].max() > 0  # the rule was slacked: the case of the bug
+    assert m["trocar_error_max"] <= ControllerSettings().trocar_slip + 0.05e-3

@@ -7,6 +7,7 @@ relaxed user limits), alpha (when the tip is scaled)]; :attr:`QPProblem.blocks` 
     minimise   sum_k w_k ||A_k dq - b_k||^2 / L0^2 + sum over slacked blocks w (sum t + sum t^2) [+ relaxed rows]
     subject to J_tip dq = alpha v dt                   tip task (alpha = 1 unless scaled)
                N' (P_t + Jt dq) = 0                    trocar (hard, or a penalty when relaxed)
+               |t' (P_t + Jt dq)| <= trocar_slip       the port point's slip, hard with the trocar
                lb <= dq <= ub, G dq <= h               step bounds, tilt, bending, user limits
                n_i' J_i dq <= delta - d_i + t_i        explored-space rule (m), t >= 0
                -g_i' J_i dq <= s_i - r + t_i           forbidden zones (m), t >= 0
@@ -143,6 +144,9 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
     if user_names:
         pieces.append(("user", np.vstack([g for _, g, _ in user]), np.concatenate([h for _, _, h in user])))
         names += user_names
+    if crossing and "trocar" not in attempt.relax:  # the port point's slip (tasks.trocar), hard with it
+        pieces.append(("trocar_slip", rows["trocar.slip.G"], rows["trocar.slip.h"]))
+        names += ["trocar_slip"] * 2
     # the slacked rows last, in the order of priorities.SLACKED: (name, rows, weight, unit)
     tube_pts = (rows["tube.active"] > 0.5).nonzero()[0]
     slacked = []

@@ -45,6 +45,10 @@ class ControllerSettings:
             distance, relative to the tracking cost measured in units of L0.
         trocar_weight: weight of the trocar residual, relative to the body tracking rows, when the
             hard trocar constraint is infeasible (dimensionless).
+        trocar_slip: largest slide of the port point along the body's tangent, m (hard with the
+            trocar; tasks.trocar): the error of the distance along the manipulator that the
+            body's bending outside the patient may cause. 0.1 mm: well below the learned model's
+            resolution (sample_std, a quarter of the body radius for qp).
         lateral_weight: weight of the follow-the-leader rows (a body point inside its tube may
             slide along the backbone, not sweep sideways), dimensionless.
         length_weight: weight of the task that pulls module lengths to nominal, dimensionless.
@@ -113,6 +117,7 @@ class ControllerSettings:
     tube_bound: float = 3.0
     tube_weight: float = 1e4
     trocar_weight: float = 1e4
+    trocar_slip: float = 1e-4
     lateral_weight: float = 1.0
     length_weight: float = 1.0
     distance_weight: float = 1.0
@@ -163,7 +168,7 @@ class ControllerSettings:
         return ControllerSettings.from_dict(merged)
 
 
-_POSITIVE = {"R", "gain", "orientation_weight", "turn_rate", "tube_weight", "trocar_weight", "explored_weight", "forbidden_weight", "pivot_rate", "insertion_rate",
+_POSITIVE = {"R", "gain", "orientation_weight", "turn_rate", "tube_weight", "trocar_weight", "trocar_slip", "explored_weight", "forbidden_weight", "pivot_rate", "insertion_rate",
              "bending_rate", "length_rate"}
 _NONNEGATIVE = {"lateral_weight", "length_weight", "distance_weight", "damping", "shape_weight"}
 

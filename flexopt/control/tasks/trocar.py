@@ -12,6 +12,19 @@ sigma_t). An equality of the hard level, relaxed to a heavy penalty when infeasi
 nothing holds the shaft on the port by construction: then the same rows act on the point of the
 shaft's line nearest the trocar (the kinematics give it for sigma_t < 0, with the flange's
 frame): its two normal components vanish, the remote centre of motion.
+
+The slip along the tangent. The distance along the manipulator is counted as if the body outside
+ran straight from the carrier's base (Layout.distance), so a bent module outside slides the point
+at distance 0 along its tangent, off the port: a slacked explored rule bent the two modules outside
+a 4-module body by 0.6 and 1.5 rad and that point slid 10 mm out (benchmarks/explored-near-port),
+which also shifts every distance the learned model is read at. Its tangential offset s = t' P_t
+is bounded, |s + t' (J_t - t d distance/dq) dq| <= trocar_slip (:meth:`slip_rows`: two
+inequalities, hard with the trocar and relaxed with it). An equality would be degenerate: s is of
+second order in the outside bending, so its row vanishes on a straight outside body and is
+nearly 0 near it; the bound binds only at an offset of trocar_slip, where its row is well away
+from 0. An offset beyond the bound is brought back within it in one step, not only kept from
+growing: s is convex in the bending, so the linearised bound lets it overshoot a little at every
+step (about 1 um), and a bound that only held it there let it creep to 1 mm over 200 steps.
 """
 from __future__ import annotations
 
@@ -30,3 +43,16 @@ class TrocarTask(Task):
         moving = ctx.input("J_t", 3, ctx.n_dof) - rot[:, 2] @ ca.horzcat(*ctx.distance_row(ctx.param("sigma_t")))
         normals = rot[:, :2]
         return normals.T @ moving, -normals.T @ ctx.input("p_t", 3)
+
+    def slip_rows(self, ctx) -> tuple[ca.SX, ca.SX]:
+        """(G, h), 2 rows in m: the tangential offset of the port point within trocar_slip (m;
+        the module docstring). Vacuous on an arm's shaft line (sigma_t < 0: its nearest point to
+        the port has no tangential offset)."""
+        rot = ctx.input("R_t", 3, 3)
+        tangent = rot[:, 2]
+        on_body = ctx.param("sigma_t") >= 0
+        row = on_body * (tangent.T @ (ctx.input("J_t", 3, ctx.n_dof)
+                                      - tangent @ ca.horzcat(*ctx.distance_row(ctx.param("sigma_t")))))
+        slip = on_body * (tangent.T @ ctx.input("p_t", 3))
+        room = ctx.param("trocar_slip")
+        return ca.vertcat(row, -row), ca.vertcat(room - slip, room + slip)
