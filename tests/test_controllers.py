@@ -73,13 +73,11 @@ def random_mixture(robot, q, rng) -> OnlineGMM:
 
 class Limits:
     """The hard limits on dq of a step, read off its QP (bounds, polygons and user rows: the
-    rows without a slack; the trocar's slip rows are the trocar's, see trocar_rows)."""
+    rows without a slack)."""
 
     def __init__(self, problem):
         n = problem.n_dq
-        keep = np.zeros(len(problem.h), bool)
-        keep[problem.hard_rows] = True
-        keep[problem.g_rows.get("trocar_slip", slice(0))] = False
+        keep = problem.hard_rows
         self.lb, self.ub = problem.lb[:n], problem.ub[:n]
         self.G, self.h = problem.G[keep, :n], problem.h[keep]
 
@@ -91,9 +89,9 @@ class Limits:
 
 
 def trocar_rows(ctrl, q, v):
-    """(A, b, G, h) of the trocar constraint A dq = b and its slip bound G dq <= h of the step
-    at q, or None when no body crosses the port (checked against finite differences in
-    test_stepfunction)."""
+    """(A, b, G, h) of the trocar constraint A dq = b and its slip bound G dq <= h (slacked in
+    the QP, exact whenever it can be kept) of the step at q, or None when no body crosses the
+    port (checked against finite differences in test_stepfunction)."""
     problem = ctrl.build(q, v, DT)
     rows = problem.eq_rows.get("trocar")
     if rows is None:

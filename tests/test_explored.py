@@ -266,7 +266,7 @@ def test_a_slacked_rule_does_not_slide_the_body_through_the_port():
     from the README alone): with the rule on, its slack bent the two modules outside the patient
     and the body point at distance 0 slid 15 mm out of the port. The trocar's slip bound
     (tasks.trocar) keeps it within trocar_slip along the body, plus the normal rows' second-order
-    residual (measured: 0.13 mm over the whole run, for a bound of 0.1 mm)."""
+    residual (measured: 0.52 mm over the whole run for the default bound of 0.5 mm)."""
     from pathlib import Path
 
     from flexopt.sim.metrics import run_metrics

@@ -9,7 +9,10 @@ Read top to bottom, this is the controller (paper §5.1 with our QP, reference n
   step bounds (box and rates of every coordinate: an arm's URDF position and velocity limits),
   the tilt and bending polygons, the arm's links outside the patient, every user limit, and, each
   row with a penalised slack (SLACKED: exact whenever the rows can be kept, the least violation
-  otherwise), the explored-space rule, the forbidden zones and the learned tube.
+  otherwise), the explored-space rule, the forbidden zones, the learned tube and, with the trocar,
+  the port point's slide along the body (tasks.trocar: a bound that a bent outside body cannot
+  always keep within the rates; hard, at a bound of 0.1 mm, it relaxed the whole trocar at 55
+  steps of obstacle-cutting, where its least violation keeps the port's normal rows exact).
 - SOFT: least squares in the null space of the hard level, weights named by the settings they
   come from (a number is a fixed weight). Rows are in metres; the QP divides them by L0^2. On an
   arm, the shaft's line through the port while the soft body crosses it (the remote centre).
@@ -37,14 +40,17 @@ ORIENTATION = ("direction", "orientation")
 HARD_LIMITS = ("bounds", "tilt", "bending", "outside", "tube", "user", "explored", "forbidden")
 #: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic), in the
 #: order the QP stacks them (last in G). The point limits' rows are in m, weighed per L0.
-SLACKED = {"explored": "explored_weight", "forbidden": "forbidden_weight", "tube": "tube_weight"}
+SLACKED = {"explored": "explored_weight", "forbidden": "forbidden_weight", "tube": "tube_weight",
+           "trocar_slip": "trocar_weight"}
 #: When a step has a slack on a point limit, the controller makes those slacks least before it
 #: minimises the cost (QPController._least_slack), block by block in this order, approximately:
 #: each block's slack weighs LEAST_SLACK_RATIO times the next one's (per L0 of the rows). A zone
-#: told by a surgeon or a sensor comes first, then where the tip or the body has been. The
+#: told by a surgeon or a sensor comes first, then the port point's slide along the body (a slacked
+#: explored rule, ranked above it, slid it 0.59 mm against a bound of 0.5), then where the tip or
+#: the body has been. The
 #: learned tube keeps its penalty alone (its slack is exact on tests/test_controllers.py's cases;
 #: held there too, it would change every insertion measured so far, not only the point limits').
-LEAST_SLACK_ORDER = ("forbidden", "explored")
+LEAST_SLACK_ORDER = ("forbidden", "trocar_slip", "explored")
 LEAST_SLACK_RATIO = 1e4
 #: Slacked blocks whose rows share one slack: the least largest violation, spread over the body,
 #: rather than the least sum (which lets a few points take it all: a body too short for the

@@ -7,7 +7,7 @@ relaxed user limits), alpha (when the tip is scaled)]; :attr:`QPProblem.blocks` 
     minimise   sum_k w_k ||A_k dq - b_k||^2 / L0^2 + sum over slacked blocks w (sum t + sum t^2) [+ relaxed rows]
     subject to J_tip dq = alpha v dt                   tip task (alpha = 1 unless scaled)
                N' (P_t + Jt dq) = 0                    trocar (hard, or a penalty when relaxed)
-               |t' (P_t + Jt dq)| <= trocar_slip       the port point's slip, hard with the trocar
+               |t' (P_t + Jt dq)| <= trocar_slip + t   the port point's slip (m), t >= 0, with the trocar
                lb <= dq <= ub, G dq <= h               step bounds, tilt, bending, user limits
                n_i' J_i dq <= delta - d_i + t_i        explored-space rule (m), t >= 0
                -g_i' J_i dq <= s_i - r + t_i           forbidden zones (m), t >= 0
@@ -144,9 +144,6 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
     if user_names:
         pieces.append(("user", np.vstack([g for _, g, _ in user]), np.concatenate([h for _, _, h in user])))
         names += user_names
-    if crossing and "trocar" not in attempt.relax:  # the port point's slip (tasks.trocar), hard with it
-        pieces.append(("trocar_slip", rows["trocar.slip.G"], rows["trocar.slip.h"]))
-        names += ["trocar_slip"] * 2
     # the slacked rows last, in the order of priorities.SLACKED: (name, rows, weight, unit)
     tube_pts = (rows["tube.active"] > 0.5).nonzero()[0]
     slacked = []
@@ -156,6 +153,11 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
                 continue
             g, h_rows, unit = rows["tube.G"][tube_pts], rows["tube.h"][tube_pts], 1.0
             labels = [f"tube{i}" for i in tube_pts]
+        elif name == "trocar_slip":  # with the trocar, while it is hard (tasks.trocar)
+            if not crossing or "trocar" in attempt.relax:
+                continue
+            g, h_rows, unit = rows["trocar.slip.G"], rows["trocar.slip.h"], length_unit
+            labels = [name] * len(h_rows)
         elif points and name in points and len(points[name].h):
             g, h_rows, unit = points[name].G, points[name].h, length_unit
             labels = [f"{name}{i}" for i in points[name].points]
@@ -228,9 +230,9 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
         a_eq[eq_rows["tip"], alpha] = -b_tip
         b_eq[eq_rows["tip"]] = 0.0
         # keeping a limit's rows costs more than scaling the tip: the slacks of the limits on
-        # places (user limits, explored space, forbidden zones) are exempt from the 1e-6
+        # places (user limits, explored space, forbidden zones, the port) are exempt from the 1e-6
         scaled = np.ones(n_x, bool)
-        for name in ("user", "explored", "forbidden"):
+        for name in ("user", "explored", "forbidden", "trocar_slip"):
             if name in blocks:
                 scaled[blocks[name]] = False
         P[np.ix_(scaled, scaled)] *= 1e-6

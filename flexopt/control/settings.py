@@ -45,10 +45,13 @@ class ControllerSettings:
             distance, relative to the tracking cost measured in units of L0.
         trocar_weight: weight of the trocar residual, relative to the body tracking rows, when the
             hard trocar constraint is infeasible (dimensionless).
-        trocar_slip: largest slide of the port point along the body's tangent, m (hard with the
-            trocar; tasks.trocar): the error of the distance along the manipulator that the
-            body's bending outside the patient may cause. 0.1 mm: well below the learned model's
-            resolution (sample_std, a quarter of the body radius for qp).
+        trocar_slip: largest slide of the port point along the body's tangent, m (with the
+            trocar, its slack weighed by trocar_weight per L0; tasks.trocar): the error that the
+            body's bending outside the patient may cause in the distance along the manipulator,
+            so in every distance the learned model is read at. 0.5 mm: the port's budget of
+            issue 14 (trocar error within 0.5 mm while inside), a tenth of qp's sample_std on a
+            20 mm body. Tighter bounds cost the length task: at 0.1 mm a module of
+            obstacle-cutting shortened to 0.86 of nominal (0.97 at 0.5 mm).
         lateral_weight: weight of the follow-the-leader rows (a body point inside its tube may
             slide along the backbone, not sweep sideways), dimensionless.
         length_weight: weight of the task that pulls module lengths to nominal, dimensionless.
@@ -117,7 +120,7 @@ class ControllerSettings:
     tube_bound: float = 3.0
     tube_weight: float = 1e4
     trocar_weight: float = 1e4
-    trocar_slip: float = 1e-4
+    trocar_slip: float = 5e-4
     lateral_weight: float = 1.0
     length_weight: float = 1.0
     distance_weight: float = 1.0

@@ -19,7 +19,8 @@ at distance 0 along its tangent, off the port: a slacked explored rule bent the 
 a 4-module body by 0.6 and 1.5 rad and that point slid 10 mm out (benchmarks/explored-near-port),
 which also shifts every distance the learned model is read at. Its tangential offset s = t' P_t
 is bounded, |s + t' (J_t - t d distance/dq) dq| <= trocar_slip (:meth:`slip_rows`: two
-inequalities, hard with the trocar and relaxed with it). An equality would be degenerate: s is of
+inequalities with a slack of the trocar's weight, priorities.SLACKED; with the trocar while it is
+hard, left out when it is relaxed). An equality would be degenerate: s is of
 second order in the outside bending, so its row vanishes on a straight outside body and is
 nearly 0 near it; the bound binds only at an offset of trocar_slip, where its row is well away
 from 0. An offset beyond the bound is brought back within it in one step, not only kept from
