@@ -90,13 +90,15 @@ class Limits:
 
 def trocar_rows(ctrl, q, v):
     """(A, b, G, h) of the trocar constraint A dq = b and its slip bound G dq <= h (slacked in
-    the QP, exact whenever it can be kept) of the step at q, or None when no body crosses the
-    port (checked against finite differences in test_stepfunction)."""
+    the QP, exact whenever it can be kept; no rows where the step cannot reach it) of the step
+    at q, or None when no body crosses the port (checked against finite differences in
+    test_stepfunction)."""
     problem = ctrl.build(q, v, DT)
     rows = problem.eq_rows.get("trocar")
     if rows is None:
         return None
-    slip, n = problem.g_rows["trocar_slip"], problem.n_dq
+    # the slip rows are in the QP only where the step can reach their bound (build_qp)
+    slip, n = problem.g_rows.get("trocar_slip", slice(0)), problem.n_dq
     return problem.A[rows, :n], problem.b[rows], problem.G[slip, :n], problem.h[slip]
 
 

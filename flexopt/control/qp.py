@@ -157,6 +157,11 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
             if not crossing or "trocar" in attempt.relax:
                 continue
             g, h_rows, unit = rows["trocar.slip.G"], rows["trocar.slip.h"], length_unit
+            # the rows can bind only where the step's first-order reach takes the slide to its
+            # bound (a straight body outside has a row of 0): elsewhere their slack and the
+            # least-slack pass cost about 3 % of the step (benchmarks/ab.py) for nothing
+            if h_rows.min() > np.abs(g[0]).dot(np.maximum(-lb, ub)):
+                continue
             labels = [name] * len(h_rows)
         elif points and name in points and len(points[name].h):
             g, h_rows, unit = points[name].G, points[name].h, length_unit
