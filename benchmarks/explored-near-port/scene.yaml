@@ -1,5 +1,6 @@
 # Written from the README alone (session 13's fresh-scene check): with the explored-space rule on, exploring
-# 5 cm inside the port, the rule's slack drives a trocar slip (README, "Explored space"). qp by default is clean.
+# 5 cm inside the port, the rule's slack slid the body 15 mm through the port before the trocar's slip bound
+# (README, "Explored space"; tests/test_explored.py). qp by default is clean.
 name: fresh-scene
 robot: robot.yaml
 dt: 0.01

@@ -144,7 +144,7 @@ def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int) -> Task
     norms = ca.vertcat(*[ca.norm_2(a_t[i, :]) for i in range(a_t.shape[0])])
     unit = 1.0 / ca.fmax(norms, 1e-12)
     out["trocar.norms"], out["trocar.A_unit"], out["trocar.b_unit"] = norms, ca.diag(unit) @ a_t, unit * b_t
-    out["trocar.slip.G"], out["trocar.slip.h"] = next(t for t in TASKS if t.name == "trocar").slip_rows(ctx)
+    out["trocar.slip.G"], out["trocar.slip.h"] = TrocarTask().slip_rows(ctx)
     out["bounds.lb"], out["bounds.ub"] = StepBounds().bounds(ctx)
     # the hard rows of every built-in limit stacked (hard.G dq <= hard.h), then the tube apart
     hard_names, hard_blocks, hard_g, hard_h = [], {}, [], []
