@@ -13,8 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-import yaml
-
+from flexopt.cli import parse_settings
+from flexopt.errors import ConfigError
 from flexopt.sim.metrics import run_metrics
 from flexopt.sim.montecarlo import trial_problem
 from flexopt.sim.simulator import simulate
@@ -29,12 +29,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--along", default="recorded", choices=("recorded", "learned"))
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
-    settings = {}
-    for pair in args.set:
-        key, sep, value = pair.partition("=")
-        if not sep:
-            parser.error(f"--set {pair!r}: expected KEY=VALUE")
-        settings[key] = yaml.safe_load(value)
+    try:
+        settings = parse_settings(args.set)
+    except ConfigError as exc:
+        parser.error(str(exc))
     path = HERE / "retraction" / f"{args.robot}.yaml"
     if not path.is_file():
         parser.error(f"robot {args.robot!r}: no {path}")

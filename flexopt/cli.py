@@ -63,10 +63,10 @@ def _parse_value(text: str) -> Any:
         raise ConfigError(f"--set: cannot read the value {text!r}") from None
 
 
-def _settings(pairs: Sequence[str], sweep: bool) -> dict[str, Any]:
+def parse_settings(pairs: Sequence[str], sweep: bool = False) -> dict[str, Any]:
     """--set key=value (or key=v1,v2,... to sweep) into a mapping of controller settings, each
     value validated here so that a bad one is blamed on the command line (``--set R=abc: ...``),
-    not on the problem file."""
+    not on the problem file (ConfigError). Shared with the benchmark scripts that take --set."""
     from .control import ControllerSettings
 
     out: dict[str, Any] = {}
@@ -193,7 +193,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if args.checkpoint_every < 0:
         raise ConfigError(f"--checkpoint-every must be >= 0 steps, got {args.checkpoint_every}")
-    overrides = _settings(args.set, sweep=False)
+    overrides = parse_settings(args.set)
     started: dict[str, Any] = {}
     if args.resume:
         started = read_checkpoint(Path(args.resume) / CHECKPOINT)[0].get("run") or {}
@@ -325,7 +325,7 @@ def _cmd_compare(args: argparse.Namespace) -> None:
     controllers = _controllers(args.controllers)
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
-    sweeps = _settings(args.set, sweep=True)
+    sweeps = parse_settings(args.set, sweep=True)
     _check_envelope(problem, variants(sweeps), args.trials)
     out = outputs.prepare(Path(args.out or f"runs/{problem.name}-compare"), "compare", args.force)
     runs = None if args.no_plot else out / "runs"

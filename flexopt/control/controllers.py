@@ -460,6 +460,6 @@ def controller_from_state(state: ControllerState, robot: Robot | None = None) ->
 
 
 def _largest_slacks(problem: QPProblem, x: np.ndarray) -> dict[str, float]:
-    """The largest slack (m) of each point-limit block of ``problem`` in its answer ``x``, in
-    priorities.LEAST_SLACK_ORDER."""
+    """The largest slack (m) of each block of priorities.LEAST_SLACK_ORDER in ``problem`` (the
+    point limits and the port's slip) in its answer ``x``, in that order."""
     return {name: float(x[problem.blocks[name]].max()) for name in LEAST_SLACK_ORDER if name in problem.blocks}
