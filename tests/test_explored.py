@@ -35,13 +35,14 @@ def brute_force(vertices: np.ndarray, points: np.ndarray) -> np.ndarray:
 @given(n=st.integers(1, 3000), seed=st.integers(0, 2 ** 31))
 def test_the_nearest_segment_is_found_as_brute_force_finds_it(n, seed):
     """Tree and tail together (any size) give the brute-force distance to within half the spacing
-    (the long steps of this random walk are cut into vertices), never less."""
+    (the long steps of this random walk are cut into vertices), never less, near the path and
+    far from it (where a k-d tree prunes least)."""
     rng = np.random.default_rng(seed)
     path = ExploredPath(0.001)
     for p in np.cumsum(rng.normal(0, 0.002, (n, 3)), 0):
         path.add(p)
     v = path.vertices
-    queries = v[rng.integers(0, len(v), 20)] + rng.normal(0, 0.003, (20, 3))
+    queries = v[rng.integers(0, len(v), 20)] + rng.normal(0, 0.003, (20, 3)) * rng.choice([1.0, 30.0], (20, 1))
     closest, d = path.nearest(queries)
     np.testing.assert_allclose(d, np.linalg.norm(queries - closest, axis=1), atol=1e-12)
     assert np.all(d <= brute_force(v, queries) + 0.0005)

@@ -163,7 +163,7 @@ class QPController(Controller):
             return out
         P, J = numbers.safety
         radius, sigma = self.robot.radius, self.safety_sigma
-        distance = self.layout.distance(q, sigma)
+        distance = self.layout.insertion_of(q) + self._safety_fraction @ q[self.layout.lengths]  # Layout.distance
         if explored or self.held:
             # held, the body's own past replaces the tip's (it holds the tip's samples too: the
             # tip is a safety point)

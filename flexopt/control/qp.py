@@ -87,17 +87,6 @@ def _slices(pieces: list[tuple[str, np.ndarray, np.ndarray]]) -> tuple[dict[str,
     return slices, start
 
 
-def _widen(a: np.ndarray, cols: int, rows: int | None = None) -> np.ndarray:
-    """``a`` padded with zeros to ``cols`` columns (and ``rows`` rows; a vector to ``cols``)."""
-    if a.ndim == 1:
-        out = np.zeros(cols)
-        out[:len(a)] = a
-        return out
-    out = np.zeros((rows or a.shape[0], cols))
-    out[:a.shape[0], :a.shape[1]] = a
-    return out
-
-
 def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt: Attempt, settings,
              length_unit: float, user: list[tuple[str, np.ndarray, np.ndarray]] = (),
              tip_scale: float = 1.0, targets: BodyTargets | None = None,
@@ -165,7 +154,7 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
             labels = [name] * len(h_rows)
         elif points and name in points and len(points[name].h):
             g, h_rows, unit = points[name].G, points[name].h, length_unit
-            labels = [f"{name}{i}" for i in points[name].points]
+            labels = [name] * len(h_rows)  # (each row's point: points[name].points)
         else:
             continue
         if len(h_rows):
@@ -196,11 +185,11 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
         blocks["alpha"] = slice(start, start + 1)
         start += 1
     n_x = start
-    P, c = (2.0 / unit2) * hess, (-2.0 / unit2) * grad
-    if n_x > n:  # room for the slacks and alpha
-        P, c = _widen(P, n_x, n_x), _widen(c, n_x)
-        lb = np.concatenate([lb, np.zeros(n_x - n)])
-        ub = np.concatenate([ub, np.full(n_x - n, np.inf)])
+    P, c = np.zeros((n_x, n_x)), np.zeros(n_x)  # room for the slacks and alpha
+    np.multiply(hess, 2.0 / unit2, out=P[:n, :n])
+    np.multiply(grad, -2.0 / unit2, out=c[:n])
+    if n_x > n:
+        lb, ub = np.concatenate([lb, np.zeros(n_x - n)]), np.concatenate([ub, np.full(n_x - n, np.inf)])
     # equalities: the tip, then the orientation while it is hard, then the trocar while it is hard
     b_tip = rows["tip.b"]
     eq = [("tip", rows["tip.A"], b_tip if attempt.scale_tip else tip_scale * b_tip)]
@@ -226,10 +215,13 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
     for name, count, w, unit in slacked:
         if name in blocks:
             block, rows_of = blocks[name], g_rows[name]
-            P[block, block] = (2.0 * w / unit) * np.eye(count)
+            P.flat[block.start * (n_x + 1):block.stop * (n_x + 1):n_x + 1] = 2.0 * w / unit  # its diagonal
             c[block] = w
             # one slack per row, or one for the whole block (its largest violation)
-            G[np.arange(rows_of.start, rows_of.stop), np.arange(block.start, block.stop) if count > 1 else block.start] = -1.0
+            if count > 1:
+                G[np.arange(rows_of.start, rows_of.stop), np.arange(block.start, block.stop)] = -1.0
+            else:
+                G[rows_of, block.start] = -1.0
     if attempt.scale_tip:
         alpha = blocks["alpha"].start
         a_eq[eq_rows["tip"], alpha] = -b_tip

@@ -19,17 +19,16 @@ been (a body following itself, the retraction's case) both keep their vertices, 
 pass, where the grid keeps everything the spacing keeps. Every sampled position is within
 ``spacing`` of a vertex (its trace's last, or one in its cell); distances are to the nearest
 vertex, never less than the distance to the sampled traces, at most ``spacing`` more. The cloud
-grows while the body moves and is frozen while it is held to; the index (a scipy cKDTree) is
-rebuilt at the first query after a growth.
-Hand-written for the same reason as flexopt.learning.explored: the thinning per trace is ours,
-the KD-tree scipy's.
+grows while the body moves and is frozen while it is held to; the index (flexopt.learning.index,
+the explored path's) is rebuilt at the first query after a growth.
+Hand-written for the same reason as flexopt.learning.explored: the thinning per trace is ours.
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..errors import InputError
+from .index import PointIndex
 
 
 class SweptSpace:
@@ -60,8 +59,7 @@ class SweptSpace:
         self._cell = self.spacing / np.sqrt(3.0)
         self._cells = {(t, *c) for o, c in zip(owner.tolist(), np.floor(given / self._cell).astype(np.int64).tolist())
                        for t in ((o,) if o >= 0 else range(n_traces))}
-        self._tree: cKDTree | None = None
-        self._n_tree = 0
+        self._index = PointIndex(polyline=False)
 
     @property
     def vertices(self) -> np.ndarray:
@@ -100,13 +98,19 @@ class SweptSpace:
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nearest vertices (n, 3) m, distances (n,) m) for ``points`` (n, 3) m. With no vertex
         yet, the points themselves and distances 0 (nothing is known to be off)."""
-        points = np.asarray(points, float).reshape(-1, 3)
-        if self._n == 0:
-            return points.copy(), np.zeros(len(points))
-        if self._tree is None or self._n_tree != self._n:
-            self._tree, self._n_tree = cKDTree(self._buffer[:self._n].copy()), self._n
-        d, i = self._tree.query(points, k=1)
-        return self._buffer[i], d
+        return self._indexed().nearest(self._buffer, self._n, points)
+
+    def distance_rows(self, points: np.ndarray, jacobians: np.ndarray, select: np.ndarray,
+                      delta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """Rows keeping the ``select``ed points within ``delta`` (m) of the swept space to first
+        order (:meth:`flexopt.learning.index.PointIndex.distance_rows`)."""
+        return self._indexed().distance_rows(self._buffer, self._n, points, jacobians, select, delta)
+
+    def _indexed(self) -> PointIndex:
+        """The index, rebuilt if the space grew since its last build."""
+        if self._index.size != self._n:
+            self._index.build(self._buffer, self._n)
+        return self._index
 
     def to_dict(self) -> dict[str, np.ndarray | float]:
         """Plain data (copies): {spacing (m), vertices (N, 3) m, last (S, 3) m, traces (N,): each

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...learning.explored import ExploredPath
+from ...learning.swept import SweptSpace
 from ..zones import Zone
 
 
@@ -48,18 +49,13 @@ class ExploredLimit:
 
     name = "explored"
 
-    def rows(self, path: ExploredPath, P: np.ndarray, J: np.ndarray, distance: np.ndarray,
+    def rows(self, path: ExploredPath | SweptSpace, P: np.ndarray, J: np.ndarray, distance: np.ndarray,
              tip_distance: float, delta: float, radius: float) -> PointRows:
         """Rows for safety points P (n, 3) m with Jacobians J (n, 3, n_dof) and signed
         distances from the trocar along the body ``distance`` (n,) m."""
-        controlled = np.flatnonzero((distance > 0) & (tip_distance - distance >= radius))
-        if not len(controlled) or not len(path):
-            return _rows(np.zeros((0, 3)), J, controlled[:0], np.zeros(0), 0.0)
-        closest, d = path.nearest(P[controlled])
-        measure = float(d.max())
-        keep = d > 1e-9
-        normals = (P[controlled[keep]] - closest[keep]) / d[keep, None]
-        return _rows(normals, J, controlled[keep], delta - d[keep], measure)
+        select = (distance > 0) & (tip_distance - distance >= radius)
+        G, h, kept, measure = path.distance_rows(P, J, select, delta)
+        return PointRows(G, h, kept, measure)
 
 
 class ForbiddenLimit:
