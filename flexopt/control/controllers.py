@@ -18,6 +18,7 @@ from ..robot import Robot, RobotSpec
 from .base import Controller, StepResult, clip, norm, orientation_error, trocar_residual
 from .baselines import ClosestController, IKController, PinvController
 from ..learning.explored import ExploredPath
+from ..learning.index import warm as warm_index
 from ..learning.swept import SweptSpace
 from .limits import UserLimit, active_limits, limit_name, limit_violation, project_to_limits
 from .oracle import OracleController
@@ -89,6 +90,13 @@ class QPController(Controller):
         #: the largest bending (rad) of each module while the swept space was recorded
         self.swept_bending = np.zeros(self.robot.n_modules)
         self.held = False
+
+    def prepare(self, max_components: int = 64) -> None:
+        """As Controller.prepare, and the explored path's and swept space's index kernels (numba:
+        ~10 s the first time on a machine, else loaded), which a step first needs with the
+        explored rule or at the retraction's hold."""
+        super().prepare(max_components)
+        warm_index()
 
     # -- what the controller is told and has seen ------------------------------------------
     def reset(self, q0) -> None:

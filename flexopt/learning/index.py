@@ -61,6 +61,18 @@ class PointIndex:
                                         *self._tree, self.polyline)
 
 
+def warm() -> None:
+    """Compile the kernels now (or load them from numba's cache: ~10 s the first time on a
+    machine, ~0.3 s after), with the argument types of every later call, so that no step pays
+    for it (QPController.prepare)."""
+    vertices = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1e-3]])
+    for polyline in (False, True):
+        index = PointIndex(polyline)
+        index.build(vertices, 2)
+        index.nearest(vertices, 2, vertices)
+        index.distance_rows(vertices, 2, vertices, np.zeros((2, 3, 1)), np.ones(2, bool), 1e-3)
+
+
 @lru_cache(maxsize=None)
 def _kernels():
     """The numba kernels, compiled (or loaded from numba's cache) at the first use, so that
