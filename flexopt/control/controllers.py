@@ -92,11 +92,12 @@ class QPController(Controller):
         self.held = False
 
     def prepare(self, max_components: int = 64) -> None:
-        """As Controller.prepare, and the explored path's and swept space's index kernels (numba:
-        ~10 s the first time on a machine, else loaded), which a step first needs with the
-        explored rule or at the retraction's hold."""
+        """As Controller.prepare, and the numba kernels of the explored path, the swept space and
+        their index (~10 s the first time on a machine, else loaded from numba's cache), which
+        the first step, the explored rule and the retraction's hold need."""
         super().prepare(max_components)
         warm_index()
+        SweptSpace(1e-3, 1).add(np.zeros((1, 3)), np.ones(1, bool))
 
     # -- what the controller is told and has seen ------------------------------------------
     def reset(self, q0) -> None:

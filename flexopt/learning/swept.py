@@ -21,9 +21,14 @@ pass, where the grid keeps everything the spacing keeps. Every sampled position 
 vertex, never less than the distance to the sampled traces, at most ``spacing`` more. The cloud
 grows while the body moves and is frozen while it is held to; the index (flexopt.learning.index,
 the explored path's) is rebuilt at the first query after a growth.
-Hand-written for the same reason as flexopt.learning.explored: the thinning per trace is ours.
+The thinning runs as a numba kernel over a hash set of (trace, cell) keys
+(:mod:`._swept_kernels`): it runs at every qp step, and in numpy with a Python set it took about
+40 us of it. Hand-written for the same reason as flexopt.learning.explored: the thinning per
+trace is ours.
 """
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 
@@ -55,11 +60,23 @@ class SweptSpace:
         self._trace = np.empty(len(self._buffer), np.int64)
         self._trace[:len(given)] = owner
         self._n = len(given)
-        # (trace, cell) of a grid whose diagonal is the spacing, for each vertex a trace kept
+        # (trace, cell) of a grid whose diagonal is the spacing, for each vertex a trace kept: a
+        # hash set (flexopt.learning._swept_kernels) of at most half its slots
         self._cell = self.spacing / np.sqrt(3.0)
-        self._cells = {(t, *c) for o, c in zip(owner.tolist(), np.floor(given / self._cell).astype(np.int64).tolist())
-                       for t in ((o,) if o >= 0 else range(n_traces))}
+        self._keys, self._used, self._marked = np.zeros((0, 4), np.int64), np.zeros(0, bool), 0
+        self._grow_cells(len(given) * (n_traces if np.any(owner < 0) else 1) + n_traces)
         self._index = PointIndex(polyline=False)
+
+    def _grow_cells(self, keys: int) -> None:
+        """Room in the cell set for ``keys`` keys (a larger table, filled again) if it lacks it."""
+        if 2 * keys <= len(self._used):
+            return
+        size = 1024
+        while size < 2 * keys:
+            size *= 2
+        self._keys, self._used = np.zeros((size, 4), np.int64), np.zeros(size, bool)
+        self._marked = _kernels().fill(self._keys, self._used, self._buffer, self._trace, self._n, len(self.last),
+                                       self._cell)
 
     @property
     def vertices(self) -> np.ndarray:
@@ -73,27 +90,21 @@ class SweptSpace:
         """Keep the safety points ``points`` (S, 3) m that are ``inside`` (S,) bool the patient,
         at least ``spacing`` from their trace's last vertex and in a grid cell with none of that
         trace's vertices yet; return how many were kept."""
-        step = points - self.last
-        far = np.flatnonzero(inside & ~(np.einsum("ij,ij->i", step, step) < self.spacing ** 2))  # NaN: a first
-        if not far.size:
-            return 0
-        new = []
-        for i, cell in zip(far.tolist(), np.floor(points[far] / self._cell).astype(np.int64).tolist()):
-            cell = (i, *cell)
-            if cell not in self._cells:
-                self._cells.add(cell)
-                new.append(i)
-        k = len(new)
-        if k:
-            if self._n + k > len(self._buffer):
-                grown, owner = np.empty((2 * (self._n + k), 3)), np.empty(2 * (self._n + k), np.int64)
-                grown[:self._n], owner[:self._n] = self._buffer[:self._n], self._trace[:self._n]
-                self._buffer, self._trace = grown, owner
-            self._buffer[self._n:self._n + k] = points[new]
-            self._trace[self._n:self._n + k] = new
-            self._n += k
-            self.last[new] = points[new]
-        return k
+        points = np.ascontiguousarray(points, float)
+        if points.shape != self.last.shape or np.shape(inside) != (len(self.last),):
+            raise InputError(f"swept space: add takes the {len(self.last)} traces' points (shape "
+                             f"{self.last.shape}) and as many inside flags, got {points.shape} and {np.shape(inside)}")
+        k = len(points)
+        if self._n + k > len(self._buffer):
+            grown, owner = np.empty((2 * (self._n + k), 3)), np.empty(2 * (self._n + k), np.int64)
+            grown[:self._n], owner[:self._n] = self._buffer[:self._n], self._trace[:self._n]
+            self._buffer, self._trace = grown, owner
+        self._grow_cells(self._marked + k)
+        kept = _kernels().add(points, np.ascontiguousarray(inside, bool), self.last, self.spacing ** 2, self._cell,
+                              self._keys, self._used, self._buffer, self._trace, self._n)
+        self._n += kept
+        self._marked += kept
+        return kept
 
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nearest vertices (n, 3) m, distances (n,) m) for ``points`` (n, 3) m. With no vertex
@@ -124,3 +135,11 @@ class SweptSpace:
         last = np.asarray(data["last"], float).reshape(-1, 3)
         traces = data.get("traces") if hasattr(data, "get") else None
         return cls(float(np.asarray(data["spacing"])), len(last), np.asarray(data["vertices"], float), last, traces)
+
+
+@lru_cache(maxsize=None)
+def _kernels():
+    """The thinning's numba kernels, compiled (or loaded from numba's cache) at the first use."""
+    from . import _swept_kernels
+
+    return _swept_kernels
