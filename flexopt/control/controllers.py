@@ -400,7 +400,7 @@ class QPController(Controller):
 
         def largest(name: str) -> float:
             block = blocks.get(name)
-            return float(np.max(x[block], initial=0.0)) if block else 0.0
+            return float(x[block].max(initial=0.0)) if block else 0.0
         if "user" in blocks:
             broken = x[blocks["user"]] > 1e-12
             relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})

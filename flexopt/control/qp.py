@@ -87,6 +87,14 @@ def _slices(pieces: list[tuple[str, np.ndarray, np.ndarray]]) -> tuple[dict[str,
     return slices, start
 
 
+def _extended(a: np.ndarray, size: int, fill: float) -> np.ndarray:
+    """``a`` followed by ``fill`` up to ``size`` entries."""
+    out = np.empty(size)
+    out[:len(a)] = a
+    out[len(a):] = fill
+    return out
+
+
 def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt: Attempt, settings,
              length_unit: float, user: list[tuple[str, np.ndarray, np.ndarray]] = (),
              tip_scale: float = 1.0, targets: BodyTargets | None = None,
@@ -188,8 +196,8 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
     P, c = np.zeros((n_x, n_x)), np.zeros(n_x)  # room for the slacks and alpha
     np.multiply(hess, 2.0 / unit2, out=P[:n, :n])
     np.multiply(grad, -2.0 / unit2, out=c[:n])
-    if n_x > n:
-        lb, ub = np.concatenate([lb, np.zeros(n_x - n)]), np.concatenate([ub, np.full(n_x - n, np.inf)])
+    if n_x > n:  # the slacks and alpha from 0, unbounded above (alpha's 1 is set below)
+        lb, ub = _extended(lb, n_x, 0.0), _extended(ub, n_x, np.inf)
     # equalities: the tip, then the orientation while it is hard, then the trocar while it is hard
     b_tip = rows["tip.b"]
     eq = [("tip", rows["tip.A"], b_tip if attempt.scale_tip else tip_scale * b_tip)]
