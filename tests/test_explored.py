@@ -59,6 +59,8 @@ def test_a_resting_tip_adds_no_vertex_and_bad_spacing_is_refused():
     np.testing.assert_allclose(path.vertices[1], [0.0, 0.0, 0.0015])
     with pytest.raises(flexopt.InputError, match="spacing"):
         ExploredPath(0.0)
+    with pytest.raises(flexopt.InputError, match=r"distance rows: .* must agree, got \(2, 3\), \(1, 3, 4\)"):
+        path.distance_rows(np.zeros((2, 3)), np.zeros((1, 3, 4)), np.ones(2, bool), 0.001)
 
 
 def explored_case(rng, modules=3):

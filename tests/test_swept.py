@@ -100,7 +100,7 @@ def test_a_body_that_follows_itself_keeps_each_trace_as_on_a_single_pass():
     assert SweptSpace.from_dict(space.to_dict()).add(ahead, np.ones(2, bool)) == 1
 
 
-def test_a_body_at_rest_adds_nothing_and_bad_spacing_is_refused():
+def test_a_body_at_rest_adds_nothing_and_bad_spacing_or_points_are_refused():
     space = SweptSpace(0.002, 2)
     points = np.array([[0.0, 0.0, 0.01], [0.0, 0.0, 0.02]])
     assert space.add(points, np.array([True, False])) == 1  # outside the patient: not kept
@@ -109,6 +109,9 @@ def test_a_body_at_rest_adds_nothing_and_bad_spacing_is_refused():
     assert len(space) == 2
     with pytest.raises(flexopt.InputError, match="spacing"):
         SweptSpace(-1.0, 2)
+    with pytest.raises(flexopt.InputError, match="add takes the 2 traces' points"):
+        space.add(points[:1], np.array([True]))  # (its kernel indexes the traces unchecked)
+    assert len(space) == 2
 
 
 def held_case(rng, modules=3):

@@ -18,6 +18,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..errors import InputError
+
 
 class PointIndex:
     """Nearest points of a cloud (``polyline`` False: its vertices) or of a polyline (True: the
@@ -54,11 +56,16 @@ class PointIndex:
         the distance is convex, so this is its tangent plane). Returns (G (r, n_dof), h (r,) m,
         the rows' points (r,), the largest d_i of the selected, m); a point within 1 nm of the
         closest has no direction and no row; with no vertex, no row and 0."""
+        points, jacobians = np.ascontiguousarray(points, float), np.ascontiguousarray(jacobians, float)
+        select = np.ascontiguousarray(select, bool)
+        k = len(points)
+        if points.shape != (k, 3) or jacobians.shape[:2] != (k, 3) or jacobians.ndim != 3 or select.shape != (k,):
+            # (the kernel indexes them unchecked)
+            raise InputError(f"distance rows: points (k, 3), Jacobians (k, 3, n_dof) and select (k,) must agree, "
+                             f"got {points.shape}, {jacobians.shape} and {select.shape}")
         if n == 0:
             return np.zeros((0, jacobians.shape[2])), np.zeros(0), np.zeros(0, np.int64), 0.0
-        return _kernels().distance_rows(np.ascontiguousarray(points, float), np.ascontiguousarray(jacobians, float),
-                                        np.ascontiguousarray(select, bool), float(delta), vertices, n,
-                                        *self._tree, self.polyline)
+        return _kernels().distance_rows(points, jacobians, select, float(delta), vertices, n, *self._tree, self.polyline)
 
 
 def warm() -> None:
