@@ -19,7 +19,7 @@ def build(vertices, n):  # pragma: no cover (numba)
     from one place; nodes (m, 3) int64: start, stop, first child (-1 for a leaf); boxes (m, 2, 3)
     m: each node's bounding box, low and high corners)."""
     order = np.arange(n)
-    size = n + 1  # a split leaves halves of more than LEAF / 2: at most n / 4 leaves
+    size = n + 1  # a split leaves halves of at least LEAF / 2 vertices: at most n / 4 leaves
     nodes = np.full((size, 3), -1, np.int64)
     boxes = np.zeros((size, 2, 3))
     nodes[0, 0], nodes[0, 1] = 0, n
