@@ -20,7 +20,7 @@ run: $(VENV)/.installed
 chromium:
 	@command -v chromium >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
 
-# the whole suite, on every core: about 4 min on the 2-core development machine with warm caches, 6 min in a fresh clone (353 s, empty compile cache)
+# the whole suite, on every core: about 4 min on the 2-core development machine with warm caches, 7 min in a fresh clone (402 s, empty compile caches)
 test: $(VENV)/.installed chromium
 	$(VENV)/bin/pytest
 
