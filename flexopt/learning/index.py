@@ -7,8 +7,9 @@ since, searched one by one: the owner decides when to rebuild (:meth:`PointIndex
 is exact (the nearest vertex, ties to the lower index), so an answer depends on the vertices
 only, never on when the tree was built. Build, query and rows are numba kernels
 (:mod:`._index_kernels`, compiled once and then loaded from numba's disk cache): a control step
-asks for about a dozen points, for which scipy's cKDTree (30 us a query alone) and numpy's
-per-call costs were most of the explored-space rule's time (benchmarks/run.py, ``qp_explored``).
+asks for about a dozen points, for which scipy's cKDTree query and numpy's per-call costs were
+most of the explored-space rule's time (benchmarks/run.py, ``qp_explored``: 1.8x qp's step with
+them, 1.25x with the kernels).
 Hand-written because no library keeps a growing polyline's nearest-segment queries fast (KD-trees
 index points and are rebuilt to grow; the segment step and the rows are ours).
 """
