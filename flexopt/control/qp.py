@@ -145,6 +145,7 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
     tube_pts = (rows["tube.active"] > 0.5).nonzero()[0]
     slacked = []
     for name, weight in SLACKED.items():
+        labels = None  # the tube's rows are named by point, the others by their block
         if name == "tube":  # the rows near their bound only
             if not len(tube_pts):
                 continue
@@ -159,15 +160,13 @@ def build_qp(rows: Mapping[str, np.ndarray], layout, *, crossing: bool, attempt:
             # least-slack pass cost about 3 % of the step (benchmarks/ab.py) for nothing
             if h_rows.min() > np.abs(g[0]).dot(np.maximum(-lb, ub)):
                 continue
-            labels = [name] * len(h_rows)
         elif points and name in points and len(points[name].h):
-            g, h_rows, unit = points[name].G, points[name].h, length_unit
-            labels = [name] * len(h_rows)  # (each row's point: points[name].points)
+            g, h_rows, unit = points[name].G, points[name].h, length_unit  # (rows' points: .points)
         else:
             continue
         if len(h_rows):
             pieces.append((name, g, h_rows))
-            names += labels
+            names += labels or [name] * len(h_rows)
             count = 1 if name in SHARED_SLACK else len(h_rows)
             slacked.append((name, count, weight_value(weight, settings) / unit, unit))
     # the inequality rows and then the equality rows are written into one matrix [G; A] (as the

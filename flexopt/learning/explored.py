@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from .index import PointIndex
+from .index import PointIndex, with_room
 
 #: Vertices searched one by one before the first tree is built, and least tail between rebuilds.
 TAIL_MIN = 256
@@ -73,10 +73,7 @@ class ExploredPath:
             if length < self.spacing:
                 return False
             pieces = math.ceil(length / self.spacing)
-        if n + pieces > len(self._buffer):
-            grown = np.empty((2 * (n + pieces), 3))
-            grown[:n] = self._buffer[:n]
-            self._buffer = grown
+        self._buffer, = with_room((self._buffer,), n, pieces)
         for k in range(1, pieces):
             self._buffer[n + k - 1] = self._buffer[n - 1] + (k / pieces) * step
         self._buffer[n + pieces - 1] = point

@@ -81,10 +81,27 @@ def warm() -> None:
         index.distance_rows(vertices, 2, vertices, np.zeros((2, 3, 1)), np.ones(2, bool), 1e-3)
 
 
-@lru_cache(maxsize=None)
-def _kernels():
-    """The numba kernels, compiled (or loaded from numba's cache) at the first use, so that
-    importing flexopt does not import numba."""
-    from . import _index_kernels
+def with_room(arrays: tuple[np.ndarray, ...], used: int, more: int) -> tuple[np.ndarray, ...]:
+    """``arrays`` (buffers of the same length whose first ``used`` rows hold data), each grown to
+    twice ``used + more`` rows when they lack room for ``more`` rows; the same arrays otherwise."""
+    if used + more <= len(arrays[0]):
+        return arrays
+    out = []
+    for a in arrays:
+        grown = np.empty((2 * (used + more),) + a.shape[1:], a.dtype)
+        grown[:used] = a[:used]
+        out.append(grown)
+    return tuple(out)
 
-    return _index_kernels
+
+@lru_cache(maxsize=None)
+def numba_kernels(module: str):
+    """The numba kernels of ``flexopt.learning.<module>``, compiled (or loaded from numba's cache)
+    at the first use, so that importing flexopt does not import numba."""
+    import importlib
+
+    return importlib.import_module(f"{__package__}.{module}")
+
+
+def _kernels():
+    return numba_kernels("_index_kernels")

@@ -23,17 +23,15 @@ grows while the body moves and is frozen while it is held to; the index (flexopt
 the explored path's) is rebuilt at the first query after a growth.
 The thinning runs as a numba kernel over a hash set of (trace, cell) keys
 (:mod:`._swept_kernels`): it runs at every qp step, and in numpy with a Python set it took about
-5 % of it (benchmarks/ab-session15.json). Hand-written for the same reason as flexopt.learning.explored: the thinning per
-trace is ours.
+5 % of it (benchmarks/ab-session15.json). Hand-written for the same reason as
+flexopt.learning.explored: the thinning per trace is ours.
 """
 from __future__ import annotations
-
-from functools import lru_cache
 
 import numpy as np
 
 from ..errors import InputError
-from .index import PointIndex
+from .index import PointIndex, numba_kernels, with_room
 
 
 class SweptSpace:
@@ -95,10 +93,7 @@ class SweptSpace:
             raise InputError(f"swept space: add takes the {len(self.last)} traces' points (shape "
                              f"{self.last.shape}) and as many inside flags, got {points.shape} and {np.shape(inside)}")
         k = len(points)
-        if self._n + k > len(self._buffer):
-            grown, owner = np.empty((2 * (self._n + k), 3)), np.empty(2 * (self._n + k), np.int64)
-            grown[:self._n], owner[:self._n] = self._buffer[:self._n], self._trace[:self._n]
-            self._buffer, self._trace = grown, owner
+        self._buffer, self._trace = with_room((self._buffer, self._trace), self._n, k)
         self._grow_cells(self._marked + k)
         kept = _kernels().add(points, np.ascontiguousarray(inside, bool), self.last, self.spacing ** 2, self._cell,
                               self._keys, self._used, self._buffer, self._trace, self._n)
@@ -137,9 +132,5 @@ class SweptSpace:
         return cls(float(np.asarray(data["spacing"])), len(last), np.asarray(data["vertices"], float), last, traces)
 
 
-@lru_cache(maxsize=None)
 def _kernels():
-    """The thinning's numba kernels, compiled (or loaded from numba's cache) at the first use."""
-    from . import _swept_kernels
-
-    return _swept_kernels
+    return numba_kernels("_swept_kernels")
