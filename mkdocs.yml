@@ -1,0 +1,73 @@
+site_name: flexopt
+site_description: Learned, constraint-aware body control for flexible surgical robots
+docs_dir: docs
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+  palette:
+    - scheme: default
+      primary: indigo
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - def_list
+  - footnotes
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.details
+  - pymdownx.highlight
+  - pymdownx.superfences
+
+extra_javascript:
+  - js/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            members_order: source
+            show_signature_annotations: true
+            separate_signature: true
+            heading_level: 2
+            show_submodules: false
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Concepts: concepts.md
+  - Robots and scenes: robots-and-scenes.md
+  - Controllers: controllers.md
+  - Writing a task or limit: tasks-and-limits.md
+  - Architecture: architecture.md
+  - Retraction: retraction.md
+  - Command line: cli.md
+  - Run files and figures: outputs.md
+  - Benchmarks: benchmarks.md
+  - Reproduction: reproduction.md
+  - Reliability and tests: reliability.md
+  - API reference:
+      - flexopt: api/index.md
+      - flexopt.robot: api/robot.md
+      - flexopt.learning: api/learning.md
+      - flexopt.control: api/control.md
+      - flexopt.sim: api/sim.md
+      - flexopt.errors: api/errors.md
