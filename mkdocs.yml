@@ -1,7 +1,16 @@
 site_name: flexopt
 site_description: Learned, constraint-aware body control for flexible surgical robots
 docs_dir: docs
+exclude_docs: |
+  _hooks/
+hooks:
+  - docs/_hooks/commands.py
 strict: true
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
 
 theme:
   name: material
