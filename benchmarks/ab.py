@@ -1,6 +1,6 @@
 """The step time of this checkout against another revision, in one run on the same machine.
 
-    python benchmarks/ab.py [--base REV] [--rounds 5] [--steps 1500] [--out FILE.json]
+    python benchmarks/ab.py [--base REV] [--rounds N] [--steps N] [--out FILE.json]
 
 A temporary git worktree of REV (default: the parent commit) is made beside this one; then each
 round runs the reference-size loops of benchmarks/run.py (qp and pinv interleaved, M = 3,
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
     rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", args.base], check=True, capture_output=True,
                          text=True).stdout.strip()
-    with tempfile.TemporaryDirectory(prefix="flexopt-ab-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="flexopt-compare-") as tmp:
         base_tree = Path(tmp) / "base"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base_tree), rev],
                        check=True, capture_output=True)

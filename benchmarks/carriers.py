@@ -1,10 +1,10 @@
-"""The same scenes on the ideal carrier and on a carrier arm, side by side (issue 15).
+"""The same scenes on the ideal carrier and on a carrier arm, side by side.
 
     python benchmarks/carriers.py [--scenes insertion,deep-panda] [--out benchmarks/carriers.json]
 
 Each scene runs with the qp controller twice: with the 2-module STIFF-FLOP on the ideal pivot and
 insertion (models/stiff-flop-2.yaml) and on the Franka Panda (models/stiff-flop-2-panda.yaml),
-whichever of the two the scene names. Prints a Markdown table (the README's) and writes the
+whichever of the two the scene names. Prints a Markdown table (the docs' benchmarks page) and writes the
 metrics as JSON. Units in the table: mm, rad, rad/s, ms.
 """
 from __future__ import annotations
@@ -15,6 +15,7 @@ import json
 import sys
 from pathlib import Path
 
+from command import command_line
 from flexopt.robot import load_spec
 from flexopt.sim.metrics import run_metrics
 from flexopt.sim.problem import load_problem
@@ -61,7 +62,7 @@ def main(argv: list[str] | None = None) -> dict:
     text = "\n".join(lines)
     print(text)
     if args.out:
-        args.out.write_text(json.dumps(out, indent=1))
+        args.out.write_text(json.dumps({"command": command_line(argv), **out}, indent=1))
     return out
 
 

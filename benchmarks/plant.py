@@ -1,4 +1,4 @@
-"""Run time of whole runs on the Cosserat-rod plant (issue 16), one shipped scene per shipped robot,
+"""Run time of whole runs on the Cosserat-rod plant, one shipped scene per shipped robot,
 and the rod's static figures (sag against Euler-Bernoulli, the rest pose against the PCC body).
 
     python benchmarks/plant.py [--out FILE.json] [--duration S] [--scenes insertion,obstacle-cutting,pelvis]
@@ -7,7 +7,7 @@ Each scene runs with ``qp`` on the rod plant's defaults (1e6 Pa, 1 g sideways, s
 0.5 mm noise and one period of delay). The rod's kernels are compiled by numba (or loaded from its
 disk cache) and the controller's step function prepared before the clock starts, so the wall time
 is the run's own: controller, rod, sensing and bookkeeping. ``--duration`` cuts each scene's tip
-path to its first S seconds (a quick check; the figures in the README are of whole scenes).
+path to its first S seconds (a quick check; the stored figures are of whole scenes).
 The statics: each shipped robot straight at rest length and at nominal length, base 10 mm inside
 the port, settled under 1 g sideways, its tip's sag against a cantilever's w l^4 / (8 E I) (w the
 load per current length, l the current length); and a bent stiff-flop-2 pose started at rest
@@ -28,6 +28,8 @@ from pathlib import Path
 
 import flexopt
 import numpy as np
+
+from command import command_line
 
 from flexopt.robot import load_robot
 from flexopt.sim import Simulation, load_problem
@@ -112,7 +114,7 @@ def main() -> None:
     args = parser.parse_args()
     rows = [measure(name, args.duration) for name in args.scenes.split(",")]
     still = statics()
-    result = {"machine": {"nproc": os.cpu_count(), "cpu": platform.processor() or platform.machine(),
+    result = {"command": command_line(), "machine": {"nproc": os.cpu_count(), "cpu": platform.processor() or platform.machine(),
                           "python": platform.python_version(), "flexopt": flexopt.__version__,
                           "pyelastica": version("pyelastica")}, "runs": rows, "statics": still}
     Path(args.out).write_text(json.dumps(result, indent=2))

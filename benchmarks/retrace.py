@@ -1,4 +1,4 @@
-"""The recorded route's costs (flexopt.sim.retrace, issue 14): what keeping the shapes costs a
+"""The recorded route's costs (flexopt.sim.retrace): what keeping the shapes costs a
 simulated step (ShapeHistory.add), and how long planning the route takes at the retraction's
 start over operations of 1 000 to 100 000 steps that dwell in one place (the bending a random
 walk, the case where shortcuts are many), on a shipped 3-module model.
@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from command import command_line
 from flexopt.robot import Robot, load_spec
 from flexopt.sim.retrace import RecordedRoute, ShapeHistory
 
@@ -64,7 +65,7 @@ def main(argv: list[str] | None = None) -> dict:
                      "waypoints": len(route.waypoints), "arc_m": route.length})
         print(f"{n:>7} steps: {len(shapes.rows):>6} kept, add {add_us:.1f} us a step, plan {np.median(times):.3f} s, "
               f"{len(route.waypoints)} waypoints, {route.length:.3f} m of arc")
-    out = {"model": args.model, "link_m": link, "safety_points": len(sigma), "rows": rows}
+    out = {"command": command_line(argv), "model": args.model, "link_m": link, "safety_points": len(sigma), "rows": rows}
     Path(args.out).write_text(json.dumps(out, indent=1))
     return out
 

@@ -1,5 +1,5 @@
-"""The retraction's figures (issue 14): every shipped scene with a retraction, and seeded corner
-scenes on robots of 2, 3, 4, 5 and 8 modules written from the README's model format alone
+"""The retraction's figures: every shipped scene with a retraction, and seeded corner
+scenes on robots of 2, 3, 4, 5 and 8 modules written in the model-file format
 (benchmarks/retraction/chain-*.yaml), each ending with the automatic retraction, with ``qp``,
 along the recorded route (the default) or, with ``--along learned``, the paper's learned path.
 
@@ -22,6 +22,7 @@ import json
 import sys
 from pathlib import Path
 
+from command import command_line
 from flexopt.sim.metrics import run_metrics
 from flexopt.sim.montecarlo import RETRACTION_KEYS, montecarlo, wilson
 from flexopt.sim.problem import load_problem, problems_dir
@@ -102,7 +103,7 @@ def main(argv: list[str] | None = None) -> dict:
         rows.append(robot_row(path.stem, runs))
     runs = [{"robot": Path(r["robot"]).stem, "seed": r["seed"], "min_clearance": r["min_clearance"],
              "collision_steps": r["collision_steps"], **r["retraction"]} for r in result["runs"]]
-    out = {"trials": result["trials"], "speed": result["retract_speed"],
+    out = {"command": command_line(argv), "trials": result["trials"], "speed": result["retract_speed"],
            "along": result.get("retract_along", "learned"), "rows": rows, "seconds": result.get("seconds"),
            "runs": runs}
     Path(args.out).write_text(json.dumps(out, indent=1))

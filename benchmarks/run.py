@@ -1,4 +1,4 @@
-"""Step-latency and memory benchmark of the body controllers (issue 6).
+"""Step-latency and memory benchmark of the body controllers.
 
     python benchmarks/run.py [--quick] [--sizes 3x32,2x8] [--arm-only] [--out FILE.json] [--markdown FILE.md]
 
@@ -10,7 +10,7 @@ long ``qp`` run records the resident memory. Writes JSON, prints a table, option
 file with the table and the machine. Every compiled size a loop can reach is compiled (or loaded
 from the disk cache) before its timed steps, and the JSON records that none was compiled inside.
 At the reference size a third loop, ``qp_arm``, runs qp with the same modules on a carrier arm
-(issue 15: the 7-joint Franka Panda, its flange from Pinocchio at every step), interleaved with
+(the 7-joint Franka Panda, its flange from Pinocchio at every step), interleaved with
 the others (``arm`` in the JSON: its median against the same target, and against qp).
 """
 from __future__ import annotations
@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from command import command_line  # noqa: E402
 from scenario import Loop, make_arm_robot, make_robot  # noqa: E402
 
 import flexopt  # noqa: E402
@@ -38,11 +39,11 @@ CONTROLLERS = ("qp", "pinv")
 #: only) is qp with the same step functions run by CasADi's virtual machine instead of as C, to
 #: measure what the compilation buys in the same run.
 #: ``qp_explored`` (the reference size only) is qp with the explored-space rule on and 10 000
-#: explored samples (issue 13: the index, not the QP, is the risk).
+#: explored samples (the nearest-point index, not the QP, is what grows with them).
 VARIANTS = {"qp": ("qp", {}), "pinv": ("pinv", {}), "qp_vm": ("qp", {"compiled": False}),
             "qp_explored": ("qp", {"explored_rule": True, "explored": 10_000}), "qp_arm": ("qp", {})}
 #: Loops on another robot than make_robot's: ``qp_arm`` is qp with the same modules on the 7-joint
-#: Franka Panda (issue 15), interleaved with qp on the ideal carrier to compare them in one run.
+#: Franka Panda, interleaved with qp on the ideal carrier to compare them in one run.
 ROBOTS = {"qp_arm": make_arm_robot}
 #: The sizes swept: M at K = 32, and K at M = 3 (the reference size is M = 3, K = 32).
 MODULES = (2, 3, 4, 6, 8)
@@ -53,7 +54,7 @@ REFERENCE = (3, 32)
 #: model update.
 PARTS = ("model", "tasks", "qp_build", "qp_solve", "pinv", "result", "model_update")
 TABLE_PARTS = ("model", "tasks", "qp_build", "qp_solve", "result", "model_update")
-#: Targets of issue 6 for the reference size (us) and the qp / pinv ratio of medians.
+#: The step's targets at the reference size (us) and the qp / pinv ratio of medians.
 TARGET_MEDIAN_US, TARGET_P99_US, TARGET_RATIO = 500.0, 1500.0, 1.5
 
 
@@ -84,13 +85,14 @@ def stats(ns: list[int] | np.ndarray) -> dict[str, float]:
 def inside(loop: Loop) -> bool:
     """Whether the robot is inside the patient: base inside, or the trocar constraint active."""
     robot, q = loop.robot, loop.q
-    # the base's distance from the trocar is the insertion, on any carrier (and in any revision
+    # the base's distance from the trocar is the insertion, on any carrier (and with any library
     # that benchmarks/ab.py runs this code with)
     return bool(robot.distance_from_trocar(q, 0.0) > 0 or robot.layout.tip_distance(q) > 0)
 
 
 def arm_joints(robot: flexopt.Robot) -> int:
-    """How many arm joints carry the robot (0 on the ideal carrier, and in revisions before it)."""
+    """How many arm joints carry the robot (0 on the ideal carrier, and with a library that has no
+    carrier arms, which benchmarks/ab.py may run this code with)."""
     return 0 if "insertion" in robot.layout.carrier else robot.layout.n_carrier
 
 
@@ -307,7 +309,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--memory-steps", type=int, help="steps of the long memory run")
     parser.add_argument("--sizes", help="only these MxK sizes, e.g. 3x32,2x8 (default: both sweeps)")
     parser.add_argument("--arm-only", action="store_true",
-                        help="only the reference size, with qp on the carrier arm (a quick check of issue 15's target)")
+                        help="only the reference size, with qp on the carrier arm (a quick check of the arm's target)")
     args = parser.parse_args(argv)
     steps = args.steps or (400 if args.quick else 3000)
     warmup = args.warmup if args.warmup is not None else (50 if args.quick else 200)
@@ -328,7 +330,7 @@ def main(argv: list[str] | None = None) -> dict:
     arm.update(median_met=arm["median_us"] <= TARGET_MEDIAN_US, pinocchio=bench_pinocchio(steps))
     print(arm_line(arm, ref), file=sys.stderr, flush=True)
     if args.arm_only:
-        out = {"machine": machine(), "settings": {"steps": steps, "warmup": warmup, "dt_s": 0.01},
+        out = {"command": command_line(argv), "machine": machine(), "settings": {"steps": steps, "warmup": warmup, "dt_s": 0.01},
                "sizes": results, "arm": arm, "wall_time_s": time.perf_counter() - started}
         if args.out:
             args.out.write_text(json.dumps(out, indent=1))
@@ -342,7 +344,7 @@ def main(argv: list[str] | None = None) -> dict:
     targets.update(median_met=targets["qp_median_us"] <= TARGET_MEDIAN_US,
                    p99_met=targets["qp_p99_us"] <= TARGET_P99_US, ratio_met=targets["ratio"] <= TARGET_RATIO)
     targets.update(growth(results))
-    out = {"machine": machine(),
+    out = {"command": command_line(argv), "machine": machine(),
            "settings": {"steps": steps, "warmup": warmup, "quick": args.quick, "dt_s": 0.01,
                         "reference": {"modules": REFERENCE[0], "components": REFERENCE[1]}},
            "sizes": results, "arm": arm, "memory": memory, "targets": targets,

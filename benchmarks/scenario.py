@@ -39,7 +39,7 @@ def start_configuration(robot: flexopt.Robot) -> np.ndarray:
     """Straight, nominal lengths, INSERTED of the body inside (base outside: trocar active); on
     an arm, the joints that put the base there with the shaft on the trocar axis."""
     q = robot.initial_configuration()
-    if "insertion" in robot.layout.carrier:  # the ideal carrier (the only one before issue 15)
+    if "insertion" in robot.layout.carrier:  # the ideal carrier
         q[robot.layout.insertion] *= 1.0 - INSERTED
     else:
         base = (1.0 - INSERTED) * robot.n_modules * robot.nominal_length

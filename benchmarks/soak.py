@@ -24,6 +24,8 @@ import numpy as np
 import flexopt
 from flexopt.control.limits import limit_violation, project_to_limits
 
+from command import command_line
+
 DT = 0.01  # s
 RADIUS = 0.03  # m, of the periodic circle: wider than lambda = L0, so K grows, then stops
 
@@ -104,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--samples", type=int, default=100, help="points of the K and memory series")
     parser.add_argument("--out", default="benchmarks/soak.json", help="JSON report")
     args = parser.parse_args(argv)
-    report = soak(args.steps, args.model, args.controller, args.samples)
+    report = {"command": command_line(argv), **soak(args.steps, args.model, args.controller, args.samples)}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(report, indent=1))
     m = report["memory_mb"]

@@ -1,6 +1,6 @@
 """How wide the learned tube is across the body, against the tube the tip's own cross-section
-swept (radius r), on the shipped scenes (issue 13: "the tube is never wider than what the samples
-show"): for every controlled point inside the patient at every step of a ``qp`` run, the lateral
+swept (radius r), on the shipped scenes (the tube should never be wider than what the samples
+show): for every controlled point inside the patient at every step of a ``qp`` run, the lateral
 half-width tube_bound * sqrt(largest eigenvalue of Sigma projected across the backbone tangent),
 in body radii, and against what the tip's samples show there (their farthest across the
 tangent, among those learned within r, or 2 r (a component's reach in distance: DP-means keeps
@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from command import command_line
 from flexopt.sim import Simulation, load_problem
 
 HERE = Path(__file__).resolve().parent
@@ -93,7 +94,7 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"  against what the samples within {window} r of the distance show: qp's at most "
                   f"{qp['max_ratio']:.2f} of it (wider at {100 * qp['share_wider']:.1f} % of point-steps), the "
                   f"paper's {paper['max_ratio']:.2f} ({100 * paper['share_wider']:.1f} %)", flush=True)
-    out = {"rows": rows}
+    out = {"command": command_line(argv), "rows": rows}
     Path(args.out).write_text(json.dumps(out, indent=2) + "\n")
     print(f"written {args.out}")
     return out

@@ -16,7 +16,8 @@ def test_benchmark_runs_and_writes_json(tmp_path):
                     "--markdown", str(md)],
                    check=True, capture_output=True, text=True, timeout=600)
     data = json.loads(out.read_text())
-    assert {"machine", "settings", "sizes", "memory", "targets"} <= data.keys()
+    assert {"command", "machine", "settings", "sizes", "memory", "targets"} <= data.keys()
+    assert data["command"].startswith("python benchmarks/run.py --quick --steps 3 ")  # how to make it again
     assert {"nproc", "cpu", "python"} <= data["machine"].keys()
     sizes = {(r["modules"], r["components"]) for r in data["sizes"]}
     assert {(3, 32), (2, 8)} == sizes
@@ -30,7 +31,7 @@ def test_benchmark_runs_and_writes_json(tmp_path):
     ref = next(r for r in data["sizes"] if (r["modules"], r["components"]) == (3, 32))
     assert {"model", "tasks", "qp_build", "qp_solve"} <= ref["qp_vm"]["parts"].keys()  # the VM, same run
     assert ref["speedup_compiled_median"] > 0
-    assert ref["qp_arm"]["joints"] == 7 and ref["ratio_arm_ideal_median"] > 0  # issue 15: on the panda
+    assert ref["qp_arm"]["joints"] == 7 and ref["ratio_arm_ideal_median"] > 0  # qp on the Panda, same run
     assert data["arm"]["median_us"] == ref["qp_arm"]["total"]["median_us"]
     assert {"peak_rss_mb", "rss_growth_mb_per_10k_steps"} <= data["memory"].keys()
     assert "| M | K |" in md.read_text()
@@ -43,7 +44,7 @@ def test_default_sizes_are_both_sweeps():
 
 
 def test_a_retraction_run_is_replayed_phase_by_phase():
-    """benchmarks/retraction_seed.py: the README's way-in and way-out figures of a failing seed."""
+    """benchmarks/retraction_seed.py: the way-in and way-out clearances of one retraction run."""
     done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "retraction_seed.py"), "chain-2", "0"],
                           check=True, capture_output=True, text=True, timeout=600)
     line = done.stdout.strip()

@@ -1,4 +1,4 @@
-name: fresh-4
+name: near-port-4
 modules: 4
 rest_length: 0.03
 radius: 0.009

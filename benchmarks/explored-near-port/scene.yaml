@@ -1,7 +1,8 @@
-# Written from the README alone (session 13's fresh-scene check): with the explored-space rule on, exploring
-# 5 cm inside the port, the rule's slack slid the body 15 mm through the port before the trocar's slip bound
-# (README, "Explored space"; tests/test_explored.py). qp by default is clean.
-name: fresh-scene
+# A 4-module robot exploring 12 mm around a point 5 cm inside the port. With the explored-space rule
+# on (--set explored_rule=true), the rule's slack would bend the modules outside the patient and slide
+# the body through the port; the bound on the port point's slide along the body (the setting
+# trocar_slip) holds it (tests/test_explored.py runs its first three segments). qp by default is clean.
+name: explored-near-port
 robot: robot.yaml
 dt: 0.01
 obstacles:

@@ -1,4 +1,4 @@
-# Written from the README's model format alone (issue 14: retraction on robots of 2-8 modules).
+# A chain of modules for the retraction benchmark on robots of 2 to 8 modules (benchmarks/retraction.py).
 name: chain-8
 modules: 8
 rest_length: 0.02
