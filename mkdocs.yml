@@ -1,6 +1,7 @@
 site_name: flexopt
 site_description: Learned, constraint-aware body control for flexible surgical robots
 docs_dir: docs
+site_dir: build/site          # build/ is ignored by git
 exclude_docs: |
   _hooks/
 hooks:
