@@ -25,9 +25,10 @@ from ..control import ControllerSettings
 from ..control.state import ControllerState, atomic_savez, load_npz
 from ..errors import ConfigError
 from .history import pack_history, unpack_history
-from .problem import Problem
+from .scene import Problem
 from .retrace import RecordedRoute
-from .simulator import RetractionState, Simulation
+from .retraction_phase import RetractionState
+from .simulator import Simulation
 
 CHECKPOINT = "checkpoint.npz"
 #: Version of the checkpoint layout; a file of another version is refused.

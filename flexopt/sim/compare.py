@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .metrics import run_metrics, write_run
-from .problem import Problem
+from .scene import Problem
 from .simulator import simulate
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..robot.arm import load_arm
 from .history import pack_history
-from .simulator import RunRecord
+from .record import RunRecord
 
 
 def _finite_min(x: np.ndarray) -> float | None:

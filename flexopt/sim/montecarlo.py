@@ -24,7 +24,7 @@ from scipy import stats
 from ..errors import ConfigError
 from ..robot import load_spec
 from .metrics import run_metrics
-from .problem import Problem, check_along
+from .scene import Problem, check_along
 from .scenegen import FAMILIES
 from .simulator import simulate
 
@@ -148,7 +148,7 @@ def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, j
     per (robot, controller). ``scheduler``: run them on a Dask cluster (an address, or "local"
     for a LocalCluster of ``jobs`` workers) instead of ``jobs`` joblib processes; the result is
     the same (``seconds`` aside). ``retract`` (m/s): every scene ends with the automatic
-    retraction at that speed, along ``retract_along`` (problem.RETRACT_ALONG); the runs and the
+    retraction at that speed, along ``retract_along`` (scene.RETRACT_ALONG); the runs and the
     summary rows then carry ``retraction`` (RETRACTION_KEYS, :func:`retraction_summary`) and the
     result ``retract_speed`` and ``retract_along``."""
     if family not in FAMILIES:

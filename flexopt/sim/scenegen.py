@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..robot import RobotSpec
 from .geometry import ClearanceModel, Obstacle
-from .problem import Problem, Segment
+from .scene import Problem, Segment
 from .surgeon import tip_trace
 
 

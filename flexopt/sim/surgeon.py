@@ -6,14 +6,14 @@ controller does not. Units: m, s.
 """
 from __future__ import annotations
 
-from typing import Callable, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from ..errors import ConfigError
 from .geometry import ClearanceModel, point_distance
-from .problem import Problem, Segment
+from .scene import Problem, Segment
 
 
 def min_jerk(tau: np.ndarray | float) -> np.ndarray | float:
@@ -68,6 +68,19 @@ def _through(points: np.ndarray, T: float) -> Path:
         return lambda t: points[0].copy()
     spline = PchipInterpolator(u, points, axis=0)
     return lambda t: spline(u[-1] * min_jerk(t / T))
+
+
+def remember_last(path: Path) -> Path:
+    """``path`` with its last value kept: a step asks for the reference at the start of its
+    interval, which the step before asked for at the end of its own (``__wrapped__``: path)."""
+    last: list[Any] = [None, None]
+
+    def remembered(x: float) -> np.ndarray:
+        if x != last[0]:
+            last[:] = x, path(x)
+        return last[1]
+    remembered.__wrapped__ = path
+    return remembered
 
 
 def random_targets(segment: Segment, start: np.ndarray, clearance: ClearanceModel, source: str,

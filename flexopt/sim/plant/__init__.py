@@ -1,21 +1,17 @@
 """The simulated robot behind the controller (the plant) and how the controller measures it."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from ...errors import ConfigError
 from ...robot import Robot
-from .base import KinematicPlant, Plant
+from .base import BodySample, Plant
+from .kinematic import BackboneSampler, KinematicPlant
 from .sensing import Sensor
 from .settings import PLANTS, SENSORS, PlantSettings, SensingSettings, check_pair, default_sensing
 
-if TYPE_CHECKING:  # the simulator imports this package
-    from ..simulator import BackboneSampler
 
-
-def make_plant(robot: Robot, settings: PlantSettings, dt: float, sampler: "BackboneSampler",
+def make_plant(robot: Robot, settings: PlantSettings, dt: float, sampler: BackboneSampler,
                q0: np.ndarray) -> Plant:
     """The plant of ``settings`` for ``robot`` at control period dt (s), starting at q0."""
     if settings.type == "kinematic":
@@ -28,5 +24,5 @@ def make_plant(robot: Robot, settings: PlantSettings, dt: float, sampler: "Backb
     return ElasticaPlant(robot, settings, dt, sampler, q0)
 
 
-__all__ = ["KinematicPlant", "PLANTS", "Plant", "PlantSettings", "SENSORS", "Sensor", "SensingSettings",
-           "check_pair", "default_sensing", "make_plant"]
+__all__ = ["BackboneSampler", "BodySample", "KinematicPlant", "PLANTS", "Plant", "PlantSettings", "SENSORS",
+           "Sensor", "SensingSettings", "check_pair", "default_sensing", "make_plant"]

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -28,11 +28,9 @@ from ...compiled import Buffered
 from ...errors import PlantError
 from ...robot import Robot, pcc
 from ...robot.configuration import Layout
-from .base import Plant
+from .base import BodySample, Plant
+from .kinematic import BackboneSampler
 from .settings import PlantSettings
-
-if TYPE_CHECKING:  # the simulator imports this module
-    from ..simulator import BackboneSampler, BodySample
 
 #: beta_1 L of a cantilever's first bending mode: w1 = BETA1^2 sqrt(E I / (rho A)) / l^2.
 BETA1 = 1.8751040687
@@ -195,10 +193,10 @@ def _ring_class(ea: Any) -> type:
 
 
 class ElasticaPlant(Plant):
-    """The Cosserat-rod plant; see the module docstring. ``sampler`` is the simulator's
+    """The Cosserat-rod plant; see the module docstring. ``sampler`` is the run's
     BackboneSampler (the rod's body is sampled at its body indices)."""
 
-    def __init__(self, robot: Robot, settings: PlantSettings, dt: float, sampler: "BackboneSampler",
+    def __init__(self, robot: Robot, settings: PlantSettings, dt: float, sampler: BackboneSampler,
                  q0: np.ndarray):
         import elastica as ea  # numba compiles its kernels on first use (~40 s, then cached on disk)
 
@@ -274,7 +272,7 @@ class ElasticaPlant(Plant):
         sigma[2] -= 1.0
         return sigma, self._inv_rotate(directors) / rod.rest_voronoi_lengths
 
-    def reset(self, q: np.ndarray) -> "BodySample":
+    def reset(self, q: np.ndarray) -> BodySample:
         """The body at the start (the rod was built in q's shape and settled under gravity)."""
         return self.body(q)
 
@@ -290,7 +288,7 @@ class ElasticaPlant(Plant):
         target[bending] = self.q_rest[bending] + scale[:, None] * step
         return target
 
-    def step(self, q: np.ndarray) -> "BodySample":
+    def step(self, q: np.ndarray) -> BodySample:
         """One control period toward the command q (n_dof,; as :meth:`follow` returned it); the
         rod's body at its end."""
         target = q.copy()
@@ -321,7 +319,7 @@ class ElasticaPlant(Plant):
                              f"lower plant.bending_rate ({self.settings.bending_rate:g} rad/s) or "
                              f"plant.time_step, or raise plant.damping ({self.damping:.3g} 1/s)")
 
-    def body(self, q: np.ndarray) -> "BodySample":
+    def body(self, q: np.ndarray) -> BodySample:
         """The rod's body behind the carrier of q, sampled as the simulator samples a PCC body:
         at its body indices, along the cubic through the nodes and their tangents (an element is
         up to a body radius long: a chord would cut a bent module's arc by up to 1.7 mm)."""

@@ -1,7 +1,7 @@
 """Sensing: the configuration the controller receives, measured on the plant's true body.
 
 ``exact`` passes the kinematic plant's q through. ``shape`` measures the backbone at every
-clearance sample (the soft body's samples of the simulator's BackboneSampler) and ``trackers``
+clearance sample (the soft body's samples of the BackboneSampler) and ``trackers``
 at the module ends, each coordinate with Gaussian noise of standard deviation ``noise`` m; the
 module coordinates of q are then the PCC fit to those points (least squares, warm-started at
 the previous fit), the carrier's coordinates are its own (a rigid, encoded carrier), and the
@@ -12,8 +12,6 @@ from __future__ import annotations
 
 from collections import deque
 from functools import lru_cache
-from typing import TYPE_CHECKING
-
 import casadi as ca
 import numpy as np
 from scipy.optimize import least_squares
@@ -22,10 +20,9 @@ from ...compiled import Buffered
 from ...control.limits import project_to_limits
 from ...robot import Robot, pcc
 from ...robot.configuration import Layout
+from .base import BodySample
+from .kinematic import BackboneSampler
 from .settings import SensingSettings
-
-if TYPE_CHECKING:  # the simulator imports this module
-    from ..simulator import BackboneSampler, BodySample
 
 
 @lru_cache(maxsize=32)
@@ -41,10 +38,10 @@ def _fit_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Function:
 
 
 class Sensor:
-    """The sensing model of ``settings`` for ``robot``; ``sampler`` is the simulator's
+    """The sensing model of ``settings`` for ``robot``; ``sampler`` is the run's
     BackboneSampler (its soft samples are the points a shape sensor measures)."""
 
-    def __init__(self, robot: Robot, settings: SensingSettings, sampler: "BackboneSampler"):
+    def __init__(self, robot: Robot, settings: SensingSettings, sampler: BackboneSampler):
         self.robot, self.settings = robot, settings
         layout = robot.layout
         n_shaft, n_module = sampler.n_shaft, sampler.n_module
@@ -60,7 +57,7 @@ class Sensor:
         self._queue: deque[np.ndarray] = deque(maxlen=settings.delay + 1)
         self._last: np.ndarray | None = None
 
-    def reset(self, body: "BodySample", q: np.ndarray) -> np.ndarray:
+    def reset(self, body: BodySample, q: np.ndarray) -> np.ndarray:
         """The first measurement, also what a delayed sensor reports until its first reading
         arrives (the robot is known at rest at the start)."""
         self._last = q.copy()
@@ -69,13 +66,13 @@ class Sensor:
         self._queue.extend([first] * (self.settings.delay + 1))
         return first
 
-    def measure(self, body: "BodySample", q: np.ndarray) -> np.ndarray:
+    def measure(self, body: BodySample, q: np.ndarray) -> np.ndarray:
         """The configuration the controller receives after a control period whose true body is
         ``body`` and whose command was q (n_dof,)."""
         self._queue.append(self._read(body, q))
         return self._queue[0]
 
-    def _read(self, body: "BodySample", q: np.ndarray) -> np.ndarray:
+    def _read(self, body: BodySample, q: np.ndarray) -> np.ndarray:
         if self.settings.type == "exact":
             return q.copy()
         measured = body.points[self._rows]
