@@ -1,0 +1,56 @@
+"""The summary ``flexopt run`` prints: a run's metrics in a few lines, lengths in mm."""
+from __future__ import annotations
+
+from typing import Any
+
+
+def _mm(x: float | None, digits: int = 1) -> str:
+    """A length in m as "12.3 mm", "-" for None."""
+    return "-" if x is None else f"{1e3 * x:.{digits}f} mm"
+
+
+def _rad(x: float | None) -> str:
+    """An angle in rad, "-" for None."""
+    return "-" if x is None else f"{x:.4f} rad"
+
+
+def summary(metrics: dict[str, Any]) -> str:
+    """The lines ``flexopt run`` prints of a run's metrics (flexopt.sim.metrics.run_metrics)."""
+    lr = metrics.get("length_ratio") or {}
+    rt = metrics["retraction"]
+    lines = [
+        f"{metrics['problem']} with {metrics['controller']}: {metrics['steps']} steps",
+        f"  collisions        {metrics['collision_steps']} steps ({100 * metrics['collision_fraction']:.1f} %)",
+        f"  clearance         min {_mm(metrics['min_clearance'])}, mean {_mm(metrics['mean_clearance'])}",
+        f"  length ratio      mean {lr.get('mean', float('nan')):.2f}, range [{lr.get('min', float('nan')):.2f}, "
+        f"{lr.get('max', float('nan')):.2f}]; steps at a length limit {metrics['length_out_of_range_steps']}",
+        f"  limit requests    {metrics['limit_requests']}",
+        f"  tip error         rms {1e3 * metrics['tip_error']['rms']:.3f} mm, max {1e3 * metrics['tip_error']['max']:.3f} mm",
+        f"  trocar error max  {_mm(metrics['trocar_error_max'], 3)} while inside",
+        f"  step time         median {metrics['step_time_ms']['median']:.2f} ms, p99 {metrics['step_time_ms']['p99']:.2f} ms",
+        f"  fallbacks         tip scaled {metrics['tip_scaled_steps']}, trocar relaxed {metrics['trocar_relaxed_steps']}, "
+        f"tube slack {metrics['tube_slack_steps']}, explored slack {metrics['explored_slack_steps']}, "
+        f"forbidden slack {metrics['forbidden_slack_steps']} steps",
+    ]
+    model = metrics["model_error"]
+    if model["max"] > 0:  # a rod plant, or measured with noise: the controller's model is off
+        lines.append(f"  model error       mean {_mm(model['mean'])}, max {_mm(model['max'])} "
+                     f"({metrics['plant']['type']} plant, {metrics['sensing']['type']} sensing)")
+    if "retract" in " ".join(metrics["phases"]):
+        lines.append(f"  retraction        done {rt['done']}, success {rt['success']}, min clearance {_mm(rt['min_clearance'])}")
+        if "steps" in rt:  # the retraction has begun (flexopt.sim.metrics.retraction_figures)
+            lines.extend(_retraction_lines(rt))
+    return "\n".join(lines)
+
+
+def _retraction_lines(rt: dict[str, Any]) -> list[str]:
+    """The summary's retraction figures after its first line: trocar, length limits, chattering."""
+    fraction = rt["length_limit_fraction"]
+    at_limit = f"{rt['length_limit_steps']} steps" + ("" if fraction is None else f" ({100 * fraction:.1f} %)")
+    lines = [f"                    {rt['steps']} steps, trocar relaxed {rt['trocar_relaxed_steps']} steps, trocar error "
+             f"max {_mm(rt['trocar_error_max'], 3)} while inside, a module at a length limit {at_limit}",
+             f"                    largest second difference: module lengths {_mm(rt['max_length_second_difference'], 3)}, "
+             f"bending {_rad(rt['max_bending_second_difference'])}"]
+    if "tip_direction_error_max" in rt:
+        lines[-1] += f"; tip direction error max {_rad(rt['tip_direction_error_max'])}"
+    return lines
