@@ -138,7 +138,7 @@ def test_a_rod_that_blows_up_stops_the_run_before_the_controller_sees_it(rod_com
         sim.step()
     sim.plant.rod.velocity_collection[0, 5] = np.nan
     with pytest.raises(PlantError, match=r"^elastica plant: the rod blew up \(NaN\) at t = 0\.080 s; lower "
-                                         r"plant\.bending_rate") as info:
+                                         r"plant\.actuator_bending_rate") as info:
         sim.step()
     assert "\n" not in str(info.value)
     assert len(seen) == 4 and np.isfinite(np.array(seen)).all()
@@ -187,8 +187,17 @@ def test_exact_sensing_needs_the_kinematic_plant():
 
 
 def test_cli_plant_set_is_checked(capsys):
-    assert main(["run", "insertion", "--plant", "elastica", "--plant-set", "damping=-2"]) == 2
-    assert capsys.readouterr().err == "flexopt: error: --plant-set: plant.damping must be > 0, got -2\n"
+    assert main(["run", "insertion", "--plant", "elastica", "--plant-set", "damping_rate=-2"]) == 2
+    assert capsys.readouterr().err == "flexopt: error: --plant-set: plant.damping_rate must be > 0, got -2\n"
+
+
+@pytest.mark.parametrize("old, new", [("damping", "damping_rate"), ("bending_rate", "actuator_bending_rate")])
+def test_a_renamed_plant_key_names_its_new_name(old, new):
+    """The plant's damping rate and actuator rate do not share the controller's names (a weight
+    and a step bound): the old keys are refused in one line naming the new one."""
+    with pytest.raises(ConfigError) as info:
+        problem_from_dict({**SCENE, "plant": {old: 1.0}}, source="p")
+    assert str(info.value) == f"p: plant.{old}: renamed; use plant.{new}"
 
 
 def test_the_default_plant_reads_q_exactly_and_has_no_model_error():

@@ -9,7 +9,7 @@ midpoint). The carrier moves the rod's base: node 0 and element 0's director are
 notes §10), interpolated over the control period. Gravity, a uniform linear damping and a
 frictionless ring at the trocar (a spring pulling the body's crossing of the port plane onto
 the trocar axis, with its normal velocity damped) act on it. Each module's rest curvature
-follows the command at most at ``bending_rate`` (:meth:`ElasticaPlant.follow`): faster large
+follows the command at most at ``actuator_bending_rate`` (:meth:`ElasticaPlant.follow`): faster large
 bends make the rod go NaN.
 
 Time: PositionVerlet at a step of 0.8 dl sqrt(rho / E) (the stable step measured here), a whole
@@ -210,9 +210,9 @@ class ElasticaPlant(Plant):
         step = settings.time_step or STEP_FRACTION * dl * math.sqrt(settings.density / settings.youngs_modulus)
         self.substeps = max(1, math.ceil(dt / step - 1e-9))
         self.time_step = dt / self.substeps
-        self.damping = first_mode(robot, settings) * DAMPING_W1 if settings.damping is None else settings.damping
+        self.damping = first_mode(robot, settings) * DAMPING_W1 if settings.damping_rate is None else settings.damping_rate
         self._shape = Buffered(_shape_function(layout, n))
-        self._max_bend = settings.bending_rate * dt
+        self._max_bend = settings.actuator_bending_rate * dt
         # body index of every node, and of the base, middle and tip samples
         self._node_sigma = np.arange(n_el + 1) / n
         self._track_sigma = np.array([0.0, robot.n_modules / 2, float(robot.n_modules)])
@@ -278,7 +278,7 @@ class ElasticaPlant(Plant):
 
     def follow(self, q: np.ndarray) -> np.ndarray:
         """The command q as the modules follow it this period: each module's bending vector
-        moves toward q's by at most bending_rate dt rad (along the straight line, so it stays
+        moves toward q's by at most actuator_bending_rate dt rad (along the straight line, so it stays
         within the bending limit); the carrier and the lengths follow as commanded."""
         target = q.copy()
         bending = self.robot.layout.bending
@@ -316,8 +316,8 @@ class ElasticaPlant(Plant):
         if not (np.isfinite(rod.position_collection).all() and speed < BLOW_UP_SPEED):
             what = "NaN" if not np.isfinite(speed) else f"a node at {speed:.3g} m/s"
             raise PlantError(f"elastica plant: the rod blew up ({what}) at t = {self.time - self.start:.3f} s; "
-                             f"lower plant.bending_rate ({self.settings.bending_rate:g} rad/s) or "
-                             f"plant.time_step, or raise plant.damping ({self.damping:.3g} 1/s)")
+                             f"lower plant.actuator_bending_rate ({self.settings.actuator_bending_rate:g} rad/s) or "
+                             f"plant.time_step, or raise plant.damping_rate ({self.damping:.3g} 1/s)")
 
     def body(self, q: np.ndarray) -> BodySample:
         """The rod's body behind the carrier of q, sampled as the simulator samples a PCC body:
