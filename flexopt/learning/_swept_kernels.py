@@ -1,8 +1,7 @@
 """numba kernels of flexopt.learning.swept (SI units: m): the per-trace grid cells as a hash set
 of (trace, cx, cy, cz) keys, open addressing with linear probing, and the thinning of a step's
 safety points into it. A step adds about a dozen points, for which numpy's and a Python set's
-per-call costs were most of the swept space's time (about 5 % of every qp step,
-benchmarks/ab-session15.json)."""
+per-call costs were most of the swept space's time (about 5 % of every qp step)."""
 from __future__ import annotations
 
 import numba

@@ -23,7 +23,7 @@ grows while the body moves and is frozen while it is held to; the index (flexopt
 the explored path's) is rebuilt at the first query after a growth.
 The thinning runs as a numba kernel over a hash set of (trace, cell) keys
 (:mod:`._swept_kernels`): it runs at every qp step, and in numpy with a Python set it took about
-5 % of it (benchmarks/ab-session15.json). Hand-written for the same reason as
+5 % of it. Hand-written for the same reason as
 flexopt.learning.explored: the thinning per trace is ours.
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Figures of saved runs (issue 7): paper-style PNGs, a GIF animation and a self-contained
+"""Figures of saved runs: paper-style PNGs, a GIF animation and a self-contained
 interactive HTML view. Plotting only reads run folders (trajectory.npz, metrics.json), never the
 control loop; matplotlib renders on an Agg canvas, so it works headless."""
 from .comparison import plot_comparison

@@ -15,7 +15,7 @@ PORT_SIZE = (1000, 650)
 #: About how many tip direction arrows the 3D figure draws along the tip's path.
 ARROWS = 16
 DIRECTION_COLOUR = "#e66100"
-#: The trocar error the retraction is to keep while the body is inside (issue 14), m.
+#: The retraction's budget for the trocar error while the body is inside, m.
 TROCAR_BOUND = 0.5e-3
 CROSSING_SHADE = "#e8e0f0"
 #: How far out (m) the soft body's base must be for the port to count as on the soft body.
@@ -72,7 +72,7 @@ def retraction_figure(run: RunData, shape: LearnedShape | None = None, instants:
 
 def port_figure(run: RunData) -> Figure:
     """The port during the retract phase, over time (s): top, the trocar error (mm) while the body
-    is inside (the tip's distance from the trocar > 0) with the bound of issue 14; bottom, the
+    is inside (the tip's distance from the trocar > 0) with the retraction's budget; bottom, the
     distance left (the tip's distance from the trocar along the manipulator, mm) and that of the
     soft body's base (the tip's less the module lengths), 0 at the port. Shaded: the port on the
     soft body (its base out, its tip in). Raises ValueError without a retract phase."""
@@ -91,7 +91,7 @@ def port_figure(run: RunData) -> Figure:
     worst = np.nanmax(error) if np.isfinite(error).any() else None
     top.plot(t, error * MM, color=LQR_COLOUR, lw=1.4,
              label="trocar error while inside" + ("" if worst is None else f" (max {worst * MM:.2f} mm)"))
-    top.axhline(TROCAR_BOUND * MM, color="0.3", ls="--", lw=1, label=f"{TROCAR_BOUND * MM:g} mm (issue 14's bound)")
+    top.axhline(TROCAR_BOUND * MM, color="0.3", ls="--", lw=1, label=f"{TROCAR_BOUND * MM:g} mm (the retraction's budget)")
     top.set_ylabel("trocar error [mm]")
     top.set_title(f"{run.title}: the port during retraction (done {info.get('done', '?')}, trocar relaxed "
                   f"{info.get('trocar_relaxed_steps', '?')} steps)")
