@@ -1,5 +1,6 @@
 """Robot descriptions and PCC kinematics (paper §3.2)."""
-from .arm import Arm, CarrierSpec
+from .arm import Arm
+from .carrier import CarrierSpec
 from .robot import Robot, load_robot
 from .spec import RobotSpec, available_models, load_spec
 

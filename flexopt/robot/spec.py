@@ -13,7 +13,8 @@ from typing import Any, Mapping
 from ..data import shipped_dir
 from ..errors import ConfigError
 from ..validation import check_keys, integer, read_yaml, real
-from .arm import CarrierSpec, load_arm
+from .arm import load_arm
+from .carrier import CarrierSpec
 
 REQUIRED = ("name", "modules", "rest_length", "radius", "max_elongation", "max_bending",
             "nominal_elongation", "insertion", "pivot")
@@ -42,7 +43,7 @@ class RobotSpec:
             (negative: outside the patient); None with a carrier arm.
         pivot: largest tilt of the carrier axis about the trocar point, rad; None with an arm.
         description: free text.
-        carrier: the arm that holds the shaft (:class:`flexopt.robot.arm.CarrierSpec`), or None
+        carrier: the arm that holds the shaft (:class:`flexopt.robot.carrier.CarrierSpec`), or None
             for the ideal pivot and insertion.
     """
 
