@@ -10,7 +10,7 @@ import yaml
 from ..errors import ConfigError
 from ..validation import parse_yaml
 
-#: ``command(name, help)``: a new subcommand's parser (as flexopt.cli.main.build_parser makes it).
+#: ``command(name, help)``: a new subcommand's parser (as flexopt.cli.parser.build_parser makes it).
 Command = Callable[[str, str], argparse.ArgumentParser]
 
 
