@@ -2,7 +2,7 @@ name: deep-panda-retraction
 description: >
   deep-panda, then the automatic retraction from that deep with the Panda holding the shaft: the
   remote centre of motion while the shaft is in the port, then the body straightened module by
-  module before each reaches it (issue 14).
+  module before each reaches it, the trocar held.
 robot: stiff-flop-2-panda
 dt: 0.01
 obstacles:

@@ -2,7 +2,7 @@ name: deep-retraction
 description: >
   deep-panda's path on the ideal carrier (stiff-flop-2), then the automatic retraction from that
   deep, the rigid shaft inside the port at its start: the body straightens module by module
-  before each reaches the port and leaves along the exit ray, the trocar held (issue 14).
+  before each reaches the port and leaves along the exit ray, the trocar held.
 robot: stiff-flop-2
 dt: 0.01
 obstacles:
