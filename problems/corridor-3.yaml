@@ -1,6 +1,6 @@
 name: corridor-3
 description: >
-  A narrow corridor (reference notes §12; the corridor family of flexopt.sim.scenegen, by hand):
+  A narrow corridor (the corridor family of flexopt.sim.scenegen, by hand):
   the tip goes in, sideways over an organ straight ahead, then deep between that organ (inside
   the bend) and a second one closing its outside, 7 mm and 9 mm beyond the tip's radius
   from them. A body that cuts the corner meets the organ ahead.

@@ -1,6 +1,6 @@
 name: corridor-4
 description: >
-  A narrow corridor (reference notes §12; the corridor family of flexopt.sim.scenegen, by hand):
+  A narrow corridor (the corridor family of flexopt.sim.scenegen, by hand):
   the tip goes in, sideways over an organ straight ahead, then deep between that organ (inside
   the bend) and a second one closing its outside, 6 mm and 7 mm beyond the tip's radius
   from them. A body that cuts the corner meets the organ ahead.

@@ -78,7 +78,7 @@ class OnlineGMM:
     which is the pooled mean and covariance of the old component (weight a) and of the point
     spread by sigma_hat (weight b):
 
-    * ``exact_counts=False`` (default): the authors' reference semantics (reference notes §2).
+    * ``exact_counts=False`` (default): the semantics of the authors' reference code.
       With N the number of points including x and pi_k the prior before the update,
       pi* = pi_k + 1/N, a = pi_k / pi*, b = 1 / (N pi*), pi_k <- pi*; a new component gets
       pi = 1/N (Algorithm 1 prints 1/K; the reference code uses 1/N); then all priors are divided by

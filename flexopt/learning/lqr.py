@@ -1,4 +1,4 @@
-"""Tracking LQR along the arc length s (paper §4.3, eqs. 3-9; reference notes §4).
+"""Tracking LQR along the arc length s (paper §4.3, eqs. 3-9).
 
 The curve x(s) (D-dimensional positions, m) is a double integrator in s: x'' = u, state
 X = [x, x'] with x' = dx/ds (dimensionless) and u = d^2x/ds^2 (1/m, a curvature), discretised

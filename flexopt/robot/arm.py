@@ -1,4 +1,4 @@
-"""A rigid arm that carries the soft robot: a URDF arm through Pinocchio (reference notes §11).
+"""A rigid arm that carries the soft robot: a URDF arm through Pinocchio.
 
 The arm holds a rigid shaft along the z axis of its flange frame; the first module starts at the
 shaft's far end, ``shaft_length`` from the flange. Its joints are the carrier coordinates of q

@@ -12,7 +12,7 @@ from typing import Any, Mapping
 from ..errors import ConfigError
 from ..validation import check_keys, real, vector
 
-#: URDFs shipped by example-robot-data, by the name a model file gives (reference notes §11).
+#: URDFs shipped by example-robot-data, by the name a model file gives.
 ARMS = {
     "panda": "panda_description/urdf/panda.urdf",
     "ur3": "ur_description/urdf/ur3_robot.urdf",

@@ -1,6 +1,6 @@
 """Piecewise-constant-curvature kinematics written once, symbolically, in CasADi (paper §3.2).
 
-Everything is expressed with the smooth, singularity-free parametrisation of reference notes §1:
+Everything is expressed with the smooth, singularity-free parametrisation of the bending vector:
 a module with bending vector (theta_x, theta_y) and length L, at fraction u of its length, is the
 exponential of a twist with angular part u (-theta_y, theta_x, 0) and linear part (0, 0, L u):
 

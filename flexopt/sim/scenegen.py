@@ -1,7 +1,7 @@
 """Seeded random scenes for Monte Carlo studies: organ layouts that leave a corridor for a random
 tip path with a corner, sized to the robot (SI units).
 
-Every scene has the shape that makes body control matter (reference notes §8): the tip goes a
+Every scene has the shape that makes body control matter: the tip goes a
 little in, explores, then sideways and deep, with an organ on the inside of the corner and one on
 its outside, so that a body cutting the corner meets the inner one. The corridor is kept wide
 enough for the tip: every point of the surgeon's path stays at least one body radius plus a
@@ -84,7 +84,7 @@ def _path_is_clear(path: list[Segment], clearance: ClearanceModel, margin: float
 
 
 #: Clearance of the corridor scenes' tip path from the organs, m (beyond the tip's own radius):
-#: the narrow corridors of reference notes §12, where a body that cuts the corner meets an organ.
+#: narrow corridors, where a body that cuts the corner meets an organ.
 CORRIDOR_MARGINS = (0.006, 0.012)
 
 

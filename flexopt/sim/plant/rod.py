@@ -34,7 +34,7 @@ from .supports import BaseMotion, constraint_class, ring_class
 
 #: beta_1 L of a cantilever's first bending mode: w1 = BETA1^2 sqrt(E I / (rho A)) / l^2.
 BETA1 = 1.8751040687
-#: Default damping rate in units of w1 (reference notes §10: 2 w1 went NaN, 6 w1 stable).
+#: Default damping rate in units of w1 (2 w1 let loaded poses go NaN, 6 w1 was stable in every case tried).
 DAMPING_W1 = 6.0
 #: Time step as a fraction of dl sqrt(rho / E), the time a sound wave takes along one element.
 STEP_FRACTION = 0.8

@@ -70,7 +70,7 @@ class PlantSettings(_Settings):
         out of the plane the shipped scenes bend in).
     damping_rate: uniform damping rate of the rod's velocities, 1/s; None = 6 w1, w1 the first
         bending mode of the body as a cantilever of M nominal modules (2 w1 let loaded poses go NaN
-        after ~5 s, 6 w1 was stable in every case tried: reference notes §10). Not the
+        after ~5 s, 6 w1 was stable in every case tried). Not the
         controller's ``damping``, a weight on ||D dq||^2.
     actuator_bending_rate: largest rate at which each module's rest curvature follows the
         command, rad/s per bending coordinate (fast large bends make the rod go NaN whatever the
