@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 import flexopt
-import flexopt.control.qp as qp_module
+import flexopt.control.solvers as qp_module
 import flexopt.control.state as state_module
 from flexopt.control import ControllerState, controller_from_state, make_controller
 from flexopt.control.limits import limit_violation

@@ -178,7 +178,7 @@ def test_the_smoothing_task_is_a_user_task_that_pulls_the_step_to_the_previous_o
     ctrl.remove_task(task)
     with pytest.raises(ConfigError, match="not one of this controller's tasks"):
         ctrl.remove_task(task)
-    with pytest.raises(ConfigError, match="needs a method residual"):
+    with pytest.raises(ConfigError, match="has no error"):
         ctrl.add_task(object())
 
 

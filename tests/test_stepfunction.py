@@ -140,8 +140,8 @@ def test_trocar_rows_are_the_motion_of_the_body_at_the_port(modules):
         np.testing.assert_allclose(rows["trocar.b"], -normals.T @ point, atol=1e-12)
         # the slip bound: |t' P_t + t' dP_t/dq dq| <= trocar_slip as two rows
         slip, room = rot[:, 2] @ point, ctrl.settings.trocar_slip
-        np.testing.assert_allclose(rows["trocar.slip.G"], [rot[:, 2] @ jac, -rot[:, 2] @ jac], atol=1e-7)
-        np.testing.assert_allclose(rows["trocar.slip.h"], [room - slip, room + slip], atol=1e-12)
+        np.testing.assert_allclose(rows["trocar_slip.G"], [rot[:, 2] @ jac, -rot[:, 2] @ jac], atol=1e-7)
+        np.testing.assert_allclose(rows["trocar_slip.h"], [room - slip, room + slip], atol=1e-12)
         checked += 1
     assert checked >= 10
 

@@ -80,7 +80,7 @@ def test_the_same_limit_removed_no_longer_binds():
     np.testing.assert_allclose(step(ctrl).dq, free, atol=1e-12)
     with pytest.raises(flexopt.ConfigError, match="not one of this controller's limits"):
         ctrl.remove_limit(limit)
-    with pytest.raises(flexopt.ConfigError, match="inequalities"):
+    with pytest.raises(flexopt.ConfigError, match="has no constraint"):
         ctrl.add_limit(object())
     with pytest.raises(flexopt.ConfigError, match="takes no limits"):
         make_controller("pinv", robot, limits=[limit])

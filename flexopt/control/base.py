@@ -3,9 +3,11 @@ step result, shared by every controller (``qp`` in :mod:`.controllers`, the pape
 :mod:`.baselines`).
 
 A controller knows the robot, its configuration and the tip commands it received; never the
-organs (paper §1): what it knows of free space it learned from the tip. Every ``step`` adds the
-current tip sample xi = [L_tip, P_tip] to the controller's online model (Algorithm 3, last line).
-Units: q in rad and m, tip velocity in m/s, dt in s, dq per step in q's units.
+organs (paper §1): what it knows of free space it learned from the tip. Learning is
+:meth:`Controller.observe`: it adds the tip sample xi = [L_tip, P_tip] of a configuration to the
+controller's online model (Algorithm 3, last line); every ``step`` calls it after solving unless
+told not to (``learn=False``). Each step's numbers live in one
+:class:`~flexopt.control.step_state.StepState`. Units: q in rad and m, tip velocity in m/s, dt in s, dq per step in q's units.
 """
 from __future__ import annotations
 
@@ -20,11 +22,12 @@ from ..errors import ConfigError, InputError
 from ..learning import OnlineGMM, initial_model
 from ..robot import Robot
 from ..validation import as_array
-from .limits import clip, project_to_limits
+from .limits import project_to_limits
 from .orientation import TipTurn, tip_turn, turn_error
 from .reference import LearnedPath
 from .settings import ControllerSettings
 from .state import ControllerState
+from .step_state import StepState
 from .stepfunction import CompiledStep, StepNumbers
 from .targets import BodyTargets, default_body_points
 from .timing import StepTimer
@@ -110,7 +113,6 @@ class Controller:
         if np.any(self.sigma > robot.n_modules) or np.any(self.sigma < 0):
             raise ConfigError(f"controller: body_points must lie in [0, {robot.n_modules}], "
                               f"got {self.sigma.tolist()}")
-        self._numbers_of: tuple[bytes, StepNumbers] | None = None
         self._compiled: CompiledStep | None = None
         #: Body indices of the safety points (the point limits'), none unless a controller uses them.
         self.safety_sigma = np.zeros(0)
@@ -156,7 +158,6 @@ class Controller:
                                   f"({theirs!r} != {mine!r})")
         self.model = None if state.model is None else OnlineGMM.from_dict(state.model)
         self.steps = int(state.steps)
-        self._numbers_of = None
 
     def _check_step(self, q, tip_velocity, dt) -> tuple[np.ndarray, np.ndarray, float]:
         # a control loop's arguments pass as they are (what the checks would return), the others
@@ -174,7 +175,7 @@ class Controller:
         return q, v, float(dt)
 
     def step(self, q, tip_velocity, dt: float, tip_direction=None, tip_orientation=None,
-             tip_angular_velocity=None, planned: bool = False) -> StepResult:
+             tip_angular_velocity=None, planned: bool = False, learn: bool = True) -> StepResult:
         """One control step from configuration q (rad, m) for the tip velocity command (m/s) over
         dt (s).
 
@@ -184,26 +185,48 @@ class Controller:
         ``tip_angular_velocity`` (3,) rad/s; the frame turns toward a goal at most at
         settings.turn_rate. Its priority is settings.orientation_priority. ``planned``: the
         command is the controller's own plan (the retraction), not the surgeon's: the tip may be
-        slowed (scaled) before the trocar is relaxed (priorities.FALLBACK)."""
+        slowed (scaled) before the trocar is relaxed (priorities.FALLBACK). ``learn``: after
+        solving, learn from q (:meth:`observe`); False leaves the model as it is."""
         start = time.perf_counter()
-        self._numbers_of = None  # they depend on the model too, which changed since (or was replaced)
         q, v, dt = self._check_step(q, tip_velocity, dt)
         turn = (None if tip_direction is None and tip_orientation is None and tip_angular_velocity is None
                 else tip_turn(tip_direction, tip_orientation, tip_angular_velocity))
         if turn is not None and not self.orients:
             raise ConfigError(f"controller {self.name!r} takes no tip orientation command")
-        result = self._step(q, v, dt, turn, bool(planned))
+        state = self.step_state(q, dt, v * dt, turn)
+        result = self._step(state, v, bool(planned))
         if not np.isfinite(result.dq).all():  # never emit NaN, whatever happened inside
             # the safe command: stay, or step back inside when q was measured outside its limits
             result = StepResult(project_to_limits(self.robot, q) - q, float(np.linalg.norm(v * dt)),
                                 status="solver_failed", tip_scale=0.0, scaled=True)
         if self.timer:
             self.timer.lap("result")
-        self._learn(q)
-        if self.timer:
-            self.timer.lap("model_update")
+        if learn:
+            self.observe(state)
+            if self.timer:
+                self.timer.lap("model_update")
         result.time_s = time.perf_counter() - start
         return result
+
+    def step_state(self, q: np.ndarray, dt: float = 0.0, tip_step: np.ndarray | None = None,
+                   turn: TipTurn | None = None) -> StepState:
+        """The state of a step from q (checked) over dt (s) for the tip step (m) and turn given,
+        before anything is evaluated."""
+        return StepState(self.robot, q, dt, self._step_function, tip_step, turn)
+
+    def observe(self, state: StepState | np.ndarray) -> np.ndarray:
+        """Learn from a configuration (a step's state, or q in rad and m): add its tip sample
+        xi = [L_tip, P_tip] (m) to the online model (Algorithm 3, last line), started at q if
+        there is none; return xi."""
+        if not isinstance(state, StepState):
+            q = self.robot.check_q(state)
+            if self.model is None:
+                self.reset(q)
+            state = self.step_state(q)
+        xi = state.tip_sample
+        self.model.update(xi)
+        self.steps += 1
+        return xi
 
     def prepare(self, max_components: int = 64) -> None:
         """Compile now what the step will need for mixtures of up to ``max_components``
@@ -218,34 +241,13 @@ class Controller:
                                           self.safety_sigma)
         return self._compiled
 
-    def _numbers(self, q: np.ndarray, dt: float, tip_step: np.ndarray, turn: TipTurn | None = None) -> StepNumbers:
-        """The step function at q with this step's mixture (and orientation command), kept for
-        the rest of the step (the model update asks for the tip again); step() and build()
-        start without them."""
+    def evaluate(self, state: StepState) -> StepNumbers:
+        """The step function at the state's q with this step's mixture (and command), kept in
+        the state (``state.numbers``)."""
         priors, means, covariances = self.model.arrays()  # copied into the step function's buffers
-        numbers = self._step_function()(q, dt, tip_step, priors, means, covariances, self.timer,
-                                        reference=self.uses_reference, turn=turn)
-        self._numbers_of = (q.tobytes(), numbers)
-        return numbers
-
-    def _tip(self, q: np.ndarray) -> np.ndarray:
-        """The tip at q (m), from this step's numbers when they are of q."""
-        if self._numbers_of is not None and self._numbers_of[0] == q.tobytes():
-            return self._numbers_of[1].kinematics.tip
-        return self.robot.step_kinematics_unchecked(q, (), 0.0).tip
-
-    def _learn(self, q: np.ndarray) -> np.ndarray:
-        """Add the tip sample xi = [L_tip, P_tip] (m) of q to the model; return it."""
-        xi = np.empty(4)
-        if self._numbers_of is not None and self._numbers_of[0] == q.tobytes():  # this step's numbers
-            numbers = self._numbers_of[1]
-            xi[0], xi[1:] = numbers.tip_distance, numbers.kinematics.tip
-        else:
-            xi[0] = self.layout.tip_distance(q)
-            xi[1:] = self._tip(q)
-        self.model.update(xi)
-        self.steps += 1
-        return xi
+        state.numbers = self._step_function()(state.q, state.dt, state.tip_step, priors, means, covariances,
+                                              self.timer, reference=self.uses_reference, turn=state.turn)
+        return state.numbers
 
     def _mixture(self, q: np.ndarray, mixture: dict[str, np.ndarray] | None) -> tuple[np.ndarray, ...]:
         """(priors, means, covariances) of ``mixture`` ({gmm_priors, gmm_means, gmm_covariances},
@@ -262,20 +264,16 @@ class Controller:
         (m); the carrier axis for L < 0. ``mixture``: {gmm_priors, gmm_means, gmm_covariances}
         to use instead of the controller's model (a retraction keeps the one of its start)."""
         q = self.robot.check_q(q)
-        path = self._step_function().learned_path(q, *self._mixture(q, mixture))
-        self._numbers_of = None
-        return path
+        return self._step_function().learned_path(q, *self._mixture(q, mixture))
 
     def body_targets(self, q, dt: float = 0.01, mixture: dict[str, np.ndarray] | None = None) -> BodyTargets:
         """The body targets of Algorithm 3 at q (rad, m) with the model, or with ``mixture``
         (as in :meth:`learned_path`); ``dt`` (s) scales the displacements V only."""
         q = self.robot.check_q(q)
-        numbers = self._step_function()(q, dt, np.zeros(3), *self._mixture(q, mixture))
-        self._numbers_of = None
-        return numbers.targets
+        return self._step_function()(q, dt, np.zeros(3), *self._mixture(q, mixture)).targets
 
-    def _step(self, q: np.ndarray, v: np.ndarray, dt: float, turn: TipTurn | None = None,
-              planned: bool = False) -> StepResult:
+    def _step(self, state: StepState, v: np.ndarray, planned: bool = False) -> StepResult:
+        """The step from ``state`` (its q, dt and command) for the tip velocity v (m/s)."""
         raise NotImplementedError
 
 

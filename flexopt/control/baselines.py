@@ -30,12 +30,13 @@ class IKController(Controller):
     name = "ik"
     uses_reference = False
 
-    def _step(self, q, v, dt, turn=None, planned=False):
+    def _step(self, state, v, planned=False):
+        dt, turn = state.dt, state.turn
         if turn is None:  # the tip alone: the kinematics, without the tasks function
-            jac = self.robot.step_kinematics_unchecked(q, (), 0.0).tip_jacobian
+            jac = state.kinematics.tip_jacobian
             dq = np.linalg.pinv(jac) @ (v * dt)
             return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="unconstrained")
-        numbers = self._numbers(q, dt, v * dt, turn)
+        numbers = self.evaluate(state)
         jac, target = primary_task(numbers, v, dt, turn)
         dq = np.linalg.pinv(jac) @ target
         tip_jac = numbers.kinematics.tip_jacobian
@@ -53,8 +54,9 @@ class PinvController(Controller):
         t = numbers.targets
         return t.J, t.V, t
 
-    def _step(self, q, v, dt, turn=None, planned=False):
-        numbers = self._numbers(q, dt, v * dt, turn)
+    def _step(self, state, v, planned=False):
+        q, dt, turn = state.q, state.dt, state.turn
+        numbers = self.evaluate(state)
         jacs, disp, targets = self._displacements(q, dt, numbers)
         jac, target = primary_task(numbers, v, dt, turn)
         jpinv = np.linalg.pinv(jac)
@@ -98,8 +100,8 @@ class ClosestController(PinvController):
             self._demos[:len(demos)] = demos
             self._n_demos = len(demos)
 
-    def _learn(self, q):
-        xi = super()._learn(q)
+    def observe(self, state):
+        xi = super().observe(state)
         if self._n_demos == len(self._demos):
             self._demos = np.vstack([self._demos, np.zeros_like(self._demos)])
         self._demos[self._n_demos] = xi  # the demonstrations are the tip samples

@@ -15,7 +15,7 @@ so that numpy reads it with a plain reshape(r, c). Units: SI (m, rad, s).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -108,6 +108,14 @@ class StepContext:
         row = z.T @ arm.J[:3, :] + ca.cross(z, base).T @ arm.J[3:, :]
         return self.layout.distance_row(sigma, [row[j] for j in range(self.layout.n_carrier)])
 
+    def port_point(self) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """The frame R_t (3, 3) of the body at the port (index sigma_t), the velocity of the point
+        there, J_t - t d distance / dq (3, n_dof; t = R_t's z axis: as q moves, the material point
+        at distance 0 changes), and its position p_t (3,), m (tasks.trocar, limits.slip)."""
+        rot = self.input("R_t", 3, 3)
+        moving = self.input("J_t", 3, self.n_dof) - rot[:, 2] @ ca.horzcat(*self.distance_row(self.param("sigma_t")))
+        return rot, moving, self.input("p_t", 3)
+
     # -- per-step numbers ------------------------------------------------------------------
     @property
     def delta(self) -> ca.SX:
@@ -148,6 +156,24 @@ class StepContext:
         from .targets import body_target_terms
 
         return body_target_terms(self)
+
+
+@lru_cache(maxsize=16)
+def _distance_rows_function(layout: Layout, sigma: tuple[float, ...]) -> ca.Function:
+    ctx = StepContext(layout, ())
+    rows = ca.vertcat(*[ca.horzcat(*ctx.distance_row(s)) for s in sigma])
+    return ca.Function("flexopt_distance_rows", list(ctx.inputs.values()), [ca.densify(rows)], list(ctx.inputs),
+                       ["rows"])
+
+
+def distance_rows(robot, q: np.ndarray, sigma: tuple[float, ...]) -> np.ndarray:
+    """(len(sigma), n_dof) d distance(sigma_i) / dq at q: :meth:`StepContext.distance_row`
+    evaluated (on an arm with the carrier's numbers of q)."""
+    fun = _distance_rows_function(robot.layout, tuple(float(s) for s in sigma))
+    inputs = {"q": q}
+    if "carrier" in fun.name_in():
+        inputs["carrier"] = robot.carrier_inputs(q)[0]
+    return np.asarray(fun(**inputs)["rows"]).reshape(len(sigma), robot.n_dof)
 
 
 def row_major(expr: ca.SX) -> ca.SX:

@@ -10,7 +10,7 @@ Read top to bottom, this is the controller (paper §5.1 with our QP, reference n
   the tilt and bending polygons, the arm's links outside the patient, every user limit, and, each
   row with a penalised slack (SLACKED: exact whenever the rows can be kept, the least violation
   otherwise), the explored-space rule, the forbidden zones, the learned tube and, with the trocar,
-  the port point's slide along the body (tasks.trocar: a bound that a bent outside body cannot
+  the port point's slide along the body (limits.slip: a bound that a bent outside body cannot
   always keep within the rates; hard, at a bound of 0.1 mm, it relaxed the whole trocar at 55
   steps of obstacle-cutting, where its least violation keeps the port's normal rows exact).
 - SOFT: least squares in the null space of the hard level, weights named by the settings they
@@ -64,8 +64,37 @@ SOFT = (("body", 1.0), ("follow_the_leader", "lateral_weight"), ("lengths", "len
         ("damping", "damping"), ("tip_distance", "distance_weight"), ("shape", "shape_weight"),
         ("rcm", RCM_WEIGHT))
 #: Weight of what an attempt relaxes: a setting's name, or a number (user limits: per unit of
-#: their rows measured in L0, linear and quadratic).
+#: their rows measured in L0, linear and quadratic; a hard user task: of its rows in m).
 RELAXED_WEIGHT = {"trocar": "trocar_weight", "user": 1e6, "orientation": "orientation_weight"}
+
+#: The kind of each block of the QP at the hard level (qp.Block, qp.KINDS), by the name of its
+#: place: the built-in tasks and limits, "hard" the built-in hard limits' rows (HARD_LIMITS but
+#: the slacked ones and the bounds, stacked in the step function), "soft" the built-in soft
+#: tasks' rows (SOFT, stacked with their weights), "user" the user limits' rows, "task" a user
+#: task of priority "soft", "hard_task" one of priority "hard".
+KIND = {"tip": "equality", "direction": "equality", "orientation": "equality", "trocar": "equality",
+        "hard_task": "equality", "bounds": "bounds", "hard": "inequality", "user": "inequality",
+        **{name: "slacked" for name in SLACKED}, "soft": "cost", "task": "cost"}
+#: What an attempt makes of what it relaxes (Attempt.relax): the trocar and the orientation become
+#: costs (RELAXED_WEIGHT), the user limits hard rows with a slack each ("relaxed"), the hard
+#: user tasks costs (RELAXED_WEIGHT["user"]). The places relaxed with each name of Attempt.relax:
+RELAXES = {"trocar": ("trocar",), "orientation": ("direction", "orientation"), "user": ("user", "hard_task")}
+RELAXED_KIND = {"trocar": "cost", "direction": "cost", "orientation": "cost", "user": "relaxed", "hard_task": "cost"}
+#: Places in force only with another one at its hard level: the port point's slip with the trocar.
+WITH = {"trocar_slip": "trocar"}
+#: The order in which the QP stacks the blocks of each kind (by place; the bounds: one block). The
+#: hard and the relaxed rows share one order: the relaxed rows stay among the hard rows of G.
+STACK_ORDER = {"equality": ("tip", "direction", "orientation", "trocar", "hard_task"),
+               "inequality": ("hard", "user"), "relaxed": ("hard", "user"), "slacked": tuple(SLACKED),
+               "cost": ("soft", "trocar", "task", "hard_task", "direction", "orientation")}
+#: Slacked places whose rows are dimensionless (Mahalanobis distances): their slack weighs per
+#: unit; the others' rows are in m and their slack weighs per L0.
+DIMENSIONLESS = ("tube",)
+#: Places whose slack costs more than scaling the tip (the limits on places: a user's, the
+#: explored space, the forbidden zones, the port): exempt from the 1e-6 of the tip-scaling stage
+#: (a micrometre of it already outweighs the whole of alpha's term; a weight 1e6 times more made
+#: P's diagonal 1e15 and every backend failed on problems an LP finds feasible).
+OVER_TIP = ("user", "explored", "forbidden", "trocar_slip")
 
 
 @dataclass(frozen=True)

@@ -19,8 +19,9 @@ class ControllerSettings:
     Learning (paper §4.2, §5.1):
         lam: DP-means splitting distance lambda, m; None = the controller's default
             (Controller.default_resolution): the body radius r for ``qp`` (the demonstrated
-            geometry: issue 13), the module rest length L0 for the paper's controllers.
-        exact_counts: use exact per-component counts instead of the authors' update (see OnlineGMM).
+            geometry), the module rest length L0 for the paper's controllers.
+        exact_counts: use exact per-component counts instead of the authors' update (see
+            OnlineGMM); true or false.
         sample_std: standard deviation (m) of the minimum covariance Sigma_hat = sample_std^2 I of
             Algorithm 1, the spread given to one tip sample; None = the controller's default: r / 4
             for ``qp``, r / 2 for the paper's controllers. The tip is as thick as the body, so the
@@ -28,14 +29,15 @@ class ControllerSettings:
             inflates the learned free space (with r, a 3-module body grazed the organ of
             obstacle-cutting; with r / 2 it kept 4.8 mm).
     Body targets (paper Algorithm 3, eq. 11):
-        body_points: body indices sigma of the controlled points; None = the middle and the end
-            of every module but the tip (0.5, 1, ..., M - 0.5).
-        nominal_elongation: desired elongation of every module (L = L0 (1 + e)); None = the
-            model's nominal_elongation (paper §5: 0.4).
+        body_points: body indices sigma of the controlled points (dimensionless, in [0, M]);
+            None = the middle and the end of every module but the tip (0.5, 1, ..., M - 0.5).
+        nominal_elongation: desired elongation e of every module, dimensionless (L = L0 (1 + e));
+            None = the model's nominal_elongation (paper §5: 0.4).
         R: LQR control weight (paper eq. 3), dimensionless: lengths are measured in units of L0
             inside the LQR, so the paper's R = 0.1 keeps its meaning across robot sizes.
         ds: arc-length step of the LQR grid, m; None = L0 / 5.
-        infinite_horizon: use the paper's stationary eq. 9 instead of the finite-horizon LQR.
+        infinite_horizon: use the paper's stationary eq. 9 instead of the finite-horizon LQR
+            (true or false).
         gain: null-space gain toward the targets, 1/s (the displacement applied per step is
             gain * dt * w * e, w = 1 - exp(-e' Sigma^-1 e / 2) the covariance weight).
     QP (``qp`` controller):
@@ -46,19 +48,21 @@ class ControllerSettings:
         trocar_weight: weight of the trocar residual, relative to the body tracking rows, when the
             hard trocar constraint is infeasible (dimensionless).
         trocar_slip: largest slide of the port point along the body's tangent, m (with the
-            trocar, its slack weighed by trocar_weight per L0; tasks.trocar): the error that the
+            trocar, its slack weighed by trocar_weight per L0; limits.slip): the error that the
             body's bending outside the patient may cause in the distance along the manipulator,
-            so in every distance the learned model is read at. 0.5 mm: the port's budget of
-            issue 14 (trocar error within 0.5 mm while inside), a tenth of qp's sample_std on a
+            so in every distance the learned model is read at. 0.5 mm: the port's budget (the
+            trocar error within 0.5 mm while the body is inside), a tenth of qp's sample_std on a
             20 mm body. Tighter bounds cost the length task: at 0.1 mm a module of
             obstacle-cutting shortened to 0.86 of nominal (0.97 at 0.5 mm).
         lateral_weight: weight of the follow-the-leader rows (a body point inside its tube may
             slide along the backbone, not sweep sideways), dimensionless.
         length_weight: weight of the task that pulls module lengths to nominal, dimensionless.
         distance_weight: weight of the task that drives the tip's distance from the trocar along
-            the manipulator to the learned E[L | P_tip] (flexopt.control.distance), dimensionless.
-        damping: weight of ||D dq||^2 (D = L0 on angles, 1 on lengths, so in m^2).
-        explored_rule: hold the body to the explored path (hard, slacked only when infeasible):
+            the manipulator to the learned E[L | P_tip] (tasks.tip_distance), dimensionless.
+        damping: weight of the step-damping task ||D dq||^2 (D = L0 on angles, 1 on lengths: the
+            step in m; tasks.posture), dimensionless. (Not the plant's damping, a rate in 1/s.)
+        explored_rule: hold the body to the explored path (true or false; hard, slacked only when
+            infeasible):
             every safety point inside the patient, one body radius or more behind the tip, stays
             within explored_delta of the polyline of the tip's past positions. Off by default
             until it is measured on every scene (README, "Explored space and forbidden zones").
@@ -75,9 +79,9 @@ class ControllerSettings:
             path rather than on its own, and the clearance the hold may give away (a generated
             scene's way in passes as close as 1 mm to an organ: r / 8 is 1 mm at r = 8 mm).
         explored_weight, forbidden_weight: penalties (linear and quadratic, per L0 of the rows)
-            on the slacks of the explored-space rule and of the forbidden zones.
-        safety_points: safety points per module (evenly spaced, the tip included) where the
-            explored-space rule and the forbidden zones are enforced.
+            on the slacks of the explored-space rule and of the forbidden zones, dimensionless.
+        safety_points: safety points per module (a count, evenly spaced, the tip included) where
+            the explored-space rule and the forbidden zones are enforced.
         shape_weight: weight of the minimal-curvature task (sum of theta_m^2 / L_m, the bending
             energy of the arcs): with the tip fixed, it spreads a bend over every module instead
             of one, dimensionless; 0 (default) leaves it out.
@@ -89,8 +93,9 @@ class ControllerSettings:
             times L0, relative to the body tracking rows (dimensionless).
         turn_rate: largest rate at which the tip's frame turns toward a commanded direction or
             orientation, rad/s.
-        polygon_sides: sides of the inscribed polygons that linearise the bending and tilt limits.
-        solver: qpsolvers backend ("daqp" default; "osqp", "quadprog", "piqp", "clarabel", ...).
+        polygon_sides: sides (a count) of the inscribed polygons that linearise the bending and
+            tilt limits.
+        solver: qpsolvers backend, a name ("daqp" default; "osqp", "quadprog", "piqp", "clarabel", ...).
         backup_solver: backends asked in turn when ``solver`` reports no solution, before the
             step falls back to relaxing anything (a name or a list of names; default quadprog, a
             dual active-set method, then clarabel, an interior-point one; None: none). An
@@ -104,8 +109,12 @@ class ControllerSettings:
             flexopt.control.stepfunction) as generated C, cached on disk (~1 s to compile a new
             size once per machine); False: the same functions in CasADi's virtual machine
             (slower, no compiler needed). Both give the same steps up to rounding.
-    Step bounds (every controller that handles limits): largest rates, per second.
-        pivot_rate (rad/s), insertion_rate (m/s), bending_rate (rad/s), length_rate (m/s).
+    Step bounds (every controller that handles limits): largest rates of the coordinates of q.
+        pivot_rate: of the carrier's tilt components, rad/s.
+        insertion_rate: of the insertion, m/s.
+        bending_rate: of each module's bending components, rad/s (a bound on the command's step;
+            not the plant's bending_rate, how fast a module's curvature follows its command).
+        length_rate: of each module's length, m/s.
     """
 
     lam: float | None = None

@@ -2,15 +2,15 @@
 
 Three functions, chained by the names of their inputs and outputs through shared buffers:
 
-- kinematics (sizes: the layout and the controlled body indices): the points, their AD
-  Jacobians and tangents, the tip, the carrier axis, and the frame, point and Jacobian of the
-  body at the port (index sigma_t, an input);
+- kinematics (:mod:`.kinematics`; sizes: the layout and the controlled body indices): the
+  points, their AD Jacobians and tangents, the tip, the carrier axis, and the frame, point and
+  Jacobian of the body at the port (index sigma_t, an input);
 - the learned reference (sizes: mixture capacity K, grid capacity T; :mod:`.reference`): GMR,
   the LQR curve, E[L | P_tip];
-- tasks and limits (sizes: the layout, the points, the polygons): every task's rows, the soft
-  level's normal equations, every limit's rows, the body targets. Each task and limit is an
-  object (:mod:`.tasks`, :mod:`.limits`) whose symbolic definition is stacked here and nowhere
-  else; the priorities (:mod:`.priorities`) say where each goes.
+- tasks and limits (:mod:`.tasks_function`; sizes: the layout, the points, the polygons):
+  every task's rows, the soft level's rows, every limit's rows, the body targets. Each task and
+  limit is an object (:mod:`.tasks`, :mod:`.limits`) whose symbolic definition is stacked there
+  and nowhere else; the priorities (:mod:`.priorities`) say where each goes.
 
 The reference is separate because it depends on the mixture's size only, so a growing mixture
 recompiles that small function alone. Sizes are the functions' only constants: every other
@@ -22,159 +22,26 @@ library serves every robot and setting of a size. Generated as C and compiled on
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from functools import cached_property, lru_cache, partial
+from functools import lru_cache, partial
 
 import casadi as ca
 import numpy as np
 
 from ..compiled import Buffered, compile_c
-from ..robot import Robot, pcc
-from ..robot.configuration import Layout
+from ..robot import Robot
 from ..robot.robot import StepKinematics
-from . import priorities
-from .context import Outputs, StepContext, row_major
+from .context import Outputs
+from .kinematics import kinematics_function, safety_function
+from .limits import rate_bounds
 from .orientation import TipTurn, rotation_step
-from .limits import BendingLimit, OutsideLimit, StepBounds, TiltLimit, TubeLimit, rate_bounds
 from .reference import GMR_REG, LearnedPath, model_function
+from .step_state import StepNumbers
 from .settings import ControllerSettings
 from .targets import BodyTargets
-from .tasks import (BendingSpreadTask, BodyTrackingTask, DampingTask, FollowTheLeaderTask, ModuleLengthTask,
-                    RemoteCentreTask, TipDirectionTask, TipDistanceTask, TipOrientationTask, TipTask, TrocarTask)
+from .tasks.posture import step_scale
+from .tasks_function import tasks_function
 from .timing import StepTimer
 from ..learning.lqr import LQRResult
-
-
-@lru_cache(maxsize=64)
-def _kinematics(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...]):
-    """The symbols and outputs of kinematics_function and safety_function, built once."""
-    q, sigma_t = ca.SX.sym("q", layout.n_dof), ca.SX.sym("sigma_t")
-    extra = pcc.carrier_input(layout)
-    n = len(sigma)
-    points, jac, tip, jac_tip, axis, rot_t, p_t, jac_t, tangent, rot_tip, w_tip = pcc.build_step_function(
-        layout, sigma + safety, None)(q, sigma_t, *extra)
-    outputs = {"P": points[:, :n], "J": row_major(jac[:3 * n, :]), "tip": tip, "J_tip": row_major(jac_tip),
-               "axis": axis, "tangent": tangent[:, :n], "p_t": p_t, "R_t": row_major(rot_t),
-               "J_t": row_major(jac_t), "R_tip": row_major(rot_tip), "W_tip": row_major(w_tip)}
-    safe = {"P_safety": points[:, n:], "J_safety": row_major(jac[3 * n:, :])} if safety else {}
-    return [q, sigma_t, *extra], ["q", "sigma_t"] + ["carrier"] * len(extra), outputs, safe
-
-
-@lru_cache(maxsize=64)
-def kinematics_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...] = ()) -> ca.Function:
-    """Points, Jacobians and tangents at the body indices sigma, the tip, the carrier axis, and at
-    the body index sigma_t (an input) the frame, position and Jacobian. Outputs row-major, named
-    as StepContext reads them: P (N, 3), J (3N, n_dof), tip, J_tip (3, n_dof), axis, tangent
-    (N, 3), p_t, R_t (3, 3), J_t (3, n_dof), R_tip (3, 3), W_tip (3, n_dof). With ``safety``
-    body indices (the point limits'), the expressions are those of one graph with the safety
-    points (the module frames shared), whose own outputs are :func:`safety_function`'s: a step
-    evaluates them only when a point limit is in force. On an arm the input ``carrier``
-    follows, and sigma_t < 0 means the shaft's point nearest the trocar
-    (pcc.build_step_function)."""
-    inputs, names, outputs, _ = _kinematics(layout, sigma, safety)
-    return ca.Function("flexopt_kinematics", inputs, [ca.densify(v) for v in outputs.values()], names, list(outputs))
-
-
-@lru_cache(maxsize=64)
-def safety_function(layout: Layout, sigma: tuple[float, ...], safety: tuple[float, ...]) -> ca.Function:
-    """The safety points' P_safety (S, 3) and J_safety (3S, n_dof), row-major, at the body
-    indices ``safety``: the outputs that kinematics_function(layout, sigma, safety) leaves out,
-    from the same expressions (the same numbers as one function with all of them). Inputs as
-    kinematics_function's (sigma_t does not enter them)."""
-    inputs, names, _, safe = _kinematics(layout, sigma, safety)
-    return ca.Function("flexopt_safety", inputs, [ca.densify(v) for v in safe.values()], names, list(safe))
-
-
-#: The built-in tasks and limits of the step (the priorities place them).
-TASKS = (TipTask(), TrocarTask(), TipDirectionTask(), TipOrientationTask(), BodyTrackingTask(), FollowTheLeaderTask(), ModuleLengthTask(), DampingTask(),
-         TipDistanceTask(), BendingSpreadTask(), RemoteCentreTask())
-
-
-def limits_of(sides: int) -> tuple:
-    """The built-in limits, polygons with ``sides`` sides."""
-    return (TiltLimit(sides), BendingLimit(sides), OutsideLimit(), TubeLimit())
-
-
-@dataclass(frozen=True)
-class RowLayout:
-    """Where the rows of the tasks function's stacked outputs come from: the label of each row of
-    ``hard.G`` (the built-in limits without a slack), the rows of each such limit, and the rows of
-    each soft task in ``cost.A``."""
-
-    hard_names: list[str]
-    hard_blocks: dict[str, slice]
-    cost_blocks: dict[str, slice]
-
-
-@dataclass(frozen=True)
-class TasksFunction:
-    """The compiled tasks-and-limits function, the shapes of its outputs and its row layout."""
-
-    function: ca.Function
-    shapes: dict[str, tuple[int, int]]
-    layout: RowLayout
-
-
-@lru_cache(maxsize=64)
-def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int) -> TasksFunction:
-    """The hard tasks' rows (``tip.A``, ``tip.b``, ``trocar.A``, ``trocar.b``), the soft level's
-    rows stacked with their weights (``cost.A``, ``cost.b``, weights as in priorities.SOFT; the
-    rows of each task are ``cost_blocks``), the bounds (``bounds.lb``, ``bounds.ub``), every limit's rows
-    (``NAME.G``, ``NAME.h``; the tube's ``tube.active``) and the body targets (``target`` (N, 3),
-    ``covariance`` (N, 9), ``error``, ``mahalanobis``, ``weight``, ``V``)."""
-    ctx = StepContext(layout, sigma)
-    out: dict[str, ca.SX] = {}
-    tasks = {task.name: task.rows(ctx) for task in TASKS}
-    for name in priorities.HARD_EQUALITIES + priorities.ORIENTATION:
-        out[f"{name}.A"], out[f"{name}.b"] = tasks[name]
-    soft_a, soft_b, cost_blocks, start = [], [], {}, 0
-    for name, weight in priorities.SOFT:
-        root = ca.sqrt(ctx.param(weight) if isinstance(weight, str) else weight)
-        soft_a.append(root * tasks[name][0])
-        soft_b.append(root * tasks[name][1])
-        cost_blocks[name] = slice(start, start + tasks[name][0].shape[0])
-        start = cost_blocks[name].stop
-    # the normal equations are formed in numpy (build_qp): as CasADi expressions they made the
-    # generated C 4x slower to compile for a run time that numpy's BLAS already gives
-    out["cost.A"], out["cost.b"] = ca.vertcat(*soft_a), ca.vertcat(*soft_b)
-    # trocar rows scaled to unit norm (build_qp: a solver's tolerance on a row of 1e-7 m/rad is no
-    # tolerance at all), with the norms for the rows that nothing moves
-    a_t, b_t = tasks["trocar"]
-    norms = ca.vertcat(*[ca.norm_2(a_t[i, :]) for i in range(a_t.shape[0])])
-    unit = 1.0 / ca.fmax(norms, 1e-12)
-    out["trocar.norms"], out["trocar.A_unit"], out["trocar.b_unit"] = norms, ca.diag(unit) @ a_t, unit * b_t
-    out["trocar.slip.G"], out["trocar.slip.h"] = TrocarTask().slip_rows(ctx)
-    out["bounds.lb"], out["bounds.ub"] = StepBounds().bounds(ctx)
-    # the hard rows of every built-in limit stacked (hard.G dq <= hard.h), then the tube apart
-    hard_names, hard_blocks, hard_g, hard_h = [], {}, [], []
-    for limit in limits_of(sides):
-        assert limit.name in priorities.HARD_LIMITS, f"{limit.name} has no place in the priorities"
-        g, h = limit.rows(ctx)
-        if limit.name in priorities.SLACKED:
-            out[f"{limit.name}.G"], out[f"{limit.name}.h"] = g, h
-        else:
-            hard_blocks[limit.name] = slice(len(hard_names), len(hard_names) + g.shape[0])
-            hard_names += limit.labels(layout, g.shape[0])
-            hard_g.append(g)
-            hard_h.append(h)
-    out["hard.G"], out["hard.h"] = ca.vertcat(*hard_g), ca.vertcat(*hard_h)
-    out["tube.active"] = TubeLimit().active(ctx)
-    body = ctx.body
-    out.update({"target": ca.horzcat(*body.target), "covariance": ca.horzcat(*[ca.vec(c) for c in body.covariance]),
-                "error": ca.horzcat(*body.error), "mahalanobis": ca.vertcat(*body.mahalanobis),
-                "weight": ca.vertcat(*body.weight), "V": ca.horzcat(*body.V)})
-    # (N, 3) quantities above are CasADi's (3, N), i.e. row-major (N, 3) already
-    shapes = {}
-    for name, expr in out.items():
-        per_point = name in ("target", "error", "V", "covariance")
-        shapes[name] = (expr.shape[1], expr.shape[0]) if per_point else expr.shape
-        if not per_point:
-            out[name] = row_major(expr)
-    inputs = ctx.inputs
-    fun = ca.Function("flexopt_tasks", list(inputs.values()), [ca.densify(v) for v in out.values()],
-                      list(inputs), list(out))
-    return TasksFunction(fun, shapes, RowLayout(hard_names, hard_blocks, cost_blocks))
 
 
 def capacities(n_components: int, n_grid: int) -> tuple[int, int]:
@@ -186,30 +53,6 @@ def capacities(n_components: int, n_grid: int) -> tuple[int, int]:
 @lru_cache(maxsize=128)
 def _compiled(fun: ca.Function, compile_to_c: bool) -> ca.Function:
     return compile_c(fun) if compile_to_c else fun
-
-
-@dataclass
-class StepNumbers:
-    """Everything one evaluation gives (copies): the kinematics, the named outputs of the tasks
-    function in numpy shapes (``rows``: e.g. rows["tip.A"], rows["bending.G"]), the body targets
-    (None when the step was evaluated without the learned reference: then the rows that depend on
-    it are stale, the others hold), whether the trocar rows apply (a soft body crosses the port;
-    on an arm: always, on the body there or else on the shaft's line), the tip's distance from
-    the trocar at q (Layout.tip_distance), m, and ``safety``: the safety points' positions
-    (S, 3) m and Jacobians (S, 3, n_dof) at q, evaluated when first asked for (by
-    ``safety_points``; None without safety points)."""
-
-    kinematics: StepKinematics
-    rows: Outputs
-    targets: BodyTargets | None
-    crossing: bool
-    tip_distance: float = 0.0
-    safety_points: Callable[[], tuple[np.ndarray, np.ndarray]] | None = field(default=None, repr=False)
-
-    @cached_property
-    def safety(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """(P (S, 3) m, J (S, 3, n_dof)) of the safety points at the step's q, or None."""
-        return None if self.safety_points is None else self.safety_points()
 
 
 class CompiledStep:
@@ -238,6 +81,8 @@ class CompiledStep:
         # the safety points (the point limits'), evaluated only at the steps that need them
         self._safety_fun = (Buffered(_compiled(safety_function(layout, key, safety_key), self._c))
                             if safety_key else None)
+        #: each safety point's fraction of each module (Layout.distance's, made once)
+        self.safety_fraction = np.clip(self.safety[:, None] - np.arange(layout.n_modules)[None, :], 0.0, 1.0)
         self._carrier_now: np.ndarray | None = None
         tasks = tasks_function(layout, key, settings.polygon_sides)
         self._shapes, self.row_layout = tasks.shapes, tasks.layout
@@ -251,7 +96,7 @@ class CompiledStep:
             self._carrier = bind["carrier"] = kin.arg("carrier")
         self._tasks = Buffered(fun, args=bind)
         self._shared = shared
-        values = dict(radius=robot.radius, nominal_length=nominal_length, length_scale=robot.rest_length,
+        self._values = values = dict(radius=robot.radius, nominal_length=nominal_length, length_scale=robot.rest_length,
                       max_pivot=robot.max_pivot, max_bending=robot.max_bending, lower=robot.lower,
                       upper=robot.upper, **{name: getattr(settings, name) for name in self.SETTINGS_PARAMS})
         if robot.arm is not None:
@@ -398,6 +243,18 @@ class CompiledStep:
                               rows["error"], rows["mahalanobis"], rows["weight"], rows["V"], curve_s, curve["curve"],
                               mean_path, tangent, tip_distance, float(self._shared["learned"][0]))
         return StepNumbers(step_kin, rows, targets, self._crossing, tip_distance, safety)
+
+    def step_scale(self) -> np.ndarray:
+        """D (n_dof,) of the damping task (tasks.posture.step_scale) with this controller's L0 and
+        arm lever, m."""
+        return step_scale(self.layout, np.ones(self.layout.n_dof), self._values["length_scale"],
+                          lambda: self._values["arm_lever"])
+
+    def safety_points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(P (S, 3) m, J (S, 3, n_dof)) of the safety points at q, or None without any."""
+        if self._safety_fun is None:
+            return None
+        return self._safety_points(q, self.robot.carrier_inputs(q)[0] if self.layout.arm is not None else None)
 
     def _safety_points(self, q: np.ndarray, carrier: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """(P (S, 3) m, J (S, 3, n_dof)) of the safety points at q (with the arm's ``carrier``

@@ -1,5 +1,5 @@
-"""Hard limits of the body QP (SI units): the built-ins, the extension point, and checks of a
-configuration against the robot's limits."""
+"""Limits of the body QP (SI units): the built-ins, one concept a module, each a
+:class:`~flexopt.control.protocol.Limit`; and checks of a configuration against the robot's limits."""
 from __future__ import annotations
 
 import math
@@ -7,14 +7,15 @@ import math
 import numpy as np
 
 from ...robot import Robot
+from ..protocol import Limit, UserLimit
 from .arm import OutsideLimit
-from .base import Limit, UserLimit, limit_name
 from .bounds import StepBounds, rate_bounds
 from .polygon import BendingLimit, TiltLimit
+from .slip import TrocarSlipLimit
 from .tube import TubeLimit
 
-__all__ = ["BendingLimit", "Limit", "OutsideLimit", "StepBounds", "TiltLimit", "TubeLimit", "UserLimit",
-           "active_limits", "limit_name", "limit_violation", "project_to_limits", "rate_bounds"]
+__all__ = ["BendingLimit", "Limit", "OutsideLimit", "StepBounds", "TiltLimit", "TrocarSlipLimit", "TubeLimit",
+           "UserLimit", "active_limits", "limit_violation", "project_to_limits", "rate_bounds"]
 
 try:  # np.clip's ufunc, without np.clip's Python wrapper: the same numbers, a few us less a step
     from numpy._core.umath import clip

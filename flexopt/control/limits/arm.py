@@ -9,15 +9,17 @@ dt). No rows on the ideal carrier.
 """
 from __future__ import annotations
 
-from .base import Limit
+from ..protocol import Limit
 
 
 class OutsideLimit(Limit):
-    """z_i + Jz_i dq <= 0 for every watched point of the arm (m)."""
+    """g_i = z_i <= 0, rows z_i + Jz_i dq <= 0 for every watched point of the arm (m), from the
+    step's carrier numbers (its ``qp_rows``)."""
 
     name = "outside"
+    compiled = True
 
-    def rows(self, ctx):
+    def qp_rows(self, ctx):
         if ctx.layout.arm is None:
             return ctx.no_rows()
         return ctx.on_arm_joints(ctx.arm.Jz), -ctx.arm.z

@@ -7,20 +7,28 @@ joints within the position and velocity limits of its URDF, as ``Robot.lower``/`
 ``Arm.velocity`` give them). A
 coordinate already outside its box (noise on a measured q) is brought back in one step whatever
 the rate: being inside the limits comes first (reference notes §5: the current state must stay
-admissible, or the QP is infeasible). Box bounds rather than rows: solvers take them natively.
+admissible, or the QP is infeasible). Box bounds rather than rows: solvers take them natively,
+so the limit's ``qp_rows`` gives (lb, ub), a block of kind "bounds" in the QP.
 """
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
 
+from ..protocol import Limit
 
-class StepBounds:
-    """The bounds (lb, ub) of dq, symbolic in a StepContext."""
+
+class StepBounds(Limit):
+    """The box of q, g = [lower - q, q - upper] <= 0, and the rates: the bounds (lb, ub) of dq."""
 
     name = "bounds"
+    compiled = True
 
-    def bounds(self, ctx) -> tuple[ca.SX, ca.SX]:
+    def constraint(self, robot, q):
+        return np.concatenate([robot.lower - q, q - robot.upper])
+
+    def qp_rows(self, ctx) -> tuple[ca.SX, ca.SX]:
+        """(lb, ub) of dq, symbolic in a StepContext."""
         n, q = ctx.n_dof, ctx.q
         lower, upper, rate = ctx.input("lower", n), ctx.input("upper", n), ctx.input("rate", n)
         lb0, ub0 = ca.fmax(lower - q, -rate), ca.fmin(upper - q, rate)

@@ -7,58 +7,56 @@ compiled kinematics) and both are rows of one shape, ``n_i' J_i dq <= h_i``: the
 change of a distance along its gradient n_i. The QP stacks them as hard rows with a slack of large
 weight (priorities.SLACKED): a rule the robot cannot keep this step (a tip command that sweeps the
 body off the path, a zone already entered) is then kept as well as it can be, and reported, while
-every other hard limit stays exact.
+every other hard limit stays exact. Their QP rows are these (their ``qp_rows(state)``, evaluated
+at each step's :class:`~flexopt.control.step_state.StepState`), with the limit's measure at q.
 """
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 
 from ...learning.explored import ExploredPath
 from ...learning.swept import SweptSpace
+from ..protocol import Limit, Rows
 from ..zones import Zone
 
 
-@dataclass
-class PointRows:
-    """Rows ``G dq <= h`` (G (k, n_dof), h (k,), m) of a point limit, the safety point of each
-    row, and the limit's measure at q (m): the largest distance from the explored path for the
-    explored-space rule, the deepest entry into a zone (inflated by the radius) for the zones."""
-
-    G: np.ndarray
-    h: np.ndarray
-    points: np.ndarray
-    measure: float
-
-
-def _rows(normals: np.ndarray, J: np.ndarray, index: np.ndarray, h: np.ndarray, measure: float) -> PointRows:
+def _rows(normals: np.ndarray, J: np.ndarray, index: np.ndarray, h: np.ndarray, measure: float) -> Rows:
     """n_i' J_i for the selected points: (k, 3) x (k, 3, n_dof) -> (k, n_dof)."""
-    return PointRows(np.einsum("ki,kij->kj", normals, J[index]), h, index, measure)
+    return Rows(np.einsum("ki,kij->kj", normals, J[index]), h, points=index, measure=measure)
 
 
-class ExploredLimit:
+class ExploredLimit(Limit):
     """The explored-space rule: every safety point inside the patient, at least one body radius
     of arc length behind the tip, stays within ``delta`` (m) of the path the tip has explored.
 
     Linearised: with c_i the point of the path nearest to P_i, d_i = |P_i - c_i| and
     n_i = (P_i - c_i) / d_i, the row n_i' J_i dq <= delta - d_i (the distance to a segment is
     convex, so this is its tangent plane; the nearest point is re-found every step). A point on
-    the path itself (d_i < 1 nm) has no direction: its row is left out for that step. The rows behind the tip's own radius are left out: the tip's body there is part of its
-    own cross-section, which sweeps new space with every command the surgeon gives."""
+    the path itself (d_i < 1 nm) has no direction: its row is left out for that step. The rows
+    behind the tip's own radius are left out: the tip's body there is part of its own
+    cross-section, which sweeps new space with every command the surgeon gives. ``path``: the
+    explored path, or the swept space while the controller holds the body there; measure: the
+    largest distance of a row's point from it (m)."""
 
     name = "explored"
 
+    def __init__(self, path: ExploredPath | SweptSpace | None = None, delta: float = 0.0):
+        self.path, self.delta = path, delta
+
+    def qp_rows(self, state) -> Rows:
+        P, J = state.safety
+        return self.rows(self.path, P, J, state.safety_distance, state.tip_distance, self.delta, state.robot.radius)
+
     def rows(self, path: ExploredPath | SweptSpace, P: np.ndarray, J: np.ndarray, distance: np.ndarray,
-             tip_distance: float, delta: float, radius: float) -> PointRows:
+             tip_distance: float, delta: float, radius: float) -> Rows:
         """Rows for safety points P (n, 3) m with Jacobians J (n, 3, n_dof) and signed
         distances from the trocar along the body ``distance`` (n,) m."""
         select = (distance > 0) & (tip_distance - distance >= radius)
         G, h, kept, measure = path.distance_rows(P, J, select, delta)
-        return PointRows(G, h, kept, measure)
+        return Rows(G, h, points=kept, measure=measure)
 
 
-class ForbiddenLimit:
+class ForbiddenLimit(Limit):
     """No body point inside the patient enters a forbidden zone grown by the body radius and a
     margin: for a zone's signed distance s (a lower bound, :mod:`flexopt.control.zones`) with
     gradient g at P_i, the row -g' J_i dq <= s(P_i) - radius - margin_i. The body between two
@@ -66,12 +64,23 @@ class ForbiddenLimit:
     radius of at least the body radius r) by the chord's sagitta h^2 / (8 r) plus the arc's own,
     h^2 kappa / 8 (kappa its curvature): ``margin`` holds both, so that the whole backbone, not
     just its samples, stays out. Rows are formed for the points within ``reach`` (m) of a zone
-    only: a point farther away cannot reach it in one step."""
+    only: a point farther away cannot reach it in one step (at a step: one module rest length).
+    ``per_module``: the safety points per module; measure: the deepest entry into a grown zone."""
 
     name = "forbidden"
 
+    def __init__(self, zones: tuple[Zone, ...] = (), per_module: int = 1):
+        self.zones, self.per_module = tuple(zones), per_module
+
+    def qp_rows(self, state) -> Rows:
+        P, J = state.safety
+        robot = state.robot
+        sigma = state.compiled.safety
+        margin = sagitta_margin(robot.layout, state.q, sigma, self.per_module, robot.radius)
+        return self.rows(list(self.zones), P, J, state.safety_distance, robot.radius, margin, robot.rest_length)
+
     def rows(self, zones: list[Zone], P: np.ndarray, J: np.ndarray, distance: np.ndarray, radius: float,
-             margin: np.ndarray, reach: float) -> PointRows:
+             margin: np.ndarray, reach: float) -> Rows:
         """Rows for safety points P (n, 3) m with Jacobians J (n, 3, n_dof), signed distances
         from the trocar ``distance`` (n,) m and margins (n,) m, for every zone."""
         normals, index, h, measure = [], [], [], 0.0

@@ -1,4 +1,4 @@
-"""Straight at the port: a module reaches the trocar straight (issue 14, the retraction).
+"""Straight at the port: a module reaches the trocar straight (the retraction).
 
 A constant-curvature module cannot slide through a point-like port bent: the part outside would
 have to swing about the arc's centre, which the carrier's pivot about the port cannot do for
@@ -22,12 +22,16 @@ trocar gives way (flexopt.control.priorities).
 
 Rows: per module, the inscribed polygon of the bending limits (limits.polygon), vertex toward
 the current bending, n' (theta + dtheta) <= cos(pi / K) (c (d + J_d dq) + e), c = max_bending /
-horizon, e the excess allowed at q; then the length band. A user limit (``inequalities(robot,
-q, dt)``): the retraction adds it and removes it again. Units: m, rad, s.
+horizon, e the excess allowed at q; then the length band: the limit's QP rows (``qp_rows(state)``,
+numbers at each step). The retraction adds it to the controller and removes it again. Units: m,
+rad, s.
 """
 from __future__ import annotations
 
 import numpy as np
+
+from ..context import distance_rows
+from ..protocol import Limit
 
 
 #: Room (rad, m) left on the rows that fix a value where it is (see below).
@@ -46,7 +50,7 @@ STRAIGHT = 1e-6
 STRAIGHT_ROOM = 1e-8
 
 
-class StraightAtPortLimit:
+class StraightAtPortLimit(Limit):
     """The cone |theta_m| <= max_bending d_m / horizon for every module m and the length band
     (see the module docstring); ``horizon`` (m, > 0), ``length_margin`` a fraction of the length
     range in [0, 0.5), ``sides`` of the polygons; ``bending_cap`` (M,) rad, if given, closes the
@@ -66,13 +70,14 @@ class StraightAtPortLimit:
         self.length_margin = float(length_margin)
         self.bending_cap = None if bending_cap is None else np.asarray(bending_cap, float)
 
-    def inequalities(self, robot, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def qp_rows(self, state) -> tuple[np.ndarray, np.ndarray]:
+        robot, q = state.robot, state.q
         layout, sides, n = robot.layout, self.sides, robot.n_modules
         bending = q[layout.bending]  # (M, 2)
         angle = np.hypot(bending[:, 0], bending[:, 1])
         slope = robot.max_bending / self.horizon
         base = layout.distance(q, np.arange(n, dtype=float))
-        rows_d = base_distance_rows(robot, q)  # (M, n_dof)
+        rows_d = distance_rows(robot, q, tuple(range(n)))  # (M, n_dof): d d_m / dq
         phase = np.arctan2(bending[:, 1], bending[:, 0])
         side = 2 * np.pi * np.arange(sides) / sides + np.pi / sides
         normals = np.stack([np.cos(phase[:, None] + side), np.sin(phase[:, None] + side)], axis=-1)  # (M, K, 2)
@@ -115,15 +120,3 @@ class StraightAtPortLimit:
                                          lengths - np.minimum(robot.rest_length + margin, lengths)])
         return np.vstack([g, band]), np.concatenate([h, band_h])
 
-
-def base_distance_rows(robot, q: np.ndarray) -> np.ndarray:
-    """(M, n_dof) d d_m / dq of every module's base distance from the trocar (Layout.distance_row;
-    on an arm the insertion's row from the flange's Jacobian, as StepContext.distance_row)."""
-    layout = robot.layout
-    insertion_row = None
-    if robot.arm is not None:
-        f = robot.arm.frames(q[:layout.n_carrier])
-        z = f.R[:, 2]
-        base = f.p + robot.arm.shaft_length * z
-        insertion_row = z @ f.J[:3] + np.cross(z, base) @ f.J[3:]
-    return np.array([layout.distance_row(float(m), insertion_row) for m in range(robot.n_modules)])

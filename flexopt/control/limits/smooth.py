@@ -1,20 +1,21 @@
 """A bounded second difference: the step of a module's lengths and bending may change from the
-previous step by at most max(fraction * rate * dt, |previous|) per coordinate (issue 14, no
-chattering in the retraction). A coordinate can thus never reverse at its full rate in one step
+previous step by at most max(fraction * rate * dt, |previous|) per coordinate (no chattering in
+the retraction). A coordinate can thus never reverse at its full rate in one step
 (the second difference stays within one step's rate), while stopping (dq_j = 0) is always
-admitted: the rows never make the QP infeasible by themselves. A user limit; ``previous`` is the
-last step taken (rad and m), set by whoever applies the steps (no rows while it is None). Units:
-rad, m, s.
+admitted: the rows never make the QP infeasible by themselves. Its QP rows are numbers at each
+step (``qp_rows(state)``); ``previous`` is the last step taken (rad and m), set by whoever applies
+the steps (no rows while it is None). Units: rad, m, s.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from ..protocol import Limit
 from .bounds import rate_bounds
 from .port import SLACK
 
 
-class StepChangeLimit:
+class StepChangeLimit(Limit):
     """|dq_j - previous_j| <= max(fraction rate_j dt, |previous_j|) on every module's lengths and
     bending coordinates; ``settings`` give the rates (ControllerSettings)."""
 
@@ -25,7 +26,8 @@ class StepChangeLimit:
             raise ValueError(f"fraction must be in (0, 1], got {fraction!r}")
         self.settings, self.fraction, self.previous = settings, float(fraction), previous
 
-    def inequalities(self, robot, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def qp_rows(self, state) -> tuple[np.ndarray, np.ndarray]:
+        robot, dt = state.robot, state.dt
         layout = robot.layout
         cols = np.concatenate([layout.bending.ravel(), layout.lengths]).astype(int)
         if self.previous is None:

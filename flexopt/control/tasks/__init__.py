@@ -1,6 +1,6 @@
-"""Tasks of the body QP, one concept a module: each is a residual linear in dq, written once in
-CasADi (:class:`Task`). The built-ins, in the order the cost stacks them."""
-from .base import Task
+"""Tasks of the body QP, one concept a module: each a :class:`~flexopt.control.protocol.Task`
+whose rows, linear in dq, are written once in CasADi. The built-ins, in the order the cost stacks them."""
+from ..protocol import Task
 from .body import BodyTrackingTask, FollowTheLeaderTask
 from .posture import BendingSpreadTask, DampingTask, ModuleLengthTask
 from .rcm import RemoteCentreTask

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .base import Task
+from ..protocol import Task
 
 
 class BodyTrackingTask(Task):
@@ -13,8 +13,9 @@ class BodyTrackingTask(Task):
     none inside it (w_i = 1 - exp(-e' Sigma^-1 e / 2), the minimal intervention principle), m."""
 
     name = "body"
+    compiled = True
 
-    def rows(self, ctx):
+    def qp_rows(self, ctx):
         body = ctx.body
         a, b = [], []
         for i in range(ctx.n_points):
@@ -30,8 +31,9 @@ class FollowTheLeaderTask(Task):
     patient as out of it, instead of folding, m."""
 
     name = "follow_the_leader"
+    compiled = True
 
-    def rows(self, ctx):
+    def qp_rows(self, ctx):
         a = []
         for i in range(ctx.n_points):
             t = ctx.tangent[:, i]

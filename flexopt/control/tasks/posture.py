@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .base import Task
+from ..protocol import Task
 
 
 class ModuleLengthTask(Task):
     """dL_m ~ gain dt (L_nominal - L_m) for every module, m."""
 
     name = "lengths"
+    compiled = True
 
-    def rows(self, ctx):
+    def qp_rows(self, ctx):
         layout = ctx.layout
         sel = ca.SX.zeros(layout.n_modules, ctx.n_dof)
         for m, col in enumerate(layout.lengths):
@@ -28,13 +29,23 @@ class DampingTask(Task):
     would move through its self-motions at full speed for a negligible cost."""
 
     name = "damping"
+    compiled = True
 
-    def rows(self, ctx):
-        scale = ca.SX.ones(ctx.n_dof)
-        arm = set(range(ctx.layout.arm_joints.stop))
-        for j in ctx.layout.angles:
-            scale[int(j)] = ctx.param("arm_lever" if int(j) in arm else "length_scale")
+    def qp_rows(self, ctx):
+        scale = step_scale(ctx.layout, ca.SX.ones(ctx.n_dof), ctx.param("length_scale"), lambda: ctx.param("arm_lever"))
         return ca.diag(scale), ca.SX.zeros(ctx.n_dof)
+
+
+def step_scale(layout, ones, length_scale, arm_lever):
+    """D (n_dof,), a step's coordinates in metres: ``ones`` (a vector of ones, numpy or CasADi)
+    with ``length_scale`` (L0, m) on every angle and ``arm_lever()`` (m) on an arm's joints
+    (called only on an arm); the one definition of the damping task's D, evaluated in numpy by
+    the step's state (stepfunction.CompiledStep.step_scale)."""
+    arm = set(range(layout.arm_joints.stop))
+    lever = arm_lever() if arm else None
+    for j in layout.angles:
+        ones[int(j)] = lever if int(j) in arm else length_scale
+    return ones
 
 
 class BendingSpreadTask(Task):
@@ -42,11 +53,12 @@ class BendingSpreadTask(Task):
     sqrt(L0 / L_m) L0: the gradient step of the arcs' bending energy sum_m theta_m^2 / L_m (the
     integral of the squared curvature), in metres. Alone it straightens the body; under the hard
     tip task it moves bending from the module that carries a bend to the ones that do not, so that
-    the shape with the least curvature everywhere is preferred (issue: bending spread)."""
+    the shape with the least curvature everywhere is preferred."""
 
     name = "shape"
+    compiled = True
 
-    def rows(self, ctx):
+    def qp_rows(self, ctx):
         layout = ctx.layout
         sel = ca.SX.zeros(2 * layout.n_modules, ctx.n_dof)
         rhs = []

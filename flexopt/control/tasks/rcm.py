@@ -18,15 +18,16 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .base import Task
+from ..protocol import Task
 
 
 class RemoteCentreTask(Task):
     """The shaft's line through the trocar point (2 rows on an arm, m)."""
 
     name = "rcm"
+    compiled = True
 
-    def rows(self, ctx):
+    def qp_rows(self, ctx):
         if ctx.layout.arm is None:
             return ctx.no_rows()
         arm = ctx.arm

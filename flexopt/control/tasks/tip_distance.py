@@ -12,14 +12,15 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .base import Task
+from ..protocol import Task
 
 
 class TipDistanceTask(Task):
     """d L_tip ~ gain dt (E[L | P_tip] - L_tip): L_tip = insertion plus every module length."""
 
     name = "tip_distance"
+    compiled = True
 
-    def rows(self, ctx):
+    def qp_rows(self, ctx):
         row = ca.horzcat(*ctx.distance_row(float(ctx.layout.n_modules)))
         return row, ctx.gain_dt * (ctx.learned_distance - ctx.tip_distance)

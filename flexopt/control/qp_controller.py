@@ -1,0 +1,318 @@
+"""The prioritized QP controller, ``qp`` (the default): the tip command and every hard limit
+exactly, the body on its learned targets in the null space.
+
+Its step: the step function evaluated at q into the step's state, every task and limit's rows at
+that state (:func:`flexopt.control.blocks.evaluate`), then the attempts of the fallback order
+(:data:`flexopt.control.priorities.FALLBACK`), each stacked (:func:`flexopt.control.blocks.step_blocks`,
+:func:`flexopt.control.qp.build_qp`) and solved (:mod:`flexopt.control.fallback`) until one is
+answered. Units: q in rad and m, tip velocity in m/s, dt in s, dq per step in q's units.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..learning.explored import ExploredPath
+from ..learning.index import warm as warm_index
+from ..learning.swept import SweptSpace
+from ..robot import Robot
+from . import fallback
+from .base import Controller, StepResult, norm, orientation_error, trocar_residual
+from .blocks import StepRows, evaluate, present, step_blocks
+from .limits import active_limits, clip, limit_violation, project_to_limits
+from .limits.points import ExploredLimit, ForbiddenLimit
+from .orientation import TipTurn, tip_turn
+from .priorities import FALLBACK, Attempt
+from .protocol import Limit, Task, as_limit, as_task, object_name
+from .qp import QPProblem, build_qp
+from .settings import ControllerSettings
+from .solvers import check_solver
+from .state import ControllerState
+from .step_state import StepState
+from .zones import Zone, as_zone
+
+
+class QPController(Controller):
+    """The prioritized QP, the default: the tip command and every hard limit exactly, the body on
+    its learned targets in the null space. The tasks and limits of :mod:`flexopt.control.tasks`
+    and :mod:`flexopt.control.limits`, placed by :mod:`flexopt.control.priorities` (hard tip task,
+    trocar, step bounds, tilt and bending, the learned tube, user limits; body tracking in the
+    null space), with its fallback order when the hard level is infeasible.
+
+    ``limits``, ``tasks``: a user's own (:class:`flexopt.Limit`, :class:`flexopt.Task`, or the
+    older forms: see :mod:`flexopt.control.protocol`), as :meth:`add_limit` and :meth:`add_task`."""
+
+    name = "qp"
+    #: Tip miss (m) of a step's first-order solution above which it is corrected (fallback.second_order).
+    SECOND_ORDER_TOL = 1e-6
+
+    def default_resolution(self) -> tuple[float, float]:
+        """(lam, sample_std) in m: the demonstrated geometry, not one module length. DP-means
+        groups tip samples within one body radius r, so that a component spans no more of the
+        path than the tip's own cross-section and the GMR mean follows the path around a bend
+        instead of cutting it (one module length left three components over a whole inserted
+        corridor, whose mean passed 1.8-3.0 mm from an organ the tip passed 12 mm from); a tip
+        sample spreads by r / 4, so that the tube, tube_bound standard deviations wide, stays
+        inside the tube of radius r that the tip's cross-section swept (tested)."""
+        return self.robot.radius, self.robot.radius / 4
+
+    def __init__(self, robot: Robot, settings: ControllerSettings | None = None, limits=(), tasks=()):
+        super().__init__(robot, settings)
+        check_solver(self.settings.solver)
+        for name in fallback.backups(self.settings):
+            check_solver(name)
+        self.limits: list[Limit] = []
+        for limit in limits:
+            self.add_limit(limit)
+        self.tasks: list[Task] = []
+        for task in tasks:
+            self.add_task(task)
+        k = self.settings.safety_points
+        self.safety_sigma = np.arange(0, k * robot.n_modules + 1) / k  # the base: the shaft's end
+        #: distance (m) of the explored-space rule (settings.explored_delta; default r / 4)
+        self.delta = self.settings.explored_delta or robot.radius / 4
+        #: distance (m) of the hold to the swept space (settings.swept_delta; default r / 8)
+        self.swept_delta = self.settings.swept_delta or robot.radius / 8
+        self.explored: ExploredPath | None = None
+        self._start_swept()
+        self._zones: list[Zone] = []
+
+    def _start_swept(self) -> None:
+        """An empty swept space, not held."""
+        self.swept = SweptSpace(self.swept_delta / 2, len(self.safety_sigma))
+        #: the largest bending (rad) of each module while the swept space was recorded
+        self.swept_bending = np.zeros(self.robot.n_modules)
+        self.held = False
+
+    def prepare(self, max_components: int = 64) -> None:
+        """As Controller.prepare, and the numba kernels of the explored path, the swept space and
+        their index (~10 s the first time on a machine, else loaded from numba's cache), which
+        the first step, the explored rule and the retraction's hold need."""
+        super().prepare(max_components)
+        warm_index()
+        SweptSpace(1e-3, 1).add(np.zeros((1, 3)), np.ones(1, bool))
+
+    # -- what the controller is told and has seen ------------------------------------------
+    def reset(self, q0) -> None:
+        """Start the online model at q0 (Algorithm 2), with the explored-space rule the explored
+        path at the trocar point (the tip entered through it), and an empty swept space."""
+        super().reset(q0)
+        # kept only for the rule (a setting, fixed for the controller's life)
+        self.explored = ExploredPath(self.delta / 4, np.zeros((1, 3))) if self.settings.explored_rule else None
+        self._start_swept()
+
+    def observe(self, state: StepState | np.ndarray) -> np.ndarray:
+        """As Controller.observe, and the tip sample added to the explored path (with the
+        explored rule), the safety points inside the patient to the swept space (unless held)."""
+        if not isinstance(state, StepState):
+            q = self.robot.check_q(state)
+            if self.model is None:
+                self.reset(q)
+            state = self.step_state(q)
+        xi = super().observe(state)
+        if self.explored is not None:
+            self.explored.add(xi[1:])
+        if not self.held:
+            safety = state.safety
+            if safety is not None:
+                self.swept.add(safety[0], state.safety_distance > 0)
+                bending = state.q[self.layout.bending]
+                np.maximum(self.swept_bending, np.hypot(bending[:, 0], bending[:, 1]), out=self.swept_bending)
+        return xi
+
+    def hold_to_swept(self, on: bool = True) -> None:
+        """From the next step on (``on``), hold every safety point inside the patient, one body
+        radius or more behind the tip, within settings.swept_delta (m) of where the body has
+        been (:class:`flexopt.learning.swept.SweptSpace`, frozen while held): the explored-space
+        rule's rows and slack (``step.explored_slack``, ``step.explored_distance``), on the
+        body's own past instead of the tip's. The retraction holds it (flexopt.sim.simulator);
+        ``on=False`` lets the body go where the tip leads again, and the space grow."""
+        self.held = bool(on)
+
+    @property
+    def zones(self) -> tuple[Zone, ...]:
+        """The forbidden zones in force."""
+        return tuple(self._zones)
+
+    def forbid(self, zone: Zone | dict) -> Zone:
+        """From the next step on, no body point enters ``zone`` (a Zone, or its mapping:
+        ``{type: sphere, center, radius}``, ellipsoid, halfspace; m) grown by the body radius
+        (hard; slacked only when it cannot be kept, e.g. a zone the body is already in)."""
+        zone = as_zone(zone)
+        self._zones.append(zone)
+        return zone
+
+    def allow(self, zone: Zone | dict) -> None:
+        """Lift a zone given to :meth:`forbid` (an equal one; ConfigError if none is in force)."""
+        zone = as_zone(zone)
+        if zone not in self._zones:
+            raise ConfigError(f"zone {zone.to_dict()} is not forbidden on this controller")
+        self._zones.remove(zone)
+
+    def state(self) -> ControllerState:
+        explored = None if self.explored is None else self.explored.vertices.copy()
+        return dataclasses.replace(super().state(), explored=explored, zones=[z.to_dict() for z in self._zones],
+                                   swept={**self.swept.to_dict(), "bending": self.swept_bending.copy()},
+                                   held=self.held)
+
+    def restore(self, state: ControllerState) -> None:
+        super().restore(state)
+        self.explored = None if state.explored is None else ExploredPath(self.delta / 4, state.explored)
+        self._zones = [as_zone(z) for z in state.zones]
+        if state.swept is not None:
+            self.swept, self.held = SweptSpace.from_dict(state.swept), bool(state.held)
+            self.swept_bending = np.array(state.swept["bending"], float)
+
+    def point_limits(self, state: StepState) -> dict[str, Limit]:
+        """The point limits in force at the step, by place: the explored-space rule (held, on
+        the swept space instead of the explored path), the forbidden zones."""
+        out: dict[str, Limit] = {}
+        explored = self.settings.explored_rule and self.explored is not None
+        if not (explored or self.held or self._zones) or state.safety is None:  # (evaluated when asked for)
+            return out
+        if explored or self.held:
+            # held, the body's own past replaces the tip's (it holds the tip's samples too: the
+            # tip is a safety point)
+            out["explored"] = (ExploredLimit(self.swept, self.swept_delta) if self.held
+                               else ExploredLimit(self.explored, self.delta))
+        if self._zones:
+            out["forbidden"] = ForbiddenLimit(self._zones, self.settings.safety_points)
+        return out
+
+    def add_limit(self, limit) -> None:
+        """Enforce ``limit`` (a :class:`flexopt.Limit`, an object with ``constraint(robot, q)``,
+        or the older ``inequalities(robot, q, dt)``) as hard rows from the next step on."""
+        self.limits.append(as_limit(limit))
+
+    def remove_limit(self, limit) -> None:
+        """Stop enforcing ``limit`` (one added before: ConfigError otherwise)."""
+        _remove_same(self.limits, limit, "limit")
+
+    def add_task(self, task) -> None:
+        """Track ``task`` (a :class:`flexopt.Task`, an object with ``error(robot, q)`` and a
+        ``weight``, or the older ``residual(robot, q, dt)`` and a ``weight``) from the next step
+        on, at its priority (soft: least squares under the hard level; hard: an equality)."""
+        self.tasks.append(as_task(task))
+
+    def remove_task(self, task) -> None:
+        """Stop tracking ``task`` (one added before: ConfigError otherwise)."""
+        _remove_same(self.tasks, task, "task")
+
+    # -- the step ----------------------------------------------------------------------------
+    def step_rows(self, state: StepState) -> StepRows:
+        """The rows of the user limits and tasks and the point limits at the evaluated state."""
+        return evaluate(state, self.limits, self.tasks, self.point_limits(state))
+
+    def build(self, q, tip_velocity, dt: float, attempt: Attempt = FALLBACK[0],
+              tip_scale: float = 1.0, tip_direction=None, tip_orientation=None,
+              tip_angular_velocity=None) -> QPProblem:
+        """The QP of this step for one attempt of the fallback order, without solving it (for
+        inspection and tests); its ``targets`` are the step's body targets. The orientation
+        command as in :meth:`step`."""
+        q, v, dt = self._check_step(q, tip_velocity, dt)
+        state = self.step_state(q, dt, v * dt, tip_turn(tip_direction, tip_orientation, tip_angular_velocity))
+        self.evaluate(state)
+        return self._build(state, self.step_rows(state), attempt, tip_scale)
+
+    def orientation_hard(self, turn: TipTurn | None) -> bool:
+        """Whether ``turn``'s rows are hard (settings.orientation_priority; "auto": when two
+        degrees of freedom or more remain after the tip, the trocar and these rows)."""
+        if turn is None:
+            return False
+        priority = self.settings.orientation_priority
+        if priority == "auto":
+            return self.robot.n_dof - 3 - 2 - turn.n_rows >= 2
+        return priority == "hard"
+
+    def _build(self, state: StepState, rows: StepRows, attempt: Attempt, tip_scale: float = 1.0) -> QPProblem:
+        blocks = step_blocks(state, rows, attempt, self.settings, self._step_function().row_layout,
+                             self.orientation_hard(state.turn))
+        return build_qp(blocks, length_unit=self.robot.rest_length, scale_tip=attempt.scale_tip,
+                        tip_scale=tip_scale, targets=state.numbers.targets)
+
+    def _solve(self, problem: QPProblem) -> np.ndarray | None:
+        return fallback.solve(problem, self.settings, self.robot.rest_length)
+
+    def _step(self, state, v, planned=False):
+        timer, q, dt = self.timer, state.q, state.dt
+        numbers = self.evaluate(state)
+        rows = self.step_rows(state)
+        there = present(state, rows, self.orientation_hard(state.turn))
+        tried = set()
+        for attempt in FALLBACK:
+            # an attempt that relaxes nothing that is there is the problem before it
+            key = (tuple(name for name in attempt.relax if there[name]), attempt.scale_tip)
+            if key in tried or (attempt.planned_only and not planned):
+                continue
+            tried.add(key)
+            problem = self._build(state, rows, attempt)
+            if timer:
+                timer.lap("qp_build")
+            x = self._solve(problem)
+            if timer:
+                timer.lap("qp_solve")
+            if x is None:
+                continue
+            if not attempt.scale_tip:
+                x, miss = fallback.second_order(self.robot, q, numbers.kinematics.tip, x, problem, self.settings,
+                                                self.SECOND_ORDER_TOL)
+                return self._result(state, v, x, problem, attempt, rows, miss=miss)
+            # lexicographic: the largest feasible fraction, then the body a hair inside it
+            # (so that the second stage is not degenerate)
+            alpha = float(np.clip(x[problem.alpha_index], 0.0, 1.0))
+            inside = alpha * (1 - 1e-6)
+            stage2 = self._build(state, rows, Attempt(attempt.status, attempt.relax), inside)
+            x2 = self._solve(stage2)
+            if x2 is not None:
+                return self._result(state, v, x2, stage2, attempt, rows, inside)
+            return self._result(state, v, x, problem, attempt, rows, alpha)
+        # nothing feasible (e.g. q measured outside its limits): step back inside, flagged
+        dq = project_to_limits(self.robot, q) - q
+        jac = numbers.kinematics.tip_jacobian
+        return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="solver_failed",
+                          tip_scale=0.0, scaled=True, targets=numbers.targets)
+
+    def _result(self, state: StepState, v, x, problem: QPProblem, attempt: Attempt, rows: StepRows,
+                alpha: float = 1.0, miss: np.ndarray | None = None) -> StepResult:
+        q, dt, numbers = state.q, state.dt, state.numbers
+        n = problem.n_dq
+        lb, ub = problem.lb[:n], problem.ub[:n]
+        dq = clip(x[:n], lb, ub)
+        if limit_violation(self.robot, q + dq) > 1e-12:
+            # the inscribed polygons make this unreachable from inside the limits; kept as the
+            # last guard of the contract "never emit a command that breaks a hard limit"
+            dq = project_to_limits(self.robot, q + dq) - q
+        jac = numbers.kinematics.tip_jacobian
+        blocks = problem.blocks
+        relaxed = []
+
+        def largest(name: str) -> float:
+            block = blocks.get(name)
+            return float(x[block].max(initial=0.0)) if block else 0.0
+        if "user" in blocks:
+            broken = x[blocks["user"]] > 1e-12
+            relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})
+        keep = problem.hard_rows
+        explored = rows.points.get("explored")
+        return StepResult(
+            dq=dq, tip_residual=norm(jac.dot(dq) - v * dt + (0.0 if miss is None else miss)),
+            trocar_residual=trocar_residual(numbers, dq), status=attempt.status, tip_scale=alpha,
+            scaled=attempt.scale_tip, trocar_relaxed="trocar" in attempt.relax and numbers.crossing,
+            tube_slack=largest("tube"), explored_slack=largest("explored"),
+            explored_distance=explored.measure if explored is not None else 0.0,
+            forbidden_slack=largest("forbidden"), orientation_error=orientation_error(numbers, state.turn, dq),
+            active=active_limits(self.layout.names, lb, ub, problem.G[keep, :n], problem.h[keep],
+                                 problem.g_names[keep], dq),
+            relaxed=relaxed, targets=numbers.targets)
+
+
+def _remove_same(items: list, item, kind: str) -> None:
+    """Remove ``item`` itself (or the adapter of it; not an equal one) from ``items``; ConfigError
+    naming ``kind`` if absent."""
+    for i, mine in enumerate(items):
+        if mine is item or getattr(mine, "source", None) is item:
+            del items[i]
+            return
+    raise ConfigError(f"{kind} {object_name(item)!r} is not one of this controller's {kind}s")
