@@ -16,14 +16,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError, InputError
 from ..learning import OnlineGMM, initial_model
 from ..robot import Robot
 from ..validation import as_array
 from .limits import project_to_limits
-from .orientation import TipTurn, tip_turn, turn_error
+from .orientation import TipTurn, tip_turn
 from .reference import LearnedPath
 from .settings import ControllerSettings
 from .state import ControllerState
@@ -275,23 +274,6 @@ class Controller:
     def _step(self, state: StepState, v: np.ndarray, planned: bool = False) -> StepResult:
         """The step from ``state`` (its q, dt and command) for the tip velocity v (m/s)."""
         raise NotImplementedError
-
-
-def orientation_rows(numbers: StepNumbers, turn: TipTurn | None) -> tuple[np.ndarray, np.ndarray] | None:
-    """(A (k, n_dof), b (k,)) in rad of the orientation task of ``turn`` (tasks.tip), or None."""
-    if turn is None:
-        return None
-    return numbers.rows[f"{turn.task}.A"], numbers.rows[f"{turn.task}.b"]
-
-
-def orientation_error(numbers: StepNumbers, turn: TipTurn | None, dq: np.ndarray) -> float:
-    """The angle (rad) left to ``turn``'s goal after dq, to first order (the tip's frame turned by
-    the rotation vector W_tip dq); 0 without a command."""
-    if turn is None:
-        return 0.0
-    kin = numbers.kinematics
-    turned = Rotation.from_rotvec(kin.tip_angular_jacobian @ dq).as_matrix() @ kin.tip_rotation
-    return turn_error(turned, turn)
 
 
 def trocar_residual(numbers: StepNumbers, dq: np.ndarray) -> float:

@@ -7,7 +7,8 @@ import dataclasses
 
 import numpy as np
 
-from .base import Controller, StepResult, orientation_error, orientation_rows, trocar_residual
+from .base import Controller, StepResult, trocar_residual
+from .orientation import orientation_error, orientation_rows
 from .state import ControllerState
 from .stepfunction import StepNumbers
 from .targets import BodyTargets, desired_distances

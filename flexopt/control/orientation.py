@@ -98,3 +98,21 @@ def rotation_step(tip_rotation: np.ndarray, turn: TipTurn, dt: float, turn_rate:
 def turn_error(tip_rotation: np.ndarray, turn: TipTurn | None) -> float:
     """The angle (rad) left between the tip's frame and the command's goal (0 without a goal)."""
     return 0.0 if turn is None else float(np.linalg.norm(remaining_rotation(tip_rotation, turn)))
+
+
+def orientation_rows(numbers, turn: TipTurn | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """(A (k, n_dof), b (k,)) in rad of the orientation task of ``turn`` (tasks.tip) in the step
+    function's ``numbers`` (stepfunction.StepNumbers), or None."""
+    if turn is None:
+        return None
+    return numbers.rows[f"{turn.task}.A"], numbers.rows[f"{turn.task}.b"]
+
+
+def orientation_error(numbers, turn: TipTurn | None, dq: np.ndarray) -> float:
+    """The angle (rad) left to ``turn``'s goal after dq, to first order (the tip's frame turned by
+    the rotation vector W_tip dq); 0 without a command."""
+    if turn is None:
+        return 0.0
+    kin = numbers.kinematics
+    turned = Rotation.from_rotvec(kin.tip_angular_jacobian @ dq).as_matrix() @ kin.tip_rotation
+    return turn_error(turned, turn)

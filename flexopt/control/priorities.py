@@ -122,3 +122,14 @@ FALLBACK = (
 def weight_value(weight: str | float, settings) -> float:
     """A weight of this table as a number: a setting's value, or the number itself."""
     return float(getattr(settings, weight)) if isinstance(weight, str) else float(weight)
+
+
+def orientation_hard(settings, n_dof: int, turn) -> bool:
+    """Whether the rows of an orientation command ``turn`` (orientation.TipTurn, or None) are hard:
+    settings.orientation_priority; "auto": when two degrees of freedom or more remain after the
+    tip (3), the trocar (2) and these rows."""
+    if turn is None:
+        return False
+    if settings.orientation_priority == "auto":
+        return n_dof - 3 - 2 - turn.n_rows >= 2
+    return settings.orientation_priority == "hard"

@@ -40,10 +40,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ConfigError, InputError
-
-#: Relative step of the central finite differences of a numpy constraint or error (in q's units).
-FD_STEP = 1e-6
-
+from .linearise import linearised
 
 @dataclass
 class Rows:
@@ -57,62 +54,6 @@ class Rows:
     labels: list[str] | None = None
     points: np.ndarray | None = None
     measure: float = 0.0
-
-
-class _Linearised:
-    """An object's g (or e) and its Jacobian at q: a CasADi function by AD when the definition is
-    symbolic, else numpy with the object's ``jacobian`` or central finite differences."""
-
-    def __init__(self, obj, method: str, robot):
-        self.obj, self.method, self.name = obj, method, object_name(obj)
-        self.function = self._symbolic(robot)
-
-    def _symbolic(self, robot) -> ca.Function | None:
-        q = ca.SX.sym("q", robot.n_dof)
-        try:
-            out = getattr(self.obj, self.method)(robot, q)
-        except Exception:  # a numpy definition that cannot take a symbol
-            return None
-        items = (out.ravel().tolist() if isinstance(out, np.ndarray) and out.dtype == object
-                 else list(out) if isinstance(out, (list, tuple)) else ())
-        if any(isinstance(x, ca.SX) for x in items):  # an array of expressions
-            out = ca.vertcat(*items)
-        if not isinstance(out, ca.SX):
-            return None
-        g = ca.densify(ca.vec(out))
-        return ca.Function(f"flexopt_{self.method}", [q], [g, ca.densify(ca.jacobian(g, q))])
-
-    def __call__(self, robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(g (k,), dg/dq (k, n_dof)) at q."""
-        if self.function is not None:
-            g, jac = self.function(q)
-            return np.asarray(g).ravel(), np.asarray(jac)
-        g = self._value(robot, q)
-        jacobian = getattr(self.obj, "jacobian", None)
-        if callable(jacobian):
-            jac = np.atleast_2d(np.asarray(jacobian(robot, q.copy()), float))
-        else:
-            jac = np.empty((len(g), len(q)))
-            for j in range(len(q)):
-                step = FD_STEP * max(1.0, abs(float(q[j])))
-                up, down = q.copy(), q.copy()
-                up[j] += step
-                down[j] -= step
-                jac[:, j] = (self._value(robot, up) - self._value(robot, down)) / (2 * step)
-        if jac.shape != (len(g), len(q)):
-            raise InputError(f"{self.name!r}: jacobian must return shape ({len(g)}, {len(q)}), got {jac.shape}")
-        return g, jac
-
-    def _value(self, robot, q: np.ndarray) -> np.ndarray:
-        return np.atleast_1d(np.asarray(getattr(self.obj, self.method)(robot, q.copy()), float)).ravel()
-
-
-def _linearised(obj, method: str, robot) -> _Linearised:
-    """The object's linearisation for ``robot``, made once (kept on the object)."""
-    cache = obj.__dict__.setdefault("_flexopt_linearised", {})
-    if id(robot) not in cache:
-        cache[id(robot)] = (robot, _Linearised(obj, method, robot))  # (the robot kept alive with its id)
-    return cache[id(robot)][1]
 
 
 class Limit:
@@ -129,7 +70,7 @@ class Limit:
 
     def qp_rows(self, step) -> tuple[np.ndarray, np.ndarray] | Rows:
         """(G, h) at the step: G = dg/dq, h = -g(q) (first order in dq)."""
-        g, jac = _linearised(self, "constraint", step.robot)(step.robot, step.q)
+        g, jac = linearised(self, "constraint", step.robot)(step.robot, step.q)
         return jac, -g
 
     def labels(self, layout, n_rows: int) -> list[str]:
@@ -177,7 +118,7 @@ class Task:
 
     def qp_rows(self, step) -> tuple[np.ndarray, np.ndarray] | Rows | None:
         """(A, b) at the step: A = de/dq, b = -gain e(q); None for no rows this step."""
-        e, jac = _linearised(self, "error", step.robot)(step.robot, step.q)
+        e, jac = linearised(self, "error", step.robot)(step.robot, step.q)
         return jac, -self.gain * e
 
     def __repr__(self) -> str:
@@ -296,6 +237,16 @@ def as_rows(out, label: str = "", n_dof: int | None = None, what: str = "qp_rows
         if not (np.isfinite(g).all() and np.isfinite(h).all()):
             raise InputError(f"{label}: {what} returned a value that is not finite")
     return rows
+
+
+def remove_object(items: list, item, kind: str) -> None:
+    """Remove ``item`` itself (or the adapter of it; not an equal one) from ``items``; ConfigError
+    naming ``kind`` ("limit", "task") if absent."""
+    for i, mine in enumerate(items):
+        if mine is item or getattr(mine, "source", None) is item:
+            del items[i]
+            return
+    raise ConfigError(f"{kind} {object_name(item)!r} is not one of this controller's {kind}s")
 
 
 def object_name(obj) -> str:

@@ -19,13 +19,13 @@ from ..learning.index import warm as warm_index
 from ..learning.swept import SweptSpace
 from ..robot import Robot
 from . import fallback
-from .base import Controller, StepResult, norm, orientation_error, trocar_residual
+from .base import Controller, StepResult, norm, trocar_residual
 from .blocks import StepRows, evaluate, present, step_blocks
 from .limits import active_limits, clip, limit_violation, project_to_limits
 from .limits.points import ExploredLimit, ForbiddenLimit
-from .orientation import TipTurn, tip_turn
-from .priorities import FALLBACK, Attempt
-from .protocol import Limit, Task, as_limit, as_task, object_name
+from .orientation import TipTurn, orientation_error, tip_turn
+from .priorities import FALLBACK, Attempt, orientation_hard
+from .protocol import Limit, Task, as_limit, as_task, remove_object
 from .qp import QPProblem, build_qp
 from .settings import ControllerSettings
 from .solvers import check_solver
@@ -41,8 +41,7 @@ class QPController(Controller):
     trocar, step bounds, tilt and bending, the learned tube, user limits; body tracking in the
     null space), with its fallback order when the hard level is infeasible.
 
-    ``limits``, ``tasks``: a user's own (:class:`flexopt.Limit`, :class:`flexopt.Task`, or the
-    older forms: see :mod:`flexopt.control.protocol`), as :meth:`add_limit` and :meth:`add_task`."""
+    ``limits``, ``tasks``: a user's own (:mod:`flexopt.control.protocol`), as :meth:`add_limit`, :meth:`add_task`."""
 
     name = "qp"
     #: Tip miss (m) of a step's first-order solution above which it is corrected (fallback.second_order).
@@ -188,7 +187,7 @@ class QPController(Controller):
 
     def remove_limit(self, limit) -> None:
         """Stop enforcing ``limit`` (one added before: ConfigError otherwise)."""
-        _remove_same(self.limits, limit, "limit")
+        remove_object(self.limits, limit, "limit")
 
     def add_task(self, task) -> None:
         """Track ``task`` (a :class:`flexopt.Task`, an object with ``error(robot, q)`` and a
@@ -198,7 +197,7 @@ class QPController(Controller):
 
     def remove_task(self, task) -> None:
         """Stop tracking ``task`` (one added before: ConfigError otherwise)."""
-        _remove_same(self.tasks, task, "task")
+        remove_object(self.tasks, task, "task")
 
     # -- the step ----------------------------------------------------------------------------
     def step_rows(self, state: StepState) -> StepRows:
@@ -217,23 +216,14 @@ class QPController(Controller):
         return self._build(state, self.step_rows(state), attempt, tip_scale)
 
     def orientation_hard(self, turn: TipTurn | None) -> bool:
-        """Whether ``turn``'s rows are hard (settings.orientation_priority; "auto": when two
-        degrees of freedom or more remain after the tip, the trocar and these rows)."""
-        if turn is None:
-            return False
-        priority = self.settings.orientation_priority
-        if priority == "auto":
-            return self.robot.n_dof - 3 - 2 - turn.n_rows >= 2
-        return priority == "hard"
+        """Whether ``turn``'s rows are hard (priorities.orientation_hard)."""
+        return orientation_hard(self.settings, self.robot.n_dof, turn)
 
     def _build(self, state: StepState, rows: StepRows, attempt: Attempt, tip_scale: float = 1.0) -> QPProblem:
         blocks = step_blocks(state, rows, attempt, self.settings, self._step_function().row_layout,
                              self.orientation_hard(state.turn))
         return build_qp(blocks, length_unit=self.robot.rest_length, scale_tip=attempt.scale_tip,
                         tip_scale=tip_scale, targets=state.numbers.targets)
-
-    def _solve(self, problem: QPProblem) -> np.ndarray | None:
-        return fallback.solve(problem, self.settings, self.robot.rest_length)
 
     def _step(self, state, v, planned=False):
         timer, q, dt = self.timer, state.q, state.dt
@@ -250,7 +240,7 @@ class QPController(Controller):
             problem = self._build(state, rows, attempt)
             if timer:
                 timer.lap("qp_build")
-            x = self._solve(problem)
+            x = fallback.solve(problem, self.settings, self.robot.rest_length)
             if timer:
                 timer.lap("qp_solve")
             if x is None:
@@ -264,7 +254,7 @@ class QPController(Controller):
             alpha = float(np.clip(x[problem.alpha_index], 0.0, 1.0))
             inside = alpha * (1 - 1e-6)
             stage2 = self._build(state, rows, Attempt(attempt.status, attempt.relax), inside)
-            x2 = self._solve(stage2)
+            x2 = fallback.solve(stage2, self.settings, self.robot.rest_length)
             if x2 is not None:
                 return self._result(state, v, x2, stage2, attempt, rows, inside)
             return self._result(state, v, x, problem, attempt, rows, alpha)
@@ -307,12 +297,3 @@ class QPController(Controller):
                                  problem.g_names[keep], dq),
             relaxed=relaxed, targets=numbers.targets)
 
-
-def _remove_same(items: list, item, kind: str) -> None:
-    """Remove ``item`` itself (or the adapter of it; not an equal one) from ``items``; ConfigError
-    naming ``kind`` if absent."""
-    for i, mine in enumerate(items):
-        if mine is item or getattr(mine, "source", None) is item:
-            del items[i]
-            return
-    raise ConfigError(f"{kind} {object_name(item)!r} is not one of this controller's {kind}s")

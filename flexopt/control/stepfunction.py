@@ -2,15 +2,11 @@
 
 Three functions, chained by the names of their inputs and outputs through shared buffers:
 
-- kinematics (:mod:`.kinematics`; sizes: the layout and the controlled body indices): the
-  points, their AD Jacobians and tangents, the tip, the carrier axis, and the frame, point and
-  Jacobian of the body at the port (index sigma_t, an input);
+- kinematics (:mod:`.kinematics`): the points, their Jacobians, the tip, the body at the port;
 - the learned reference (sizes: mixture capacity K, grid capacity T; :mod:`.reference`): GMR,
   the LQR curve, E[L | P_tip];
-- tasks and limits (:mod:`.tasks_function`; sizes: the layout, the points, the polygons):
-  every task's rows, the soft level's rows, every limit's rows, the body targets. Each task and
-  limit is an object (:mod:`.tasks`, :mod:`.limits`) whose symbolic definition is stacked there
-  and nowhere else; the priorities (:mod:`.priorities`) say where each goes.
+- tasks and limits (:mod:`.tasks_function`): every built-in task's and limit's rows and the
+  body targets, each defined once (:mod:`.tasks`, :mod:`.limits`), placed by :mod:`.priorities`.
 
 The reference is separate because it depends on the mixture's size only, so a growing mixture
 recompiles that small function alone. Sizes are the functions' only constants: every other

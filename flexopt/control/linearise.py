@@ -1,0 +1,71 @@
+"""A user's constraint g(q) or error e(q) and its Jacobian at q, however it is written
+(:mod:`flexopt.control.protocol`): a CasADi definition (called with a symbol q, it returns SX) is
+differentiated by CasADi's automatic differentiation into one function [g, dg/dq]; a numpy one by
+its ``jacobian(robot, q)`` when it has one, else by central finite differences. Units: g's own
+(m, rad) per unit of q.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InputError
+
+#: Relative step of the central finite differences of a numpy constraint or error (in q's units).
+FD_STEP = 1e-6
+
+
+class _Linearised:
+    """An object's g (or e) and its Jacobian at q: a CasADi function by AD when the definition is
+    symbolic, else numpy with the object's ``jacobian`` or central finite differences."""
+
+    def __init__(self, obj, method: str, robot):
+        self.obj, self.method, self.name = obj, method, str(getattr(obj, "name", type(obj).__name__))
+        self.function = self._symbolic(robot)
+
+    def _symbolic(self, robot) -> ca.Function | None:
+        q = ca.SX.sym("q", robot.n_dof)
+        try:
+            out = getattr(self.obj, self.method)(robot, q)
+        except Exception:  # a numpy definition that cannot take a symbol
+            return None
+        items = (out.ravel().tolist() if isinstance(out, np.ndarray) and out.dtype == object
+                 else list(out) if isinstance(out, (list, tuple)) else ())
+        if any(isinstance(x, ca.SX) for x in items):  # an array of expressions
+            out = ca.vertcat(*items)
+        if not isinstance(out, ca.SX):
+            return None
+        g = ca.densify(ca.vec(out))
+        return ca.Function(f"flexopt_{self.method}", [q], [g, ca.densify(ca.jacobian(g, q))])
+
+    def __call__(self, robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(g (k,), dg/dq (k, n_dof)) at q."""
+        if self.function is not None:
+            g, jac = self.function(q)
+            return np.asarray(g).ravel(), np.asarray(jac)
+        g = self._value(robot, q)
+        jacobian = getattr(self.obj, "jacobian", None)
+        if callable(jacobian):
+            jac = np.atleast_2d(np.asarray(jacobian(robot, q.copy()), float))
+        else:
+            jac = np.empty((len(g), len(q)))
+            for j in range(len(q)):
+                step = FD_STEP * max(1.0, abs(float(q[j])))
+                up, down = q.copy(), q.copy()
+                up[j] += step
+                down[j] -= step
+                jac[:, j] = (self._value(robot, up) - self._value(robot, down)) / (2 * step)
+        if jac.shape != (len(g), len(q)):
+            raise InputError(f"{self.name!r}: jacobian must return shape ({len(g)}, {len(q)}), got {jac.shape}")
+        return g, jac
+
+    def _value(self, robot, q: np.ndarray) -> np.ndarray:
+        return np.atleast_1d(np.asarray(getattr(self.obj, self.method)(robot, q.copy()), float)).ravel()
+
+
+def linearised(obj, method: str, robot) -> _Linearised:
+    """The object's linearisation for ``robot``, made once (kept on the object)."""
+    cache = obj.__dict__.setdefault("_flexopt_linearised", {})
+    if id(robot) not in cache:
+        cache[id(robot)] = (robot, _Linearised(obj, method, robot))  # (the robot kept alive with its id)
+    return cache[id(robot)][1]
