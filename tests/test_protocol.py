@@ -194,3 +194,14 @@ def test_the_older_forms_are_wrapped_and_removed_by_the_object_given():
     ctrl.remove_limit(old)
     ctrl.remove_task(task)
     assert not ctrl.limits and not ctrl.tasks
+
+
+def test_the_builder_refuses_a_block_of_no_known_kind():
+    from flexopt.control.qp import Block, build_qp
+
+    bounds = Block("bounds", "bounds", -np.ones(2), np.ones(2))
+    for bad in (Block("mystery", "", np.zeros((1, 2)), np.zeros(1)), Block("", "inequality", np.zeros((1, 2)), np.zeros(1))):
+        with pytest.raises(flexopt.ConfigError, match="QP block"):
+            build_qp([bounds, bad], length_unit=1.0)
+    problem = build_qp([bounds, Block("row", "inequality", np.ones((1, 2)), np.ones(1))], length_unit=1.0)
+    assert problem.g_rows == {"row": slice(0, 1)} and problem.hard_rows == slice(0, 1)

@@ -207,7 +207,7 @@ def build_qp(blocks: list[Block], *, length_unit: float, scale_tip: bool = False
         rows_of = eq_rows[block.name]
         stacked[n_g + rows_of.start:n_g + rows_of.stop, :block.A.shape[1]] = block.A
     G, a_eq = stacked[:n_g], stacked[n_g:]
-    b_eq = np.concatenate([block.b for block in eq])
+    b_eq = np.concatenate([block.b for block in eq]) if eq else np.zeros(0)
     for block in slacked:
         if block.name in columns:
             column, rows_of, w = columns[block.name], piece_rows[block.name], block.weight
