@@ -205,3 +205,25 @@ def test_the_builder_refuses_a_block_of_no_known_kind():
             build_qp([bounds, bad], length_unit=1.0)
     problem = build_qp([bounds, Block("row", "inequality", np.ones((1, 2)), np.ones(1))], length_unit=1.0)
     assert problem.g_rows == {"row": slice(0, 1)} and problem.hard_rows == slice(0, 1)
+
+
+def test_an_object_with_error_and_weight_is_a_task_without_deriving_from_task():
+    robot = make_robot(3)
+    q = inserted(robot)
+
+    class Duck:
+        name, weight = "duck", 10.0
+
+        def error(self, robot, q):
+            return [robot.point(q, 1.5)[2] - 0.0]
+    duck, casadi_twin = Duck(), HeightTask(0.0)
+    ctrl = flexopt.make_controller("qp", robot, tasks=[duck])
+    (task,) = ctrl.tasks
+    a, b = task.qp_rows(StepState(robot, q, DT))
+    a_ref, b_ref = casadi_twin.qp_rows(StepState(robot, q, DT))
+    np.testing.assert_allclose(a, a_ref, atol=1e-6)
+    np.testing.assert_allclose(b, b_ref, atol=1e-12)
+    duck.weight = 5.0
+    assert task.weight == 5.0  # read from the object at every step
+    ctrl.remove_task(duck)
+    assert not ctrl.tasks

@@ -217,11 +217,7 @@ class Controller:
         """Learn from a configuration (a step's state, or q in rad and m): add its tip sample
         xi = [L_tip, P_tip] (m) to the online model (Algorithm 3, last line), started at q if
         there is none; return xi."""
-        if not isinstance(state, StepState):
-            q = self.robot.check_q(state)
-            if self.model is None:
-                self.reset(q)
-            state = self.step_state(q)
+        state = self._state_of(state)
         xi = state.tip_sample
         self.model.update(xi)
         self.steps += 1
@@ -239,6 +235,16 @@ class Controller:
             self._compiled = CompiledStep(self.robot, self.settings, self.sigma, self.nominal_length,
                                           self.safety_sigma)
         return self._compiled
+
+    def _state_of(self, state: StepState | np.ndarray) -> StepState:
+        """``state``, or the state of the configuration q given instead (the model started at q
+        if there is none)."""
+        if isinstance(state, StepState):
+            return state
+        q = self.robot.check_q(state)
+        if self.model is None:
+            self.reset(q)
+        return self.step_state(q)
 
     def evaluate(self, state: StepState) -> StepNumbers:
         """The step function at the state's q with this step's mixture (and command), kept in

@@ -130,7 +130,7 @@ def step_blocks(state, step_rows: StepRows, attempt: Attempt, settings, row_layo
                           shared=name in priorities.SHARED_SLACK, labels=labels, points=points,
                           over_tip=name in priorities.OVER_TIP))
     place("soft", Block("soft", "", rows["cost.A"], rows["cost.b"], parts=dict(row_layout.cost_blocks)))
-    used = set()
+    used = {block.name for _, block in placed}
     for task, task_rows in step_rows.tasks:
         if task.priority == "hard":
             name = task.name

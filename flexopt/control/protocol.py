@@ -170,11 +170,12 @@ class _DuckTask(Task):
     def __init__(self, source):
         self.source, self.name = source, object_name(source)
         self.error = source.error
-        self.weight = float(getattr(source, "weight", 1.0))
-        self.priority = getattr(source, "priority", "soft")
-        self.gain = float(getattr(source, "gain", 1.0))
         if callable(getattr(source, "jacobian", None)):
             self.jacobian = source.jacobian
+
+    weight = property(lambda self: float(getattr(self.source, "weight", 1.0)))
+    priority = property(lambda self: getattr(self.source, "priority", "soft"))
+    gain = property(lambda self: float(getattr(self.source, "gain", 1.0)))
 
 
 @runtime_checkable

@@ -105,11 +105,7 @@ class QPController(Controller):
     def observe(self, state: StepState | np.ndarray) -> np.ndarray:
         """As Controller.observe, and the tip sample added to the explored path (with the
         explored rule), the safety points inside the patient to the swept space (unless held)."""
-        if not isinstance(state, StepState):
-            q = self.robot.check_q(state)
-            if self.model is None:
-                self.reset(q)
-            state = self.step_state(q)
+        state = self._state_of(state)
         xi = super().observe(state)
         if self.explored is not None:
             self.explored.add(xi[1:])
