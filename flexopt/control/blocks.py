@@ -11,6 +11,7 @@ stacking order. :func:`flexopt.control.qp.build_qp` stacks them.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -84,38 +85,37 @@ def step_blocks(state, step_rows: StepRows, attempt: Attempt, settings, row_layo
             block.kind = priorities.KIND[where]
         placed.append((where, block))
 
-    for task in TASKS:  # the built-in hard tasks
-        if task.name in priorities.KIND and getattr(task, "present", _always)(state):
-            name = "orientation" if task.name in priorities.ORIENTATION else task.name
+    for task, name, unit_rows, scalable, is_present in _HARD_TASKS:  # the built-in hard tasks
+        if is_present(state):
             hard = task.name not in relaxed and (task.name not in priorities.ORIENTATION or orientation_hard)
-            if hard and getattr(task, "unit_rows", False):
+            if hard and unit_rows:
                 a, b, norms = rows[f"{task.name}.A_unit"], rows[f"{task.name}.b_unit"], rows[f"{task.name}.norms"]
                 if norms.min() <= 1e-12:  # a row that nothing moves and that holds already (0 = 0) is left out
                     keep = (norms > 1e-12) | (np.abs(rows[f"{task.name}.b"]) > 1e-12)
                     a, b = a[keep], b[keep]
             else:
                 a, b = rows[f"{task.name}.A"], rows[f"{task.name}.b"]
-            place(task.name, Block(name, "", a, b, scalable=getattr(task, "scalable", False)), soft=not hard)
+            place(task.name, Block(name, "", a, b, scalable=scalable), soft=not hard)
     lb, ub = rows["bounds.lb"], rows["bounds.ub"]
     place("bounds", Block("bounds", "", lb, ub))
-    place("hard", Block("hard", "", rows["hard.G"], rows["hard.h"], labels=list(row_layout.hard_names),
-                        parts=dict(row_layout.hard_blocks)))
+    place("hard", Block("hard", "", rows["hard.G"], rows["hard.h"], labels=row_layout.hard_names,
+                        parts=row_layout.hard_blocks))
     if step_rows.user is not None:
         user = step_rows.user
-        place("user", Block("user", "", user.G, user.h, labels=user.labels, over_tip=True))
-    compiled = {limit.name: limit for limit in LIMITS}
+        place("user", Block("user", "", user.G, user.h, labels=user.labels, over_tip="user" in priorities.OVER_TIP))
     for name, weight in priorities.SLACKED.items():
         partner = priorities.WITH.get(name)
-        if partner is not None and not (any(t.name == partner and getattr(t, "present", _always)(state) for t in TASKS)
-                                        and partner not in relaxed):
+        if partner is not None and not (_PRESENT[partner](state) and partner not in relaxed):
             continue
-        if name in compiled:
-            limit = compiled[name]
+        if name in _COMPILED_LIMITS:
+            limit = _COMPILED_LIMITS[name]
             g, h, labels, points = rows[f"{name}.G"], rows[f"{name}.h"], None, None
             if f"{name}.active" in rows:  # the rows near their bound only (named by point)
-                points = (rows[f"{name}.active"] > 0.5).nonzero()[0]
+                active = rows[f"{name}.active"]
+                points = (active > 0.5).nonzero()[0]
                 g, h = g[points], h[points]
-                labels = [limit.labels(state.layout, len(rows[f"{name}.active"]))[i] for i in points]
+                every = _labels(limit, state.layout, len(active))
+                labels = [every[i] for i in points]
             if getattr(limit, "skip_unreachable", False) and len(h):
                 reach = np.maximum(-lb, ub)
                 if all(h[i] > np.abs(g[i]).dot(reach) for i in range(len(h))):
@@ -129,7 +129,7 @@ def step_blocks(state, step_rows: StepRows, attempt: Attempt, settings, row_layo
         place(name, Block(name, "", g, h, weight=weight_value(weight, settings) / unit, unit=unit,
                           shared=name in priorities.SHARED_SLACK, labels=labels, points=points,
                           over_tip=name in priorities.OVER_TIP))
-    place("soft", Block("soft", "", rows["cost.A"], rows["cost.b"], parts=dict(row_layout.cost_blocks)))
+    place("soft", Block("soft", "", rows["cost.A"], rows["cost.b"], parts=row_layout.cost_blocks))
     used = {block.name for _, block in placed}
     for task, task_rows in step_rows.tasks:
         if task.priority == "hard":
@@ -151,3 +151,18 @@ _RELAXED_BY = {place: name for name, places in priorities.RELAXES.items() for pl
 
 def _always(state) -> bool:
     return True
+
+
+#: What step_blocks reads of the built-ins, read once: each hard task with its block's name, its
+#: unit_rows, scalable and present (whether it has rows at a state); each task's present; the
+#: compiled limits by name.
+_HARD_TASKS = tuple((task, "orientation" if task.name in priorities.ORIENTATION else task.name,
+                     getattr(task, "unit_rows", False), getattr(task, "scalable", False),
+                     getattr(task, "present", _always)) for task in TASKS if task.name in priorities.KIND)
+_PRESENT = {task.name: getattr(task, "present", _always) for task in TASKS}
+_COMPILED_LIMITS = {limit.name: limit for limit in LIMITS}
+
+
+@lru_cache(maxsize=64)
+def _labels(limit, layout, n_rows: int) -> list[str]:
+    return limit.labels(layout, n_rows)

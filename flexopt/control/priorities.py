@@ -43,7 +43,7 @@ HARD_LIMITS = ("bounds", "tilt", "bending", "outside", "tube", "user", "explored
 SLACKED = {"explored": "explored_weight", "forbidden": "forbidden_weight", "tube": "tube_weight",
            "trocar_slip": "trocar_weight"}
 #: When a step has a slack on a point limit, the controller makes those slacks least before it
-#: minimises the cost (QPController._least_slack), block by block in this order, approximately:
+#: minimises the cost (fallback.least_slack), block by block in this order, approximately:
 #: each block's slack weighs LEAST_SLACK_RATIO times the next one's (per L0 of the rows). A zone
 #: told by a surgeon or a sensor comes first, then the port point's slide along the body (a slacked
 #: explored rule, ranked above it, slid it 0.59 mm against a bound of 0.5), then where the tip or

@@ -40,7 +40,15 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ConfigError, InputError
+from ..robot import Robot
+from ..robot.configuration import Layout
+from .context import StepContext
 from .linearise import linearised
+from .step_state import StepState
+
+#: What a definition is written in: numbers, or CasADi symbols.
+Value = np.ndarray | ca.SX
+
 
 @dataclass
 class Rows:
@@ -64,28 +72,24 @@ class Limit:
     #: Whether ``qp_rows`` is symbolic, compiled into the step function (the built-ins).
     compiled: bool = False
 
-    def constraint(self, robot, q) -> Any:
+    def constraint(self, robot: Robot, q: Value) -> Any:
         """g(q) (k,): every entry <= 0 when q is safe; CasADi or numpy (module docstring)."""
         raise NotImplementedError(f"limit {self.name!r} defines no constraint(robot, q)")
 
-    def qp_rows(self, step) -> tuple[np.ndarray, np.ndarray] | Rows:
+    def qp_rows(self, step: StepState | StepContext) -> tuple[Value, Value] | Rows:
         """(G, h) at the step: G = dg/dq, h = -g(q) (first order in dq)."""
         g, jac = linearised(self, "constraint", step.robot)(step.robot, step.q)
         return jac, -g
 
-    def labels(self, layout, n_rows: int) -> list[str]:
+    def labels(self, layout: Layout, n_rows: int) -> list[str]:
         """The name of each row in reports (the limit's name)."""
         return [self.name] * n_rows
 
-    def inequalities(self, robot, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def inequalities(self, robot: Robot, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """The rows (G, h) as numbers at q, without a controller."""
         if not self.compiled:
-            from .step_state import StepState
-
             rows = as_rows(self.qp_rows(StepState(robot, q, dt)))
             return rows.G, rows.h
-        from .context import StepContext
-
         ctx = StepContext(robot.layout, ())
         g, h = self.qp_rows(ctx)
         constants = {"q": q, "max_pivot": robot.max_pivot, "max_bending": robot.max_bending,
@@ -112,11 +116,11 @@ class Task:
     gain: float = 1.0
     compiled: bool = False
 
-    def error(self, robot, q) -> Any:
+    def error(self, robot: Robot, q: Value) -> Any:
         """e(q) (k,), desired 0; CasADi or numpy (module docstring)."""
         raise NotImplementedError(f"task {self.name!r} defines no error(robot, q)")
 
-    def qp_rows(self, step) -> tuple[np.ndarray, np.ndarray] | Rows | None:
+    def qp_rows(self, step: StepState | StepContext) -> tuple[Value, Value] | Rows | None:
         """(A, b) at the step: A = de/dq, b = -gain e(q); None for no rows this step."""
         e, jac = linearised(self, "error", step.robot)(step.robot, step.q)
         return jac, -self.gain * e

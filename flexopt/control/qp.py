@@ -151,7 +151,7 @@ def build_qp(blocks: list[Block], *, length_unit: float, scale_tip: bool = False
         if block.weight is None:  # (ndarray.dot: matmul's numbers, less overhead)
             a_t = a.T
             term = a_t.dot(a), a_t.dot(b)
-            if not cost_blocks:
+            if not cost_blocks:  # (a copy: the caller's parts stay its own)
                 cost_rows, cost_blocks = (a, b), dict(block.parts or {})
         else:
             w = block.weight
@@ -195,8 +195,8 @@ def build_qp(blocks: list[Block], *, length_unit: float, scale_tip: bool = False
     np.multiply(grad, -2.0 / unit2, out=c[:n])
     if n_x > n:  # the slacks and alpha from 0, unbounded above (alpha's 1 is set below)
         lb, ub = _extended(lb, n_x, 0.0), _extended(ub, n_x, np.inf)
-    eq = [Block(block.name, block.kind, block.A, block.b if scale_tip or not block.scalable else tip_scale * block.b,
-                scalable=block.scalable) for block in by_kind["equality"]]
+    eq = by_kind["equality"]
+    eq_b = [block.b if scale_tip or not block.scalable else tip_scale * block.b for block in eq]
     eq_rows, n_eq = _slices(eq)
     # the inequality rows and then the equality rows are written into one matrix [G; A] (as the
     # solver takes them; G and A are views of it): one allocation, the slacks' columns included
@@ -207,7 +207,7 @@ def build_qp(blocks: list[Block], *, length_unit: float, scale_tip: bool = False
         rows_of = eq_rows[block.name]
         stacked[n_g + rows_of.start:n_g + rows_of.stop, :block.A.shape[1]] = block.A
     G, a_eq = stacked[:n_g], stacked[n_g:]
-    b_eq = np.concatenate([block.b for block in eq]) if eq else np.zeros(0)
+    b_eq = np.concatenate(eq_b) if eq else np.zeros(0)
     for block in slacked:
         if block.name in columns:
             column, rows_of, w = columns[block.name], piece_rows[block.name], block.weight

@@ -215,9 +215,10 @@ class QPController(Controller):
         """Whether ``turn``'s rows are hard (priorities.orientation_hard)."""
         return orientation_hard(self.settings, self.robot.n_dof, turn)
 
-    def _build(self, state: StepState, rows: StepRows, attempt: Attempt, tip_scale: float = 1.0) -> QPProblem:
-        blocks = step_blocks(state, rows, attempt, self.settings, self._step_function().row_layout,
-                             self.orientation_hard(state.turn))
+    def _build(self, state: StepState, rows: StepRows, attempt: Attempt, tip_scale: float = 1.0,
+               hard_turn: bool | None = None) -> QPProblem:
+        hard_turn = self.orientation_hard(state.turn) if hard_turn is None else hard_turn
+        blocks = step_blocks(state, rows, attempt, self.settings, self._compiled.row_layout, hard_turn)
         return build_qp(blocks, length_unit=self.robot.rest_length, scale_tip=attempt.scale_tip,
                         tip_scale=tip_scale, targets=state.numbers.targets)
 
@@ -225,7 +226,8 @@ class QPController(Controller):
         timer, q, dt = self.timer, state.q, state.dt
         numbers = self.evaluate(state)
         rows = self.step_rows(state)
-        there = present(state, rows, self.orientation_hard(state.turn))
+        hard_turn = self.orientation_hard(state.turn)
+        there = present(state, rows, hard_turn)
         tried = set()
         for attempt in FALLBACK:
             # an attempt that relaxes nothing that is there is the problem before it
@@ -233,7 +235,7 @@ class QPController(Controller):
             if key in tried or (attempt.planned_only and not planned):
                 continue
             tried.add(key)
-            problem = self._build(state, rows, attempt)
+            problem = self._build(state, rows, attempt, hard_turn=hard_turn)
             if timer:
                 timer.lap("qp_build")
             x = fallback.solve(problem, self.settings, self.robot.rest_length)
@@ -249,7 +251,7 @@ class QPController(Controller):
             # (so that the second stage is not degenerate)
             alpha = float(np.clip(x[problem.alpha_index], 0.0, 1.0))
             inside = alpha * (1 - 1e-6)
-            stage2 = self._build(state, rows, Attempt(attempt.status, attempt.relax), inside)
+            stage2 = self._build(state, rows, Attempt(attempt.status, attempt.relax), inside, hard_turn)
             x2 = fallback.solve(stage2, self.settings, self.robot.rest_length)
             if x2 is not None:
                 return self._result(state, v, x2, stage2, attempt, rows, inside)
