@@ -162,24 +162,27 @@ class _DuckLimit(Limit):
     """Any object with ``constraint`` (and optionally ``jacobian``), not derived from Limit."""
 
     def __init__(self, source):
-        self.source, self.name = source, object_name(source)
-        self.constraint = source.constraint
-        if callable(getattr(source, "jacobian", None)):
-            self.jacobian = source.jacobian
+        _adopt(self, source, "constraint")
 
 
 class _DuckTask(Task):
     """Any object with ``error`` (and ``weight``, optionally ``priority``, ``gain``, ``jacobian``)."""
 
     def __init__(self, source):
-        self.source, self.name = source, object_name(source)
-        self.error = source.error
-        if callable(getattr(source, "jacobian", None)):
-            self.jacobian = source.jacobian
+        _adopt(self, source, "error")
 
     weight = property(lambda self: float(getattr(self.source, "weight", 1.0)))
     priority = property(lambda self: getattr(self.source, "priority", "soft"))
     gain = property(lambda self: float(getattr(self.source, "gain", 1.0)))
+
+
+def _adopt(wrapper, source, method: str) -> None:
+    """``wrapper`` stands for ``source``: its name, its definition ``method`` and its
+    ``jacobian`` when it has one."""
+    wrapper.source, wrapper.name = source, object_name(source)
+    setattr(wrapper, method, getattr(source, method))
+    if callable(getattr(source, "jacobian", None)):
+        wrapper.jacobian = source.jacobian
 
 
 @runtime_checkable
