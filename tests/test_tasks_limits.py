@@ -1,4 +1,4 @@
-"""Tasks, limits and priorities of the body QP (issue 12): the extension point (a limit written
+"""Tasks, limits and priorities of the body QP: the extension point (a limit written
 outside the package), the tube's slack against an LP, the tip-distance task, the closest-point
 baseline's choice, the stationary LQR in a controller, and the fallback order."""
 from __future__ import annotations
@@ -80,7 +80,7 @@ def test_the_same_limit_removed_no_longer_binds():
     np.testing.assert_allclose(step(ctrl).dq, free, atol=1e-12)
     with pytest.raises(flexopt.ConfigError, match="not one of this controller's limits"):
         ctrl.remove_limit(limit)
-    with pytest.raises(flexopt.ConfigError, match="inequalities"):
+    with pytest.raises(flexopt.ConfigError, match="has no constraint"):
         ctrl.add_limit(object())
     with pytest.raises(flexopt.ConfigError, match="takes no limits"):
         make_controller("pinv", robot, limits=[limit])
