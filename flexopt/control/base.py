@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError, InputError
 from ..learning import OnlineGMM, initial_model
@@ -49,6 +50,17 @@ def norm(v: np.ndarray) -> float:
     return math.sqrt(v.dot(v))
 
 
+def _first_difference(mine, theirs, at: str = "") -> str:
+    """Where a saved value (``theirs``) first differs from this controller's (``mine``), in one
+    line: the first differing key of nested mappings (dotted) and both values."""
+    if isinstance(mine, dict) and isinstance(theirs, dict):
+        for key in [*mine, *(k for k in theirs if k not in mine)]:
+            if key not in mine or key not in theirs or mine[key] != theirs[key]:
+                return _first_difference(mine.get(key, "(none)"), theirs.get(key, "(none)"), f"{at}{key}.")
+    where = f"{at[:-1]!r}: " if at else ""
+    return f"{where}{theirs!r} in the state, {mine!r} here"
+
+
 @dataclass
 class StepResult:
     """One control step.
@@ -57,11 +69,20 @@ class StepResult:
     tip_residual: ||J_tip dq - v dt||, m (first order), against the whole command.
     trocar_residual: distance of the body from the port after dq to first order, m (0 if no soft
         body crosses the port).
-    status: "optimal", "trocar_relaxed", "tip_scaled", "limits_relaxed", "solver_failed" or
-        "unconstrained" (the attempts of flexopt.control.priorities.FALLBACK).
+    status: ``qp``: the status of the attempt of flexopt.control.priorities.FALLBACK that the
+        solver answered, "optimal", "orientation_relaxed", "tip_scaled", "limits_relaxed" or
+        "trocar_relaxed", else "solver_failed" (no attempt answered: a step back inside the
+        limits). ``oracle``: "optimal", "limits_relaxed" (the tip and the trocar made heavy
+        penalties) or "solver_failed". ``ik``, ``pinv``, ``closest``: "unconstrained" (no hard
+        level). Any controller: "solver_failed" when its command was not finite (then replaced
+        by the step back inside the limits).
     tip_scale: the fraction alpha of the tip command that was executed (1 = all of it).
     scaled: whether the tip command had to be scaled to keep the hard limits.
-    trocar_relaxed: whether the hard trocar constraint was infeasible and became a penalty.
+    trocar_relaxed: whether the step's solution had the trocar as a penalty rather than a hard
+        constraint while a soft body crosses the port: True on every FALLBACK attempt that relaxes
+        "trocar" (status "trocar_relaxed", and the "tip_scaled" and "limits_relaxed" attempts
+        after it), and on the oracle's "limits_relaxed". It says the trocar was allowed to give
+        way, not that it did: trocar_residual says how far the body is from the port.
     tube_slack: largest slack of the variability tube (0 = every point inside its tube).
     explored_slack: largest slack of the explored-space rule, m (0 = every row kept).
     explored_distance: largest distance of a controlled safety point from the explored path at
@@ -133,7 +154,7 @@ class Controller:
         s = self.settings
         return (lam if s.lam is None else s.lam), (std if s.sample_std is None else s.sample_std)
 
-    def reset(self, q0) -> None:
+    def reset(self, q0: ArrayLike) -> None:
         """Initialise the online model from the robot's backbone at q0 (Algorithm 2)."""
         q0 = self.robot.check_q(q0, "q0")
         lam, std = self.resolution()
@@ -148,13 +169,16 @@ class Controller:
 
     def restore(self, state: ControllerState) -> None:
         """Continue from ``state`` (from :meth:`state` of a controller of the same name, robot and
-        settings): the commands that follow are bit-identical to those of the saved controller."""
+        settings): the commands that follow are bit-identical to those of the saved controller
+        given the same tasks and limits. A user's own tasks and limits (``add_task``,
+        ``add_limit``, ``make_controller(..., tasks, limits)``) are objects, not part of the
+        state: add them again to the restored controller."""
         for what, mine, theirs in (("controller", self.name, state.controller),
                                    ("robot", self.robot.spec.to_dict(), state.robot),
                                    ("settings", self.settings.to_dict(), state.settings)):
             if mine != theirs:
-                raise ConfigError(f"controller state: {what} differs from this controller's "
-                                  f"({theirs!r} != {mine!r})")
+                raise ConfigError(f"controller state: {what} differs from this controller's: "
+                                  f"{_first_difference(mine, theirs)}")
         self.model = None if state.model is None else OnlineGMM.from_dict(state.model)
         self.steps = int(state.steps)
 
@@ -167,14 +191,19 @@ class Controller:
         if not (type(dt) is float and math.isfinite(dt) and dt > 0) and (
                 isinstance(dt, bool) or not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0)):
             raise InputError(f"dt must be a positive number of seconds, got {dt!r}")
-        if self.model is None or self.model.n_components == 0:
-            # no model yet, or an empty one (restored or assigned): start from the backbone as
-            # Algorithm 2 does; the body targets need at least one component
-            self.reset(q)
+        self._start_model(q)
         return q, v, float(dt)
 
-    def step(self, q, tip_velocity, dt: float, tip_direction=None, tip_orientation=None,
-             tip_angular_velocity=None, planned: bool = False, learn: bool = True) -> StepResult:
+    def _start_model(self, q: np.ndarray) -> None:
+        """Start the online model at q (checked) when there is none, or an empty one (restored
+        or assigned): from the backbone as Algorithm 2 does; the body targets need at least one
+        component."""
+        if self.model is None or self.model.n_components == 0:
+            self.reset(q)
+
+    def step(self, q: ArrayLike, tip_velocity: ArrayLike, dt: float, tip_direction: ArrayLike | None = None,
+             tip_orientation: ArrayLike | None = None, tip_angular_velocity: ArrayLike | None = None,
+             planned: bool = False, learn: bool = True) -> StepResult:
         """One control step from configuration q (rad, m) for the tip velocity command (m/s) over
         dt (s).
 
@@ -213,10 +242,10 @@ class Controller:
         before anything is evaluated."""
         return StepState(self.robot, q, dt, self._step_function, tip_step, turn)
 
-    def observe(self, state: StepState | np.ndarray) -> np.ndarray:
+    def observe(self, state: StepState | ArrayLike) -> np.ndarray:
         """Learn from a configuration (a step's state, or q in rad and m): add its tip sample
-        xi = [L_tip, P_tip] (m) to the online model (Algorithm 3, last line), started at q if
-        there is none; return xi."""
+        xi = [L_tip, P_tip] (m) to the online model (Algorithm 3, last line), started at q as
+        :meth:`step` starts it if there is none (or an empty one); return xi."""
         state = self._state_of(state)
         xi = state.tip_sample
         self.model.update(xi)
@@ -237,14 +266,12 @@ class Controller:
         return self._compiled
 
     def _state_of(self, state: StepState | np.ndarray) -> StepState:
-        """``state``, or the state of the configuration q given instead (the model started at q
-        if there is none)."""
-        if isinstance(state, StepState):
-            return state
-        q = self.robot.check_q(state)
-        if self.model is None:
-            self.reset(q)
-        return self.step_state(q)
+        """``state``, or the state of the configuration q given instead; the model started at
+        the state's q if there is none (or an empty one), as :meth:`step` starts it."""
+        if not isinstance(state, StepState):
+            state = self.step_state(self.robot.check_q(state))
+        self._start_model(state.q)
+        return state
 
     def evaluate(self, state: StepState) -> StepNumbers:
         """The step function at the state's q with this step's mixture (and command), kept in

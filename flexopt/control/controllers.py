@@ -8,6 +8,7 @@ every step). Units: q in rad and m, tip velocity in m/s, dt in s, dq per step in
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from ..errors import ConfigError
@@ -15,6 +16,7 @@ from ..robot import Robot, RobotSpec
 from .base import Controller, StepResult
 from .baselines import ClosestController, IKController, PinvController
 from .oracle import OracleController
+from .protocol import Limit, Task
 from .qp_controller import QPController
 from .settings import ControllerSettings
 from .state import ControllerState
@@ -29,14 +31,15 @@ CONTROLLERS: dict[str, type[Controller]] = {
 
 
 def make_controller(name: str, robot: Robot, settings: ControllerSettings | dict[str, Any] | None = None,
-                    tasks=(), limits=(), *, organs=(), **overrides: Any) -> Controller:
+                    tasks: Sequence[Task | Any] = (), limits: Sequence[Limit | Any] = (), *,
+                    organs: Sequence[Any] = (), **overrides: Any) -> Controller:
     """A controller by name ("qp" default, "pinv", "closest", "ik"; "oracle", which must be given
     the scene's ``organs`` as zones) for ``robot``.
 
     ``settings`` is a :class:`ControllerSettings` or a mapping of overrides; keyword arguments
     override single fields (validated: unknown names and bad values raise ConfigError).
     ``tasks``, ``limits``: a user's own tasks and limits for ``qp`` (QPController.add_task,
-    QPController.add_limit; the protocol of flexopt.control.protocol).
+    QPController.add_limit; the protocol of flexopt.control.protocol, or its older forms).
     """
     if name not in CONTROLLERS:
         raise ConfigError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
@@ -59,7 +62,9 @@ def make_controller(name: str, robot: Robot, settings: ControllerSettings | dict
 
 def controller_from_state(state: ControllerState, robot: Robot | None = None) -> Controller:
     """A controller rebuilt from ``state`` (its name and settings), continuing exactly where the
-    saved one was; ``robot`` defaults to one built from the robot fields of the state."""
+    saved one was; ``robot`` defaults to one built from the robot fields of the state. A user's
+    own tasks and limits are not part of the state: add them again (``add_task``, ``add_limit``)
+    before the next step, for the commands to be those the saved controller would give."""
     robot = robot or Robot(RobotSpec.from_dict(state.robot, source="controller state: robot"))
     ctrl = make_controller(state.controller, robot, state.settings)
     ctrl.restore(state)
