@@ -31,13 +31,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-#: Hard equalities (tasks met exactly) and hard inequalities (limits), by name.
+#: Hard equalities (tasks met exactly), by name.
 HARD_EQUALITIES = ("tip", "trocar")
 #: The tip orientation tasks (tasks.tip), one per kind of command: "direction" (2 rows, the
 #: tangent) or "orientation" (3 rows, the whole frame). Hard with the tip, or soft with the weight
 #: orientation_weight (rows in rad, times L0 in the cost), as the setting orientation_priority says.
 ORIENTATION = ("direction", "orientation")
-HARD_LIMITS = ("bounds", "tilt", "bending", "outside", "tube", "user", "explored", "forbidden")
+#: The hard limits whose rows have no slack, by name: the bounds (a block of their own), the
+#: built-in limits stacked as the place "hard", and the user limits. The hard limits with a
+#: slack are SLACKED; a built-in limit is in one of the two.
+HARD_LIMITS = ("bounds", "tilt", "bending", "outside", "user")
 #: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic), in the
 #: order the QP stacks them (last in G). The point limits' rows are in m, weighed per L0.
 SLACKED = {"explored": "explored_weight", "forbidden": "forbidden_weight", "tube": "tube_weight",
@@ -69,7 +72,7 @@ RELAXED_WEIGHT = {"trocar": "trocar_weight", "user": 1e6, "orientation": "orient
 
 #: The kind of each block of the QP at the hard level (qp.Block, qp.KINDS), by the name of its
 #: place: the built-in tasks and limits, "hard" the built-in hard limits' rows (HARD_LIMITS but
-#: the slacked ones and the bounds, stacked in the step function), "soft" the built-in soft
+#: the bounds and the user limits, stacked in the step function), "soft" the built-in soft
 #: tasks' rows (SOFT, stacked with their weights), "user" the user limits' rows, "task" a user
 #: task of priority "soft", "hard_task" one of priority "hard".
 KIND = {"tip": "equality", "direction": "equality", "orientation": "equality", "trocar": "equality",

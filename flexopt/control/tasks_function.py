@@ -11,6 +11,7 @@ from functools import lru_cache
 
 import casadi as ca
 
+from ..errors import ConfigError
 from ..robot.configuration import Layout
 from . import priorities
 from .context import StepContext, row_major
@@ -60,6 +61,11 @@ def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int) -> Task
     ``covariance`` (N, 9), ``error``, ``mahalanobis``, ``weight``, ``V``)."""
     ctx = StepContext(layout, sigma)
     out: dict[str, ca.SX] = {}
+    placed = priorities.HARD_EQUALITIES + priorities.ORIENTATION + tuple(name for name, _ in priorities.SOFT)
+    for task in TASKS:  # a built-in task no level names would be dropped without a word
+        if task.name not in placed:
+            raise ConfigError(f"built-in task {task.name!r} has no place in the priorities "
+                              f"(HARD_EQUALITIES, ORIENTATION or SOFT of control/priorities.py)")
     tasks = {task.name: task.qp_rows(ctx) for task in TASKS}
     for name in priorities.HARD_EQUALITIES + priorities.ORIENTATION:
         out[f"{name}.A"], out[f"{name}.b"] = tasks[name]
@@ -84,8 +90,9 @@ def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int) -> Task
     # stacked (hard.G dq <= hard.h)
     hard_names, hard_blocks, hard_g, hard_h = [], {}, [], []
     for limit in limits_of(sides):
-        assert limit.name in priorities.HARD_LIMITS + tuple(priorities.SLACKED), \
-            f"{limit.name} has no place in the priorities"
+        if limit.name not in priorities.HARD_LIMITS + tuple(priorities.SLACKED):
+            raise ConfigError(f"built-in limit {limit.name!r} has no place in the priorities "
+                              f"(HARD_LIMITS or SLACKED of control/priorities.py)")
         g, h = limit.qp_rows(ctx)
         if priorities.KIND.get(limit.name) == "bounds":
             out[f"{limit.name}.lb"], out[f"{limit.name}.ub"] = g, h
