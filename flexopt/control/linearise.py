@@ -3,6 +3,13 @@
 differentiated by CasADi's automatic differentiation into one function [g, dg/dq]; a numpy one by
 its ``jacobian(robot, q)`` when it has one, else by central finite differences. Units: g's own
 (m, rad) per unit of q.
+
+A CasADi definition is traced once per object and robot, the first time it is linearised (its
+first step): the function holds the numbers its attributes had then, and a later change of an
+attribute (a radius, a centre) changes nothing. A numpy definition is called at every step and
+follows its attributes. To change a CasADi limit's or task's parameter, remove it
+(``remove_limit``/``remove_task``) and add a new object: the trace is kept on the object, so
+adding the same one again keeps the old numbers.
 """
 from __future__ import annotations
 
@@ -64,7 +71,8 @@ class _Linearised:
 
 
 def linearised(obj, method: str, robot) -> _Linearised:
-    """The object's linearisation for ``robot``, made once (kept on the object)."""
+    """The object's linearisation for ``robot``, made once (kept on the object: a CasADi
+    definition keeps the attributes of its first call)."""
     cache = obj.__dict__.setdefault("_flexopt_linearised", {})
     if id(robot) not in cache:
         cache[id(robot)] = (robot, _Linearised(obj, method, robot))  # (the robot kept alive with its id)
