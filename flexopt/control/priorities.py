@@ -1,7 +1,7 @@
 """The priorities of the body QP as data: what is hard, what is soft and with which weight, and
 what gives way, in which order, when the hard level is infeasible.
 
-Read top to bottom, this is the controller (paper §5.1 with our QP, reference notes §5, §8):
+Read top to bottom, this is the controller (paper §5.1, its body control solved as one QP):
 
 - HARD: the tip task (the surgeon's command, exact), the tip's orientation when one is
   commanded and the setting orientation_priority makes it hard (ORIENTATION), the trocar (the body at the port stays on

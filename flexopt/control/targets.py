@@ -6,11 +6,11 @@ For each controlled body point i (body index sigma_i):
   the LQR curve x(s), s in [0, L_inside], tracks mu with weight Sigma^-1 from the trocar along the
   carrier axis (eqs. 3-8), a minimal-curvature body shape (:mod:`flexopt.control.reference`);
   target_i = x(delta_i), tube covariance Sigma_i = Sigma(delta_i);
-  e_i = target_i - P_i (the sign that works: reference notes §8; eq. 11 as printed has the
-  opposite one), weight w_i = 1 - exp(-e_i' Sigma_i^-1 e_i / 2): small inside the learned
-  variability, full outside it; displacement V_i = gain dt w_i e_i, m.
+  e_i = target_i - P_i (the sign that moves P_i toward its target; eq. 11 as printed has the
+  opposite one, which moves it away), weight w_i = 1 - exp(-e_i' Sigma_i^-1 e_i / 2): small
+  inside the learned variability, full outside it; displacement V_i = gain dt w_i e_i, m.
 Points still outside the patient (delta_i <= 0) target the carrier axis at their distance, with
-covariance r^2 I (reference notes §8: the fading initial mixture otherwise pulls them inside).
+covariance r^2 I (otherwise the initial mixture, fading as the model learns, pulls them inside).
 Written once, symbolically (:func:`body_target_terms`); the compiled step evaluates it.
 """
 from __future__ import annotations

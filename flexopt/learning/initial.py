@@ -25,7 +25,7 @@ def initial_mixture(xi: np.ndarray, n_components: int, sigma0: np.ndarray, *,
     ``n_components`` contiguous groups whose sizes differ by at most one (one group per module);
     each group gives prior = size / N, mean = group mean and covariance = biased sample covariance
     + sigma0 + floor * I. sigma0 (D, D) PSD in m^2: recommended blkdiag(0, r0^2 I3) with r0 the body
-    radius in m (a standard deviation of one radius across the body, none along L: notes §8, a
+    radius in m (a standard deviation of one radius across the body, none along L: a
     variance added to L flattens the GMR slope of P against L). ``floor`` (m^2) keeps a group with no
     spread (e.g. a single point) SPD. Deterministic. Returns (priors (K,), means (K, D) in m,
     covariances (K, D, D) in m^2).

@@ -260,7 +260,7 @@ def lqr_track(mu: np.ndarray, sigma: np.ndarray, ds: float, *, R: float | np.nda
     a Riemann sum of the integral of (e~^T Q~ e~ + u~^T R u~) ds~, so halving ds barely changes the
     optimum, and R = 0.1 weighs a curvature of 1/ell against an error of one standard deviation.
 
-    Finite horizon (default): backward Riccati recursion with feedforward (notes §4; the
+    Finite horizon (default): backward Riccati recursion with feedforward (the
     discrete form of eqs. 6-8) with S_{T-1} = Qbar_{T-1}, v_{T-1} = Qbar_{T-1} mubar_{T-1},
     Kff = (B^T S B + R)^-1 B^T, K = Kff S A, S <- A^T S (A - B K) + Qbar, v <- (A - B K)^T v + Qbar mubar,
     u_k = -K_k X_k + Kff_k v_{k+1}, Qbar = blkdiag(Q, 0), then a forward rollout from x0.

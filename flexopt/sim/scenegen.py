@@ -89,8 +89,7 @@ CORRIDOR_MARGINS = (0.006, 0.012)
 
 
 def corridor_scene(spec: RobotSpec, seed: int, dt: float = 0.01, retract: float | None = None) -> Problem:
-    """A random narrow-corridor scene for the robot ``spec`` (seeded), the class of reference
-    notes §12: the tip goes in along the axis, sideways over an organ that lies straight ahead,
+    """A random narrow-corridor scene for the robot ``spec`` (seeded): the tip goes in along the axis, sideways over an organ that lies straight ahead,
     then deep along the corridor between that organ (on the inside of the bend) and a second one
     that closes its outside. The tip path keeps 6 to 12 mm (CORRIDOR_MARGINS) beyond the tip's
     radius from each organ; it is checked to keep the smaller margin less 1 mm everywhere

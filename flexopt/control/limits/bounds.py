@@ -6,8 +6,8 @@ no coordinate faster than its rate (pivot and bending rad/s, insertion and lengt
 joints within the position and velocity limits of its URDF, as ``Robot.lower``/``upper`` and
 ``Arm.velocity`` give them). A
 coordinate already outside its box (noise on a measured q) is brought back in one step whatever
-the rate: being inside the limits comes first (reference notes §5: the current state must stay
-admissible, or the QP is infeasible). Box bounds rather than rows: solvers take them natively,
+the rate: being inside the limits comes first (the current state must stay admissible, or the
+QP is infeasible). Box bounds rather than rows: solvers take them natively,
 so the limit's ``qp_rows`` gives (lb, ub), a block of kind "bounds" in the QP.
 """
 from __future__ import annotations

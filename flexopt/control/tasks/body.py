@@ -8,8 +8,9 @@ from ..protocol import Task
 
 
 class BodyTrackingTask(Task):
-    """sqrt(w_i) J_i dq ~ sqrt(w_i) gain dt e_i for every controlled point i (eq. 11 with the
-    sign of reference notes §8): the full pull toward the target outside the learned variability,
+    """sqrt(w_i) J_i dq ~ sqrt(w_i) gain dt e_i for every controlled point i (eq. 11 with
+    e_i = target_i - P_i, the sign that moves the point toward its target; eq. 11 as printed has
+    the opposite one, :mod:`flexopt.control.targets`): the full pull toward the target outside the learned variability,
     none inside it (w_i = 1 - exp(-e' Sigma^-1 e / 2), the minimal intervention principle), m."""
 
     name = "body"

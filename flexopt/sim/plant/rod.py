@@ -5,8 +5,8 @@ command q sets the rod's *rest* shape: the strains (rest_sigma, rest_kappa) of t
 discretised at the rod's nodes and element midpoints, so that without gravity the rod at rest
 *is* that PCC body (each element the chord of its arc, its director the arc's frame at its
 midpoint). The carrier moves the rod's base: node 0 and element 0's director are prescribed
-(element 0's director is the frame at its midpoint, half an element into module 1: reference
-notes §10), interpolated over the control period. Gravity, a uniform linear damping and a
+(element 0's director is the frame at its midpoint, half an element into module 1, as every
+element's director is), interpolated over the control period. Gravity, a uniform linear damping and a
 frictionless ring at the trocar (a spring pulling the body's crossing of the port plane onto
 the trocar axis, with its normal velocity damped; flexopt.sim.plant.supports) act on it. Each
 module's rest curvature follows the command at most at ``actuator_bending_rate``
