@@ -51,14 +51,12 @@ def norm(v: np.ndarray) -> float:
 
 
 def _first_difference(mine, theirs, at: str = "") -> str:
-    """Where a saved value (``theirs``) first differs from this controller's (``mine``), in one
-    line: the first differing key of nested mappings (dotted) and both values."""
+    """In one line, the first key (dotted through nested mappings) where a saved value ``theirs``
+    differs from this controller's ``mine`` (the two differ), and both values."""
     if isinstance(mine, dict) and isinstance(theirs, dict):
-        for key in [*mine, *(k for k in theirs if k not in mine)]:
-            if key not in mine or key not in theirs or mine[key] != theirs[key]:
-                return _first_difference(mine.get(key, "(none)"), theirs.get(key, "(none)"), f"{at}{key}.")
-    where = f"{at[:-1]!r}: " if at else ""
-    return f"{where}{theirs!r} in the state, {mine!r} here"
+        key = next(k for k in [*mine, *theirs] if k not in mine or k not in theirs or mine[k] != theirs[k])
+        return _first_difference(mine.get(key, "(none)"), theirs.get(key, "(none)"), f"{at}{key}.")
+    return (f"{at[:-1]!r}: " if at else "") + f"{theirs!r} in the state, {mine!r} here"
 
 
 @dataclass
@@ -69,20 +67,17 @@ class StepResult:
     tip_residual: ||J_tip dq - v dt||, m (first order), against the whole command.
     trocar_residual: distance of the body from the port after dq to first order, m (0 if no soft
         body crosses the port).
-    status: ``qp``: the status of the attempt of flexopt.control.priorities.FALLBACK that the
-        solver answered, "optimal", "orientation_relaxed", "tip_scaled", "limits_relaxed" or
-        "trocar_relaxed", else "solver_failed" (no attempt answered: a step back inside the
-        limits). ``oracle``: "optimal", "limits_relaxed" (the tip and the trocar made heavy
-        penalties) or "solver_failed". ``ik``, ``pinv``, ``closest``: "unconstrained" (no hard
-        level). Any controller: "solver_failed" when its command was not finite (then replaced
-        by the step back inside the limits).
+    status: ``qp``: the answered attempt of priorities.FALLBACK, "optimal",
+        "orientation_relaxed", "tip_scaled", "limits_relaxed" or "trocar_relaxed"; ``oracle``:
+        "optimal" or "limits_relaxed" (tip and trocar heavy penalties); ``ik``, ``pinv``,
+        ``closest``: "unconstrained" (no hard level); any: "solver_failed" (nothing answered, or
+        a command not finite: the step back inside the limits instead).
     tip_scale: the fraction alpha of the tip command that was executed (1 = all of it).
     scaled: whether the tip command had to be scaled to keep the hard limits.
-    trocar_relaxed: whether the step's solution had the trocar as a penalty rather than a hard
-        constraint while a soft body crosses the port: True on every FALLBACK attempt that relaxes
-        "trocar" (status "trocar_relaxed", and the "tip_scaled" and "limits_relaxed" attempts
-        after it), and on the oracle's "limits_relaxed". It says the trocar was allowed to give
-        way, not that it did: trocar_residual says how far the body is from the port.
+    trocar_relaxed: whether the trocar was a penalty, not a hard constraint, while a soft body
+        crosses the port: on every FALLBACK attempt that relaxes "trocar" ("trocar_relaxed" and
+        the "tip_scaled" and "limits_relaxed" after it) and the oracle's "limits_relaxed". The
+        trocar could give way, not that it did: trocar_residual says how far the body is.
     tube_slack: largest slack of the variability tube (0 = every point inside its tube).
     explored_slack: largest slack of the explored-space rule, m (0 = every row kept).
     explored_distance: largest distance of a controlled safety point from the explored path at
@@ -169,10 +164,9 @@ class Controller:
 
     def restore(self, state: ControllerState) -> None:
         """Continue from ``state`` (from :meth:`state` of a controller of the same name, robot and
-        settings): the commands that follow are bit-identical to those of the saved controller
-        given the same tasks and limits. A user's own tasks and limits (``add_task``,
-        ``add_limit``, ``make_controller(..., tasks, limits)``) are objects, not part of the
-        state: add them again to the restored controller."""
+        settings): the commands that follow are bit-identical to those of the saved controller.
+        A user's own tasks and limits (``add_task``, ``add_limit``, ``make_controller(...)``) are
+        objects, not part of the state: add them again to the restored controller."""
         for what, mine, theirs in (("controller", self.name, state.controller),
                                    ("robot", self.robot.spec.to_dict(), state.robot),
                                    ("settings", self.settings.to_dict(), state.settings)):
@@ -195,9 +189,8 @@ class Controller:
         return q, v, float(dt)
 
     def _start_model(self, q: np.ndarray) -> None:
-        """Start the online model at q (checked) when there is none, or an empty one (restored
-        or assigned): from the backbone as Algorithm 2 does; the body targets need at least one
-        component."""
+        """Start the online model at q (checked) from the backbone (Algorithm 2) when there is
+        none or an empty one (restored, assigned): the body targets need a component."""
         if self.model is None or self.model.n_components == 0:
             self.reset(q)
 
