@@ -109,21 +109,17 @@ class QPProblem:
         return [] if rows is None else list(self.g_names[rows])
 
 
-def _slices(blocks: list[Block]) -> tuple[dict[str, slice], int]:
-    """The rows of each block when they are stacked, and their total."""
-    slices, start = {}, 0
-    for block in blocks:
-        slices[block.name] = slice(start, start + len(block.b))
-        start += len(block.b)
-    return slices, start
-
-
 def _extended(a: np.ndarray, size: int, fill: float) -> np.ndarray:
     """``a`` followed by ``fill`` up to ``size`` entries."""
     out = np.empty(size)
     out[:len(a)] = a
     out[len(a):] = fill
     return out
+
+
+#: The group of each kind in build_qp: equalities, bounds, the hard rows of G (inequality and
+#: relaxed blocks, in one order), the slacked rows, the cost.
+_GROUP = {"equality": 0, "bounds": 1, "inequality": 2, "relaxed": 2, "slacked": 3, "cost": 4}
 
 
 def build_qp(blocks: list[Block], *, length_unit: float, scale_tip: bool = False, tip_scale: float = 1.0,
@@ -134,90 +130,102 @@ def build_qp(blocks: list[Block], *, length_unit: float, scale_tip: bool = False
     of the cost, scaled by 1e-6 except the slacks of the over_tip blocks (the first stage of the
     lexicographic fallback); else the scalable block's b is scaled by ``tip_scale``. ConfigError
     for a block of an unknown kind or without a name."""
-    by_kind: dict[str, list[Block]] = {kind: [] for kind in KINDS}
+    groups: tuple[list[Block], ...] = ([], [], [], [], [])
     for block in blocks:
-        if not block.name or block.kind not in by_kind:
+        group = _GROUP.get(block.kind)
+        if group is None or not block.name:
             raise ConfigError(f"QP block {block.name!r}: kind must be one of {', '.join(KINDS)}, got {block.kind!r}")
-        by_kind[block.kind].append(block)
-    if len(by_kind["bounds"]) != 1:
-        raise ConfigError(f"the QP needs one bounds block, got {len(by_kind['bounds'])}")
-    bounds = by_kind["bounds"][0]
-    lb, ub = bounds.A, bounds.b
+        groups[group].append(block)
+    eq, bounds, hard, slacked, costs = groups
+    if len(bounds) != 1:
+        raise ConfigError(f"the QP needs one bounds block, got {len(bounds)}")
+    lb, ub = bounds[0].A, bounds[0].b
     n = len(lb)
     unit2 = length_unit ** 2
-    hess, grad, cost_rows, cost_blocks = np.zeros((n, n)), np.zeros(n), (np.zeros((0, n)), np.zeros(0)), {}
-    for k, block in enumerate(by_kind["cost"]):
+    hess, cost_rows, cost_blocks = None, None, {}
+    for block in costs:
         a, b = block.A, block.b
         if block.weight is None:  # (ndarray.dot: matmul's numbers, less overhead)
             a_t = a.T
             term = a_t.dot(a), a_t.dot(b)
-            if not cost_blocks:  # (a copy: the caller's parts stay its own)
+            if cost_rows is None:  # (a copy: the caller's parts stay its own)
                 cost_rows, cost_blocks = (a, b), dict(block.parts or {})
         else:
             w = block.weight
             term = w * a.T @ a, w * a.T @ b
-        hess, grad = term if k == 0 else (hess + term[0], grad + term[1])
-    # inequalities: the hard rows (a leading block of G), then the slacked ones; a block without
-    # rows is none (one of parts is kept: its parts report their empty rows)
-    pieces = [block for block in blocks if block.kind in ("inequality", "relaxed") or block.kind == "slacked"]
-    pieces = ([block for block in pieces if block.kind != "slacked" and (len(block.b) or block.parts is not None)]
-              + [block for block in pieces if block.kind == "slacked" and len(block.b)])
-    names: list[str] = []
-    for block in pieces:
-        names += block.labels if block.labels is not None else [block.name] * len(block.b)
-    piece_rows, n_g = _slices(pieces)
-    h = (np.concatenate([block.b for block in pieces]) if len(pieces) > 1 else pieces[0].b.copy() if pieces
+        hess, grad = term if hess is None else (hess + term[0], grad + term[1])
+    if hess is None:
+        hess, grad = np.zeros((n, n)), np.zeros(n)
+    # the rows of G: the hard rows (a leading block), then the slacked ones; a block without rows
+    # is none (one of parts is kept: its parts report their empty rows)
+    pieces, names, g_rows, row_points, n_g = [], [], {}, {}, 0
+    for group in (hard, slacked):
+        for block in group:
+            k = len(block.b)
+            if not k and (group is slacked or block.parts is None):
+                continue
+            rows_of = slice(n_g, n_g + k)
+            pieces.append((block, rows_of))
+            names += block.labels if block.labels is not None else [block.name] * k
+            if block.parts is None:
+                g_rows[block.name] = rows_of
+            elif not n_g:  # the parts (the built-in limits within the hard rows), by name
+                g_rows.update(block.parts)
+            else:
+                g_rows.update({name: slice(n_g + p.start, n_g + p.stop) for name, p in block.parts.items()})
+            if block.points is not None:
+                row_points[block.name] = block.points
+            n_g += k
+        if group is hard:
+            n_hard = n_g
+    h = (np.concatenate([block.b for block, _ in pieces]) if len(pieces) > 1 else pieces[0][0].b.copy() if pieces
          else np.zeros(0))
-    g_rows, row_points = {}, {}
-    for block in pieces:
-        rows_of = piece_rows[block.name]
-        if block.parts is None:
-            g_rows[block.name] = rows_of
-        else:  # the parts (the built-in limits within the hard rows), by name
-            g_rows.update({name: slice(rows_of.start + p.start, rows_of.start + p.stop) for name, p in block.parts.items()})
-        if block.points is not None:
-            row_points[block.name] = block.points
-    n_hard = sum(len(block.b) for block in pieces if block.kind != "slacked")
     # variables: dq, then the slacks (slacked blocks, then relaxed ones), then alpha
-    slacked = [block for block in by_kind["slacked"] + by_kind["relaxed"] if len(block.b)]
-    columns, start = {"dq": slice(0, n)}, n
-    for block in slacked:
-        count = 1 if block.shared else len(block.b)
-        if count:
-            columns[block.name] = slice(start, start + count)
-            start += count
+    columns, start, slacks = {"dq": slice(0, n)}, n, []
+    for block, rows_of in pieces:
+        if block.kind == "slacked":
+            slacks.append((block, rows_of))
+    for block, rows_of in pieces:
+        if block.kind == "relaxed" and rows_of.stop > rows_of.start:
+            slacks.append((block, rows_of))
+    for block, rows_of in slacks:
+        count = 1 if block.shared else rows_of.stop - rows_of.start
+        columns[block.name] = slice(start, start + count)
+        start += count
     if scale_tip:
         columns["alpha"] = slice(start, start + 1)
         start += 1
     n_x = start
-    P, c = np.zeros((n_x, n_x)), np.zeros(n_x)  # room for the slacks and alpha
-    np.multiply(hess, 2.0 / unit2, out=P[:n, :n])
-    np.multiply(grad, -2.0 / unit2, out=c[:n])
-    if n_x > n:  # the slacks and alpha from 0, unbounded above (alpha's 1 is set below)
+    if n_x > n:  # room for the slacks and alpha, from 0, unbounded above (alpha's 1 is set below)
+        P, c = np.zeros((n_x, n_x)), np.zeros(n_x)
+        np.multiply(hess, 2.0 / unit2, out=P[:n, :n])
+        np.multiply(grad, -2.0 / unit2, out=c[:n])
         lb, ub = _extended(lb, n_x, 0.0), _extended(ub, n_x, np.inf)
-    eq = by_kind["equality"]
-    eq_b = [block.b if scale_tip or not block.scalable else tip_scale * block.b for block in eq]
-    eq_rows, n_eq = _slices(eq)
+    else:
+        P, c = np.multiply(hess, 2.0 / unit2), np.multiply(grad, -2.0 / unit2)
     # the inequality rows and then the equality rows are written into one matrix [G; A] (as the
     # solver takes them; G and A are views of it): one allocation, the slacks' columns included
+    n_eq = sum(len(block.b) for block in eq)
     stacked = np.zeros((n_g + n_eq, n_x))
-    for block in pieces:
-        stacked[piece_rows[block.name], :block.A.shape[1]] = block.A
-    for block in eq:
-        rows_of = eq_rows[block.name]
-        stacked[n_g + rows_of.start:n_g + rows_of.stop, :block.A.shape[1]] = block.A
+    for block, rows_of in pieces:
+        stacked[rows_of, :block.A.shape[1]] = block.A
     G, a_eq = stacked[:n_g], stacked[n_g:]
-    b_eq = np.concatenate(eq_b) if eq else np.zeros(0)
-    for block in slacked:
-        if block.name in columns:
-            column, rows_of, w = columns[block.name], piece_rows[block.name], block.weight
-            P.flat[column.start * (n_x + 1):column.stop * (n_x + 1):n_x + 1] = 2.0 * w / block.unit  # its diagonal
-            c[column] = w
-            # one slack per row, or one for the whole block (its largest violation)
-            if column.stop - column.start > 1:
-                G[np.arange(rows_of.start, rows_of.stop), np.arange(column.start, column.stop)] = -1.0
-            else:
-                G[rows_of, column.start] = -1.0
+    b_eq, eq_rows, row = np.empty(n_eq), {}, 0
+    for block in eq:
+        rows_of = eq_rows[block.name] = slice(row, row + len(block.b))
+        a_eq[rows_of, :block.A.shape[1]] = block.A
+        # (times 1.0 is the same number)
+        b_eq[rows_of] = block.b if scale_tip or not block.scalable or tip_scale == 1.0 else tip_scale * block.b
+        row = rows_of.stop
+    for block, rows_of in slacks:
+        column, w = columns[block.name], block.weight
+        P.flat[column.start * (n_x + 1):column.stop * (n_x + 1):n_x + 1] = 2.0 * w / block.unit  # its diagonal
+        c[column] = w
+        # one slack per row, or one for the whole block (its largest violation)
+        if column.stop - column.start > 1:
+            G[np.arange(rows_of.start, rows_of.stop), np.arange(column.start, column.stop)] = -1.0
+        else:
+            G[rows_of, column.start] = -1.0
     if scale_tip:
         alpha = columns["alpha"].start
         for block in eq:
@@ -227,12 +235,14 @@ def build_qp(blocks: list[Block], *, length_unit: float, scale_tip: bool = False
         # keeping a limit's rows costs more than scaling the tip: the slacks of the over_tip
         # blocks (the limits on places) are exempt from the 1e-6
         scaled = np.ones(n_x, bool)
-        for block in slacked:
-            if block.over_tip and block.name in columns:
+        for block, _ in slacks:
+            if block.over_tip:
                 scaled[columns[block.name]] = False
         P[np.ix_(scaled, scaled)] *= 1e-6
         c[scaled] *= 1e-6
         P[alpha, alpha], c[alpha] = 2.0, -2.0
         ub[alpha] = 1.0
+    if cost_rows is None:
+        cost_rows = (np.zeros((0, n)), np.zeros(0))
     return QPProblem(P, c, G, h, a_eq, b_eq, lb, ub, n, columns, eq_rows, g_rows, names, cost_rows,
                      slice(0, n_hard), row_points, targets, cost_blocks, stacked)
