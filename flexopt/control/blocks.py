@@ -6,12 +6,15 @@ are read from its outputs (``state.rows``); the others (user limits and tasks, t
 the retraction's own) are evaluated at the step state, once per step (:func:`evaluate`). Then,
 for each attempt of the fallback order, :func:`step_blocks` gives each its block: the kind and
 weight that :mod:`flexopt.control.priorities` gives its place for that attempt, in the table's
-stacking order. :func:`flexopt.control.qp.build_qp` stacks them.
+stacking order. :func:`flexopt.control.qp.build_qp` stacks them. What the placing reads of the
+table, the settings and the step function's layout is worked out once per controller and
+attempt (:class:`BlockPlan`): a step only reads its rows.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from functools import lru_cache
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -61,88 +64,193 @@ def present(state, step_rows: StepRows, orientation_hard: bool) -> dict[str, boo
             "orientation": state.turn is not None and orientation_hard}
 
 
-def step_blocks(state, step_rows: StepRows, attempt: Attempt, settings, row_layout,
+class BlockPlan:
+    """What :func:`step_blocks` reads of the priorities table, the ``settings``, L0
+    (``length_unit``, m) and the step function's ``row_layout`` (stepfunction.RowLayout), for a
+    controller's life: each place's kind, weight and rank under each attempt
+    (:class:`Placement`, made when first asked for) and the names of the rows it reads."""
+
+    def __init__(self, settings, length_unit: float, row_layout):
+        self.settings, self.length_unit, self.row_layout = settings, length_unit, row_layout
+        self._placements: dict[tuple[tuple[str, ...], bool], Placement] = {}
+        self._labels: dict[tuple[str, int], list[str]] = {}
+
+    def placement(self, attempt: Attempt, orientation_hard: bool) -> Placement:
+        """The places under ``attempt`` (what it relaxes), a commanded orientation hard or not."""
+        key = (attempt.relax, orientation_hard)
+        placement = self._placements.get(key)
+        if placement is None:
+            placement = self._placements[key] = Placement(self, attempt.relax, orientation_hard)
+        return placement
+
+    def labels(self, limit, layout, n_rows: int) -> list[str]:
+        """``limit.labels(layout, n_rows)``, made once per number of rows (one robot's layout)."""
+        key = (limit.name, n_rows)
+        labels = self._labels.get(key)
+        if labels is None:
+            labels = self._labels[key] = limit.labels(layout, n_rows)
+        return labels
+
+    def place(self, where: str, relaxed, soft: bool = False, weight: float | None = None,
+              unit: float = 1.0) -> Place:
+        """The block at ``where`` of its own ``weight`` and ``unit``: of the kind the table gives
+        it there, or of its relaxed kind with the relaxed weight when ``where`` is in ``relaxed``
+        (or ``soft``: a task soft this attempt)."""
+        if where in relaxed or soft:
+            kind = priorities.RELAXED_KIND[where]
+            weight = weight_value(priorities.RELAXED_WEIGHT[_RELAXED_BY[where]], self.settings)
+            if kind == "relaxed":  # per L0 of the rows
+                weight, unit = weight / self.length_unit, self.length_unit
+            elif where in priorities.ORIENTATION:  # rows in rad: times L0, in m as the rest of the cost
+                weight = weight * self.length_unit ** 2
+        else:
+            kind = priorities.KIND[where]
+        order = priorities.STACK_ORDER.get(kind)
+        return Place(kind, weight, unit, order.index(where) if order is not None else 0, where in relaxed or soft)
+
+
+class Place(NamedTuple):
+    """A block's kind, weight and unit at its place under an attempt (BlockPlan.place); rank: its
+    place in the stacking order of its kind; relaxed: the weight is the relaxed one."""
+
+    kind: str
+    weight: float | None
+    unit: float
+    rank: int
+    relaxed: bool
+
+
+class Placement:
+    """The places of one attempt (``relax``: Attempt.relax; ``orientation_hard``: whether a
+    commanded orientation is hard), worked out by ``plan``: ``tasks`` the built-in hard tasks
+    (present, block name, the names of their rows, scalable, place), ``at`` the other places,
+    ``slacked`` the slacked places in force (:class:`Slacked`)."""
+
+    def __init__(self, plan: BlockPlan, relax: tuple[str, ...], orientation_hard: bool):
+        relaxed = {place for name in relax for place in priorities.RELAXES[name]}
+        self.tasks = []
+        for task, name, unit_rows, scalable, is_present in _HARD_TASKS:
+            hard = task.name not in relaxed and (task.name not in priorities.ORIENTATION or orientation_hard)
+            keys = ((f"{task.name}.A_unit", f"{task.name}.b_unit", f"{task.name}.norms", f"{task.name}.b")
+                    if hard and unit_rows else (f"{task.name}.A", f"{task.name}.b"))
+            self.tasks.append((is_present, name, keys, scalable, plan.place(task.name, relaxed, soft=not hard)))
+        self.at = {where: plan.place(where, relaxed) for where in ("bounds", "hard", "user", "soft", "task", "hard_task")}
+        self.slacked = []
+        for name, weight in priorities.SLACKED.items():
+            partner = priorities.WITH.get(name)
+            if partner is not None and partner in relaxed:
+                continue
+            limit = _COMPILED_LIMITS.get(name)
+            keys = None if limit is None else (f"{name}.G", f"{name}.h",
+                                               f"{name}.active" if callable(getattr(limit, "active", None)) else None)
+            unit = 1.0 if name in priorities.DIMENSIONLESS else plan.length_unit
+            self.slacked.append(Slacked(name, limit, keys, getattr(limit, "skip_unreachable", False),
+                                        None if partner is None else _PRESENT[partner],
+                                        name in priorities.SHARED_SLACK, name in priorities.OVER_TIP,
+                                        plan.place(name, relaxed, weight=weight_value(weight, plan.settings) / unit,
+                                                   unit=unit)))
+
+
+class Slacked(NamedTuple):
+    """A slacked place in force under an attempt (Placement.slacked): its compiled limit (None:
+    a point limit, StepRows.points), the names of its rows G, h and active (None: all rows), its
+    skip_unreachable, the present(state) of the place it is in force with (None: always)."""
+
+    name: str
+    limit: Any
+    keys: tuple[str, str, str | None] | None
+    skip_unreachable: bool
+    partner: Any
+    shared: bool
+    over_tip: bool
+    place: Place
+
+
+def step_blocks(state, step_rows: StepRows, attempt: Attempt, plan: BlockPlan,
                 orientation_hard: bool) -> list[Block]:
     """The blocks of the step for ``attempt``, in the priorities' stacking order (see the module
-    docstring); ``row_layout``: the step function's (stepfunction.RowLayout);
-    ``orientation_hard``: whether a commanded orientation is hard (QPController.orientation_hard)."""
-    length_unit = state.robot.rest_length
-    relaxed = {place for name in attempt.relax for place in priorities.RELAXES[name]}
+    docstring); ``plan``: the controller's (:class:`BlockPlan`); ``orientation_hard``: whether a
+    commanded orientation is hard (QPController.orientation_hard)."""
+    placement = plan.placement(attempt, orientation_hard)
     rows = state.rows
-    placed: list[tuple[str, Block]] = []
-
-    def place(where: str, block: Block, soft: bool = False) -> None:
-        """``block`` at ``where``: of the kind the table gives it there, or of its relaxed kind
-        with the relaxed weight when the attempt relaxes it (or ``soft``: a task soft this step)."""
-        if where in relaxed or soft:
-            block.kind = priorities.RELAXED_KIND[where]
-            weight = weight_value(priorities.RELAXED_WEIGHT[_RELAXED_BY[where]], settings)
-            if block.kind == "relaxed":  # per L0 of the rows
-                block.weight, block.unit = weight / length_unit, length_unit
-            else:  # rows in rad: times L0, in m as the rest of the cost
-                block.weight = weight * length_unit ** 2 if where in priorities.ORIENTATION else weight
-        else:
-            block.kind = priorities.KIND[where]
-        placed.append((where, block))
-
-    for task, name, unit_rows, scalable, is_present in _HARD_TASKS:  # the built-in hard tasks
+    placed: list[tuple[int, Block]] = []
+    # (the few rows' checks in Python: numpy's call on a handful of numbers costs more than them)
+    for is_present, name, keys, scalable, (kind, weight, unit, rank, _) in placement.tasks:  # the built-in hard tasks
         if is_present(state):
-            hard = task.name not in relaxed and (task.name not in priorities.ORIENTATION or orientation_hard)
-            if hard and unit_rows:
-                a, b, norms = rows[f"{task.name}.A_unit"], rows[f"{task.name}.b_unit"], rows[f"{task.name}.norms"]
-                if norms.min() <= 1e-12:  # a row that nothing moves and that holds already (0 = 0) is left out
-                    keep = (norms > 1e-12) | (np.abs(rows[f"{task.name}.b"]) > 1e-12)
+            if len(keys) == 4:  # rows of unit norm
+                a, b, norms = rows[keys[0]], rows[keys[1]], rows[keys[2]]
+                if _at_most(norms.tolist(), 1e-12):  # a row that nothing moves and that holds already (0 = 0) is left out
+                    keep = (norms > 1e-12) | (np.abs(rows[keys[3]]) > 1e-12)
                     a, b = a[keep], b[keep]
             else:
-                a, b = rows[f"{task.name}.A"], rows[f"{task.name}.b"]
-            place(task.name, Block(name, "", a, b, scalable=scalable), soft=not hard)
+                a, b = rows[keys[0]], rows[keys[1]]
+            placed.append((rank, Block(name, kind, a, b, weight, unit, scalable=scalable)))
+    at, layout = placement.at, plan.row_layout
     lb, ub = rows["bounds.lb"], rows["bounds.ub"]
-    place("bounds", Block("bounds", "", lb, ub))
-    place("hard", Block("hard", "", rows["hard.G"], rows["hard.h"], labels=row_layout.hard_names,
-                        parts=row_layout.hard_blocks))
-    if step_rows.user is not None:
-        user = step_rows.user
-        place("user", Block("user", "", user.G, user.h, labels=user.labels, over_tip="user" in priorities.OVER_TIP))
-    for name, weight in priorities.SLACKED.items():
-        partner = priorities.WITH.get(name)
-        if partner is not None and not (_PRESENT[partner](state) and partner not in relaxed):
+    kind, weight, unit, rank, _ = at["bounds"]
+    placed.append((rank, Block("bounds", kind, lb, ub, weight, unit)))
+    kind, weight, unit, rank, _ = at["hard"]
+    placed.append((rank, Block("hard", kind, rows["hard.G"], rows["hard.h"], weight, unit, labels=layout.hard_names,
+                               parts=layout.hard_blocks)))
+    user = step_rows.user
+    if user is not None:
+        kind, weight, unit, rank, _ = at["user"]
+        placed.append((rank, Block("user", kind, user.G, user.h, weight, unit, labels=user.labels,
+                                   over_tip="user" in priorities.OVER_TIP)))
+    for name, limit, keys, skip_unreachable, partner, shared, over_tip, place in placement.slacked:
+        if partner is not None and not partner(state):
             continue
-        if name in _COMPILED_LIMITS:
-            limit = _COMPILED_LIMITS[name]
-            g, h, labels, points = rows[f"{name}.G"], rows[f"{name}.h"], None, None
-            if f"{name}.active" in rows:  # the rows near their bound only (named by point)
-                active = rows[f"{name}.active"]
-                points = (active > 0.5).nonzero()[0]
-                g, h = g[points], h[points]
-                every = _labels(limit, state.layout, len(active))
-                labels = [every[i] for i in points]
-            if getattr(limit, "skip_unreachable", False) and len(h):
-                reach = np.maximum(-lb, ub)
-                if all(h[i] > np.abs(g[i]).dot(reach) for i in range(len(h))):
+        if limit is not None:
+            g, h, labels, points = rows[keys[0]], rows[keys[1]], None, None
+            if keys[2] is not None:  # the rows near their bound only (named by point)
+                active = rows[keys[2]].tolist()
+                near = [i for i, value in enumerate(active) if value > 0.5]
+                points = np.array(near, dtype=np.intp)
+                if near:
+                    g, h = g[points], h[points]
+                    every = plan.labels(limit, state.layout, len(active))
+                    labels = [every[i] for i in near]
+                else:
+                    g, h, labels = g[:0], h[:0], []
+            if skip_unreachable and len(h):
+                reach, size = np.maximum(-lb, ub), np.abs(g)
+                if all(bound > size[i].dot(reach) for i, bound in enumerate(h.tolist())):
                     continue
-        elif name in step_rows.points:
-            point_rows = step_rows.points[name]
+        else:
+            point_rows = step_rows.points.get(name)
+            if point_rows is None:
+                continue
             g, h, labels, points = point_rows.G, point_rows.h, None, point_rows.points
-        else:
-            continue
-        unit = 1.0 if name in priorities.DIMENSIONLESS else length_unit
-        place(name, Block(name, "", g, h, weight=weight_value(weight, settings) / unit, unit=unit,
-                          shared=name in priorities.SHARED_SLACK, labels=labels, points=points,
-                          over_tip=name in priorities.OVER_TIP))
-    place("soft", Block("soft", "", rows["cost.A"], rows["cost.b"], parts=row_layout.cost_blocks))
-    used = {block.name for _, block in placed}
-    for task, task_rows in step_rows.tasks:
-        if task.priority == "hard":
-            name = task.name
-            while name in used:
-                name += "'"
-            used.add(name)
-            place("hard_task", Block(name, "", task_rows.G, task_rows.h))
-        else:
-            place("task", Block(task.name, "", task_rows.G, task_rows.h, weight=float(task.weight)))
-    order = priorities.STACK_ORDER
-    return [block for _, block in sorted(placed, key=lambda item: order[item[1].kind].index(item[0])
-                                         if item[1].kind in order else 0)]
+        kind, weight, unit, rank, _ = place
+        placed.append((rank, Block(name, kind, g, h, weight, unit, shared=shared, labels=labels, points=points,
+                                   over_tip=over_tip)))
+    kind, weight, unit, rank, _ = at["soft"]
+    placed.append((rank, Block("soft", kind, rows["cost.A"], rows["cost.b"], weight, unit, parts=layout.cost_blocks)))
+    if step_rows.tasks:
+        used = {block.name for _, block in placed}
+        for task, task_rows in step_rows.tasks:
+            if task.priority == "hard":
+                name = task.name
+                while name in used:
+                    name += "'"
+                used.add(name)
+                kind, weight, unit, rank, _ = at["hard_task"]
+                placed.append((rank, Block(name, kind, task_rows.G, task_rows.h, weight, unit)))
+            else:
+                kind, weight, unit, rank, relaxed = at["task"]
+                placed.append((rank, Block(task.name, kind, task_rows.G, task_rows.h,
+                                           weight if relaxed else float(task.weight), unit)))
+    placed.sort(key=_rank)
+    return [block for _, block in placed]
+
+
+def _rank(item: tuple[int, Block]) -> int:
+    return item[0]
+
+
+def _at_most(values: list[float], bound: float) -> bool:
+    """min(values) <= bound, as numpy's min has it: False when one is NaN."""
+    return any(value <= bound for value in values) and not any(map(math.isnan, values))
 
 
 #: The name of Attempt.relax that relaxes each place.
@@ -161,8 +269,3 @@ _HARD_TASKS = tuple((task, "orientation" if task.name in priorities.ORIENTATION 
                      getattr(task, "present", _always)) for task in TASKS if task.name in priorities.KIND)
 _PRESENT = {task.name: getattr(task, "present", _always) for task in TASKS}
 _COMPILED_LIMITS = {limit.name: limit for limit in LIMITS}
-
-
-@lru_cache(maxsize=64)
-def _labels(limit, layout, n_rows: int) -> list[str]:
-    return limit.labels(layout, n_rows)

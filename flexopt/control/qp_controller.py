@@ -20,7 +20,7 @@ from ..learning.swept import SweptSpace
 from ..robot import Robot
 from . import fallback
 from .base import Controller, StepResult, norm, trocar_residual
-from .blocks import StepRows, evaluate, present, step_blocks
+from .blocks import BlockPlan, StepRows, evaluate, present, step_blocks
 from .limits import active_limits, clip, limit_violation, project_to_limits
 from .limits.points import ExploredLimit, ForbiddenLimit
 from .orientation import TipTurn, orientation_error, tip_turn
@@ -77,6 +77,7 @@ class QPController(Controller):
         self.explored: ExploredPath | None = None
         self._start_swept()
         self._zones: list[Zone] = []
+        self._plan: BlockPlan | None = None
 
     def _start_swept(self) -> None:
         """An empty swept space, not held."""
@@ -218,7 +219,9 @@ class QPController(Controller):
     def _build(self, state: StepState, rows: StepRows, attempt: Attempt, tip_scale: float = 1.0,
                hard_turn: bool | None = None) -> QPProblem:
         hard_turn = self.orientation_hard(state.turn) if hard_turn is None else hard_turn
-        blocks = step_blocks(state, rows, attempt, self.settings, self._compiled.row_layout, hard_turn)
+        if self._plan is None or self._plan.settings is not self.settings:  # once (again for new settings)
+            self._plan = BlockPlan(self.settings, self.robot.rest_length, self._step_function().row_layout)
+        blocks = step_blocks(state, rows, attempt, self._plan, hard_turn)
         return build_qp(blocks, length_unit=self.robot.rest_length, scale_tip=attempt.scale_tip,
                         tip_scale=tip_scale, targets=state.numbers.targets)
 
@@ -274,14 +277,12 @@ class QPController(Controller):
             dq = project_to_limits(self.robot, q + dq) - q
         jac = numbers.kinematics.tip_jacobian
         blocks = problem.blocks
-        relaxed = []
 
         def largest(name: str) -> float:
             block = blocks.get(name)
             return float(x[block].max(initial=0.0)) if block else 0.0
-        if "user" in blocks:
-            broken = x[blocks["user"]] > 1e-12
-            relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})
+        relaxed = (sorted({name for name, bad in zip(problem.user_names, x[blocks["user"]] > 1e-12) if bad})
+                   if "user" in blocks else [])
         keep = problem.hard_rows
         explored = rows.points.get("explored")
         return StepResult(
