@@ -212,10 +212,8 @@ def step_blocks(state, step_rows: StepRows, attempt: Attempt, plan: BlockPlan,
                     labels = [every[i] for i in near]
                 else:
                     g, h, labels = g[:0], h[:0], []
-            if skip_unreachable and len(h):
-                reach, size = np.maximum(-lb, ub), np.abs(g)
-                if all(bound > size[i].dot(reach) for i, bound in enumerate(h.tolist())):
-                    continue
+            if skip_unreachable and len(h) and _beyond_reach(g, h, lb, ub):
+                continue
         else:
             point_rows = step_rows.points.get(name)
             if point_rows is None:
@@ -251,6 +249,21 @@ def _rank(item: tuple[int, Block]) -> int:
 def _at_most(values: list[float], bound: float) -> bool:
     """min(values) <= bound, as numpy's min has it: False when one is NaN."""
     return any(value <= bound for value in values) and not any(map(math.isnan, values))
+
+
+def _beyond_reach(g: np.ndarray, h: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> bool:
+    """Whether no step within lb <= dq <= ub takes a row of G dq <= h to its bound, to first
+    order: h_i > |G_i| . max(-lb, ub) for every row, the dot numpy's. Told first in Python
+    where that is certain (every lb <= 0, so the reach is >= 0 and the dot is at most
+    sum |G_i| times the largest reach; the margin, 1e-6, is far above the dot's rounding), so
+    that the common case makes no numpy call on a handful of numbers; numpy decides the rest."""
+    bounds, lower, upper = h.tolist(), lb.tolist(), ub.tolist()
+    if max(lower) <= 0.0 and not math.isnan(sum(lower) + sum(upper)):
+        largest = max(-min(lower), max(upper))
+        if all(bound > 1.000001 * sum(map(abs, row)) * largest for bound, row in zip(bounds, g.tolist())):
+            return True
+    reach, size = np.maximum(-lb, ub), np.abs(g)
+    return all(bound > size[i].dot(reach) for i, bound in enumerate(bounds))
 
 
 #: The name of Attempt.relax that relaxes each place.
