@@ -174,12 +174,13 @@ def step_blocks(state, step_rows: StepRows, attempt: Attempt, plan: BlockPlan,
     placement = plan.placement(attempt, orientation_hard)
     rows = state.rows
     placed: list[tuple[int, Block]] = []
-    # (the few rows' checks in Python: numpy's call on a handful of numbers costs more than them)
     for is_present, name, keys, scalable, (kind, weight, unit, rank, _) in placement.tasks:  # the built-in hard tasks
         if is_present(state):
             if len(keys) == 4:  # rows of unit norm
                 a, b, norms = rows[keys[0]], rows[keys[1]], rows[keys[2]]
-                if _at_most(norms.tolist(), 1e-12):  # a row that nothing moves and that holds already (0 = 0) is left out
+                # a row that nothing moves and that holds already (0 = 0) is left out (the least
+                # norm found in Python: numpy's min of two numbers costs 2 us more)
+                if _at_most(norms.tolist(), 1e-12):
                     keep = (norms > 1e-12) | (np.abs(rows[keys[3]]) > 1e-12)
                     a, b = a[keep], b[keep]
             else:
@@ -203,17 +204,18 @@ def step_blocks(state, step_rows: StepRows, attempt: Attempt, plan: BlockPlan,
         if limit is not None:
             g, h, labels, points = rows[keys[0]], rows[keys[1]], None, None
             if keys[2] is not None:  # the rows near their bound only (named by point)
-                active = rows[keys[2]].tolist()
-                near = [i for i, value in enumerate(active) if value > 0.5]
-                points = np.array(near, dtype=np.intp)
-                if near:
+                active = rows[keys[2]]
+                points = (active > 0.5).nonzero()[0]
+                if len(points):
                     g, h = g[points], h[points]
                     every = plan.labels(limit, state.layout, len(active))
-                    labels = [every[i] for i in near]
+                    labels = [every[i] for i in points]
                 else:
                     g, h, labels = g[:0], h[:0], []
-            if skip_unreachable and len(h) and _beyond_reach(g, h, lb, ub):
-                continue
+            if skip_unreachable and len(h):
+                reach, size = np.maximum(-lb, ub), np.abs(g)
+                if all(bound > size[i].dot(reach) for i, bound in enumerate(h.tolist())):
+                    continue
         else:
             point_rows = step_rows.points.get(name)
             if point_rows is None:
@@ -249,21 +251,6 @@ def _rank(item: tuple[int, Block]) -> int:
 def _at_most(values: list[float], bound: float) -> bool:
     """min(values) <= bound, as numpy's min has it: False when one is NaN."""
     return any(value <= bound for value in values) and not any(map(math.isnan, values))
-
-
-def _beyond_reach(g: np.ndarray, h: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> bool:
-    """Whether no step within lb <= dq <= ub takes a row of G dq <= h to its bound, to first
-    order: h_i > |G_i| . max(-lb, ub) for every row, the dot numpy's. Told first in Python
-    where that is certain (every lb <= 0, so the reach is >= 0 and the dot is at most
-    sum |G_i| times the largest reach; the margin, 1e-6, is far above the dot's rounding), so
-    that the common case makes no numpy call on a handful of numbers; numpy decides the rest."""
-    bounds, lower, upper = h.tolist(), lb.tolist(), ub.tolist()
-    if max(lower) <= 0.0 and not math.isnan(sum(lower) + sum(upper)):
-        largest = max(-min(lower), max(upper))
-        if all(bound > 1.000001 * sum(map(abs, row)) * largest for bound, row in zip(bounds, g.tolist())):
-            return True
-    reach, size = np.maximum(-lb, ub), np.abs(g)
-    return all(bound > size[i].dot(reach) for i, bound in enumerate(bounds))
 
 
 #: The name of Attempt.relax that relaxes each place.
