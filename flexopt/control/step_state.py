@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import cached_property
 
 import numpy as np
 
@@ -18,6 +17,24 @@ from ..robot import Robot
 from ..robot.robot import StepKinematics
 from .context import Outputs
 from .targets import BodyTargets
+
+
+class _once:
+    """A property computed when first asked for, then kept in the instance (as
+    functools.cached_property, without its lock: a step asks for half a dozen of them, and the
+    lock cost a microsecond each)."""
+
+    def __init__(self, func: Callable):
+        self.func, self.name, self.__doc__ = func, func.__name__, func.__doc__
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, instance, owner: type | None = None):
+        if instance is None:
+            return self
+        value = instance.__dict__[self.name] = self.func(instance)
+        return value
 
 
 @dataclass
@@ -38,7 +55,7 @@ class StepNumbers:
     tip_distance: float = 0.0
     safety_points: Callable[[], tuple[np.ndarray, np.ndarray]] | None = field(default=None, repr=False)
 
-    @cached_property
+    @_once
     def safety(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(P (S, 3) m, J (S, 3, n_dof)) of the safety points at the step's q, or None."""
         return None if self.safety_points is None else self.safety_points()
@@ -57,7 +74,7 @@ class StepState:
         self.tip_step, self.turn = tip_step, turn
         self.numbers = None
 
-    @cached_property
+    @_once
     def compiled(self):
         """The controller's step functions (stepfunction.CompiledStep), or None without a controller."""
         return None if self._compiled_of is None else self._compiled_of()
@@ -72,7 +89,7 @@ class StepState:
         """The kinematics at q: the step function's, else the robot's of the tip alone."""
         return self.numbers.kinematics if self.numbers is not None else self._tip_kinematics
 
-    @cached_property
+    @_once
     def _tip_kinematics(self) -> StepKinematics:
         return self.robot.step_kinematics_unchecked(self.q, (), 0.0)
 
@@ -91,32 +108,32 @@ class StepState:
         """The tip at q, m."""
         return self.kinematics.tip
 
-    @cached_property
+    @_once
     def tip_distance(self) -> float:
         """The tip's signed distance from the trocar along the manipulator at q, m."""
         return self.numbers.tip_distance if self.numbers is not None else self.layout.tip_distance(self.q)
 
-    @cached_property
+    @_once
     def tip_sample(self) -> np.ndarray:
         """xi = [L_tip, P_tip] (4,), m: the sample the online model learns from (Algorithm 3)."""
         xi = np.empty(4)
         xi[0], xi[1:] = self.tip_distance, self.tip
         return xi
 
-    @cached_property
+    @_once
     def safety(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(P (S, 3) m, J (S, 3, n_dof)) of the controller's safety points at q, or None."""
         if self.numbers is not None:
             return self.numbers.safety
         return None if self.compiled is None else self.compiled.safety_points(self.q)
 
-    @cached_property
+    @_once
     def safety_distance(self) -> np.ndarray:
         """(S,) signed distances of the safety points from the trocar along the body, m
         (Layout.distance, with the controller's fractions of each module)."""
         return self.layout.insertion_of(self.q) + self.compiled.safety_fraction @ self.q[self.layout.lengths]
 
-    @cached_property
+    @_once
     def step_scale(self) -> np.ndarray:
         """D (n_dof,): a step's coordinates in metres, the damping task's (tasks.posture.step_scale)."""
         return self.compiled.step_scale()
