@@ -68,7 +68,9 @@ class BlockPlan:
     """What :func:`step_blocks` reads of the priorities table, the ``settings``, L0
     (``length_unit``, m) and the step function's ``row_layout`` (stepfunction.RowLayout), for a
     controller's life: each place's kind, weight and rank under each attempt
-    (:class:`Placement`, made when first asked for) and the names of the rows it reads."""
+    (:class:`Placement`, made when first asked for) and the names of the rows it reads. The
+    weights are read from ``settings`` when a placement is made: a controller makes its plan
+    again when its settings are replaced (``ctrl.settings = ...``), not when one is changed in place."""
 
     def __init__(self, settings, length_unit: float, row_layout):
         self.settings, self.length_unit, self.row_layout = settings, length_unit, row_layout

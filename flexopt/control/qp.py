@@ -131,11 +131,14 @@ def build_qp(blocks: list[Block], *, length_unit: float, scale_tip: bool = False
     lexicographic fallback); else the scalable block's b is scaled by ``tip_scale``. ConfigError
     for a block of an unknown kind or without a name."""
     groups: tuple[list[Block], ...] = ([], [], [], [], [])
+    n_eq = 0
     for block in blocks:
         group = _GROUP.get(block.kind)
         if group is None or not block.name:
             raise ConfigError(f"QP block {block.name!r}: kind must be one of {', '.join(KINDS)}, got {block.kind!r}")
         groups[group].append(block)
+        if not group:
+            n_eq += len(block.b)
     eq, bounds, hard, slacked, costs = groups
     if len(bounds) != 1:
         raise ConfigError(f"the QP needs one bounds block, got {len(bounds)}")
@@ -205,7 +208,6 @@ def build_qp(blocks: list[Block], *, length_unit: float, scale_tip: bool = False
         P, c = np.multiply(hess, 2.0 / unit2), np.multiply(grad, -2.0 / unit2)
     # the inequality rows and then the equality rows are written into one matrix [G; A] (as the
     # solver takes them; G and A are views of it): one allocation, the slacks' columns included
-    n_eq = sum(len(block.b) for block in eq)
     stacked = np.zeros((n_g + n_eq, n_x))
     for block, rows_of in pieces:
         stacked[rows_of, :block.A.shape[1]] = block.A
