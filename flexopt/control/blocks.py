@@ -38,6 +38,8 @@ class StepRows:
 def evaluate(state, limits, tasks, points: dict) -> StepRows:
     """Every limit of ``limits`` (stacked: the place "user"), task of ``tasks`` and point limit of
     ``points`` ({place: limit}) at ``state``, checked: finite rows of n_dof columns."""
+    if not (limits or tasks or points):  # (the common step: nothing to evaluate)
+        return StepRows()
     n = state.robot.n_dof
     g, h, labels = [], [], []
     for limit in limits:
