@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from operator import itemgetter
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -244,17 +245,13 @@ def step_blocks(state, step_rows: StepRows, attempt: Attempt, plan: BlockPlan,
                 kind, weight, unit, rank, relaxed = at["task"]
                 placed.append((rank, Block(task.name, kind, task_rows.G, task_rows.h,
                                            weight if relaxed else float(task.weight), unit)))
-    placed.sort(key=_rank)
+    placed.sort(key=itemgetter(0))  # by rank (a stable sort: each kind in the order given)
     return [block for _, block in placed]
-
-
-def _rank(item: tuple[int, Block]) -> int:
-    return item[0]
 
 
 def _at_most(values: list[float], bound: float) -> bool:
     """min(values) <= bound, as numpy's min has it: False when one is NaN."""
-    return any(value <= bound for value in values) and not any(map(math.isnan, values))
+    return min(values) <= bound and not any(map(math.isnan, values))
 
 
 #: The name of Attempt.relax that relaxes each place.
