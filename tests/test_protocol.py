@@ -203,8 +203,44 @@ def test_the_builder_refuses_a_block_of_no_known_kind():
     for bad in (Block("mystery", "", np.zeros((1, 2)), np.zeros(1)), Block("", "inequality", np.zeros((1, 2)), np.zeros(1))):
         with pytest.raises(flexopt.ConfigError, match="QP block"):
             build_qp([bounds, bad], length_unit=1.0)
-    problem = build_qp([bounds, Block("row", "inequality", np.ones((1, 2)), np.ones(1))], length_unit=1.0)
+    row = Block("row", "inequality", np.ones((1, 2)), np.ones(1))
+    problem = build_qp([bounds, row], length_unit=1.0)
     assert problem.g_rows == {"row": slice(0, 1)} and problem.hard_rows == slice(0, 1)
+    # two blocks of one name would share its slices (the first one's rows lost), an empty block
+    # would be a silent drop: both are refused
+    with pytest.raises(flexopt.ConfigError, match="two QP blocks are named 'row'"):
+        build_qp([bounds, row, Block("row", "slacked", np.ones((1, 2)), np.ones(1), 1.0)], length_unit=1.0)
+    with pytest.raises(flexopt.ConfigError, match="QP block 'empty' has no rows"):
+        build_qp([bounds, row, Block("empty", "slacked", np.zeros((0, 2)), np.zeros(0), 1.0)], length_unit=1.0)
+
+
+def test_a_limit_subclass_of_the_older_form_only_is_wrapped():
+    robot = make_robot(3)
+    q = inserted(robot)
+
+    class Old(flexopt.Limit):
+        name = "old"
+
+        def inequalities(self, robot, q, dt):
+            return np.zeros((1, robot.n_dof)), np.ones(1)
+
+    ctrl = flexopt.make_controller("qp", robot, limits=[Old()])
+    assert ctrl.step(q, np.zeros(3), 0.01).status == "optimal"
+
+
+def test_a_definition_that_is_not_finite_is_named_in_the_error():
+    robot = make_robot(3)
+    q = inserted(robot)
+
+    class Bad(flexopt.Limit):
+        name = "bad"
+
+        def constraint(self, robot, q):
+            return np.array([np.nan])
+
+    ctrl = flexopt.make_controller("qp", robot, limits=[Bad()])
+    with pytest.raises(flexopt.InputError, match="limit 'bad': constraint returned a value that is not finite"):
+        ctrl.step(q, np.zeros(3), 0.01)
 
 
 def test_an_object_with_error_and_weight_is_a_task_without_deriving_from_task():

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import priorities
 from .priorities import Attempt, weight_value
-from .protocol import Rows, as_rows
+from .protocol import Rows, as_rows, defining_method
 from .qp import Block
 from .tasks_function import LIMITS, TASKS
 
@@ -46,7 +46,7 @@ def evaluate(state, limits, tasks, points: dict) -> StepRows:
     for limit in limits:
         out = (limit.inequalities(state.robot, state.q.copy(), state.dt) if limit.compiled
                else limit.qp_rows(state))
-        rows = as_rows(out, f"limit {limit.name!r}", n, getattr(limit, "method", "qp_rows"))
+        rows = as_rows(out, f"limit {limit.name!r}", n, defining_method(limit))
         g.append(rows.G)
         h.append(rows.h)
         labels += [limit.name] * len(rows.h)
@@ -55,7 +55,7 @@ def evaluate(state, limits, tasks, points: dict) -> StepRows:
     for task in tasks:
         out = task.qp_rows(state)
         if out is not None:
-            evaluated.append((task, as_rows(out, f"task {task.name!r}", n, getattr(task, "method", "qp_rows"))))
+            evaluated.append((task, as_rows(out, f"task {task.name!r}", n, defining_method(task))))
     return StepRows(user, evaluated, {name: limit.qp_rows(state) for name, limit in points.items()})
 
 
@@ -69,7 +69,7 @@ def present(state, step_rows: StepRows, orientation_hard: bool) -> dict[str, boo
 
 class BlockPlan:
     """What :func:`step_blocks` reads of the priorities table, the ``settings``, L0
-    (``length_unit``, m) and the step function's ``row_layout`` (stepfunction.RowLayout), for a
+    (``length_unit``, m) and the step function's ``row_layout`` (tasks_function.RowLayout), for a
     controller's life: each place's kind, weight and rank under each attempt
     (:class:`Placement`, made when first asked for) and the names of the rows it reads. The
     weights are read from ``settings`` when a placement is made: a controller makes its plan
@@ -234,19 +234,21 @@ def step_blocks(state, step_rows: StepRows, attempt: Attempt, plan: BlockPlan,
     if step_rows.tasks:
         used = {block.name for _, block in placed}
         for task, task_rows in step_rows.tasks:
+            name = task.name  # a block's own name: tasks of one class are told apart by a prime
+            while name in used:
+                name += "'"
+            used.add(name)
             if task.priority == "hard":
-                name = task.name
-                while name in used:
-                    name += "'"
-                used.add(name)
                 kind, weight, unit, rank, _ = at["hard_task"]
                 placed.append((rank, Block(name, kind, task_rows.G, task_rows.h, weight, unit)))
             else:
                 kind, weight, unit, rank, relaxed = at["task"]
-                placed.append((rank, Block(task.name, kind, task_rows.G, task_rows.h,
+                placed.append((rank, Block(name, kind, task_rows.G, task_rows.h,
                                            weight if relaxed else float(task.weight), unit)))
     placed.sort(key=itemgetter(0))  # by rank (a stable sort: each kind in the order given)
-    return [block for _, block in placed]
+    # an object without rows at this step (no tube row near its bound, no point near a zone, a
+    # user task of no rows) has no block this step; the builder refuses an empty block
+    return [block for _, block in placed if len(block.b) or block.parts is not None]
 
 
 def _at_most(values: list[float], bound: float) -> bool:

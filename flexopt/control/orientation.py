@@ -102,7 +102,7 @@ def turn_error(tip_rotation: np.ndarray, turn: TipTurn | None) -> float:
 
 def orientation_rows(numbers, turn: TipTurn | None) -> tuple[np.ndarray, np.ndarray] | None:
     """(A (k, n_dof), b (k,)) in rad of the orientation task of ``turn`` (tasks.tip) in the step
-    function's ``numbers`` (stepfunction.StepNumbers), or None."""
+    function's ``numbers`` (step_state.StepNumbers), or None."""
     if turn is None:
         return None
     return numbers.rows[f"{turn.task}.A"], numbers.rows[f"{turn.task}.b"]

@@ -201,9 +201,12 @@ def _defines(obj, base: type, method: str) -> bool:
 
 def as_limit(obj) -> Limit:
     """``obj`` as a Limit of this protocol (an older form wrapped), or ConfigError naming what it lacks."""
-    if isinstance(obj, Limit) and (_defines(obj, Limit, "constraint") or _defines(obj, Limit, "qp_rows")):
-        return obj
-    if not isinstance(obj, Limit):
+    if isinstance(obj, Limit):
+        if _defines(obj, Limit, "constraint") or _defines(obj, Limit, "qp_rows"):
+            return obj
+        if _defines(obj, Limit, "inequalities"):  # a subclass that gives the older form only
+            return InequalitiesLimit(obj)
+    else:
         if callable(getattr(obj, "constraint", None)):
             return _DuckLimit(obj)
         if callable(getattr(obj, "inequalities", None)):
@@ -239,11 +242,12 @@ def as_rows(out, label: str = "", n_dof: int | None = None, what: str = "qp_rows
     if n_dof is not None:
         g, h = rows.G, rows.h
         if g.shape != (len(h), n_dof) or h.ndim != 1:
-            letters = ("A", "b") if what == "residual" else ("G", "h")
+            letters = ("A", "b") if label.startswith("task") else ("G", "h")
             raise InputError(f"{label}: {what} must return {letters[0]} of shape (k, {n_dof}) and "
                              f"{letters[1]} of shape (k,), got {g.shape} and {h.shape}")
         if not (np.isfinite(g).all() and np.isfinite(h).all()):
-            raise InputError(f"{label}: {what} returned a value that is not finite")
+            raise InputError(f"{label}: {what} returned a value that is not finite (NaN or inf) at this step's q: "
+                             "check its definition there")
     return rows
 
 
@@ -255,6 +259,19 @@ def remove_object(items: list, item, kind: str) -> None:
             del items[i]
             return
     raise ConfigError(f"{kind} {object_name(item)!r} is not one of this controller's {kind}s")
+
+
+def defining_method(obj) -> str:
+    """The method of ``obj`` (a Limit or Task of this protocol) whose numbers its rows come from,
+    for errors: its own ``qp_rows``, an older form's (``inequalities``, ``residual``), else its
+    definition (``constraint``, ``error``)."""
+    method = getattr(obj, "method", None)
+    if method is not None:
+        return method
+    base = Limit if isinstance(obj, Limit) else Task
+    if _defines(obj, base, "qp_rows"):
+        return "qp_rows"
+    return "constraint" if base is Limit else "error"
 
 
 def object_name(obj) -> str:

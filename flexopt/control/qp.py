@@ -98,11 +98,6 @@ class QPProblem:
         return None if block is None else block.start
 
     @property
-    def tube_points(self) -> np.ndarray:
-        """The controlled points whose tube row is in."""
-        return self.row_points.get("tube", np.zeros(0, int))
-
-    @property
     def user_names(self) -> list[str]:
         """The user limits' names, one per row of the "user" rows."""
         rows = self.g_rows.get("user")
@@ -129,13 +124,21 @@ def build_qp(blocks: list[Block], *, length_unit: float, scale_tip: bool = False
     a variable (J_tip dq = alpha v dt on the scalable block) and (1 - alpha)^2 dominates the rest
     of the cost, scaled by 1e-6 except the slacks of the over_tip blocks (the first stage of the
     lexicographic fallback); else the scalable block's b is scaled by ``tip_scale``. ConfigError
-    for a block of an unknown kind or without a name."""
+    for a block of an unknown kind, without a name, of a name another block has, or without rows
+    (a block of parts excepted: its parts report their empty rows): the builder drops nothing."""
     groups: tuple[list[Block], ...] = ([], [], [], [], [])
-    n_eq = 0
+    n_eq, seen = 0, set()
     for block in blocks:
         group = _GROUP.get(block.kind)
-        if group is None or not block.name:
+        if not block.name:
+            raise ConfigError(f"a QP block of kind {block.kind!r} has no name: name every block")
+        if group is None:
             raise ConfigError(f"QP block {block.name!r}: kind must be one of {', '.join(KINDS)}, got {block.kind!r}")
+        if block.name in seen:
+            raise ConfigError(f"two QP blocks are named {block.name!r}: give each block its own name")
+        if not len(block.b) and block.parts is None:
+            raise ConfigError(f"QP block {block.name!r} has no rows: leave it out of the blocks")
+        seen.add(block.name)
         groups[group].append(block)
         if not group:
             n_eq += len(block.b)
@@ -159,14 +162,11 @@ def build_qp(blocks: list[Block], *, length_unit: float, scale_tip: bool = False
         hess, grad = term if hess is None else (hess + term[0], grad + term[1])
     if hess is None:
         hess, grad = np.zeros((n, n)), np.zeros(n)
-    # the rows of G: the hard rows (a leading block), then the slacked ones; a block without rows
-    # is none (one of parts is kept: its parts report their empty rows)
+    # the rows of G: the hard rows (a leading block), then the slacked ones
     pieces, names, g_rows, row_points, n_g = [], [], {}, {}, 0
     for group in (hard, slacked):
         for block in group:
             k = len(block.b)
-            if not k and (group is slacked or block.parts is None):
-                continue
             rows_of = slice(n_g, n_g + k)
             pieces.append((block, rows_of))
             names += block.labels if block.labels is not None else [block.name] * k

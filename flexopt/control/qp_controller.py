@@ -177,22 +177,22 @@ class QPController(Controller):
             out["forbidden"] = ForbiddenLimit(self._zones, self.settings.safety_points)
         return out
 
-    def add_limit(self, limit) -> None:
+    def add_limit(self, limit: Limit | object) -> None:
         """Enforce ``limit`` (a :class:`flexopt.Limit`, an object with ``constraint(robot, q)``,
         or the older ``inequalities(robot, q, dt)``) as hard rows from the next step on."""
         self.limits.append(as_limit(limit))
 
-    def remove_limit(self, limit) -> None:
+    def remove_limit(self, limit: Limit | object) -> None:
         """Stop enforcing ``limit`` (one added before: ConfigError otherwise)."""
         remove_object(self.limits, limit, "limit")
 
-    def add_task(self, task) -> None:
+    def add_task(self, task: Task | object) -> None:
         """Track ``task`` (a :class:`flexopt.Task`, an object with ``error(robot, q)`` and a
         ``weight``, or the older ``residual(robot, q, dt)`` and a ``weight``) from the next step
         on, at its priority (soft: least squares under the hard level; hard: an equality)."""
         self.tasks.append(as_task(task))
 
-    def remove_task(self, task) -> None:
+    def remove_task(self, task: Task | object) -> None:
         """Stop tracking ``task`` (one added before: ConfigError otherwise)."""
         remove_object(self.tasks, task, "task")
 
@@ -201,9 +201,10 @@ class QPController(Controller):
         """The rows of the user limits and tasks and the point limits at the evaluated state."""
         return evaluate(state, self.limits, self.tasks, self.point_limits(state))
 
-    def build(self, q, tip_velocity, dt: float, attempt: Attempt = FALLBACK[0],
-              tip_scale: float = 1.0, tip_direction=None, tip_orientation=None,
-              tip_angular_velocity=None) -> QPProblem:
+    def build(self, q: np.ndarray, tip_velocity: np.ndarray, dt: float, attempt: Attempt = FALLBACK[0],
+              tip_scale: float = 1.0, tip_direction: np.ndarray | None = None,
+              tip_orientation: np.ndarray | None = None,
+              tip_angular_velocity: np.ndarray | None = None) -> QPProblem:
         """The QP of this step for one attempt of the fallback order, without solving it (for
         inspection and tests); its ``targets`` are the step's body targets. The orientation
         command as in :meth:`step`."""

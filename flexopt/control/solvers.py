@@ -14,7 +14,8 @@ from ..errors import SolverError
 from .qp import QPProblem
 
 
-#: Tolerances that make the iterative backends accurate enough for hard limits (reference notes §5).
+#: Tolerances that make the iterative backends accurate enough for hard limits: their defaults
+#: (1e-3 to 1e-6) leave rows broken by more than a hard limit allows.
 SOLVER_OPTIONS: dict[str, dict] = {
     "osqp": dict(eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=50000, verbose=False,
                  raise_error=False),

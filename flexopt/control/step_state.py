@@ -65,7 +65,7 @@ class StepState:
     """q (n_dof,) of a step over dt (s) on ``robot``; ``compiled_of``: a function that gives the
     controller's step functions (stepfunction.CompiledStep: the safety points, the controller's
     constants), called when first needed; ``tip_step`` (3,) m and ``turn`` (orientation.TipTurn or None): the step's command.
-    ``numbers``: the step function evaluated at q (stepfunction.StepNumbers), set by the
+    ``numbers``: the step function evaluated at q (step_state.StepNumbers), set by the
     controller that evaluates it; without them the kinematics come from the robot."""
 
     def __init__(self, robot: Robot, q: np.ndarray, dt: float = 0.0, compiled_of=None, tip_step=None, turn=None):
