@@ -1,6 +1,6 @@
 # Two commands do all set-up on a fresh machine (Python >= 3.10 with venv):
 #   make run    the main job: the shipped `insertion` scene, the default controller (qp) beside the baselines, results printed
-#   make test   the test suite (what CI runs)
+#   make test   the test suite without the tests marked slow (.ci/run runs it, then those: `.venv/bin/pytest -m slow`)
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
@@ -16,13 +16,13 @@ $(VENV)/.installed: pyproject.toml
 run: $(VENV)/.installed
 	$(VENV)/bin/flexopt compare insertion --jobs 2 --force
 
-# headless Chromium, for the test that renders the HTML view (Debian's package; needs root)
+# headless Chromium, for the (slow) test that renders the HTML view (Debian's package; needs root); .ci/run installs it
 chromium:
 	@command -v chromium >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
 
-# the whole suite, on every core: about 4 min on the 2-core development machine with warm caches, 7 min in a fresh clone (402 s, empty compile caches)
-test: $(VENV)/.installed chromium
-	$(VENV)/bin/pytest
+# the suite without the tests marked slow, on every core: TIMING
+test: $(VENV)/.installed
+	$(VENV)/bin/pytest -m "not slow"
 
 bench: $(VENV)/.installed
 	$(PY) benchmarks/run.py

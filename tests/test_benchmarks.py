@@ -6,9 +6,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_benchmark_runs_and_writes_json(tmp_path):
     out, md = tmp_path / "bench.json", tmp_path / "RESULTS.md"
     subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "--steps", "3",
@@ -42,6 +46,7 @@ def test_default_sizes_are_both_sweeps():
     assert set(run.sizes()) == {(m, 32) for m in (2, 3, 4, 6, 8)} | {(3, k) for k in (8, 32, 128, 256)}
 
 
+@pytest.mark.slow
 def test_a_retraction_run_is_replayed_phase_by_phase():
     """benchmarks/retraction_seed.py: the README's way-in and way-out figures of a failing seed."""
     done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "retraction_seed.py"), "chain-2", "0"],

@@ -67,6 +67,7 @@ def local_result() -> dict:
     return mc.montecarlo(ROBOTS, CONTROLLERS, TRIALS, jobs=1, progress=False)
 
 
+@pytest.mark.slow
 def test_cluster_run_equals_the_joblib_run(scheduler, local_result):
     remote = mc.montecarlo(ROBOTS, CONTROLLERS, TRIALS, progress=False, scheduler=scheduler)
     assert len(remote["runs"]) == len(ROBOTS) * TRIALS * len(CONTROLLERS)
@@ -78,6 +79,7 @@ def test_cluster_run_equals_the_joblib_run(scheduler, local_result):
         (s, c) for s in range(TRIALS) for c in CONTROLLERS}
 
 
+@pytest.mark.slow
 def test_cli_scheduler_option_writes_the_same_runs(scheduler, local_result, tmp_path):
     out = tmp_path / "mc"
     assert main(["montecarlo", "--trials", str(TRIALS), "--robots", ",".join(ROBOTS), "--controllers",
@@ -86,6 +88,7 @@ def test_cli_scheduler_option_writes_the_same_runs(scheduler, local_result, tmp_
     assert written["runs"] == json.loads(json.dumps(local_result["runs"]))
 
 
+@pytest.mark.slow
 def test_local_cluster(local_result):
     result = mc.montecarlo(ROBOTS, CONTROLLERS[:1], 1, jobs=2, progress=False, scheduler="local")
     assert result["runs"] == [r for r in local_result["runs"] if r["seed"] == 0 and r["controller"] == "ik"]

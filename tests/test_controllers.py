@@ -130,7 +130,7 @@ def constraint_case(data):
 @given(st.data())
 def test_qp_keeps_hard_limits_and_meets_feasible_tasks(data):
     robot, q, v, rng = constraint_case(data)
-    ctrl = make_controller("qp", robot)
+    ctrl = make_controller("qp", robot, compiled=False)  # a new size per example: not worth compiling
     ctrl.reset(q)
     ctrl.model = random_mixture(robot, q, rng)
     assert limit_violation(robot, q) <= 1e-12
@@ -164,7 +164,7 @@ def test_qp_keeps_hard_limits_and_meets_feasible_tasks(data):
 def test_every_controller_is_finite_and_qp_recovers(data):
     robot, q0, v, rng = constraint_case(data)
     for name in ("qp", "pinv", "closest", "ik"):
-        ctrl = make_controller(name, robot)
+        ctrl = make_controller(name, robot, compiled=False)
         ctrl.reset(q0)
         q = q0.copy()
         for _ in range(3):

@@ -3,8 +3,12 @@ line (CLI exit status 2); the command line behaves as users expect."""
 from __future__ import annotations
 
 import argparse
+import os
+import shlex
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -148,6 +152,21 @@ def test_a_killed_compiler_is_not_reported_as_a_missing_one(tmp_path, monkeypatc
     assert not list(tmp_path.glob("*.so"))
 
 
+def sleeping_compiler(ready: Path) -> str:
+    """$CC of a compiler that says it has started (it creates ``ready``), then sleeps 30 s."""
+    return f"sh -c 'touch {shlex.quote(str(ready))}; exec sleep 30' sh"
+
+
+def wait_until_compiling(ready: Path, proc: subprocess.Popen) -> None:
+    """Until the child's compiler has started (its imports done, the compile under way); a
+    loaded machine takes seconds to import flexopt, so no fixed wait is long enough."""
+    deadline = time.monotonic() + 120
+    while not ready.exists():
+        assert proc.poll() is None, "the child ended before its compiler started"
+        assert time.monotonic() < deadline, "the child's compiler did not start within 120 s"
+        time.sleep(0.01)
+
+
 def test_ctrl_c_stops_a_long_compile_and_propagates(tmp_path):
     script = ("import casadi as ca, flexopt.compiled as c\n"
               "x = ca.SX.sym('x')\n"
@@ -155,17 +174,15 @@ def test_ctrl_c_stops_a_long_compile_and_propagates(tmp_path):
               "    c.compile_c(ca.Function('flexopt_test_slow', [x], [x]))\n"
               "except KeyboardInterrupt:\n"
               "    print('interrupted')\n")
-    env = dict(__import__("os").environ, FLEXOPT_CACHE=str(tmp_path), CC="sh -c 'sleep 30' sh")
+    ready = tmp_path / "compiling"
+    env = dict(os.environ, FLEXOPT_CACHE=str(tmp_path / "cache"), CC=sleeping_compiler(ready))
     proc = subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE, text=True)
-    import signal
-    import time
-
-    time.sleep(2.0)  # imports done, the compiler sleeping
+    wait_until_compiling(ready, proc)
     start = time.monotonic()
     proc.send_signal(signal.SIGINT)  # to flexopt alone: it stops the compiler itself
     out, _ = proc.communicate(timeout=20)
     assert out.strip() == "interrupted" and time.monotonic() - start < 10
-    assert not list(tmp_path.glob("*.so"))
+    assert not list((tmp_path / "cache").glob("*.so"))
 
 
 def test_a_long_compile_prints_its_estimate_and_progress(tmp_path, monkeypatch, capsys):
@@ -304,15 +321,12 @@ def test_output_into_a_closed_pipe_ends_quietly():
 
 
 def test_ctrl_c_during_a_compile_inside_a_run_ends_it_saying_so(small, tmp_path):
-    import os
-    import signal
-    import time
-
-    env = dict(os.environ, FLEXOPT_CACHE=str(tmp_path / "cache"), CC="sh -c 'sleep 30' sh")
+    ready = tmp_path / "compiling"
+    env = dict(os.environ, FLEXOPT_CACHE=str(tmp_path / "cache"), CC=sleeping_compiler(ready))
     proc = subprocess.Popen([sys.executable, "-m", "flexopt", "run", str(small), "--out", str(tmp_path / "r")],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
-    time.sleep(4.0)  # in the first step, compiling
+    wait_until_compiling(ready, proc)  # in the first step, compiling
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the whole process group
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == 130 and err == "flexopt: interrupted in step 1; no checkpoint was written yet\n", err

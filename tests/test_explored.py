@@ -68,7 +68,7 @@ def explored_case(rng, modules=3):
     robot = make_robot(modules)
     q = random_configuration(robot, rng, "random")
     q[robot.layout.insertion] = rng.uniform(-0.05, 0.1)
-    ctrl = make_controller("qp", robot, explored_rule=True)
+    ctrl = make_controller("qp", robot, explored_rule=True, compiled=False)  # a few steps per random size
     ctrl.reset(q)
     ctrl.model = random_mixture(robot, q, rng)
     sigma = np.linspace(0, modules, 60)

@@ -122,7 +122,7 @@ velocities = st.one_of(
 @given(robots(), st.lists(st.tuples(velocities, st.sampled_from([1e-4, 0.001, 0.01, 0.05, 0.2])),
                           min_size=1, max_size=12))
 def test_command_streams_give_finite_commands_within_the_limits(robot, stream):
-    ctrl = make_controller("qp", robot)
+    ctrl = make_controller("qp", robot, compiled=False)  # a few steps per drawn robot
     q = robot.initial_configuration()
     for v, dt in stream:
         result = ctrl.step(q, np.array(v), dt)

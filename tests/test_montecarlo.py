@@ -69,6 +69,7 @@ UNSHIPPED = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", UNSHIPPED, ids=lambda s: s.name)
 def test_qp_on_robots_and_scenes_not_in_the_repository(spec):
     from flexopt.sim import simulate

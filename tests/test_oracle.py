@@ -34,6 +34,7 @@ def check_command_and_limits(problem, arrays) -> None:
     assert np.max(arrays["trocar_error"]) < 1e-4
 
 
+@pytest.mark.slow
 def test_the_oracle_meets_the_command_within_every_limit(runs):
     problem, records = runs
     check_command_and_limits(problem, records["oracle"].arrays)
@@ -44,6 +45,7 @@ def test_the_oracle_meets_the_command_within_every_limit(runs):
 FIRST = dict(SCENE, tip_path=SCENE["tip_path"][:1])
 
 
+@pytest.mark.slow
 def test_the_warm_sqp_solves_nearly_every_step_whose_command_can_be_met():
     # the fast path: IPOPT only as the fallback (it was 5-10x slower a step)
     problem = problem_from_dict(FIRST)
@@ -52,6 +54,7 @@ def test_the_warm_sqp_solves_nearly_every_step_whose_command_can_be_met():
     assert sim.ctrl.solves["sqp"] >= 0.9 * sim.steps, sim.ctrl.solves
 
 
+@pytest.mark.slow
 def test_the_warm_sqp_reaches_the_optimum_ipopt_reaches_from_the_same_start():
     problem = problem_from_dict(SCENE)
     sim = Simulation(problem, "oracle")
@@ -79,6 +82,7 @@ def test_the_warm_sqp_reaches_the_optimum_ipopt_reaches_from_the_same_start():
     assert np.all(f_sqp <= f_ipopt + 1e-8), np.max(f_sqp - f_ipopt)
 
 
+@pytest.mark.slow
 def test_without_the_sqp_ipopt_alone_meets_the_command():
     problem = problem_from_dict(FIRST)
     sim = Simulation(problem, "oracle")
@@ -87,6 +91,7 @@ def test_without_the_sqp_ipopt_alone_meets_the_command():
     assert "sqp" not in sim.ctrl.solves and sum(sim.ctrl.solves.values()) == sim.steps
 
 
+@pytest.mark.slow
 def test_the_oracle_keeps_at_least_the_clearance_of_the_controllers_blind_to_the_organs(runs):
     _, records = runs
     clear = {c: np.nanmin(r.arrays["clearance"]) for c, r in records.items()}

@@ -49,6 +49,7 @@ def _settle(robot, settings: PlantSettings, q: np.ndarray, start: np.ndarray, pe
     return plant, body
 
 
+@pytest.mark.slow
 def test_rod_at_rest_is_the_pcc_body_without_gravity(rod_compiled):
     """Commanded from straight to a bent, stretched pose (rate-limited) and left to settle, the
     rod's backbone is the PCC body of the command: tip and every sample within 30 um (the
@@ -65,6 +66,7 @@ def test_rod_at_rest_is_the_pcc_body_without_gravity(rod_compiled):
 
 @pytest.mark.parametrize("elongation, elements, low, high", [(0.0, None, 0.90, 0.97), (0.0, 9, 0.97, 1.05),
                                                              (0.4, None, 1.55, 1.80)])
+@pytest.mark.slow
 def test_sag_against_euler_bernoulli(rod_compiled, elongation, elements, low, high):
     """Straight body, base clamped, 1 g sideways: the tip's sag against a cantilever's
     w l^4 / (8 E I) with w = rho A g / e (the load per current length) and the current length l.
@@ -126,6 +128,7 @@ def test_shape_sensing_noise_is_averaged_over_the_backbone():
     assert 0.5e-3 < np.sqrt(np.mean(spread ** 2)) < np.sqrt(3) * 1e-3
 
 
+@pytest.mark.slow
 def test_a_rod_that_blows_up_stops_the_run_before_the_controller_sees_it(rod_compiled, monkeypatch):
     """A NaN in the rod (injected into one node's velocity) ends the run with a PlantError saying
     when and what to change; every q the controller received was finite."""
@@ -145,6 +148,7 @@ def test_a_rod_that_blows_up_stops_the_run_before_the_controller_sees_it(rod_com
     assert sim.steps == 3  # the bad step recorded nothing
 
 
+@pytest.mark.slow
 def test_cli_plant_error_is_one_line(rod_compiled, tmp_path, capsys, monkeypatch):
     """flexopt run with a rod that blows up exits with status 2 and one line on stderr."""
     from flexopt.sim.plant import rod
@@ -201,6 +205,7 @@ def test_the_default_plant_reads_q_exactly_and_has_no_model_error():
     assert not record.arrays["model_error"].any()
 
 
+@pytest.mark.slow
 def test_without_gravity_and_noise_the_rod_gives_the_kinematic_figures(rod_compiled):
     """The short scene (in, explore, random motions, cut, retract) with qp on the rod plant
     without gravity, noise or delay: its smallest and mean clearance within 1 mm of the kinematic
@@ -217,6 +222,7 @@ def test_without_gravity_and_noise_the_rod_gives_the_kinematic_figures(rod_compi
     assert 0 < rod["model_error"]["max"] < 1e-3
 
 
+@pytest.mark.slow
 def test_a_rod_run_is_not_resumed_from_a_checkpoint(rod_compiled, tmp_path):
     """Checkpoints hold no rod or sensor state: resuming such a run is refused in one line."""
     from flexopt.sim.checkpoint import resume, save_checkpoint

@@ -145,6 +145,7 @@ def scene(tmp_path_factory):
     return problem, root / "full"
 
 
+@pytest.mark.slow
 def test_sigkill_mid_run_then_resume_equals_uninterrupted(scene, tmp_path):
     problem, full = scene
     out = tmp_path / "killed"
@@ -170,6 +171,7 @@ def test_sigkill_mid_run_then_resume_equals_uninterrupted(scene, tmp_path):
     assert_same_run(full, out)
 
 
+@pytest.mark.slow
 def test_sigterm_stops_between_steps_and_resumes(scene, tmp_path):
     problem, full = scene
     out = tmp_path / "stopped"
@@ -188,17 +190,22 @@ def test_sigterm_stops_between_steps_and_resumes(scene, tmp_path):
     assert_same_run(full, out)
 
 
-def test_resume_refuses_another_scene_or_controller(scene, tmp_path):
-    problem, full = scene
-    other = tmp_path / "other.yaml"
-    other.write_text(yaml.safe_dump(dict(SCENE, dt=0.01)))
+def test_resume_refuses_another_scene_or_controller(tmp_path, capsys):
+    from flexopt.cli import main
+
+    short = short_scene("reliability-short", 0.04, (0.6, 0.6, 0.6, 0.4), 2)
+    problem, other, full = tmp_path / "scene.yaml", tmp_path / "other.yaml", tmp_path / "full"
+    problem.write_text(yaml.safe_dump(short))
+    other.write_text(yaml.safe_dump(dict(short, dt=0.01)))
+    assert main(["run", str(problem), "--out", str(full), "--checkpoint-every", str(EVERY)]) == 0
+    capsys.readouterr()
     for args, message in [([str(other), "--resume", str(full)], "was written for another scene"),
                           ([str(problem), "--resume", str(full), "--controller", "pinv"],
                            "was written by controller 'qp'"),
                           ([str(problem), "--resume", str(tmp_path)], "cannot be read")]:
-        proc = subprocess.run([sys.executable, "-m", "flexopt", "run", *args], capture_output=True, text=True)
-        assert proc.returncode == 2 and message in proc.stderr, proc.stderr
-        assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+        assert main(["run", *args]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1 and "Traceback" not in err, err
 
 
 # ----------------------------------------------------------------------------- bad input
@@ -466,6 +473,7 @@ def test_measured_q_a_little_outside_is_brought_inside(inserted, noise):
     assert_safe(robot, q, result)
 
 
+@pytest.mark.slow
 def test_soak_smoke(tmp_path):
     out = tmp_path / "soak.json"
     proc = subprocess.run([sys.executable, str(Path(__file__).parents[1] / "benchmarks" / "soak.py"),

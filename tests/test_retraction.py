@@ -198,6 +198,7 @@ def test_the_small_scenes_retraction_leaves_through_the_port_with_the_trocar_hel
     assert record.arrays["backbone_s"][-1, -1] <= 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model, seed", [("chain-5.yaml", 0), ("chain-3.yaml", 2)])
 def test_a_model_written_from_the_readme_retracts_cleanly(model, seed):
     """A corner scene of the generator, then the retraction, on models written from the README's

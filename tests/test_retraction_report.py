@@ -122,6 +122,7 @@ def test_wilson_interval_known_values_and_scipy():
         np.testing.assert_allclose(wilson(k, n), (ci.low, ci.high), atol=1e-8)
 
 
+@pytest.mark.slow
 def test_montecarlo_of_retractions_reports_rates_within_their_intervals():
     result = montecarlo(["stiff-flop-2"], ["qp"], trials=2, jobs=1, progress=False, retract=0.04)
     assert result["retract_speed"] == 0.04 and len(result["runs"]) == 2

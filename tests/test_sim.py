@@ -236,7 +236,8 @@ def test_compare_sweeps_and_tables():
         compare(problem, ["ik"], phase="2-random")
 
 
-@pytest.mark.parametrize("name", [path.stem for path in EVERY_SCENE])
+@pytest.mark.parametrize("name", [pytest.param(path.stem, marks=() if path.stem == "insertion" else pytest.mark.slow)
+                                  for path in EVERY_SCENE])
 def test_qp_is_collision_free_on_every_shipped_scene(name):
     m = run_metrics(simulate(load_problem(name), "qp"))
     assert m["collision_steps"] == 0
@@ -249,6 +250,6 @@ def test_qp_is_collision_free_on_every_shipped_scene(name):
         assert rt["length_limit_fraction"] <= 0.01
 
 
-@pytest.mark.parametrize("name", ["insertion", "obstacle-cutting"])
+@pytest.mark.parametrize("name", ["insertion", pytest.param("obstacle-cutting", marks=pytest.mark.slow)])
 def test_a_body_without_control_collides(name):
     assert run_metrics(simulate(load_problem(name), "ik"))["collision_steps"] > 0

@@ -82,7 +82,7 @@ def test_targets_are_algorithm_3_on_the_lqr_curve(data):
     and every derived number follows Algorithm 3's definitions."""
     robot, q, v, rng = constraint_case(data)
     horizon = data.draw(st.booleans(), label="infinite_horizon")
-    ctrl = controller("qp", robot, q, rng, infinite_horizon=horizon)
+    ctrl = controller("qp", robot, q, rng, infinite_horizon=horizon, compiled=False)  # sizes of one step
     targets = numbers(ctrl, q, v).targets
     expected, curve = oracle_targets(ctrl, robot, q)
     for name, value in expected.items():
@@ -299,6 +299,7 @@ def test_the_virtual_machine_gives_the_compiled_numbers():
     assert_close(steps[1], steps[0], "dq")
 
 
+@pytest.mark.slow
 def test_prepare_leaves_nothing_to_compile_in_the_loop():
     rng = np.random.default_rng(2)
     robot = make_robot(2)

@@ -119,7 +119,7 @@ def held_case(rng, modules=3):
     robot = make_robot(modules)
     q = random_configuration(robot, rng, "random")
     q[robot.layout.insertion] = rng.uniform(0.0, 0.1)
-    ctrl = make_controller("qp", robot)
+    ctrl = make_controller("qp", robot, compiled=False)  # a few steps per random size
     ctrl.reset(q)
     ctrl.model = random_mixture(robot, q, rng)
     sigma = ctrl.safety_sigma
@@ -175,6 +175,7 @@ def test_an_unheld_controller_records_its_safety_points_inside_the_patient():
     assert inside[-1] and np.min(np.linalg.norm(v - robot.point(q, ctrl.safety_sigma[-1]), axis=1)) < 2 * ctrl.swept.spacing
 
 
+@pytest.mark.slow
 def test_the_retraction_holds_the_body_and_lets_it_go_when_it_stalls_or_ends():
     """Corner scenes on a model written from the README (as test_retraction's). Held from the
     retraction's first step; let go for good when the tip has stalled for Simulation.STALL or when

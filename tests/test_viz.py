@@ -118,16 +118,17 @@ def test_view_html_is_self_contained(plotted):
 
 def chromium() -> str:
     """The browser, or a skip (with its reason) when it is absent and cannot be installed here
-    (not root); as root (CI, `make test` installs it) its absence is a failure."""
+    (not root); as root (CI: .ci/run installs it) its absence is a failure."""
     exe = shutil.which("chromium") or shutil.which("chromium-browser")
     if exe is None:
-        how = "(Debian: apt-get update && apt-get install -y chromium; `make test` does it as root)"
+        how = "(Debian: apt-get update && apt-get install -y chromium; `make chromium` does it as root, as .ci/run does)"
         if os.geteuid() != 0:
             pytest.skip(f"chromium is not installed and this user cannot install it {how}")
         pytest.fail(f"chromium is not installed: the HTML view test needs it {how}")
     return exe
 
 
+@pytest.mark.slow
 def test_view_html_renders_in_headless_chromium(plotted, tmp_path):
     shot = tmp_path / "shot.png"
     with tempfile.TemporaryDirectory() as profile:
