@@ -221,25 +221,28 @@ def test_the_arm_stays_outside_and_within_its_joint_limits_in_every_step(robot):
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """insertion on the arm model instead of its own, and the shipped scene on the arm, written
-    to run folders as `flexopt run` writes them."""
-    out = {}
-    insertion = load_problem("insertion")
-    for name, problem in (("insertion", dataclasses.replace(insertion, robot=load_spec(MODEL))),
-                          ("deep-panda", load_problem("deep-panda"))):
-        folder = tmp_path_factory.mktemp(name)
-        record = simulate(problem)
-        write_run(record, folder)
-        out[name] = folder
-    return out
+    """The run folder (written as `flexopt run` writes it) of a scene on the arm, run when first
+    asked for: "insertion" (the shipped scene on the arm model instead of its own) or
+    "deep-panda" (the shipped scene on the arm)."""
+    folders = {}
+
+    def run(name: str):
+        if name not in folders:
+            problem = load_problem(name)
+            if name == "insertion":
+                problem = dataclasses.replace(problem, robot=load_spec(MODEL))
+            folders[name] = tmp_path_factory.mktemp(name)
+            write_run(simulate(problem), folders[name])
+        return folders[name]
+    return run
 
 
-@pytest.mark.parametrize("scene", ["insertion", "deep-panda"])
+@pytest.mark.parametrize("scene", ["insertion", pytest.param("deep-panda", marks=pytest.mark.slow)])
 def test_a_run_on_the_arm_meets_the_issue_from_trajectory_npz(runs, scene):
     """Collision-free, the tip within 0.05 mm of the surgeon's reference, the shaft's line within
     0.5 mm of the trocar point at every step at which the shaft crosses the port, every joint within
     its URDF position and velocity limits; the flange recomputed here with Pinocchio from arm_q."""
-    with np.load(runs[scene] / "trajectory.npz") as f:
+    with np.load(runs(scene) / "trajectory.npz") as f:
         a = {k: f[k] for k in f.files}
     assert str(a["arm_model"]) == "panda" and str(a["flange_frame"]) == "panda_link8"
     names = [str(n) for n in a["arm_joint_names"]]
@@ -269,7 +272,7 @@ def test_a_run_on_the_arm_meets_the_issue_from_trajectory_npz(runs, scene):
     start = flexopt.load_robot(MODEL).initial_configuration()[:7]
     speed = np.abs(np.diff(np.vstack([start, a["arm_q"]]), axis=0)) / 0.01
     assert np.all(speed <= limits[:, 2] * (1 + 1e-9))
-    metrics = json.loads((runs[scene] / "metrics.json").read_text())
+    metrics = json.loads((runs(scene) / "metrics.json").read_text())
     assert metrics["arm"]["shaft_crossing_steps"] == crossing
     assert 0 < metrics["arm"]["min_position_margin"] and 0 < metrics["arm"]["min_velocity_margin"]
 
@@ -279,11 +282,12 @@ def test_the_run_folder_describes_and_draws_the_arm(runs):
     from flexopt.viz.run import load_run
     from flexopt.viz.scene import scene_figure
 
-    folder = runs["deep-panda"]
+    folder = runs("insertion")
     table = export_csv(folder).read_text().splitlines()
     header = table[0].split(",")
     assert header[5:13] == [f"q_panda_joint{i}" for i in range(1, 8)] + ["q_theta_x1"]
-    assert len(table) == 1 + 2200
+    with np.load(folder / "trajectory.npz") as f:
+        assert len(table) == 1 + len(f["t"]) == 1 + 1700
     run = load_run(folder)
     fig = view_figure(run)
     arm_traces = [t for t in fig.data if t.name == "arm panda"]

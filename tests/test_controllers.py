@@ -204,7 +204,7 @@ def test_qp_without_active_limits_equals_null_space_least_squares(modules, inser
     q[robot.bending_indices[:outside].ravel()] = 0.0
     # small steps: no rate bound binds; the explored-space rule off (its path is the origin alone
     # after a reset, so it would bind on any body inside)
-    ctrl = make_controller("qp", robot, tube_bound=0.0, gain=0.5, explored_rule=False)
+    ctrl = make_controller("qp", robot, tube_bound=0.0, gain=0.5, explored_rule=False, compiled=False)
     ctrl.reset(q)
     ctrl.model = random_mixture(robot, q, rng)
     v = np.array([0.003, -0.002, 0.004])
@@ -256,7 +256,7 @@ def test_pinv_equals_algorithm_3():
     robot = make_robot(3)
     rng = np.random.default_rng(1)
     q = random_configuration(robot, rng, "random")
-    ctrl = make_controller("pinv", robot)
+    ctrl = make_controller("pinv", robot, compiled=False)
     ctrl.reset(q)
     ctrl.model = random_mixture(robot, q, rng)
     v = np.array([0.01, 0.0, 0.02])
@@ -288,7 +288,7 @@ def test_backends_agree(solver):
         v = rng.normal(size=3) * 0.02
         steps = {}
         for name in ("daqp", solver):
-            ctrl = make_controller("qp", robot, solver=name)
+            ctrl = make_controller("qp", robot, solver=name, compiled=False)
             ctrl.reset(q)
             ctrl.model = random_mixture(robot, q, np.random.default_rng(7))
             steps[name] = ctrl.step(q, v, DT)

@@ -60,6 +60,7 @@ def hold_tip_and_turn(ctrl, robot, q, steps, **command):
     return q, float(np.linalg.norm(robot.point(q, m) - start))
 
 
+@pytest.mark.slow
 @settings(max_examples=14, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(modules=st.integers(2, 8), seed=st.integers(0, 2**32 - 1), angle=st.floats(0.02, 0.3))
 def test_the_tip_tangent_reaches_a_commanded_direction_with_the_tip_held(modules, seed, angle):

@@ -26,7 +26,10 @@ from test_controllers import DT, constraint_case, make_robot, random_configurati
 
 
 def controller(name, robot, q, rng, **overrides):
-    ctrl = make_controller(name, robot, **overrides)
+    """A controller at q with a random mixture, in CasADi's virtual machine (the numbers of the
+    compiled step: test_the_virtual_machine_gives_the_compiled_numbers), so that the many sizes
+    evaluated once here each compile no C library."""
+    ctrl = make_controller(name, robot, **{"compiled": False, **overrides})
     ctrl.reset(q)
     ctrl.model = random_mixture(robot, q, rng)
     return ctrl
@@ -82,7 +85,7 @@ def test_targets_are_algorithm_3_on_the_lqr_curve(data):
     and every derived number follows Algorithm 3's definitions."""
     robot, q, v, rng = constraint_case(data)
     horizon = data.draw(st.booleans(), label="infinite_horizon")
-    ctrl = controller("qp", robot, q, rng, infinite_horizon=horizon, compiled=False)  # sizes of one step
+    ctrl = controller("qp", robot, q, rng, infinite_horizon=horizon)
     targets = numbers(ctrl, q, v).targets
     expected, curve = oracle_targets(ctrl, robot, q)
     for name, value in expected.items():
@@ -327,7 +330,7 @@ def test_numbers_follow_the_model_at_an_unchanged_q():
     v = rng.normal(0, 0.02, 3)
 
     def fresh(model):
-        other = make_controller("qp", robot)
+        other = make_controller("qp", robot, compiled=False)
         other.reset(q)
         other.model = OnlineGMM.from_dict(model)
         if ctrl.explored is not None:  # the step uses it too

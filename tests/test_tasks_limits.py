@@ -223,7 +223,7 @@ def test_the_stationary_lqr_option_steps_inside_the_limits():
     rng = np.random.default_rng(61)
     q = random_configuration(robot, rng, "random")
     q[robot.layout.insertion] = 0.03
-    finite, stationary = (make_controller("qp", robot, infinite_horizon=flag) for flag in (False, True))
+    finite, stationary = (make_controller("qp", robot, infinite_horizon=flag, compiled=False) for flag in (False, True))
     mixture = random_mixture(robot, q, rng).to_dict()
     results = []
     for ctrl in (finite, stationary):
