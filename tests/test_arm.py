@@ -1,4 +1,4 @@
-"""A URDF arm as the carrier (issue 15): the model, the kinematics against finite differences, the
+"""A URDF arm as the carrier: the model, the kinematics against finite differences, the
 rows of the QP against their definitions, and whole runs checked from trajectory.npz against an
 independent Pinocchio model of the arm (built here from the URDF, not through flexopt.robot.arm)."""
 from __future__ import annotations
@@ -22,7 +22,7 @@ from flexopt.sim.problem import load_problem
 from flexopt.sim.simulator import simulate
 
 MODEL = "stiff-flop-2-panda"
-#: What the issue asks of a run with an arm carrier (m).
+#: What a run with an arm carrier must keep (m): the tip's error, the shaft line's distance from the trocar.
 TIP_TOLERANCE, RCM_TOLERANCE = 5e-5, 5e-4
 
 
@@ -238,7 +238,7 @@ def runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("scene", ["insertion", pytest.param("deep-panda", marks=pytest.mark.slow)])
-def test_a_run_on_the_arm_meets_the_issue_from_trajectory_npz(runs, scene):
+def test_a_run_on_the_arm_keeps_its_tolerances_from_trajectory_npz(runs, scene):
     """Collision-free, the tip within 0.05 mm of the surgeon's reference, the shaft's line within
     0.5 mm of the trocar point at every step at which the shaft crosses the port, every joint within
     its URDF position and velocity limits; the flange recomputed here with Pinocchio from arm_q."""

@@ -34,7 +34,7 @@ def test_benchmark_runs_and_writes_json(tmp_path):
     ref = next(r for r in data["sizes"] if (r["modules"], r["components"]) == (3, 32))
     assert {"model", "tasks", "qp_build", "qp_solve"} <= ref["qp_vm"]["parts"].keys()  # the VM, same run
     assert ref["speedup_compiled_median"] > 0
-    assert ref["qp_arm"]["joints"] == 7 and ref["ratio_arm_ideal_median"] > 0  # issue 15: on the panda
+    assert ref["qp_arm"]["joints"] == 7 and ref["ratio_arm_ideal_median"] > 0  # on the panda
     assert data["arm"]["median_us"] == ref["qp_arm"]["total"]["median_us"]
     assert {"peak_rss_mb", "rss_growth_mb_per_10k_steps"} <= data["memory"].keys()
     assert "| M | K |" in md.read_text()

@@ -1,4 +1,4 @@
-"""Monte Carlo on a Dask cluster (issue 17): a real scheduler and two workers, each its own process
+"""Monte Carlo on a Dask cluster: a real scheduler and two workers, each its own process
 on 127.0.0.1, give the same per-trial numbers as the joblib run on this machine."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Constraint-satisfaction suite of the body controllers (issue 4).
+"""Constraint-satisfaction suite of the body controllers.
 
 Property-based over random robots (2-6 modules), configurations inside the limits (exactly straight
 and exactly at limits included), feasible and infeasible tip commands and random mixtures.

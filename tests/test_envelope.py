@@ -1,4 +1,4 @@
-"""Issue 17: outside the shipped envelope, say so. Bad input is refused before any work, in one
+"""Outside the shipped envelope, say so. Bad input is refused before any work, in one
 line (CLI exit status 2); the command line behaves as users expect."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Fuzz (issue 8): generated problem files are a valid Problem or one clean ConfigError, never
+"""Fuzz: generated problem files are a valid Problem or one clean ConfigError, never
 another exception; generated command streams on random robots give finite commands within every
 hard limit."""
 from __future__ import annotations

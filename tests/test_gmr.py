@@ -75,7 +75,7 @@ def test_matches_gmr_package(seed, k, d):
         cond = reference.condition(i_in, x[q])
         mu_ref = cond.priors @ cond.means
         spread = cond.means - mu_ref
-        sigma_ref = np.einsum("k,kab->ab", cond.priors, cond.covariances) \
+        sigma_ref = np.einsum("k,kij->ij", cond.priors, cond.covariances) \
             + np.einsum("k,ka,kb->ab", cond.priors, spread, spread)
         # The output dimensions of gmr's conditional are the remaining ones, in increasing order.
         np.testing.assert_allclose(mu[q], mu_ref, rtol=1e-7, atol=1e-9)

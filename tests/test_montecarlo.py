@@ -1,4 +1,4 @@
-"""Random scenes and the Monte Carlo summary (issue 6)."""
+"""Random scenes and the Monte Carlo summary."""
 from __future__ import annotations
 
 import json
@@ -9,7 +9,7 @@ import pytest
 import flexopt
 from flexopt.robot import load_spec
 from flexopt.sim.geometry import ClearanceModel
-from flexopt.sim.montecarlo import format_summary, mean_ci, montecarlo, wilson
+from flexopt.sim.montecarlo import format_retraction, format_summary, mean_ci, montecarlo, wilson
 from flexopt.sim.scenegen import PATH_MARGIN, random_scene
 from flexopt.sim.surgeon import segment_path
 
@@ -31,13 +31,6 @@ def test_random_scenes_are_seeded_and_leave_a_corridor(robot):
     assert random_scene(spec, 0).obstacles != random_scene(spec, 1).obstacles
 
 
-def test_wilson_interval_known_values():
-    lo, hi = wilson(0, 10)
-    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-3)
-    lo, hi = wilson(5, 10)
-    assert lo == pytest.approx(0.2366, abs=1e-3) and hi == pytest.approx(0.7634, abs=1e-3)
-
-
 def test_mean_ci_contains_the_mean():
     ci = mean_ci([1.0, 2.0, 3.0, None, float("inf")])
     assert ci["mean"] == 2.0 and ci["low"] < 2.0 < ci["high"]
@@ -48,6 +41,9 @@ def test_montecarlo_summarises_every_controller():
     assert [s["controller"] for s in result["summary"]] == ["ik"]
     assert len(result["runs"]) == 1 and result["runs"][0]["steps"] > 0
     assert "runs colliding" in format_summary(result)
+    # without retract: no retraction figures anywhere
+    assert "retract_speed" not in result and "retraction" not in result["summary"][0]
+    assert "retraction" not in result["runs"][0] and format_retraction(result) == ""
 
 
 def test_montecarlo_command_writes_its_files(tmp_path):

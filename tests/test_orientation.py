@@ -1,4 +1,4 @@
-"""The tip orientation tasks (issue 14): the tip frame's angular Jacobian against finite
+"""The tip orientation tasks: the tip frame's angular Jacobian against finite
 differences, the tangent reaching a commanded direction with the tip held (M = 2..8), the full
 6-D pose where the degrees of freedom allow it, the soft priority, and the commands' checks."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The plants and sensing (issue 16): the Cosserat rod against closed forms, the sensing model's
+"""The plants and sensing: the Cosserat rod against closed forms, the sensing model's
 noise and delay, a rod that blows up, and the plant:/sensing: sections of problem files."""
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ G = 9.81
 NO_GRAVITY = PlantSettings(type="elastica", gravity=(0.0, 0.0, 0.0))
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def rod_compiled():
     """One rod stepped once: numba compiles PyElastica's kernels (~34 s in a fresh environment,
     cached on disk after) here, not inside the first test that times or counts steps."""

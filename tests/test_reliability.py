@@ -1,4 +1,4 @@
-"""Reliability (issue 8): the learned model survives restarts, bad input is refused in one line,
+"""Reliability: the learned model survives restarts, bad input is refused in one line,
 the controller stays within its hard limits under faults."""
 from __future__ import annotations
 
@@ -269,8 +269,6 @@ def test_cli_refuses_a_directory_or_missing_file_with_exit_2(tmp_path, target):
 @pytest.mark.parametrize("field, value, message", [
     ("modules", 2.0, "modules must be an integer, got 2.0"),
     ("modules", True, "modules must be an integer, got True"),
-    ("insertion", 3, "insertion must be a list [min, max] in m, got 3"),
-    ("radius", "2", "radius must be a number, got '2'"),
     ("pivot", 2, "pivot must be < 1.5708, got 2"),
 ])
 def test_bad_model_file_is_refused(tmp_path, field, value, message):

@@ -1,4 +1,4 @@
-"""The learned model's resolution follows the demonstrated geometry (issue 13): qp groups tip
+"""The learned model's resolution follows the demonstrated geometry: qp groups tip
 samples within a body radius and spreads each by a quarter of one, so the learned tube around a
 single pass of the tip stays inside the tube its own cross-section swept; the paper's grouping
 within one module length does not."""

@@ -1,4 +1,4 @@
-"""The retraction along the recorded route (flexopt.sim.retrace, issue 14): the way in's
+"""The retraction along the recorded route (flexopt.sim.retrace): the way in's
 configurations, reversed, with its revisits skipped; a body that follows it stays where it has
 been and leaves through the port; a run resumed on the route is the uninterrupted one."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The follow-the-leader retraction (issue 14): the straight-at-the-port limit, the planned exit
+"""The follow-the-leader retraction: the straight-at-the-port limit, the planned exit
 path, the smooth-step task, and whole retractions that leave through the port with the trocar
 held, for 2 and 5 modules."""
 from __future__ import annotations
@@ -192,10 +192,15 @@ def assert_clean_retraction(record) -> dict:
     return rt
 
 
-def test_the_small_scenes_retraction_leaves_through_the_port_with_the_trocar_held():
-    record = simulate(problem_from_dict(SMALL), "qp")
-    assert_clean_retraction(record)
-    assert record.arrays["backbone_s"][-1, -1] <= 0
+@pytest.fixture(scope="module")
+def small_run():
+    """The small scene, run whole with qp."""
+    return simulate(problem_from_dict(SMALL), "qp")
+
+
+def test_the_small_scenes_retraction_leaves_through_the_port_with_the_trocar_held(small_run):
+    assert_clean_retraction(small_run)
+    assert small_run.arrays["backbone_s"][-1, -1] <= 0
 
 
 @pytest.mark.slow
@@ -234,13 +239,12 @@ def test_the_step_change_limit_bounds_the_second_difference_and_admits_stopping(
     assert np.all(g @ worst <= h + 1e-12)
 
 
-def test_a_run_resumed_mid_retraction_is_the_uninterrupted_run(tmp_path):
+def test_a_run_resumed_mid_retraction_is_the_uninterrupted_run(small_run, tmp_path):
     """The retraction's smoothness rows start from its last step: a checkpoint keeps it."""
     from flexopt.sim.checkpoint import resume, save_checkpoint
     from flexopt.sim.simulator import Simulation
 
-    problem = problem_from_dict(SMALL)
-    full = simulate(problem, "qp")
+    problem, full = problem_from_dict(SMALL), small_run
     sim = Simulation(problem, "qp")
     while sim.retraction_state is None or sim.retraction_state.k < 20:
         sim.step()

@@ -1,4 +1,4 @@
-"""The reporting side of issue 14 (retraction): the trocar error only while the body is inside,
+"""The reporting side of the retraction: the trocar error only while the body is inside,
 the retraction's figures in metrics.json and the run summary, the Monte Carlo of retractions with
 Wilson intervals, and the retraction figures."""
 from __future__ import annotations
@@ -137,12 +137,6 @@ def test_montecarlo_of_retractions_reports_rates_within_their_intervals():
     assert rt["trocar_error_max"] == max(r["retraction"]["trocar_error_max"] for r in result["runs"])
     assert "retraction done [95 % CI]" in format_retraction(result)
     assert "runs colliding" in format_summary(result)
-
-
-def test_montecarlo_without_retract_keeps_its_outputs():
-    result = montecarlo(["stiff-flop-2"], ["ik"], trials=1, jobs=1, progress=False)
-    assert "retract_speed" not in result and "retraction" not in result["summary"][0]
-    assert "retraction" not in result["runs"][0] and format_retraction(result) == ""
 
 
 def test_montecarlo_refuses_a_speed_not_above_zero(tmp_path):

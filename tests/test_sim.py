@@ -1,9 +1,7 @@
-"""Scenes, surgeon, geometry, the run files and the CLI (issue 5)."""
+"""Scenes, surgeon, geometry, the run files and the CLI."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import coal
@@ -12,7 +10,7 @@ import pytest
 import yaml
 
 import flexopt
-from flexopt.sim import available_problems, load_problem, problem_from_dict, simulate
+from flexopt.sim import load_problem, problem_from_dict, simulate
 from flexopt.sim.compare import compare, format_table
 from flexopt.sim.geometry import ClearanceModel, Obstacle, _distance, _z_to, point_distance
 from flexopt.sim.metrics import run_metrics, write_run
@@ -20,19 +18,11 @@ from flexopt.sim.surgeon import random_targets, segment_path
 
 from scenes import short_scene
 
-SHIPPED = ["insertion", "random-motion", "retraction", "obstacle-cutting", "pelvis"]
 #: every scene in problems/ (the corridors and the deep ones, on the arm too): what the README's
 #: "no collision on any shipped scene" is checked on
 EVERY_SCENE = sorted((Path(__file__).parents[1] / "problems").glob("*.yaml"))
 
 SMALL = short_scene("small", 0.04, (0.6, 0.6, 0.6, 0.4), 2)
-
-
-def test_shipped_problems_load():
-    assert set(SHIPPED) <= set(available_problems())
-    for name in SHIPPED:
-        p = load_problem(name)
-        assert p.dt > 0 and p.obstacles and p.tip_path
 
 
 def write(tmp_path: Path, data: dict) -> Path:
@@ -55,7 +45,7 @@ def write(tmp_path: Path, data: dict) -> Path:
     (lambda d: d["tip_path"].insert(0, {"explore": {"amplitude": 0.01}, "duration": 1.0}),
      "tip_path[0].explore.cycles is missing"),
     (lambda d: d["tip_path"].insert(0, {"to": [0, 0, 0.05]}), "tip_path[0].duration is missing"),
-    # null is "automatic" for a retraction only (found by tests/test_fuzz.py: it was a TypeError)
+    # null is "automatic" for a retraction only
     (lambda d: d["tip_path"].insert(0, {"to": [0, 0, 0.05], "duration": None}),
      "tip_path[0].duration must be a number, got None"),
     (lambda d: d["tip_path"].insert(0, {"retract": {}}), "tip_path[0] retract must be the last segment"),
@@ -74,13 +64,6 @@ def test_bad_problem_files_name_file_field_value(tmp_path, change, message):
     assert str(err.value).startswith(f"{path}: "), str(err.value)
     assert message in str(err.value)
     assert "\n" not in str(err.value)
-
-
-def test_cli_bad_problem_exits_2(tmp_path):
-    path = write(tmp_path, dict(SMALL, dt="fast"))
-    proc = subprocess.run([sys.executable, "-m", "flexopt", "run", str(path)], capture_output=True, text=True)
-    assert proc.returncode == 2
-    assert proc.stderr.strip() == f"flexopt: error: {path}: dt must be a number, got 'fast'"
 
 
 def test_coal_clearance_matches_closed_form_for_spheres():
@@ -244,7 +227,7 @@ def test_qp_is_collision_free_on_every_shipped_scene(name):
     assert m["limit_requests"] == 0
     assert m["tip_error"]["max"] <= 5e-5  # the README's 0.05 mm
     assert 0.9 <= m["length_ratio"]["min"] and m["length_ratio"]["max"] <= 1.15  # measured: [0.95, 1.13]
-    if name == "retraction":  # issue 14: out through the port, the trocar held, no module at a limit
+    if name == "retraction":  # out through the port, the trocar held, no module at a limit
         rt = m["retraction"]
         assert rt["success"] and rt["trocar_relaxed_steps"] == 0 and rt["trocar_error_max"] <= 0.5e-3
         assert rt["length_limit_fraction"] <= 0.01

@@ -1,4 +1,4 @@
-"""Tasks, limits and priorities of the body QP (issue 12): the extension point (a limit written
+"""Tasks, limits and priorities of the body QP: the extension point (a limit written
 outside the package), the tube's slack against an LP, the tip-distance task, the closest-point
 baseline's choice, the stationary LQR in a controller, and the fallback order."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Figures of saved runs (issue 7): every PNG exists at its pixel size and is not blank, the GIF
+"""Figures of saved runs: every PNG exists at its pixel size and is not blank, the GIF
 moves, the HTML view is self-contained and renders in headless Chromium, compare draws the
 controllers side by side, and the CLI wires it all."""
 from __future__ import annotations
