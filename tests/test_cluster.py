@@ -40,10 +40,10 @@ def scheduler(tmp_path_factory) -> str:
     procs = [subprocess.Popen(DASK + ["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                                       "--scheduler-file", str(file)], stdout=logs[0], stderr=subprocess.STDOUT)]
     try:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 120  # generous: a loaded machine starts Python slowly
         while not file.is_file() or not file.read_text().strip():
             assert procs[0].poll() is None, (tmp / "scheduler.log").read_text()
-            assert time.monotonic() < deadline, "the scheduler wrote no scheduler file in 30 s"
+            assert time.monotonic() < deadline, "the scheduler wrote no scheduler file in 120 s"
             time.sleep(0.2)
         for i in (1, 2):
             procs.append(subprocess.Popen(
@@ -52,8 +52,8 @@ def scheduler(tmp_path_factory) -> str:
                 stdout=logs[i], stderr=subprocess.STDOUT))
         address = json.loads(file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
-        with distributed.Client(address, timeout=30) as client:
-            client.wait_for_workers(2, timeout=60)
+        with distributed.Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=180)
             assert len(client.scheduler_info()["workers"]) == 2
         yield address
     finally:

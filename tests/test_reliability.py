@@ -106,14 +106,15 @@ def flexopt_run(*args: str, **kwargs) -> subprocess.Popen:
 
 
 def wait_for_checkpoint(path: Path, proc: subprocess.Popen, steps: int) -> None:
-    """Poll until the checkpoint at ``path`` holds at least ``steps`` steps."""
-    deadline = time.time() + 60
-    while time.time() < deadline:
+    """Poll until the checkpoint at ``path`` holds at least ``steps`` steps (up to 300 s: a
+    loaded machine imports and compiles slowly)."""
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
         assert proc.poll() is None, "the run ended before it could be interrupted"
         if path.exists() and read_checkpoint(path)[0]["steps"] >= steps:
             return
         time.sleep(0.005)
-    raise AssertionError("no checkpoint within 60 s")
+    raise AssertionError("no checkpoint within 300 s")
 
 
 def assert_same_run(a: Path, b: Path) -> None:
@@ -337,13 +338,16 @@ def inserted():
     return robot, ctrl.state(), q
 
 
-def fresh(inserted, backup=True):
+def fresh(inserted, backup=True, compiled=True):
     """The inserted controller, afresh; without its backup solver when ``backup`` is False (so
-    that a fault injected into daqp reaches the fallback order)."""
+    that a fault injected into daqp reaches the fallback order); in CasADi's virtual machine when
+    ``compiled`` is False (for steps of a size that no other test needs compiled)."""
     robot, state, q = inserted
     ctrl = controller_from_state(state, robot)
     if not backup:
         ctrl.settings = ctrl.settings.replace(backup_solver=None)
+    if not compiled:
+        ctrl.settings = ctrl.settings.replace(compiled=False)
     return robot, ctrl, q.copy()
 
 
@@ -449,7 +453,7 @@ def test_singular_jacobians_and_huge_commands(pose):
 
 @pytest.mark.parametrize("noise", ["length", "bending", "tilt", "insertion", "everywhere"])
 def test_measured_q_a_little_outside_is_brought_inside(inserted, noise):
-    robot, ctrl, q = fresh(inserted)
+    robot, ctrl, q = fresh(inserted, compiled=False)  # q[2] at its limit: a longer grid
     rng = np.random.default_rng(7)
     if noise == "length":
         q[robot.length_indices] = robot.upper[robot.length_indices] + 1e-4
@@ -486,13 +490,14 @@ def test_soak_smoke(tmp_path):
 def test_a_killed_writers_temporary_file_is_cleared_by_the_next_save(tmp_path):
     """SIGKILL between the temporary file and the rename leaves it behind; the next save removes
     it, and keeps a temporary file of a writer that is still running."""
-    dead = subprocess.Popen([sys.executable, "-c", "pass"])
-    dead.wait()
-    orphan = tmp_path / f".state.npz.{dead.pid}.{'0' * 32}.tmp"
+    # a writer that no longer runs: a pid above Linux's largest (PID_MAX_LIMIT, 2^22), which no
+    # process has (the pid of a child that has ended may be given to a new process meanwhile)
+    dead = 2 ** 22 + 1
+    orphan = tmp_path / f".state.npz.{dead}.{'0' * 32}.tmp"
     orphan.write_bytes(b"half a checkpoint")
     alive = tmp_path / f".state.npz.{os.getppid()}.{'1' * 32}.tmp"
     alive.write_bytes(b"another writer's")
-    other = tmp_path / f".other.npz.{dead.pid}.{'2' * 32}.tmp"
+    other = tmp_path / f".other.npz.{dead}.{'2' * 32}.tmp"
     other.write_bytes(b"not this file's")
     robot = flexopt.load_robot("stiff-flop-2")
     ctrl = make_controller("qp", robot)

@@ -72,7 +72,8 @@ def assert_picture(path: Path, size: tuple[int, int] | None = None) -> np.ndarra
         assert image.size == size, (path.name, image.size)
     rgb = np.asarray(image.convert("RGB"))
     assert rgb.std() > 15, f"{path.name} looks blank (pixel std {rgb.std():.1f})"
-    colours = len(np.unique(rgb.reshape(-1, 3), axis=0))
+    packed = (rgb[..., 0].astype(np.uint32) << 16) | (rgb[..., 1].astype(np.uint32) << 8) | rgb[..., 2]
+    colours = len(np.unique(packed))  # one integer per colour (unique rows are 70x slower)
     assert colours > 64, f"{path.name} has only {colours} distinct colours"
     return rgb
 
