@@ -213,9 +213,9 @@ def small(tmp_path_factory):
 
 def test_a_previous_run_is_not_overwritten_without_force(small, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)  # the default folder: runs/small-ik
-    assert main(["run", str(small), "--controller", "ik", "--plot"]) == 0
+    assert main(["run", str(small), "--controller", "ik"]) == 0
     folder = tmp_path / "runs" / "small-ik"
-    assert (folder / "scene.png").exists()
+    (folder / "scene.png").write_text("a figure of this run")  # as --plot writes it (test_viz)
     capsys.readouterr()
     err = refused(capsys, ["run", str(small), "--controller", "ik"])
     assert "runs/small-ik already holds a previous run" in err and "--force" in err

@@ -264,6 +264,7 @@ def test_near_the_port_the_rule_agrees_with_the_trocar():
     assert np.linalg.norm(a["tip"] - a["tip_ref"], axis=1).max() <= 5e-5
 
 
+@pytest.mark.slow
 def test_a_slacked_rule_does_not_slide_the_body_through_the_port():
     """benchmarks/explored-near-port (a 4-module body exploring 5 cm inside the port, written
     from the README alone): with the rule on, its slack bent the two modules outside the patient
