@@ -383,7 +383,7 @@ def test_a_fast_null_space_step_puts_the_tip_on_its_command_to_second_order(seed
     v = np.array([0.01, 0.0, 0.0])
 
     def miss() -> float:
-        ctrl = make_controller("qp", robot, gain=100.0)
+        ctrl = make_controller("qp", robot, gain=100.0, compiled=False)
         ctrl.reset(q)
         ctrl.model = OnlineGMM.from_dict(model.to_dict())
         result = ctrl.step(q, v, DT)

@@ -83,7 +83,7 @@ def test_a_full_6d_tip_pose_is_reached_where_the_degrees_of_freedom_allow_it(mod
     robot = make_robot(modules)
     rng = np.random.default_rng(40 + modules)
     q = inside_configuration(robot, rng)
-    ctrl = make_controller("qp", robot, gain=1e-9)
+    ctrl = make_controller("qp", robot, gain=1e-9, compiled=False)  # sizes no other test compiles
     assert ctrl.orientation_hard(tip_turn(tip_orientation=np.eye(3)))  # 3 M + 3 - 8 >= 2
     ctrl.reset(q)
     axis = rng.normal(size=3)

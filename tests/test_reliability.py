@@ -194,7 +194,7 @@ def test_sigterm_stops_between_steps_and_resumes(scene, tmp_path):
 def test_resume_refuses_another_scene_or_controller(tmp_path, capsys):
     from flexopt.cli import main
 
-    short = short_scene("reliability-short", 0.04, (0.6, 0.6, 0.6, 0.4), 2)
+    short = SCENE | {"name": "reliability-short", "tip_path": SCENE["tip_path"][:1]}  # 50 steps in
     problem, other, full = tmp_path / "scene.yaml", tmp_path / "other.yaml", tmp_path / "full"
     problem.write_text(yaml.safe_dump(short))
     other.write_text(yaml.safe_dump(dict(short, dt=0.01)))

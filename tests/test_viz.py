@@ -58,8 +58,14 @@ def run_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def plotted(run_dir, tmp_path_factory) -> Path:
+    """The folder of every figure of the run: the PNGs, the HTML view and the animation (5 frames
+    at 5 fps, GIF and MP4)."""
     out = tmp_path_factory.mktemp("figures")
-    plot_run(run_dir, out)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(animation, "FRAMES", 5)
+        patch.setattr(animation, "FPS", 5)
+        written = plot_run(run_dir, out, animate=True)
+    assert {ANIMATION, VIDEO} <= {p.name for p in written}
     return out
 
 
@@ -208,19 +214,18 @@ def test_history_figure_has_one_panel_per_snapshot(plotted, run_dir):
     assert_picture(plotted / HISTORY, (HISTORY_PANEL[0] * n + HISTORY_PANEL[2], HISTORY_PANEL[1]))
 
 
-def test_animate_writes_gif_and_mp4(run_dir, tmp_path, monkeypatch, capsys):
+def test_animate_writes_gif_and_mp4(plotted, run_dir, tmp_path, monkeypatch, capsys):
     pytest.importorskip("imageio_ffmpeg")
     import imageio_ffmpeg
 
-    monkeypatch.setattr(animation, "FRAMES", 5)
-    monkeypatch.setattr(animation, "FPS", 5)
-    written = plot_run(run_dir, tmp_path, html=False, animate=True)
-    assert {ANIMATION, VIDEO} <= {p.name for p in written}
-    video = tmp_path / VIDEO
+    video = plotted / VIDEO
     assert video.read_bytes()[4:8] == b"ftyp"  # an MP4 container
     frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(video))
     assert frames == 5 and seconds == pytest.approx(1.0)
+    assert Image.open(plotted / ANIMATION).n_frames == 5
     # without an encoder: the GIF only, and one line saying why
+    monkeypatch.setattr(animation, "FRAMES", 5)
+    monkeypatch.setattr(animation, "FPS", 5)
     monkeypatch.setattr(animation, "ffmpeg_exe", lambda: None)
     written = plot_run(run_dir, tmp_path / "no-mp4", html=False, animate=True)
     assert ANIMATION in {p.name for p in written} and VIDEO not in {p.name for p in written}
