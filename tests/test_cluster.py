@@ -1,4 +1,4 @@
-"""Monte Carlo on a Dask cluster (issue 17): a real scheduler and two workers, each its own process
+"""Monte Carlo on a Dask cluster: a real scheduler and two workers, each its own process
 on 127.0.0.1, give the same per-trial numbers as the joblib run on this machine."""
 from __future__ import annotations
 
@@ -40,10 +40,10 @@ def scheduler(tmp_path_factory) -> str:
     procs = [subprocess.Popen(DASK + ["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                                       "--scheduler-file", str(file)], stdout=logs[0], stderr=subprocess.STDOUT)]
     try:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 120  # generous: a loaded machine starts Python slowly
         while not file.is_file() or not file.read_text().strip():
             assert procs[0].poll() is None, (tmp / "scheduler.log").read_text()
-            assert time.monotonic() < deadline, "the scheduler wrote no scheduler file in 30 s"
+            assert time.monotonic() < deadline, "the scheduler wrote no scheduler file in 120 s"
             time.sleep(0.2)
         for i in (1, 2):
             procs.append(subprocess.Popen(
@@ -52,8 +52,8 @@ def scheduler(tmp_path_factory) -> str:
                 stdout=logs[i], stderr=subprocess.STDOUT))
         address = json.loads(file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
-        with distributed.Client(address, timeout=30) as client:
-            client.wait_for_workers(2, timeout=60)
+        with distributed.Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=180)
             assert len(client.scheduler_info()["workers"]) == 2
         yield address
     finally:
@@ -67,6 +67,7 @@ def local_result() -> dict:
     return mc.montecarlo(ROBOTS, CONTROLLERS, TRIALS, jobs=1, progress=False)
 
 
+@pytest.mark.slow
 def test_cluster_run_equals_the_joblib_run(scheduler, local_result):
     remote = mc.montecarlo(ROBOTS, CONTROLLERS, TRIALS, progress=False, scheduler=scheduler)
     assert len(remote["runs"]) == len(ROBOTS) * TRIALS * len(CONTROLLERS)
@@ -78,6 +79,7 @@ def test_cluster_run_equals_the_joblib_run(scheduler, local_result):
         (s, c) for s in range(TRIALS) for c in CONTROLLERS}
 
 
+@pytest.mark.slow
 def test_cli_scheduler_option_writes_the_same_runs(scheduler, local_result, tmp_path):
     out = tmp_path / "mc"
     assert main(["montecarlo", "--trials", str(TRIALS), "--robots", ",".join(ROBOTS), "--controllers",
@@ -86,6 +88,7 @@ def test_cli_scheduler_option_writes_the_same_runs(scheduler, local_result, tmp_
     assert written["runs"] == json.loads(json.dumps(local_result["runs"]))
 
 
+@pytest.mark.slow
 def test_local_cluster(local_result):
     result = mc.montecarlo(ROBOTS, CONTROLLERS[:1], 1, jobs=2, progress=False, scheduler="local")
     assert result["runs"] == [r for r in local_result["runs"] if r["seed"] == 0 and r["controller"] == "ik"]

@@ -68,7 +68,7 @@ def explored_case(rng, modules=3):
     robot = make_robot(modules)
     q = random_configuration(robot, rng, "random")
     q[robot.layout.insertion] = rng.uniform(-0.05, 0.1)
-    ctrl = make_controller("qp", robot, explored_rule=True)
+    ctrl = make_controller("qp", robot, explored_rule=True, compiled=False)  # a few steps per random size
     ctrl.reset(q)
     ctrl.model = random_mixture(robot, q, rng)
     sigma = np.linspace(0, modules, 60)
@@ -264,6 +264,7 @@ def test_near_the_port_the_rule_agrees_with_the_trocar():
     assert np.linalg.norm(a["tip"] - a["tip_ref"], axis=1).max() <= 5e-5
 
 
+@pytest.mark.slow
 def test_a_slacked_rule_does_not_slide_the_body_through_the_port():
     """benchmarks/explored-near-port (a 4-module body exploring 5 cm inside the port, written
     from the README alone): with the rule on, its slack bent the two modules outside the patient

@@ -1,4 +1,4 @@
-"""The tip orientation tasks (issue 14): the tip frame's angular Jacobian against finite
+"""The tip orientation tasks: the tip frame's angular Jacobian against finite
 differences, the tangent reaching a commanded direction with the tip held (M = 2..8), the full
 6-D pose where the degrees of freedom allow it, the soft priority, and the commands' checks."""
 from __future__ import annotations
@@ -60,6 +60,7 @@ def hold_tip_and_turn(ctrl, robot, q, steps, **command):
     return q, float(np.linalg.norm(robot.point(q, m) - start))
 
 
+@pytest.mark.slow
 @settings(max_examples=14, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(modules=st.integers(2, 8), seed=st.integers(0, 2**32 - 1), angle=st.floats(0.02, 0.3))
 def test_the_tip_tangent_reaches_a_commanded_direction_with_the_tip_held(modules, seed, angle):
@@ -82,7 +83,7 @@ def test_a_full_6d_tip_pose_is_reached_where_the_degrees_of_freedom_allow_it(mod
     robot = make_robot(modules)
     rng = np.random.default_rng(40 + modules)
     q = inside_configuration(robot, rng)
-    ctrl = make_controller("qp", robot, gain=1e-9)
+    ctrl = make_controller("qp", robot, gain=1e-9, compiled=False)  # sizes no other test compiles
     assert ctrl.orientation_hard(tip_turn(tip_orientation=np.eye(3)))  # 3 M + 3 - 8 >= 2
     ctrl.reset(q)
     axis = rng.normal(size=3)

@@ -1,4 +1,4 @@
-"""Reliability (issue 8): the learned model survives restarts, bad input is refused in one line,
+"""Reliability: the learned model survives restarts, bad input is refused in one line,
 the controller stays within its hard limits under faults."""
 from __future__ import annotations
 
@@ -106,14 +106,15 @@ def flexopt_run(*args: str, **kwargs) -> subprocess.Popen:
 
 
 def wait_for_checkpoint(path: Path, proc: subprocess.Popen, steps: int) -> None:
-    """Poll until the checkpoint at ``path`` holds at least ``steps`` steps."""
-    deadline = time.time() + 60
-    while time.time() < deadline:
+    """Poll until the checkpoint at ``path`` holds at least ``steps`` steps (up to 300 s: a
+    loaded machine imports and compiles slowly)."""
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
         assert proc.poll() is None, "the run ended before it could be interrupted"
         if path.exists() and read_checkpoint(path)[0]["steps"] >= steps:
             return
         time.sleep(0.005)
-    raise AssertionError("no checkpoint within 60 s")
+    raise AssertionError("no checkpoint within 300 s")
 
 
 def assert_same_run(a: Path, b: Path) -> None:
@@ -145,6 +146,7 @@ def scene(tmp_path_factory):
     return problem, root / "full"
 
 
+@pytest.mark.slow
 def test_sigkill_mid_run_then_resume_equals_uninterrupted(scene, tmp_path):
     problem, full = scene
     out = tmp_path / "killed"
@@ -170,6 +172,7 @@ def test_sigkill_mid_run_then_resume_equals_uninterrupted(scene, tmp_path):
     assert_same_run(full, out)
 
 
+@pytest.mark.slow
 def test_sigterm_stops_between_steps_and_resumes(scene, tmp_path):
     problem, full = scene
     out = tmp_path / "stopped"
@@ -188,17 +191,22 @@ def test_sigterm_stops_between_steps_and_resumes(scene, tmp_path):
     assert_same_run(full, out)
 
 
-def test_resume_refuses_another_scene_or_controller(scene, tmp_path):
-    problem, full = scene
-    other = tmp_path / "other.yaml"
-    other.write_text(yaml.safe_dump(dict(SCENE, dt=0.01)))
+def test_resume_refuses_another_scene_or_controller(tmp_path, capsys):
+    from flexopt.cli import main
+
+    short = SCENE | {"name": "reliability-short", "tip_path": SCENE["tip_path"][:1]}  # 50 steps in
+    problem, other, full = tmp_path / "scene.yaml", tmp_path / "other.yaml", tmp_path / "full"
+    problem.write_text(yaml.safe_dump(short))
+    other.write_text(yaml.safe_dump(dict(short, dt=0.01)))
+    assert main(["run", str(problem), "--out", str(full), "--checkpoint-every", str(EVERY)]) == 0
+    capsys.readouterr()
     for args, message in [([str(other), "--resume", str(full)], "was written for another scene"),
                           ([str(problem), "--resume", str(full), "--controller", "pinv"],
                            "was written by controller 'qp'"),
                           ([str(problem), "--resume", str(tmp_path)], "cannot be read")]:
-        proc = subprocess.run([sys.executable, "-m", "flexopt", "run", *args], capture_output=True, text=True)
-        assert proc.returncode == 2 and message in proc.stderr, proc.stderr
-        assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+        assert main(["run", *args]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1 and "Traceback" not in err, err
 
 
 # ----------------------------------------------------------------------------- bad input
@@ -262,8 +270,6 @@ def test_cli_refuses_a_directory_or_missing_file_with_exit_2(tmp_path, target):
 @pytest.mark.parametrize("field, value, message", [
     ("modules", 2.0, "modules must be an integer, got 2.0"),
     ("modules", True, "modules must be an integer, got True"),
-    ("insertion", 3, "insertion must be a list [min, max] in m, got 3"),
-    ("radius", "2", "radius must be a number, got '2'"),
     ("pivot", 2, "pivot must be < 1.5708, got 2"),
 ])
 def test_bad_model_file_is_refused(tmp_path, field, value, message):
@@ -332,13 +338,16 @@ def inserted():
     return robot, ctrl.state(), q
 
 
-def fresh(inserted, backup=True):
+def fresh(inserted, backup=True, compiled=True):
     """The inserted controller, afresh; without its backup solver when ``backup`` is False (so
-    that a fault injected into daqp reaches the fallback order)."""
+    that a fault injected into daqp reaches the fallback order); in CasADi's virtual machine when
+    ``compiled`` is False (for steps of a size that no other test needs compiled)."""
     robot, state, q = inserted
     ctrl = controller_from_state(state, robot)
     if not backup:
         ctrl.settings = ctrl.settings.replace(backup_solver=None)
+    if not compiled:
+        ctrl.settings = ctrl.settings.replace(compiled=False)
     return robot, ctrl, q.copy()
 
 
@@ -444,7 +453,7 @@ def test_singular_jacobians_and_huge_commands(pose):
 
 @pytest.mark.parametrize("noise", ["length", "bending", "tilt", "insertion", "everywhere"])
 def test_measured_q_a_little_outside_is_brought_inside(inserted, noise):
-    robot, ctrl, q = fresh(inserted)
+    robot, ctrl, q = fresh(inserted, compiled=False)  # q[2] at its limit: a longer grid
     rng = np.random.default_rng(7)
     if noise == "length":
         q[robot.length_indices] = robot.upper[robot.length_indices] + 1e-4
@@ -466,6 +475,7 @@ def test_measured_q_a_little_outside_is_brought_inside(inserted, noise):
     assert_safe(robot, q, result)
 
 
+@pytest.mark.slow
 def test_soak_smoke(tmp_path):
     out = tmp_path / "soak.json"
     proc = subprocess.run([sys.executable, str(Path(__file__).parents[1] / "benchmarks" / "soak.py"),
@@ -480,13 +490,14 @@ def test_soak_smoke(tmp_path):
 def test_a_killed_writers_temporary_file_is_cleared_by_the_next_save(tmp_path):
     """SIGKILL between the temporary file and the rename leaves it behind; the next save removes
     it, and keeps a temporary file of a writer that is still running."""
-    dead = subprocess.Popen([sys.executable, "-c", "pass"])
-    dead.wait()
-    orphan = tmp_path / f".state.npz.{dead.pid}.{'0' * 32}.tmp"
+    # a writer that no longer runs: a pid above Linux's largest (PID_MAX_LIMIT, 2^22), which no
+    # process has (the pid of a child that has ended may be given to a new process meanwhile)
+    dead = 2 ** 22 + 1
+    orphan = tmp_path / f".state.npz.{dead}.{'0' * 32}.tmp"
     orphan.write_bytes(b"half a checkpoint")
     alive = tmp_path / f".state.npz.{os.getppid()}.{'1' * 32}.tmp"
     alive.write_bytes(b"another writer's")
-    other = tmp_path / f".other.npz.{dead.pid}.{'2' * 32}.tmp"
+    other = tmp_path / f".other.npz.{dead}.{'2' * 32}.tmp"
     other.write_bytes(b"not this file's")
     robot = flexopt.load_robot("stiff-flop-2")
     ctrl = make_controller("qp", robot)

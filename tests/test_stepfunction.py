@@ -26,7 +26,10 @@ from test_controllers import DT, constraint_case, make_robot, random_configurati
 
 
 def controller(name, robot, q, rng, **overrides):
-    ctrl = make_controller(name, robot, **overrides)
+    """A controller at q with a random mixture, in CasADi's virtual machine (the numbers of the
+    compiled step: test_the_virtual_machine_gives_the_compiled_numbers), so that the many sizes
+    evaluated once here each compile no C library."""
+    ctrl = make_controller(name, robot, **{"compiled": False, **overrides})
     ctrl.reset(q)
     ctrl.model = random_mixture(robot, q, rng)
     return ctrl
@@ -299,6 +302,7 @@ def test_the_virtual_machine_gives_the_compiled_numbers():
     assert_close(steps[1], steps[0], "dq")
 
 
+@pytest.mark.slow
 def test_prepare_leaves_nothing_to_compile_in_the_loop():
     rng = np.random.default_rng(2)
     robot = make_robot(2)
@@ -326,7 +330,7 @@ def test_numbers_follow_the_model_at_an_unchanged_q():
     v = rng.normal(0, 0.02, 3)
 
     def fresh(model):
-        other = make_controller("qp", robot)
+        other = make_controller("qp", robot, compiled=False)
         other.reset(q)
         other.model = OnlineGMM.from_dict(model)
         if ctrl.explored is not None:  # the step uses it too

@@ -1,4 +1,4 @@
-"""Figures of saved runs (issue 7): every PNG exists at its pixel size and is not blank, the GIF
+"""Figures of saved runs: every PNG exists at its pixel size and is not blank, the GIF
 moves, the HTML view is self-contained and renders in headless Chromium, compare draws the
 controllers side by side, and the CLI wires it all."""
 from __future__ import annotations
@@ -58,8 +58,14 @@ def run_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def plotted(run_dir, tmp_path_factory) -> Path:
+    """The folder of every figure of the run: the PNGs, the HTML view and the animation (5 frames
+    at 5 fps, GIF and MP4)."""
     out = tmp_path_factory.mktemp("figures")
-    plot_run(run_dir, out)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(animation, "FRAMES", 5)
+        patch.setattr(animation, "FPS", 5)
+        written = plot_run(run_dir, out, animate=True)
+    assert {ANIMATION, VIDEO} <= {p.name for p in written}
     return out
 
 
@@ -72,7 +78,8 @@ def assert_picture(path: Path, size: tuple[int, int] | None = None) -> np.ndarra
         assert image.size == size, (path.name, image.size)
     rgb = np.asarray(image.convert("RGB"))
     assert rgb.std() > 15, f"{path.name} looks blank (pixel std {rgb.std():.1f})"
-    colours = len(np.unique(rgb.reshape(-1, 3), axis=0))
+    packed = (rgb[..., 0].astype(np.uint32) << 16) | (rgb[..., 1].astype(np.uint32) << 8) | rgb[..., 2]
+    colours = len(np.unique(packed))  # one integer per colour (unique rows are 70x slower)
     assert colours > 64, f"{path.name} has only {colours} distinct colours"
     return rgb
 
@@ -118,16 +125,17 @@ def test_view_html_is_self_contained(plotted):
 
 def chromium() -> str:
     """The browser, or a skip (with its reason) when it is absent and cannot be installed here
-    (not root); as root (CI, `make test` installs it) its absence is a failure."""
+    (not root); as root (CI: .ci/run installs it) its absence is a failure."""
     exe = shutil.which("chromium") or shutil.which("chromium-browser")
     if exe is None:
-        how = "(Debian: apt-get update && apt-get install -y chromium; `make test` does it as root)"
+        how = "(Debian: apt-get update && apt-get install -y chromium; `make chromium` does it as root, as .ci/run does)"
         if os.geteuid() != 0:
             pytest.skip(f"chromium is not installed and this user cannot install it {how}")
         pytest.fail(f"chromium is not installed: the HTML view test needs it {how}")
     return exe
 
 
+@pytest.mark.slow
 def test_view_html_renders_in_headless_chromium(plotted, tmp_path):
     shot = tmp_path / "shot.png"
     with tempfile.TemporaryDirectory() as profile:
@@ -206,19 +214,18 @@ def test_history_figure_has_one_panel_per_snapshot(plotted, run_dir):
     assert_picture(plotted / HISTORY, (HISTORY_PANEL[0] * n + HISTORY_PANEL[2], HISTORY_PANEL[1]))
 
 
-def test_animate_writes_gif_and_mp4(run_dir, tmp_path, monkeypatch, capsys):
+def test_animate_writes_gif_and_mp4(plotted, run_dir, tmp_path, monkeypatch, capsys):
     pytest.importorskip("imageio_ffmpeg")
     import imageio_ffmpeg
 
-    monkeypatch.setattr(animation, "FRAMES", 5)
-    monkeypatch.setattr(animation, "FPS", 5)
-    written = plot_run(run_dir, tmp_path, html=False, animate=True)
-    assert {ANIMATION, VIDEO} <= {p.name for p in written}
-    video = tmp_path / VIDEO
+    video = plotted / VIDEO
     assert video.read_bytes()[4:8] == b"ftyp"  # an MP4 container
     frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(video))
     assert frames == 5 and seconds == pytest.approx(1.0)
+    assert Image.open(plotted / ANIMATION).n_frames == 5
     # without an encoder: the GIF only, and one line saying why
+    monkeypatch.setattr(animation, "FRAMES", 5)
+    monkeypatch.setattr(animation, "FPS", 5)
     monkeypatch.setattr(animation, "ffmpeg_exe", lambda: None)
     written = plot_run(run_dir, tmp_path / "no-mp4", html=False, animate=True)
     assert ANIMATION in {p.name for p in written} and VIDEO not in {p.name for p in written}
