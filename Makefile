@@ -20,8 +20,8 @@ run: $(VENV)/.installed
 chromium:
 	@command -v chromium >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
 
-# the suite without the tests marked slow, on every core: about 2 min on the 2-core development machine in a
-# fresh clone (113 s, empty compile caches); the slow tests (`.venv/bin/pytest -m slow`) take about 6.5 min more
+# the suite without the tests marked slow, on every core: 74-86 s on the 2-core development machine in a
+# fresh clone with empty compile caches; the slow tests (`.venv/bin/pytest -m slow`) take about 6.5 min more
 test: $(VENV)/.installed
 	$(VENV)/bin/pytest -m "not slow"
 
