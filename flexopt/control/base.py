@@ -26,7 +26,7 @@ from .limits import project_to_limits
 from .orientation import TipTurn, tip_turn
 from .reference import LearnedPath
 from .settings import ControllerSettings
-from .state import ControllerState
+from .state import ControllerState, first_difference
 from .step_state import StepState
 from .stepfunction import CompiledStep, StepNumbers
 from .targets import BodyTargets, default_body_points
@@ -48,15 +48,6 @@ def norm(v: np.ndarray) -> float:
     (The step's products are ndarray.dot, not @: the same BLAS call for a matrix and a vector,
     without the matmul ufunc's overhead.)"""
     return math.sqrt(v.dot(v))
-
-
-def _first_difference(mine, theirs, at: str = "") -> str:
-    """In one line, the first key (dotted through nested mappings) where a saved value ``theirs``
-    differs from this controller's ``mine`` (the two differ), and both values."""
-    if isinstance(mine, dict) and isinstance(theirs, dict):
-        key = next(k for k in [*mine, *theirs] if k not in mine or k not in theirs or mine[k] != theirs[k])
-        return _first_difference(mine.get(key, "(none)"), theirs.get(key, "(none)"), f"{at}{key}.")
-    return (f"{at[:-1]!r}: " if at else "") + f"{theirs!r} in the state, {mine!r} here"
 
 
 @dataclass
@@ -172,7 +163,7 @@ class Controller:
                                    ("settings", self.settings.to_dict(), state.settings)):
             if mine != theirs:
                 raise ConfigError(f"controller state: {what} differs from this controller's: "
-                                  f"{_first_difference(mine, theirs)}")
+                                  f"{first_difference(mine, theirs)}")
         self.model = None if state.model is None else OnlineGMM.from_dict(state.model)
         self.steps = int(state.steps)
 

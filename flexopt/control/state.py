@@ -168,3 +168,12 @@ def load_npz(path: str | Path) -> dict[str, np.ndarray]:
         raise ConfigError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     except Exception as exc:  # zipfile.BadZipFile, ValueError, EOFError: a damaged file
         raise ConfigError(f"{path}: is not a complete checkpoint ({type(exc).__name__}: {exc})") from None
+
+
+def first_difference(mine, theirs, at: str = "") -> str:
+    """In one line, the first key (dotted through nested mappings) where a saved value ``theirs``
+    differs from this controller's ``mine`` (the two differ), and both values."""
+    if isinstance(mine, dict) and isinstance(theirs, dict):
+        key = next(k for k in [*mine, *theirs] if k not in mine or k not in theirs or mine[k] != theirs[k])
+        return first_difference(mine.get(key, "(none)"), theirs.get(key, "(none)"), f"{at}{key}.")
+    return (f"{at[:-1]!r}: " if at else "") + f"{theirs!r} in the state, {mine!r} here"
