@@ -30,3 +30,8 @@ class SolverError(FlexoptError, RuntimeError):
 class PlantError(FlexoptError, RuntimeError):
     """The simulated plant failed (a rod that went NaN or blew up): the run stops before the
     controller sees the bad state; the message says when and which setting to change."""
+
+
+class ZoneWarning(UserWarning):
+    """A forbidden zone lies on the surgeon's scripted tip path or covers the robot's start pose:
+    the controller will stop the tip at its boundary (or, not told the zone, let it in)."""

@@ -136,3 +136,14 @@ def orientation_hard(settings, n_dof: int, turn) -> bool:
     if settings.orientation_priority == "auto":
         return n_dof - 3 - 2 - turn.n_rows >= 2
     return settings.orientation_priority == "hard"
+
+
+#: The reason a step's status gives when the tip command was stopped at a forbidden zone's
+#: boundary (limits.points.stop_at_boundary).
+ZONE_BLOCKED = "zone_blocked"
+
+
+def join_status(status: str, reason: str) -> str:
+    """A step's status with one more ``reason``, after the fallback's attempt, joined by "+"
+    ("tip_scaled+zone_blocked"); "optimal" is never joined: it gives way to the reason."""
+    return reason if status == "optimal" else f"{status}+{reason}"

@@ -22,15 +22,16 @@ from . import fallback
 from .base import Controller, StepResult, norm, trocar_residual
 from .blocks import BlockPlan, StepRows, evaluate, present, step_blocks
 from .limits import active_limits, clip, limit_violation, project_to_limits
-from .limits.points import ExploredLimit, ForbiddenLimit
+from .limits.points import ExploredLimit, ForbiddenLimit, stop_at_boundary
 from .orientation import TipTurn, orientation_error, tip_turn
-from .priorities import FALLBACK, Attempt, orientation_hard
+from .priorities import FALLBACK, ZONE_BLOCKED, Attempt, join_status, orientation_hard
 from .protocol import Limit, Task, as_limit, as_task, remove_object
 from .qp import QPProblem, build_qp
 from .settings import ControllerSettings
 from .solvers import check_solver
 from .state import ControllerState
 from .step_state import StepState
+from .zone_log import ZoneLog
 from .zones import Zone, as_zone
 
 
@@ -77,6 +78,8 @@ class QPController(Controller):
         self.explored: ExploredPath | None = None
         self._start_swept()
         self._zones: list[Zone] = []
+        #: when each zone was given and lifted, by the steps taken and their time (s)
+        self.zone_log = ZoneLog()
         self._plan: BlockPlan | None = None
 
     def _start_swept(self) -> None:
@@ -138,6 +141,7 @@ class QPController(Controller):
         (hard; slacked only when it cannot be kept, e.g. a zone the body is already in)."""
         zone = as_zone(zone)
         self._zones.append(zone)
+        self.zone_log.given(zone)
         return zone
 
     def allow(self, zone: Zone | dict) -> None:
@@ -146,10 +150,12 @@ class QPController(Controller):
         if zone not in self._zones:
             raise ConfigError(f"zone {zone.to_dict()} is not forbidden on this controller")
         self._zones.remove(zone)
+        self.zone_log.lifted(zone)
 
     def state(self) -> ControllerState:
         explored = None if self.explored is None else self.explored.vertices.copy()
         return dataclasses.replace(super().state(), explored=explored, zones=[z.to_dict() for z in self._zones],
+                                   zone_log=self.zone_log.to_dict(),
                                    swept={**self.swept.to_dict(), "bending": self.swept_bending.copy()},
                                    held=self.held)
 
@@ -157,6 +163,7 @@ class QPController(Controller):
         super().restore(state)
         self.explored = None if state.explored is None else ExploredPath(self.delta / 4, state.explored)
         self._zones = [as_zone(z) for z in state.zones]
+        self.zone_log = ZoneLog.from_dict(state.zone_log, state.zones)
         if state.swept is not None:
             self.swept, self.held = SweptSpace.from_dict(state.swept), bool(state.held)
             self.swept_bending = np.array(state.swept["bending"], float)
@@ -211,7 +218,9 @@ class QPController(Controller):
         q, v, dt = self._check_step(q, tip_velocity, dt)
         state = self.step_state(q, dt, v * dt, tip_turn(tip_direction, tip_orientation, tip_angular_velocity))
         self.evaluate(state)
-        return self._build(state, self.step_rows(state), attempt, tip_scale)
+        rows = self.step_rows(state)
+        self._stop_tip(state, rows)  # as the step does
+        return self._build(state, rows, attempt, tip_scale)
 
     def orientation_hard(self, turn: TipTurn | None) -> bool:
         """Whether ``turn``'s rows are hard (priorities.orientation_hard)."""
@@ -227,9 +236,30 @@ class QPController(Controller):
                         tip_scale=tip_scale, targets=state.numbers.targets)
 
     def _step(self, state, v, planned=False):
-        timer, q, dt = self.timer, state.q, state.dt
-        numbers = self.evaluate(state)
+        self.evaluate(state)
         rows = self.step_rows(state)
+        stopped = self._stop_tip(state, rows)
+        result = self._solve(state, state.tip_step / state.dt if stopped else v, rows, planned)
+        self.zone_log.tick(state.dt)
+        if stopped:
+            result.status = join_status(result.status, ZONE_BLOCKED)
+        return result
+
+    def _stop_tip(self, state: StepState, rows: StepRows) -> bool:
+        """Whether the tip command would enter a zone: then it is stopped at the boundary
+        (limits.points.stop_at_boundary on the tip's rows of the zones' limit), in the step's
+        command and in the tip rows, so that the tip's hard equality and the zone rows agree."""
+        if "forbidden" not in rows.points:
+            return False
+        normals, room = ForbiddenLimit(self._zones, self.settings.safety_points).tip_half_spaces(state)
+        step, stopped = stop_at_boundary(state.tip_step, normals, room)
+        if stopped:
+            state.tip_step = step
+            state.rows["tip.b"][:] = step
+        return stopped
+
+    def _solve(self, state: StepState, v: np.ndarray, rows: StepRows, planned: bool) -> StepResult:
+        timer, q, dt, numbers = self.timer, state.q, state.dt, state.numbers
         hard_turn = self.orientation_hard(state.turn)
         there = present(state, rows, hard_turn)
         tried = set()

@@ -46,6 +46,8 @@ class ControllerState:
     swept: where the body has been (``qp``: SweptSpace.to_dict(), m, and "bending": each
         module's largest bending then, rad), None otherwise.
     held: whether the body is held to it (QPController.hold_to_swept).
+    zone_log: when each zone given was in force (``qp``: ZoneLog.to_dict(), steps and s), None
+        otherwise.
     """
 
     controller: str
@@ -58,13 +60,15 @@ class ControllerState:
     zones: list[dict[str, Any]] = field(default_factory=list)
     swept: dict[str, Any] | None = None
     held: bool = False
+    zone_log: dict[str, Any] | None = None
 
     def to_arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
         """Flat mapping of arrays for ``np.savez`` (keys start with ``prefix``)."""
         meta = {"version": STATE_VERSION, "controller": self.controller, "robot": self.robot,
                 "settings": self.settings, "steps": self.steps, "has_model": self.model is not None,
                 "has_demos": self.demos is not None, "has_explored": self.explored is not None,
-                "zones": list(self.zones), "has_swept": self.swept is not None, "held": bool(self.held)}
+                "zones": list(self.zones), "has_swept": self.swept is not None, "held": bool(self.held),
+                "zone_log": self.zone_log}
         out = {prefix + "meta": np.array(json.dumps(meta))}
         for key, value in (self.model or {}).items():
             out[f"{prefix}model.{key}"] = np.asarray(value)
@@ -98,7 +102,7 @@ class ControllerState:
                     swept["traces"] = np.asarray(data[f"{prefix}swept.traces"], np.int64)
             return cls(str(meta["controller"]), dict(meta["robot"]), dict(meta["settings"]),
                        int(meta["steps"]), model, demos, explored, list(meta.get("zones", [])), swept,
-                       bool(meta.get("held", False)))
+                       bool(meta.get("held", False)), meta.get("zone_log"))
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
                 raise

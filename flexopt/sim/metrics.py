@@ -214,7 +214,7 @@ def write_run(record: RunRecord, out_dir: str | Path) -> dict[str, Any]:
         tip_direction_error=a["tip_direction_error"], obstacles=np.array(json.dumps([o.to_dict() for o in record.problem.obstacles])),
         robot=np.array(json.dumps(record.problem.robot.to_dict())),
         settings=np.array(json.dumps(record.settings.to_dict())),
-        **record.final_mixture, **pack_history(record.mixture_history), **arm_arrays(record))
+        **record.final_mixture, **pack_history(record.mixture_history), **arm_arrays(record), **record.saved)
     metrics = run_metrics(record)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics

@@ -25,6 +25,9 @@ class RunRecord:
     retraction: dict[str, Any] = field(default_factory=dict)
     #: (steps taken, mixture) snapshots of the controller's model (flexopt.sim.history)
     mixture_history: list = field(default_factory=list)
+    #: further arrays that trajectory.npz saves as they are: the zones given during the run and
+    #: when they held, and each step's zone_clearance (flexopt.sim.forbidden.zone_arrays)
+    saved: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def mixture_arrays(model: OnlineGMM) -> dict[str, np.ndarray]:

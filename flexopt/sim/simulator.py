@@ -18,8 +18,10 @@ import numpy as np
 from ..control import ControllerSettings, make_controller
 from ..control.base import StepResult
 from ..control.limits import limit_violation, project_to_limits
+from ..control.zone_log import ZoneSpan
 from ..control.zones import Zone
 from ..robot import Robot
+from .forbidden import ZoneClearance, warn_zones_on_path, zone_arrays
 from .geometry import ClearanceModel
 from .plant import BackboneSampler, Sensor, make_plant
 from .record import RunRecord, mixture_arrays
@@ -41,7 +43,7 @@ class Simulation(RetractionPhase):
     COLUMNS = ("t", "q", "tip", "tip_ref", "backbone", "backbone_s", "module_lengths", "bending",
                "phase", "clearance", "point_clearance", "trocar_error", "step_time", "limit_request",
                "tip_scaled", "trocar_relaxed", "tube_slack", "explored_slack", "explored_distance",
-               "forbidden_slack", "status", "q_measured", "model_error", "tip_direction_error")
+               "forbidden_slack", "status", "q_measured", "model_error", "tip_direction_error", "zone_clearance")
     #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
     HISTORY_EVERY = 100
 
@@ -64,6 +66,8 @@ class Simulation(RetractionPhase):
         #: the simulated robot: q is its command, the body it returns is the truth
         self.plant = make_plant(robot, problem.plant, problem.dt, self.sampler, self.q)
         body = self.plant.reset(self.q)
+        warn_zones_on_path(problem, body.inside)
+        self.zone_clearance = ZoneClearance(robot.radius)
         self.sensor = Sensor(robot, problem.sensing_settings(), self.sampler)
         #: the configuration the controller receives (flexopt.sim.plant.sensing)
         self.q_measured = self.sensor.reset(body, self.q)
@@ -143,8 +147,9 @@ class Simulation(RetractionPhase):
         arrays = {k: np.asarray(v) for k, v in self.rows.items() if k != "status"}
         arrays["status"] = np.asarray(self.rows["status"], dtype="U24")
         phase_names = [f"{i}-{s.kind}" for i, s in enumerate(self.problem.tip_path)]
+        saved = {"zone_clearance": arrays["zone_clearance"], **zone_arrays(self.zone_spans(), self.steps)}
         return RunRecord(arrays, phase_names, self.problem, self.controller_name, self.settings,
-                         mixture_arrays(self.ctrl.model), self.retraction, list(self.mixture_history))
+                         mixture_arrays(self.ctrl.model), self.retraction, list(self.mixture_history), saved)
 
     def advance(self, ref_now: np.ndarray, ref_next: np.ndarray, phase: int,
                 direction: np.ndarray | None = None, planned: bool = False) -> StepResult:
@@ -153,7 +158,7 @@ class Simulation(RetractionPhase):
         may slow), the physics, and the record of it; the controller's step result."""
         robot, dt = self.robot, self.problem.dt
         v = tip_command(ref_now, ref_next, self.tip, dt, self.problem.feedback_gain)
-        self._give_zones()
+        zones = self._give_zones()
         if direction is not None and not self.ctrl.orients:
             direction = None  # the oracle holds the tip's position only
         step = self.ctrl.step(self.q_measured, v, dt, tip_direction=direction, planned=planned)
@@ -182,7 +187,7 @@ class Simulation(RetractionPhase):
                phase, self.clearance.minimum(body.inside), point_clear, body.trocar_error, step.time_s,
                request, step.scaled, step.trocar_relaxed, step.tube_slack, step.explored_slack,
                step.explored_distance, step.forbidden_slack, step.status, q_measured.copy(), model_error,
-               turn_error)
+               turn_error, self.zone_clearance(zones, body.inside))
         rows = self.rows
         for key, value in zip(self.COLUMNS, row):
             rows[key].append(value)
@@ -190,17 +195,35 @@ class Simulation(RetractionPhase):
             self.mixture_history.append((self.steps, mixture_arrays(self.ctrl.model)))
         return step
 
-    def _give_zones(self) -> None:
-        """Tell the controller the forbidden zones whose time has come (problem.forbidden), once
-        each; a controller that cannot enforce zones (the baselines) is not told."""
+    def _give_zones(self) -> tuple[Zone, ...]:
+        """Tell the controller the forbidden zones whose time has come (problem.forbidden), each
+        at the first step that starts at or after its time (found from the times recorded, so
+        that a zone lifted by ``ctrl.allow`` is not given again); the zones in force at this
+        step. A controller that cannot enforce zones (the baselines) is not told: for it, the
+        scene's zones whose time has come (as the record and zone_clearance have them)."""
         forbid = getattr(self.ctrl, "forbid", None)
+        t, times = self.t, self.rows["t"]
         if forbid is None:
-            return
-        given = len(self.ctrl.zones)
-        for start, zone in self.problem.forbidden[given:]:
-            if self.t + 1e-9 < start:
-                break
-            forbid(zone)
+            return tuple(zone for start, zone in self.problem.forbidden if t + 1e-9 >= start)
+        before = times[-2] if len(times) > 1 else 0.0  # the previous step's start
+        for start, zone in self.problem.forbidden:
+            if t + 1e-9 >= start and (not times or before + 1e-9 < start):
+                forbid(zone)
+        return self.ctrl.zones
+
+    def zone_spans(self) -> list[ZoneSpan]:
+        """The zones in force during the run and when (the controller's ZoneLog; for a controller
+        not told the zones, the scene's, from the first step at or after their time)."""
+        log = getattr(self.ctrl, "zone_log", None)
+        if log is not None:
+            return list(log.spans)
+        starts = np.concatenate([[0.0], self.rows["t"][:-1]]) + 1e-9
+        spans = []
+        for start, zone in self.problem.forbidden:
+            k = int(np.searchsorted(starts, start))
+            if k < self.steps:
+                spans.append(ZoneSpan(zone, k, float(starts[k] - 1e-9)))
+        return spans
 
 
 def simulate(problem: Problem, controller: str = "qp",

@@ -31,8 +31,8 @@ def ffmpeg_exe() -> str | None:
 
 def write_gif(run: RunData, path: Path, frames: int | None = None, fps: int | None = None) -> Path:
     """``frames`` evenly spaced saved steps (fewer if the run is shorter), ``fps`` frames per
-    second (defaults FRAMES, FPS): organs, trocar, the tip's path so far and the body tube at that
-    step."""
+    second (defaults FRAMES, FPS): organs, the forbidden zones in force, trocar, the tip's path so
+    far and the body tube at that step."""
     path.parent.mkdir(parents=True, exist_ok=True)
     animation(run, frames or FRAMES).save(path, writer=PillowWriter(fps=fps or FPS))
     return path
@@ -60,6 +60,8 @@ def animation(run: RunData, frames: int = FRAMES) -> FuncAnimation:
     fig = new_figure(*GIF_SIZE, dpi=80)
     sa = SceneAxes(fig, 1, 1, 1, title=run.title)
     sa.organs(run.obstacles)
+    spans = run.zones
+    zones = sa.zones(spans)
     sa.trocar(radius)
     # the axes are fixed by the organs and every drawn body, so the view does not jump
     for k in steps:
@@ -72,6 +74,8 @@ def animation(run: RunData, frames: int = FRAMES) -> FuncAnimation:
 
     def update(i: int):
         k = steps[i]
+        for span, surface in zip(spans, zones):  # a zone shows while it holds
+            surface.set_visible(span.from_step <= k and (span.until_step is None or k < span.until_step))
         for artist in drawn:
             artist.remove()
         drawn.clear()
@@ -81,6 +85,6 @@ def animation(run: RunData, frames: int = FRAMES) -> FuncAnimation:
         tip = a["tip"][:k + 1] * MM
         trace.set_data_3d(tip[:, 0], tip[:, 1], tip[:, 2])
         label.set_text(f"t = {a['t'][k]:.2f} s, phase {run.phase_names[int(a['phase'][k])]}")
-        return [trace, label, *drawn]
+        return [trace, label, *drawn, *zones]
 
     return FuncAnimation(fig, update, frames=len(steps), blit=False)

@@ -39,6 +39,7 @@ def compare_scene_figure(runs: dict[str, RunData], instants: int = 4) -> Figure:
         a = run.arrays
         sa = SceneAxes(fig, 1, len(runs), i + 1, title=label)
         sa.organs(run.obstacles)
+        sa.zones(run.zones)
         sa.trocar(float(a["radius"]))
         steps = run.instants(instants, last=shape.step)
         draw_bodies(sa, run, steps)

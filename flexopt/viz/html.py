@@ -1,6 +1,7 @@
 """The interactive 3D view of a run: ONE self-contained HTML file (plotly, with plotly.js inlined,
 so it opens offline) with a time slider over the saved instants, organs, the body tube and
-backbone (and a carrier arm as a skeleton of its joints, flange and shaft), the final mixture's
+backbone (and a carrier arm as a skeleton of its joints, flange and shaft), the forbidden zones
+(each named by the times it held), the final mixture's
 1-sigma ellipsoids and the learned shape. Lengths in mm."""
 from __future__ import annotations
 
@@ -9,9 +10,10 @@ from pathlib import Path
 import numpy as np
 
 from .canvas import MM
-from .meshes import covariance_axes, ellipsoid, tube
+from .meshes import covariance_axes, ellipsoid, tube, zone_mesh
 from .run import RunData
-from .scene import GMR_COLOUR, LQR_COLOUR, MIXTURE_COLOUR, ORGAN_COLOUR, OUTSIDE_RADII, TROCAR_COLOUR
+from .scene import (GMR_COLOUR, LQR_COLOUR, MIXTURE_COLOUR, ORGAN_COLOUR, OUTSIDE_RADII, TROCAR_COLOUR, ZONE_COLOUR,
+                    zone_label)
 from .shape import LearnedShape, learned_shape
 
 #: slider positions at most: every saved step would make a file of tens of MB
@@ -71,6 +73,9 @@ def view_figure(run: RunData, shape: LearnedShape | None = None):
     for i, o in enumerate(run.obstacles):
         x, y, z = ellipsoid(np.asarray(o.center) * MM, o.matrix * np.asarray(o.semi_axes) * MM, n=32)
         static.append(_surface(x, y, z, ORGAN_COLOUR, 0.45, "organs", i == 0))
+    for i, span in enumerate(run.zones):  # each named by when it held
+        x, y, z = (c * MM for c in zone_mesh(span.zone, n=32))
+        static.append(_surface(x, y, z, ZONE_COLOUR, 0.35, f"{zone_label([span])}", True, f"zone {i}"))
     for i, (mu, cov) in enumerate(zip(a["gmm_means"], a["gmm_covariances"])):
         x, y, z = ellipsoid(mu[1:4] * MM, covariance_axes(cov[1:4, 1:4]) * MM, n=24)
         static.append(_surface(x, y, z, MIXTURE_COLOUR, 0.18, "mixture, 1 sigma", i == 0))

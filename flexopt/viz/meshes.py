@@ -3,6 +3,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..control.zones import Zone
+
+#: Half the side (m) of the square drawn for a half-space zone's boundary plane.
+PLANE_HALF_SIZE = 0.04
+
 
 def ellipsoid(center: np.ndarray, axes: np.ndarray, n: int = 24) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Grid (x, y, z), each (n, n // 2 + 1), of the surface center + axes @ unit sphere: ``axes``
@@ -37,3 +42,25 @@ def tube(points: np.ndarray, radius: float, n: int = 14) -> tuple[np.ndarray, np
     ring = np.cos(phi)[None, :, None] * normals[:, None, :] + np.sin(phi)[None, :, None] * binormals[:, None, :]
     pts = points[:, None, :] + radius * ring
     return pts[..., 0], pts[..., 1], pts[..., 2]
+
+
+def plane_patch(point: np.ndarray, normal: np.ndarray, half_size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Grid (x, y, z), each (2, 2), of the square of side 2 ``half_size`` around ``point`` in the
+    plane of ``normal`` (a half-space zone's boundary)."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    a, b = np.meshgrid([-half_size, half_size], [-half_size, half_size], indexing="ij")
+    pts = np.asarray(point, float) + a[..., None] * u + b[..., None] * v
+    return pts[..., 0], pts[..., 1], pts[..., 2]
+
+
+def zone_mesh(zone: Zone, n: int = 24) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Grid (x, y, z) in m of a forbidden zone's surface: the sphere or ellipsoid, or a square of
+    side 2 PLANE_HALF_SIZE of a half-space's boundary plane around its point."""
+    if zone.type == "halfspace":
+        return plane_patch(np.asarray(zone.center), np.asarray(zone.normal), PLANE_HALF_SIZE)
+    axes = (np.eye(3) * zone.radius if zone.type == "sphere"
+            else zone.rotation_matrix * np.asarray(zone.semi_axes))
+    return ellipsoid(np.asarray(zone.center), axes, n)

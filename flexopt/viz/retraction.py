@@ -55,6 +55,7 @@ def retraction_figure(run: RunData, shape: LearnedShape | None = None, instants:
         f"{run.title}: retraction, success {info.get('success', '?')}, min clearance "
         + ("-" if clear is None else f"{clear * MM:.1f} mm")))
     sa.organs(run.obstacles)
+    sa.zones(run.zones)
     sa.trocar(radius)
     sa.port_axis(float(max(distance_left(a)[rows].max(), 0.0)), OUTSIDE_RADII * radius)
     draw_bodies(sa, run, rows[np.linspace(0, rows.size - 1, instants).round().astype(int)])

@@ -16,6 +16,8 @@ import numpy as np
 from ..control import ControllerSettings
 from ..errors import ConfigError
 from ..robot import RobotSpec
+from ..control.zone_log import ZoneSpan
+from ..sim.forbidden import saved_spans
 from ..sim.geometry import Obstacle
 from ..sim.history import unpack_history
 
@@ -54,6 +56,12 @@ class RunData:
         t, phase = self.arrays["t"], self.arrays["phase"]
         return [(name, float(t[phase == i][0]), float(t[phase == i][-1]))
                 for i, name in enumerate(self.phase_names) if np.any(phase == i)]
+
+    @property
+    def zones(self) -> list[ZoneSpan]:
+        """The forbidden zones given during the run and when they held (``zone_*`` keys; [] for a
+        run without zones or written before they were saved)."""
+        return saved_spans(self.arrays)
 
     @property
     def mixture_history(self) -> list:

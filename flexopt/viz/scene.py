@@ -1,6 +1,6 @@
 """The 3D scene in matplotlib (paper Figs. 2, 3, 8-11), drawn in mm in the trocar frame: organs,
-trocar, the body as a tube at selected instants, the mixture's 1-sigma position ellipsoids and the
-learned shape (GMR mean path, LQR curve, attractor points)."""
+forbidden zones, trocar, the body as a tube at selected instants, the mixture's 1-sigma position
+ellipsoids and the learned shape (GMR mean path, LQR curve, attractor points)."""
 from __future__ import annotations
 
 from typing import Sequence
@@ -12,14 +12,16 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
+from ..control.zone_log import ZoneSpan
 from ..sim.geometry import Obstacle
 from .canvas import MM, new_figure
-from .meshes import covariance_axes, ellipsoid, tube
+from .meshes import covariance_axes, ellipsoid, tube, zone_mesh
 from .run import RunData
 from .shape import LearnedShape, learned_shape
 
 SCENE_SIZE = (1000, 800)
 ORGAN_COLOUR = "#d9776b"
+ZONE_COLOUR = "#e6a700"   # forbidden zones: amber, hatched apart from the organs
 MIXTURE_COLOUR = "#4daf4a"
 GMR_COLOUR = "#1f5fd1"   # paper Fig. 2: the GMR trajectory in blue
 LQR_COLOUR = "#d62728"   # paper Fig. 2: the minimal-curvature LQR curve and attractors in red
@@ -62,6 +64,19 @@ class SceneAxes:
             self.include(x, y, z)
         if obstacles:
             self.handles.append(Patch(color=ORGAN_COLOUR, alpha=0.5, label="organs"))
+
+    def zones(self, spans: Sequence[ZoneSpan]) -> list:
+        """The forbidden zones given during the run, each a translucent surface (the artists,
+        in the order of ``spans``, for an animation to show while each holds)."""
+        drawn = []
+        for span in spans:
+            x, y, z = (c * MM for c in zone_mesh(span.zone, n=18))
+            drawn.append(self.ax.plot_surface(x, y, z, color=ZONE_COLOUR, alpha=0.3, linewidth=0.3,
+                                              edgecolor=ZONE_COLOUR, shade=False))
+            self.include(x, y, z)
+        if spans:
+            self.handles.append(Patch(facecolor=ZONE_COLOUR, alpha=0.5, label=zone_label(spans)))
+        return drawn
 
     def trocar(self, radius: float) -> None:
         """The port: a ring of 1.5 body radii in the z = 0 plane at the origin."""
@@ -159,6 +174,13 @@ class SceneAxes:
         self.ax.figure.legend(handles=self.handles, loc="outside right upper", fontsize=8)
 
 
+def zone_label(spans: Sequence[ZoneSpan]) -> str:
+    """"forbidden zones (from t = 0.00 s, 2.00-3.00 s)": each zone's times in the legend."""
+    times = [f"{s.from_time:.2f} s on" if s.until_time is None else f"{s.from_time:.2f}-{s.until_time:.2f} s"
+             for s in spans]
+    return f"forbidden zone{'s' if len(spans) > 1 else ''} ({', '.join(times)})"
+
+
 def draw_bodies(sa: SceneAxes, run: RunData, steps: Sequence[int]) -> None:
     """The body at each of ``steps``, coloured by time, with "t = ... s" legend entries."""
     a = run.arrays
@@ -192,6 +214,7 @@ def scene_figure(run: RunData, shape: LearnedShape | None = None, instants: int 
     t_shape = a["t"][shape.step]
     sa = SceneAxes(fig, 1, 1, 1, title=f"{run.title}: final mixture and learned shape at t = {t_shape:.2f} s")
     sa.organs(run.obstacles)
+    sa.zones(run.zones)
     sa.trocar(float(a["radius"]))
     draw_bodies(sa, run, run.instants(instants, last=shape.step))
     draw_arm(sa, run, run.instants(instants, last=shape.step))

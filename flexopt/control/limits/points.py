@@ -13,6 +13,7 @@ at each step's :class:`~flexopt.control.step_state.StepState`), with the limit's
 from __future__ import annotations
 
 import numpy as np
+from qpsolvers import solve_qp
 
 from ...learning.explored import ExploredPath
 from ...learning.swept import SweptSpace
@@ -75,28 +76,74 @@ class ForbiddenLimit(Limit):
     def qp_rows(self, state) -> Rows:
         P, J = state.safety
         robot = state.robot
-        sigma = state.compiled.safety
-        margin = sagitta_margin(robot.layout, state.q, sigma, self.per_module, robot.radius)
-        return self.rows(list(self.zones), P, J, state.safety_distance, robot.radius, margin, robot.rest_length)
+        return self.rows(list(self.zones), P, J, state.safety_distance, robot.radius, self._margin(state),
+                         robot.rest_length)
 
     def rows(self, zones: list[Zone], P: np.ndarray, J: np.ndarray, distance: np.ndarray, radius: float,
              margin: np.ndarray, reach: float) -> Rows:
         """Rows for safety points P (n, 3) m with Jacobians J (n, 3, n_dof), signed distances
         from the trocar ``distance`` (n,) m and margins (n,) m, for every zone."""
-        normals, index, h, measure = [], [], [], 0.0
-        inside = np.flatnonzero(distance > 0)
-        for zone in zones:
-            s, g = zone.signed_distance(P[inside])
-            room = s - radius - margin[inside]
-            if len(room):
-                measure = max(measure, float(-room.min()))
-            near = np.flatnonzero(room < reach)
-            normals.append(-g[near])
-            index.append(inside[near])
-            h.append(room[near])
-        if not normals:
-            return _rows(np.zeros((0, 3)), J, np.zeros(0, int), np.zeros(0), 0.0)
-        return _rows(np.concatenate(normals), J, np.concatenate(index), np.concatenate(h), measure)
+        normals, index, h, measure = zone_half_spaces(zones, P, distance, radius, margin, reach)
+        return _rows(normals, J, index, h, measure)
+
+    def tip_half_spaces(self, state) -> tuple[np.ndarray, np.ndarray]:
+        """(N (k, 3), room (k,) m): the rows of the tip, the last safety point, in the tip's own
+        step u = J_tip dq (m): N u <= room, the rows n' J_tip dq <= room that the QP holds.
+        The tip's hard equality J_tip dq = v dt meets them only if v dt does: the controller
+        stops a command that would not at the boundary first (:func:`stop_at_boundary`)."""
+        P, _ = state.safety
+        robot = state.robot
+        normals, index, h, _ = zone_half_spaces(list(self.zones), P, state.safety_distance, robot.radius,
+                                                self._margin(state), robot.rest_length)
+        tip = index == len(P) - 1
+        return normals[tip], h[tip]
+
+    def _margin(self, state) -> np.ndarray:
+        return sagitta_margin(state.robot.layout, state.q, state.compiled.safety, self.per_module,
+                              state.robot.radius)
+
+
+def zone_half_spaces(zones: list[Zone], P: np.ndarray, distance: np.ndarray, radius: float, margin: np.ndarray,
+                     reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(normals (k, 3), point index (k,), room (k,) m, the deepest entry m) of the points of P
+    (n, 3) m inside the patient (``distance`` (n,) m > 0) within ``reach`` (m) of a zone grown
+    by ``radius`` and ``margin`` (n,) m: the point's motion p keeps out to first order while
+    normals' p <= room (ForbiddenLimit)."""
+    normals, index, h, measure = [np.zeros((0, 3))], [np.zeros(0, int)], [np.zeros(0)], 0.0
+    inside = np.flatnonzero(distance > 0)
+    for zone in zones:
+        s, g = zone.signed_distance(P[inside])
+        room = s - radius - margin[inside]
+        if len(room):
+            measure = max(measure, float(-room.min()))
+        near = np.flatnonzero(room < reach)
+        normals.append(-g[near])
+        index.append(inside[near])
+        h.append(room[near])
+    return np.concatenate(normals), np.concatenate(index), np.concatenate(h), measure
+
+
+#: How far (m) a tip step may cross its zone rows before it is stopped: the tolerance to which
+#: the hard curved limits are held after a step (a closer cross is not a change of the command).
+STOP_TOL = 1e-9
+
+
+def stop_at_boundary(step: np.ndarray, normals: np.ndarray, room: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(the tip step, whether it was stopped): ``step`` (3,) m when it keeps ``normals`` (k, 3)
+    @ u <= ``room`` (k,) m to STOP_TOL, else the nearest step that keeps them (its Euclidean
+    projection: the component into each zone removed, the motion along the boundary kept, so
+    that the tip slides on the zone instead of halting). Between zones that leave no common
+    step, the projection on the deepest-crossed row alone (its slack takes the rest)."""
+    excess = normals @ step - room
+    if not len(room) or excess.max() <= STOP_TOL:
+        return step, False
+    worst = int(np.argmax(excess))
+    n = normals[worst]
+    projected = step - n * (excess[worst] / (n @ n))
+    if (normals @ projected - room).max() <= STOP_TOL:
+        return projected, True
+    nearest = solve_qp(np.eye(3), -step, normals, room, solver="daqp")
+    return (projected if nearest is None else nearest), True
 
 
 def sagitta_margin(layout, q: np.ndarray, sigma: np.ndarray, per_module: int, radius: float) -> np.ndarray:
