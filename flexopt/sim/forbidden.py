@@ -2,8 +2,8 @@
 the surgeon's scripted tip path or covers the start pose, the body's clearance from the zones in
 force at each step, and the zones with their times as ``trajectory.npz`` saves them.
 
-Distances are exact and signed (negative: inside), in m: ellipsoids and spheres by coal (as the
-organs, flexopt.sim.geometry), half-spaces by their plane. The body is the tube of the robot's
+Distances are exact and signed (negative: inside), in m: spheres and half-spaces in closed form,
+ellipsoids by coal (as the organs, flexopt.sim.geometry: its GJK separation holds to about 1 um). The body is the tube of the robot's
 radius around its backbone inside the patient (the rigid shaft too, once inside).
 """
 from __future__ import annotations
@@ -27,28 +27,30 @@ class ZoneDistance:
 
     def __init__(self, zone: Zone, radius: float):
         self.zone, self.radius = zone, radius
-        self._model = None if zone.type == "halfspace" else ClearanceModel((_obstacle(zone),), radius)
+        self._model = (ClearanceModel((Obstacle(zone.center, zone.semi_axes, zone.rotation),), radius)
+                       if zone.type == "ellipsoid" else None)
 
     def points(self, points: np.ndarray) -> np.ndarray:
         """(n,) signed distance of a sphere of the body radius at each of ``points`` (n, 3) m."""
-        if self._model is None:
+        if self._model is None:  # Zone.signed_distance is exact for these two
             return self.zone.signed_distance(points)[0] - self.radius
         return self._model.points(points)
 
     def tube(self, points: np.ndarray) -> float:
         """The smallest signed distance of the tube around the polyline ``points`` (S, 3) m
         (+inf without points; one point: its sphere)."""
+        points = np.asarray(points, float)
         if len(points) == 0:
             return math.inf
-        if self._model is None or len(points) == 1:  # a half-space is nearest at a vertex
+        if len(points) == 1 or self.zone.type == "halfspace":  # a half-space is nearest at a vertex
             return float(self.points(points).min())
+        if self.zone.type == "sphere":  # the segments' nearest points to the centre
+            a, ab = points[:-1], np.diff(points, axis=0)
+            rel = np.asarray(self.zone.center) - a
+            t = np.clip(np.einsum("ij,ij->i", rel, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+            nearest = np.linalg.norm(rel - t[:, None] * ab, axis=1)
+            return float(nearest.min()) - self.zone.radius - self.radius
         return self._model.minimum(points)
-
-
-def _obstacle(zone: Zone) -> Obstacle:
-    if zone.type == "sphere":
-        return Obstacle(zone.center, (zone.radius,) * 3)
-    return Obstacle(zone.center, zone.semi_axes, zone.rotation)
 
 
 class ZoneClearance:

@@ -69,10 +69,10 @@ class SceneAxes:
         """The forbidden zones given during the run, each a translucent surface (the artists,
         in the order of ``spans``, for an animation to show while each holds)."""
         drawn = []
-        for span in spans:
+        for i, span in enumerate(spans):
             x, y, z = (c * MM for c in zone_mesh(span.zone, n=18))
             drawn.append(self.ax.plot_surface(x, y, z, color=ZONE_COLOUR, alpha=0.3, linewidth=0.3,
-                                              edgecolor=ZONE_COLOUR, shade=False))
+                                              edgecolor=ZONE_COLOUR, shade=False, gid=f"forbidden zone {i}"))
             self.include(x, y, z)
         if spans:
             self.handles.append(Patch(facecolor=ZONE_COLOUR, alpha=0.5, label=zone_label(spans)))
