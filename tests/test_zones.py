@@ -126,10 +126,29 @@ def test_a_command_into_a_zone_keeps_its_motion_along_the_boundary_and_loses_the
     np.testing.assert_allclose(robot.point_jacobian(q, robot.n_modules) @ blocked.dq, [0.002, 0.0, 0.003], atol=1e-9)
     reached = robot.point(q + blocked.dq, robot.n_modules)
     assert np.linalg.norm(reached - center) >= 0.01 + robot.radius + margin
-    assert blocked.tip_residual < 1e-9  # the tip's equality held, on the stopped command
+    assert blocked.tip_residual == pytest.approx(0.002, abs=1e-9)  # against the whole command: what was taken off
     away = ctrl.step(q, np.array([0.002, 0.0, -0.001]) / dt, dt)
     assert away.status == "optimal"
     np.testing.assert_allclose(robot.point(q + away.dq, robot.n_modules) - tip, [0.002, 0.0, -0.001], atol=tol)
+
+
+def test_a_tip_inside_a_zone_given_on_it_backs_out_as_fast_as_the_rates_allow_and_both_reasons_are_said():
+    """A zone given with the tip 15 mm inside its grown sphere: the command (1 mm in) is stopped
+    and turned outward, more than the rates allow in one step: the fallback scales it, and the
+    status says both, the fallback's attempt first."""
+    robot = Robot(load_spec("stiff-flop-2"))
+    q = inserted(robot)
+    ctrl = make_controller("qp", robot)
+    ctrl.reset(q)
+    tip = robot.point(q, robot.n_modules)
+    ctrl.forbid({"type": "sphere", "center": (tip + [0.0, 0.0, 0.015]).tolist(), "radius": 0.01})
+    result = ctrl.step(q, np.array([0.0, 0.0, 0.001]) / 0.01, 0.01)
+    assert result.status == "tip_scaled+zone_blocked"
+    moved = robot.point_jacobian(q, robot.n_modules) @ result.dq
+    assert moved[2] < -0.001 and np.allclose(moved[:2], 0.0, atol=1e-9)  # straight out of the sphere
+    from flexopt.control.priorities import join_status
+
+    assert join_status("optimal", "zone_blocked") == "zone_blocked"  # optimal is never joined
 
 
 def test_zones_round_trip_through_trajectory_npz_with_their_times(tmp_path):
@@ -180,7 +199,6 @@ def test_the_zone_log_survives_a_saved_state():
     assert (span.from_step, span.from_time, span.until_step, span.until_time) == (1, 0.01, 2, 0.02)
 
 
-@pytest.mark.filterwarnings("ignore:Animation was deleted")  # its frames are drawn by hand, never saved
 def test_the_figures_and_the_html_view_draw_the_zones(blocked_run, tmp_path):
     from flexopt.viz.animation import animation
     from flexopt.viz.html import view_figure
@@ -200,13 +218,13 @@ def test_the_figures_and_the_html_view_draw_the_zones(blocked_run, tmp_path):
     surface = np.stack([np.ravel(zones[0].x), np.ravel(zones[0].y), np.ravel(zones[0].z)], axis=1)
     np.testing.assert_allclose(np.linalg.norm(surface - CENTER * 1e3, axis=1), RADIUS * 1e3, rtol=1e-9)
     movie = animation(run, frames=4)
+    movie._init_draw()  # its frames drawn here one by one (FuncAnimation's own call)
     shown = [c for c in movie._fig.axes[0].collections if c.get_gid() == "forbidden zone 0"]
     assert len(shown) == 1
     movie._func(0)
     assert shown[0].get_visible()
 
 
-@pytest.mark.filterwarnings("ignore:Animation was deleted")
 def test_a_lifted_zone_is_hidden_in_the_animation_once_it_no_longer_holds(tmp_path):
     from flexopt.viz.animation import animation
     from flexopt.viz.run import load_run
@@ -221,6 +239,7 @@ def test_a_lifted_zone_is_hidden_in_the_animation_once_it_no_longer_holds(tmp_pa
             s.ctrl.allow(LIFTED)
     write_run(sim.run(script), tmp_path)
     movie = animation(load_run(tmp_path), frames=101)
+    movie._init_draw()
     zone = next(c for c in movie._fig.axes[0].collections if c.get_gid() == "forbidden zone 0")
     seen = []
     for frame in (39, 40, 59, 60):

@@ -4,9 +4,10 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from typing import Sequence
 
-from ..errors import FlexoptError
+from ..errors import FlexoptError, ZoneWarning
 from . import batch, files, robot, run
 
 
@@ -52,7 +53,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args) or 0
+        with warnings.catch_warnings():  # (restores the hook on the way out)
+            warnings.showwarning = _warning_line
+            return args.func(args) or 0
     except FlexoptError as exc:
         print(f"flexopt: error: {exc}", file=sys.stderr)
         return 2
@@ -65,3 +68,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, as a shell reports a process ended by it
+
+
+_SHOW_WARNING = warnings.showwarning
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """A flexopt warning about the user's scene as one line on stderr, as errors print; any
+    other warning as Python shows it."""
+    if issubclass(category, ZoneWarning):
+        print(f"flexopt: warning: {message}", file=sys.stderr)
+    else:
+        _SHOW_WARNING(message, category, filename, lineno, file, line)

@@ -239,7 +239,7 @@ class QPController(Controller):
         self.evaluate(state)
         rows = self.step_rows(state)
         stopped = self._stop_tip(state, rows)
-        result = self._solve(state, state.tip_step / state.dt if stopped else v, rows, planned)
+        result = self._solve(state, v, rows, planned)  # (its tip_residual: against the whole command)
         self.zone_log.tick(state.dt)
         if stopped:
             result.status = join_status(result.status, ZONE_BLOCKED)
