@@ -80,6 +80,8 @@ def test_the_tip_and_the_whole_body_stay_out_of_a_zone_on_the_tip_path(blocked_r
     inside = a["backbone_s"] > 0
     body = np.where(inside, sphere_clearance(a["backbone"], radius), np.inf)
     assert body.min() >= -tol
+    # as the controllers page has them: the tip held at the sagitta margin (2.0 mm), the body 0.8 mm
+    assert 0.0015 < sphere_clearance(a["tip"], radius).min() < 0.0025 and 0.0005 < body.min() < 0.0011
     # the saved per-step clearance (coal, the tube) agrees with the analytic one at the samples
     assert np.all(a["zone_clearance"] <= body.min(axis=1) + 1e-9)
     assert a["zone_clearance"].min() >= -tol
@@ -94,7 +96,7 @@ def test_the_steps_whose_tip_command_was_stopped_say_zone_blocked(blocked_run):
     status = a["status"]
     assert set(status) == {"optimal", "zone_blocked"}
     deep = sphere_clearance(a["tip_ref"], record.problem.robot.radius) < -0.002
-    assert deep.sum() > 50
+    assert deep.sum() > 50 and 120 <= np.sum(status == "zone_blocked") <= 150  # 134 of 500 today
     assert np.all(status[deep] == "zone_blocked")
     assert np.all(status[a["t"] < 2.5] == "optimal")  # far from the zone the commands pass as given
 

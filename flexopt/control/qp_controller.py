@@ -22,7 +22,7 @@ from . import fallback
 from .base import Controller, StepResult, norm, trocar_residual
 from .blocks import BlockPlan, StepRows, evaluate, present, step_blocks
 from .limits import active_limits, clip, limit_violation, project_to_limits
-from .limits.points import ExploredLimit, ForbiddenLimit, stop_at_boundary
+from .limits.points import ExploredLimit, ForbiddenLimit
 from .orientation import TipTurn, orientation_error, tip_turn
 from .priorities import FALLBACK, ZONE_BLOCKED, Attempt, join_status, orientation_hard
 from .protocol import Limit, Task, as_limit, as_task, remove_object
@@ -246,17 +246,8 @@ class QPController(Controller):
         return result
 
     def _stop_tip(self, state: StepState, rows: StepRows) -> bool:
-        """Whether the tip command would enter a zone: then it is stopped at the boundary
-        (limits.points.stop_at_boundary on the tip's rows of the zones' limit), in the step's
-        command and in the tip rows, so that the tip's hard equality and the zone rows agree."""
-        if "forbidden" not in rows.points:
-            return False
-        normals, room = ForbiddenLimit(self._zones, self.settings.safety_points).tip_half_spaces(state)
-        step, stopped = stop_at_boundary(state.tip_step, normals, room)
-        if stopped:
-            state.tip_step = step
-            state.rows["tip.b"][:] = step
-        return stopped
+        """Whether the tip command would enter a zone (then stopped at its boundary: ForbiddenLimit.stop_tip)."""
+        return "forbidden" in rows.points and ForbiddenLimit(self._zones, self.settings.safety_points).stop_tip(state)
 
     def _solve(self, state: StepState, v: np.ndarray, rows: StepRows, planned: bool) -> StepResult:
         timer, q, dt, numbers = self.timer, state.q, state.dt, state.numbers

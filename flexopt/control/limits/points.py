@@ -98,6 +98,17 @@ class ForbiddenLimit(Limit):
         tip = index == len(P) - 1
         return normals[tip], h[tip]
 
+    def stop_tip(self, state) -> bool:
+        """Whether the step's tip command would enter a zone; if so, it is stopped at the
+        boundary (:func:`stop_at_boundary` on :meth:`tip_half_spaces`) in the state's command
+        and in the tip rows, so that the tip's hard equality and these rows agree."""
+        normals, room = self.tip_half_spaces(state)
+        step, stopped = stop_at_boundary(state.tip_step, normals, room)
+        if stopped:
+            state.tip_step = step
+            state.rows["tip.b"][:] = step
+        return stopped
+
     def _margin(self, state) -> np.ndarray:
         return sagitta_margin(state.robot.layout, state.q, state.compiled.safety, self.per_module,
                               state.robot.radius)
