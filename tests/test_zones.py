@@ -248,3 +248,27 @@ def test_a_lifted_zone_is_hidden_in_the_animation_once_it_no_longer_holds(tmp_pa
         movie._func(frame)
         seen.append(zone.get_visible())
     assert seen == [False, True, True, False]
+
+
+@pytest.mark.filterwarnings("ignore:.*lies on the scripted tip path")  # (the scene's own, tested above)
+def test_a_run_resumed_from_a_checkpoint_saves_the_zones_and_their_times_as_an_uninterrupted_one(tmp_path):
+    """The scene with a zone given by a script at step 100: checkpointed at step 250 and
+    resumed, the run's zone keys, statuses and zone_clearance equal those of one run whole."""
+    from flexopt.sim.checkpoint import resume, save_checkpoint
+
+    problem = problem_from_dict(SCENE)
+
+    def script(s: Simulation) -> None:
+        if s.steps == 100:
+            s.ctrl.forbid(LIFTED)
+    whole = Simulation(problem).run(script).saved
+    first = Simulation(problem)
+    while first.steps < 250:
+        first.step()
+        script(first)
+    save_checkpoint(first, tmp_path / "checkpoint.npz")
+    again = resume(tmp_path / "checkpoint.npz", problem).run(script)
+    assert again.saved.keys() == whole.keys()
+    for key, value in whole.items():
+        np.testing.assert_array_equal(again.saved[key], value, err_msg=key)
+    np.testing.assert_array_equal(again.saved["zone_from_step"], [0, 100])
