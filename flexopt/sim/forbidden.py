@@ -82,6 +82,8 @@ def path_entries(problem: Problem, start: np.ndarray) -> list[str]:
     reference at every control step, the tip a sphere of the body radius) enters once the zone
     holds, or that the body at rest ``start`` (its backbone inside the patient, (S, 3) m) is in
     when it comes at t = 0: the zone, the first time (s from the run's start) and how deep."""
+    if not problem.forbidden:
+        return []
     radius = problem.robot.radius
     zones = [(i, start_time, ZoneDistance(zone, radius)) for i, (start_time, zone) in enumerate(problem.forbidden)]
     found: dict[int, str] = {}
