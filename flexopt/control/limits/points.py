@@ -66,7 +66,9 @@ class ForbiddenLimit(Limit):
     h^2 kappa / 8 (kappa its curvature): ``margin`` holds both, so that the whole backbone, not
     just its samples, stays out. Rows are formed for the points within ``reach`` (m) of a zone
     only: a point farther away cannot reach it in one step (at a step: one module rest length).
-    ``per_module``: the safety points per module; measure: the deepest entry into a grown zone."""
+    ``per_module``: the safety points per module; measure: the deepest entry into a grown zone.
+    The tip is the last safety point: its rows, which the tip's hard equality would outrank,
+    also stop a tip command that would cross them (:meth:`stop_tip`)."""
 
     name = "forbidden"
 
