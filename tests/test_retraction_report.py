@@ -39,7 +39,7 @@ def synthetic(tip_s: list[float], trocar: list[float], lengths: np.ndarray | Non
         "tip": np.zeros((T, 3)), "tip_ref": np.zeros((T, 3)), "step_time": np.full(T, 1e-3),
         "limit_request": np.zeros(T, bool), "tip_scaled": np.zeros(T, bool), "tube_slack": np.zeros(T),
         "trocar_relaxed": np.zeros(T, bool) if relaxed is None else np.asarray(relaxed, bool),
-        "model_error": np.zeros(T),
+        "model_error": np.zeros(T), "status": np.full(T, "optimal"),
     }
 
 

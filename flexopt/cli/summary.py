@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..sim.metrics import REASON_SEPARATOR
+
 
 def _mm(x: float | None, digits: int = 1) -> str:
     """A length in m as "12.3 mm", "-" for None."""
@@ -18,6 +20,7 @@ def summary(metrics: dict[str, Any]) -> str:
     """The lines ``flexopt run`` prints of a run's metrics (flexopt.sim.metrics.run_metrics)."""
     lr = metrics.get("length_ratio") or {}
     rt = metrics["retraction"]
+    relaxed = metrics["relaxed_steps"]
     lines = [
         f"{metrics['problem']} with {metrics['controller']}: {metrics['steps']} steps",
         f"  collisions        {metrics['collision_steps']} steps ({100 * metrics['collision_fraction']:.1f} %)",
@@ -25,13 +28,16 @@ def summary(metrics: dict[str, Any]) -> str:
         f"  length ratio      mean {lr.get('mean', float('nan')):.2f}, range [{lr.get('min', float('nan')):.2f}, "
         f"{lr.get('max', float('nan')):.2f}]; steps at a length limit {metrics['length_out_of_range_steps']}",
         f"  limit requests    {metrics['limit_requests']}",
-        f"  tip error         rms {1e3 * metrics['tip_error']['rms']:.3f} mm, max {1e3 * metrics['tip_error']['max']:.3f} mm",
+        f"  tip error         rms {1e3 * metrics['tip_error']['rms']:.3f} mm, max {1e3 * metrics['tip_error']['max']:.3f} mm; "
+        f"beyond {_mm(metrics['tip_tolerance'])} on {metrics['tip_beyond_tolerance_steps']} steps",
         f"  trocar error max  {_mm(metrics['trocar_error_max'], 3)} while inside",
         f"  step time         median {metrics['step_time_ms']['median']:.2f} ms, p99 {metrics['step_time_ms']['p99']:.2f} ms",
-        f"  fallbacks         tip scaled {metrics['tip_scaled_steps']}, trocar relaxed {metrics['trocar_relaxed_steps']}, "
-        f"tube slack {metrics['tube_slack_steps']}, explored slack {metrics['explored_slack_steps']}, "
-        f"forbidden slack {metrics['forbidden_slack_steps']} steps",
+        _statuses_line(metrics),
+        f"  relaxed           tip scaled {metrics['tip_scaled_steps']}, trocar {relaxed['trocar']}, zones {relaxed['zones']}, limits {relaxed['limits']} steps; "
+        f"slack: tube {metrics['tube_slack_steps']}, explored {metrics['explored_slack_steps']} steps",
     ]
+    if metrics["min_zone_clearance"] is not None:  # a forbidden zone was in force
+        lines.insert(3, f"  zone clearance    min {_mm(metrics['min_zone_clearance'])}")
     model = metrics["model_error"]
     if model["max"] > 0:  # a rod plant, or measured with noise: the controller's model is off
         lines.append(f"  model error       mean {_mm(model['mean'])}, max {_mm(model['max'])} "
@@ -41,6 +47,16 @@ def summary(metrics: dict[str, Any]) -> str:
         if "steps" in rt:  # the retraction has begun (flexopt.sim.metrics.retraction_figures)
             lines.extend(_retraction_lines(rt))
     return "\n".join(lines)
+
+
+def _statuses_line(metrics: dict[str, Any]) -> str:
+    """The steps of each status reason, most frequent first; every reason the steps gave, so a
+    step that was not optimal is never left out (a step of several reasons counts in each)."""
+    reasons = metrics["status_reasons"]
+    several = any(REASON_SEPARATOR in status for status in metrics["statuses"])
+    return (f"  statuses          " + ", ".join(f"{reason} {n}" for reason, n in reasons.items())
+            + f" steps; not optimal {metrics['non_optimal_steps']}"
+            + (" (a step of several reasons counts in each)" if several else ""))
 
 
 def _retraction_lines(rt: dict[str, Any]) -> list[str]:

@@ -25,6 +25,7 @@ from ..control import ControllerSettings
 from ..control.state import ControllerState, atomic_savez, load_npz
 from ..errors import ConfigError
 from .history import pack_history, unpack_history
+from .record import status_array
 from .scene import Problem
 from .retrace import RecordedRoute
 from .retraction_phase import RetractionState
@@ -79,7 +80,7 @@ def checkpoint_arrays(sim: Simulation, chunks: list[list[Any]],
 
 
 def _rows(sim: Simulation, first: int, end: int) -> dict[str, np.ndarray]:
-    return {key: np.asarray(values[first:end], dtype="U24" if key == "status" else None)
+    return {key: status_array(values[first:end]) if key == "status" else np.asarray(values[first:end])
             for key, values in sim.rows.items()}
 
 

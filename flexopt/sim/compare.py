@@ -92,6 +92,8 @@ def summarise(controller: str, overrides: dict[str, Any], ms: list[dict[str, Any
         "limit_requests": float(vals("limit_requests").mean()),
         "tip_error_rms": float(np.mean([m["tip_error"]["rms"] for m in ms])),
         "tip_error_max": float(max(m["tip_error"]["max"] for m in ms)),
+        "tip_beyond_tolerance_steps": int(sum(m.get("tip_beyond_tolerance_steps", 0) for m in ms)),
+        "non_optimal_steps": int(sum(m.get("non_optimal_steps", 0) for m in ms)),
         "trocar_error_max": float(trocar.max()) if trocar.size else None,
         "step_time_median_ms": float(np.median([m["step_time_ms"]["median"] for m in ms])),
         "retraction_success": int(sum(bool(m["retraction"].get("success")) for m in ms)),

@@ -11,6 +11,7 @@ shaft's line from the port, which the port no longer constrains).
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +20,7 @@ import numpy as np
 from ..robot.arm import load_arm
 from .history import pack_history
 from .record import RunRecord
+from .scene import TIP_TOLERANCE
 
 
 def _finite_min(x: np.ndarray) -> float | None:
@@ -59,8 +61,25 @@ def at_length_limit(lengths: np.ndarray, rest: float, top: float) -> np.ndarray:
     return np.any((lengths <= rest + LIMIT_TOLERANCE) | (lengths >= top - LIMIT_TOLERANCE), axis=1)
 
 
-def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows: np.ndarray) -> dict[str, Any]:
-    """The metrics over the steps selected by the boolean mask ``rows``."""
+#: What joins the reasons of one step's status ("tip_scaled+zone_blocked").
+REASON_SEPARATOR = "+"
+
+
+def status_counts(statuses: np.ndarray) -> tuple[dict[str, int], dict[str, int]]:
+    """({whole status: steps}, {reason: steps}) of the steps' ``statuses``, most frequent first: a
+    status of several reasons joined by REASON_SEPARATOR counts once for each of its reasons."""
+    whole = Counter(str(s) for s in statuses)
+    reasons: Counter[str] = Counter()
+    for status, n in whole.items():
+        for reason in status.split(REASON_SEPARATOR):
+            reasons[reason] += n
+    return dict(whole.most_common()), dict(reasons.most_common())
+
+
+def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows: np.ndarray,
+            tip_tolerance: float = TIP_TOLERANCE) -> dict[str, Any]:
+    """The metrics over the steps selected by the boolean mask ``rows``; a step whose tip is more
+    than ``tip_tolerance`` (m) from its reference counts as beyond tolerance."""
     steps = int(rows.sum())
     if steps == 0:
         return {"steps": 0}
@@ -72,6 +91,7 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
     times = a["step_time"][rows] * 1e3
     hit = clear < 0
     collisions = int(np.sum(hit))
+    statuses, reasons = status_counts(a["status"][rows])
     return {
         "steps": steps,
         "collision_steps": collisions,
@@ -83,6 +103,18 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
                          if ratio.size else None),
         "length_out_of_range_steps": int(at_limit.sum()),
         "tip_error": {"max": float(tip_err.max()), "rms": float(np.sqrt(np.mean(tip_err ** 2)))},
+        "tip_tolerance": tip_tolerance,
+        "tip_beyond_tolerance_steps": int(np.sum(tip_err > tip_tolerance)),
+        # every status as the step gave it, and each of its reasons
+        "statuses": statuses,
+        "status_reasons": reasons,
+        "non_optimal_steps": steps - statuses.get("optimal", 0),
+        # the hard levels that gave way: the trocar, the forbidden zones' rows, the user limits
+        "relaxed_steps": {"trocar": int(a["trocar_relaxed"][rows].sum()),
+                          "zones": _count(a, "forbidden_slack", rows),
+                          "limits": reasons.get("limits_relaxed", 0)},
+        # the robot's tube against the forbidden zones in force (None: no zone in the run)
+        "min_zone_clearance": _finite_min(a["zone_clearance"][rows]) if "zone_clearance" in a else None,
         "trocar_error_max": trocar_error_max(a, rows),  # while the body is inside
         "step_time_ms": {"median": float(np.median(times)), "p99": float(np.percentile(times, 99))},
         "tip_scaled_steps": int(a["tip_scaled"][rows].sum()),
@@ -184,12 +216,14 @@ def run_metrics(record: RunRecord) -> dict[str, Any]:
                            "robot": record.problem.robot.to_dict(), "settings": record.settings.to_dict()}
     out["plant"] = record.problem.plant.to_dict()
     out["sensing"] = record.problem.sensing_settings().to_dict()
-    out.update(figures(a, rest, top, np.ones(len(a["t"]), bool)))
+    tolerance = record.problem.tip_tolerance
+    out.update(figures(a, rest, top, np.ones(len(a["t"]), bool), tolerance))
     out["retraction"] = dict(record.retraction or {"done": False, "success": False, "min_clearance": None})
     retract = [i for i, segment in enumerate(record.problem.tip_path) if segment.kind == "retract"]
     if retract and np.any(a["phase"] == retract[0]):  # the last segment, once it has begun
         out["retraction"].update(retraction_figures(a, rest, top, a["phase"] == retract[0]))
-    out["phases"] = {name: figures(a, rest, top, a["phase"] == i) for i, name in enumerate(record.phase_names)}
+    out["phases"] = {name: figures(a, rest, top, a["phase"] == i, tolerance)
+                     for i, name in enumerate(record.phase_names)}
     arm = arm_figures(record)
     if arm is not None:
         out["arm"] = arm

@@ -21,7 +21,7 @@ from ..validation import check_keys, integer, read_yaml, real, vector
 from ..control.zones import zone_from_dict
 from .geometry import obstacle_from_dict
 from .plant.settings import PlantSettings, SensingSettings
-from .scene import SEGMENT_KINDS, Problem, Segment, check_along
+from .scene import SEGMENT_KINDS, TIP_TOLERANCE, Problem, Segment, check_along
 from .surgeon import check_tip_path
 
 #: Most control steps in one segment (a longer one is a typo in duration or dt, not a scene).
@@ -63,7 +63,7 @@ def load_problem(name_or_path: str | Path) -> Problem:
 def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: Path | None = None) -> Problem:
     """Validate a problem mapping; model paths are relative to ``base``."""
     check_keys(source, data, ("name", "robot", "dt", "obstacles", "tip_path"),
-               ("controller", "feedback_gain", "description", "forbidden", "plant", "sensing"))
+               ("controller", "feedback_gain", "description", "forbidden", "plant", "sensing", "tip_tolerance"))
     name = data["name"]
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{source}: name must be a non-empty string, got {name!r}")
@@ -129,8 +129,9 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
                               f"{zones[i - 1][0]:g} s: list the zones in the order they come")
     plant = PlantSettings.from_dict(data.get("plant"), source)
     sensing = SensingSettings.from_dict(data["sensing"], source) if data.get("sensing") is not None else None
+    tolerance = real(source, "tip_tolerance", data.get("tip_tolerance", TIP_TOLERANCE), gt=0)
     problem = Problem(name, robot, dt, obs, segments, dict(controller), gain, description, source,
-                      forbidden=zones).with_plant(plant, sensing)
+                      forbidden=zones, tip_tolerance=tolerance).with_plant(plant, sensing)
     check_tip_path(problem)
     return problem
 

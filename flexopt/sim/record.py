@@ -3,7 +3,7 @@ controller and model (written as ``trajectory.npz`` and ``metrics.json`` by flex
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -31,3 +31,9 @@ def mixture_arrays(model: OnlineGMM) -> dict[str, np.ndarray]:
     """{gmm_priors, gmm_means, gmm_covariances} of an OnlineGMM (copies; m, m^2), as run files
     store them."""
     return {"gmm_priors": model.priors, "gmm_means": model.means, "gmm_covariances": model.covariances}
+
+
+def status_array(statuses: Sequence[str]) -> np.ndarray:
+    """The steps' statuses as a string array as wide as the longest: never cut (a fixed width
+    would cut a status of several reasons), never an object array (run files load without pickle)."""
+    return np.array(list(statuses), dtype=str) if len(statuses) else np.zeros(0, dtype="U1")

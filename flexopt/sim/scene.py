@@ -59,12 +59,18 @@ class Segment:
     tip_direction: tuple[float, float, float] | None = None
 
 
+#: How far the tip may be from the surgeon's reference (m) before a step counts as not following
+#: it, when a problem does not say (``tip_tolerance``).
+TIP_TOLERANCE = 0.002
+
+
 @dataclass(frozen=True)
 class Problem:
     """A scene: robot, control period dt (s), organs, the surgeon's tip path, controller overrides,
     and the forbidden zones a surgeon or a sensor gives the controller during the run ((time from
     which it holds (s), zone) pairs, in the order given), the simulated plant and the sensing
-    (None: the plant's default, see :meth:`sensing_settings`)."""
+    (None: the plant's default, see :meth:`sensing_settings`), and the tip's distance from its
+    reference (m) beyond which a step counts in the summary as not following it."""
 
     name: str
     robot: RobotSpec
@@ -78,6 +84,7 @@ class Problem:
     forbidden: tuple[tuple[float, Zone], ...] = ()
     plant: PlantSettings = field(default_factory=PlantSettings)
     sensing: SensingSettings | None = None
+    tip_tolerance: float = TIP_TOLERANCE
 
     def sensing_settings(self) -> SensingSettings:
         """The sensing of a run: the problem's, or its plant's default (exact q for the kinematic

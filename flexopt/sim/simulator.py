@@ -22,7 +22,7 @@ from ..control.zones import Zone
 from ..robot import Robot
 from .geometry import ClearanceModel
 from .plant import BackboneSampler, Sensor, make_plant
-from .record import RunRecord, mixture_arrays
+from .record import RunRecord, mixture_arrays, status_array
 from .retrace import ShapeHistory
 from .retraction_phase import RetractionPhase
 from .scene import Problem
@@ -141,7 +141,7 @@ class Simulation(RetractionPhase):
     def record(self) -> RunRecord:
         """The record of the steps so far."""
         arrays = {k: np.asarray(v) for k, v in self.rows.items() if k != "status"}
-        arrays["status"] = np.asarray(self.rows["status"], dtype="U24")
+        arrays["status"] = status_array(self.rows["status"])
         phase_names = [f"{i}-{s.kind}" for i, s in enumerate(self.problem.tip_path)]
         return RunRecord(arrays, phase_names, self.problem, self.controller_name, self.settings,
                          mixture_arrays(self.ctrl.model), self.retraction, list(self.mixture_history))
