@@ -61,9 +61,12 @@ def test_the_arm_is_the_urdf_and_its_joints_lead_q(robot):
     assert names[:7] == tuple(f"panda_joint{i}" for i in range(1, 8))  # the fingers are locked away
     assert names[7:] == ("theta_x1", "theta_y1", "L1", "theta_x2", "theta_y2", "L2") and robot.n_dof == 13
     limits = urdf_limits(str(spec.urdf), names[:7])
-    np.testing.assert_array_equal(robot.lower[:7], limits[:, 0])
-    np.testing.assert_array_equal(robot.upper[:7], limits[:, 1])
+    np.testing.assert_array_equal(robot.arm.lower, limits[:, 0])
+    np.testing.assert_array_equal(robot.arm.upper, limits[:, 1])
     np.testing.assert_array_equal(robot.arm.velocity, limits[:, 2])
+    # the controller's box: the URDF's less the default position margin (test_arm_margins)
+    np.testing.assert_allclose(robot.lower[:7], limits[:, 0] + 0.02)
+    np.testing.assert_allclose(robot.upper[:7], limits[:, 1] - 0.02)
     assert flexopt.RobotSpec.from_dict(robot.spec.to_dict()) == robot.spec
 
 
@@ -197,7 +200,8 @@ def test_the_port_rows_are_the_motion_of_the_body_or_the_shaft_at_the_port(robot
 
 def test_the_arm_stays_outside_and_within_its_joint_limits_in_every_step(robot):
     """The hard rows: each watched point's height + its step <= 0 (rows against finite
-    differences of Pinocchio's joint origins), and the step bounds of the URDF."""
+    differences of Pinocchio's joint origins), and the step bounds of the URDF (0.9 of its
+    velocity limits, the default carrier.velocity_margin)."""
     model, data, fid, base = independent_arm(str(robot.spec.carrier.urdf), robot.spec.carrier.flange,
                                              robot.arm.base)
     watched = list(range(model.njoints - 3, model.njoints))
@@ -215,8 +219,8 @@ def test_the_arm_stays_outside_and_within_its_joint_limits_in_every_step(robot):
     assert problem.g_names[rows.start] == "outside0"
     assert problem.g_rows["tilt"].stop == problem.g_rows["tilt"].start  # no tilt polygon on an arm
     velocity = urdf_limits(str(robot.spec.carrier.urdf), robot.layout.names[:7])[:, 2]
-    np.testing.assert_allclose(problem.ub[:7], np.minimum(velocity * 0.01, robot.upper[:7] - q[:7]))
-    np.testing.assert_allclose(problem.lb[:7], np.maximum(-velocity * 0.01, robot.lower[:7] - q[:7]))
+    np.testing.assert_allclose(problem.ub[:7], np.minimum(0.9 * velocity * 0.01, robot.upper[:7] - q[:7]))
+    np.testing.assert_allclose(problem.lb[:7], np.maximum(-0.9 * velocity * 0.01, robot.lower[:7] - q[:7]))
 
 
 @pytest.fixture(scope="module")
@@ -271,7 +275,7 @@ def test_a_run_on_the_arm_keeps_its_tolerances_from_trajectory_npz(runs, scene):
     assert np.all(a["arm_q"] >= limits[:, 0]) and np.all(a["arm_q"] <= limits[:, 1])
     start = flexopt.load_robot(MODEL).initial_configuration()[:7]
     speed = np.abs(np.diff(np.vstack([start, a["arm_q"]]), axis=0)) / 0.01
-    assert np.all(speed <= limits[:, 2] * (1 + 1e-9))
+    assert np.all(speed <= 0.9 * limits[:, 2] + 1e-9)
     metrics = json.loads((runs(scene) / "metrics.json").read_text())
     assert metrics["arm"]["shaft_crossing_steps"] == crossing
     assert 0 < metrics["arm"]["min_position_margin"] and 0 < metrics["arm"]["min_velocity_margin"]

@@ -51,6 +51,8 @@ def _describe_arm(robot: Any, q: np.ndarray) -> None:
     print(f"{'joint':>16} {'lower [rad]':>12} {'upper [rad]':>12} {'speed [rad/s]':>14} {'q0 [rad]':>10}")
     for name, lo, hi, v, x in zip(arm.joint_names, arm.lower, arm.upper, arm.velocity, q[robot.layout.arm_joints]):
         print(f"{name:>16} {lo:12.4f} {hi:12.4f} {v:14.3f} {x:10.4f}")
+    print(f"the controller keeps every joint {arm.position_margin:g} rad (m if prismatic) inside its limits, at most "
+          f"{arm.velocity_margin:.0%} of its speed (carrier.position_margin, carrier.velocity_margin)")
     frames = arm.frames(q[robot.layout.arm_joints])
     print(f"flange at q0: {np.array2string(frames.p * 1e3, precision=2)} mm, shaft axis "
           f"{np.array2string(frames.R[:, 2], precision=4)}; the shaft's line passes "

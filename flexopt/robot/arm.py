@@ -67,10 +67,15 @@ class Arm:
 
         self.spec = spec
         try:
-            full = pin.buildModelFromUrdf(str(spec.urdf))
+            urdf = spec.urdf
+        except ConfigError as exc:  # the shipped URDFs are missing: say which file asked for them
+            raise ConfigError(f"{source}: carrier.arm {spec.arm!r}: {exc}") from None
+        try:
+            full = pin.buildModelFromUrdf(str(urdf))
         except (RuntimeError, ValueError) as exc:
-            raise ConfigError(f"{source}: carrier.arm {spec.arm!r}: cannot read the URDF {spec.urdf} "
-                              f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+            raise ConfigError(f"{source}: carrier.arm {spec.arm!r}: cannot read the URDF {urdf} "
+                              f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__}): give a "
+                              f"readable URDF file") from None
         if not full.existFrame(spec.flange):
             frames = sorted({f.name for f in full.frames if f.name != "universe"})
             raise ConfigError(f"{source}: carrier.flange {spec.flange!r} is not a frame of the arm "
@@ -82,7 +87,8 @@ class Arm:
         self.model = pin.buildReducedModel(full, locked, pin.neutral(full)) if locked else full
         if self.model.nq != self.model.nv:
             raise ConfigError(f"{source}: carrier.arm {spec.arm!r}: only revolute and prismatic joints are "
-                              "supported (a joint with nq != nv)")
+                              "supported (a joint with nq != nv): give a URDF or a carrier.flange whose "
+                              "chain has no other")
         self.n_joints: int = self.model.nq
         self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
         self.flange_id = self.model.getFrameId(spec.flange)
@@ -91,6 +97,20 @@ class Arm:
         self.lower = np.asarray(self.model.lowerPositionLimit, float).copy()
         self.upper = np.asarray(self.model.upperPositionLimit, float).copy()
         self.velocity = np.asarray(self.model.velocityLimit, float).copy()
+        #: The share of ``velocity`` the controller may use and how far inside ``lower``/``upper``
+        #: it keeps the joints (carrier.velocity_margin, carrier.position_margin of the model file).
+        self.velocity_margin: float = spec.velocity_margin
+        self.position_margin: float = spec.position_margin
+        narrowest = int(np.argmin(self.upper - self.lower))
+        if 2 * spec.position_margin >= self.upper[narrowest] - self.lower[narrowest]:
+            raise ConfigError(f"{source}: carrier.position_margin {spec.position_margin:g} leaves no range to "
+                              f"{self.joint_names[narrowest]} (limits [{self.lower[narrowest]:g}, "
+                              f"{self.upper[narrowest]:g}]): give less than half its range")
+        #: The limits the controller holds as hard step bounds (rad or m, rad/s or m/s): the URDF's
+        #: position limits narrowed by position_margin, velocity_margin of its velocity limits.
+        self.held_lower = self.lower + spec.position_margin
+        self.held_upper = self.upper - spec.position_margin
+        self.held_velocity = spec.velocity_margin * self.velocity
         if spec.home is not None and len(spec.home) != self.n_joints:
             raise ConfigError(f"{source}: carrier.home must have {self.n_joints} joint angles (the joints of "
                               f"{spec.arm!r} up to {spec.flange}), got {len(spec.home)}")
@@ -202,10 +222,12 @@ class Arm:
     def initial_joints(self, base_distance: float, source: str = "<robot>") -> np.ndarray:
         """Joint values that put the shaft on the trocar axis (z) with the base of module 1 at
         -``base_distance`` on it (m): the pose of the paper's start (body outside, tip at the port).
-        Damped least squares from ``home`` within the joint limits; ConfigError naming ``source``
-        and the arm when it does not reach the pose."""
+        Damped least squares from ``home`` within the held joint limits (held_lower, held_upper:
+        the controller must be able to keep the start); ConfigError naming ``source`` and the arm
+        when it does not reach the pose."""
         target = np.array([0.0, 0.0, -(base_distance + self.shaft_length)])
-        inner = self.lower + 1e-3 * (self.upper - self.lower), self.upper - 1e-3 * (self.upper - self.lower)
+        lower, upper = self.held_lower, self.held_upper
+        inner = lower + 1e-3 * (upper - lower), upper - 1e-3 * (upper - lower)
         q = (np.asarray(self.spec.home, float) if self.spec.home is not None
              else 0.5 * (self.lower + self.upper))
         q = np.clip(q, *inner)
@@ -231,7 +253,8 @@ class Arm:
         if err >= IK_TOLERANCE:
             raise ConfigError(f"{source}: carrier arm {self.spec.arm!r} cannot reach the port: no pose within its "
                               f"joint limits puts the shaft on the trocar axis with the flange at "
-                              f"{target.tolist()} m (closest: {err * 1e3:.1f} mm off)")
+                              f"{target.tolist()} m (closest: {err * 1e3:.1f} mm off); move carrier.base, or change "
+                              f"carrier.home or carrier.shaft_length")
         if outside.max() > 0:
             raise ConfigError(f"{source}: carrier arm {self.spec.arm!r}: at the initial pose a link point is "
                               f"{outside.max() * 1e3:.1f} mm inside the patient (z > 0); move carrier.base")

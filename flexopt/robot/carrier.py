@@ -23,6 +23,13 @@ ARMS = {
     "z1": "z1_description/urdf/z1.urdf",
 }
 
+#: Default fraction of a joint's URDF velocity limit the controller may use (the rest: for the
+#: lag of the real arm's joint controller, which follows a velocity command with some overshoot).
+VELOCITY_MARGIN = 0.9
+#: Default distance (rad, or m for a prismatic joint) the controller keeps inside a joint's URDF
+#: position limits (0.02 rad: about 1 degree).
+POSITION_MARGIN = 0.02
+
 
 def urdf_root() -> Path:
     """The robots folder of the installed example-robot-data (URDFs only, no Python loaders: the
@@ -43,6 +50,10 @@ class CarrierSpec:
     base_position (m), base_rotation (roll, pitch, yaw; rad): the arm's base in the trocar frame.
     shaft_length: rigid shaft from the flange to the first module, m.
     home: joint angles (rad) to start the initial-pose search from; None = the middle of the limits.
+    velocity_margin: the fraction of each joint's URDF velocity limit the controller may use, in
+        (0, 1]: the rest is left to the lag of the real arm's own joint controller.
+    position_margin: how far inside each joint's URDF position limits the controller keeps it, in
+        the joint's unit (rad, or m for a prismatic joint), >= 0.
     """
 
     arm: str
@@ -51,13 +62,16 @@ class CarrierSpec:
     base_rotation: tuple[float, float, float]
     shaft_length: float
     home: tuple[float, ...] | None = None
+    velocity_margin: float = VELOCITY_MARGIN
+    position_margin: float = POSITION_MARGIN
 
     @classmethod
     def from_dict(cls, data: Any, source: str, relative_to: Path | None = None) -> "CarrierSpec":
         """Validate the mapping; ConfigError naming ``source`` and the field (``carrier.x``)."""
         if not isinstance(data, Mapping):
             raise ConfigError(f"{source}: carrier must be a mapping (arm, flange, base, shaft_length), got {data!r}")
-        check_keys(source, data, ("arm", "flange", "base", "shaft_length"), ("home",), prefix="carrier.")
+        check_keys(source, data, ("arm", "flange", "base", "shaft_length"),
+                   ("home", "velocity_margin", "position_margin"), prefix="carrier.")
         arm, flange = data["arm"], data["flange"]
         if not isinstance(arm, str) or not arm:
             raise ConfigError(f"{source}: carrier.arm must be one of {', '.join(ARMS)} or a path to a URDF, got {arm!r}")
@@ -79,7 +93,9 @@ class CarrierSpec:
         return cls(arm, flange, tuple(vector(source, "carrier.base.position", base["position"], 3).tolist()),
                    tuple(vector(source, "carrier.base.rotation", base["rotation"], 3).tolist()),
                    real(source, "carrier.shaft_length", data["shaft_length"], gt=0),
-                   None if home is None else tuple(float(v) for v in _home(source, home)))
+                   None if home is None else tuple(float(v) for v in _home(source, home)),
+                   real(source, "carrier.velocity_margin", data.get("velocity_margin", VELOCITY_MARGIN), gt=0, le=1),
+                   real(source, "carrier.position_margin", data.get("position_margin", POSITION_MARGIN), ge=0))
 
     def to_dict(self) -> dict[str, Any]:
         """The model-file mapping (``from_dict(to_dict())`` is the identity)."""
@@ -88,6 +104,10 @@ class CarrierSpec:
                "shaft_length": self.shaft_length}
         if self.home is not None:
             out["home"] = list(self.home)
+        # the margins only when not the defaults: a file that does not give them saves as it was
+        for key, default in (("velocity_margin", VELOCITY_MARGIN), ("position_margin", POSITION_MARGIN)):
+            if getattr(self, key) != default:
+                out[key] = getattr(self, key)
         return out
 
     @property

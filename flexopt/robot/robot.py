@@ -69,12 +69,12 @@ class Robot:
             self.max_pivot: float = spec.pivot
             lower[list(layout.pivot)], upper[list(layout.pivot)] = -spec.pivot, spec.pivot
             lower[layout.insertion], upper[layout.insertion] = spec.insertion
-        else:  # the URDF's joint limits; the arm's joints tilt the shaft (no pivot)
+        else:  # the URDF's joint limits less the arm's position margin; its joints tilt the shaft
             self.max_pivot = 0.0
-            lower[layout.arm_joints], upper[layout.arm_joints] = self.arm.lower, self.arm.upper
+            lower[layout.arm_joints], upper[layout.arm_joints] = self.arm.held_lower, self.arm.held_upper
         lower[layout.bending.ravel()], upper[layout.bending.ravel()] = -spec.max_bending, spec.max_bending
         lower[layout.lengths], upper[layout.lengths] = spec.rest_length, self.max_length
-        #: Box limits of q (n_dof,). The bending limit |theta_m| <= max_bending and the tilt limit
+        #: Box limits of q (n_dof,) (an arm's joints: Arm.held_lower, held_upper). The bending limit |theta_m| <= max_bending and the tilt limit
         #: |(pivot_x, pivot_y)| <= pivot are not boxes: see bending_angles and pivot_angle.
         self.lower: np.ndarray = lower
         self.upper: np.ndarray = upper

@@ -3,8 +3,9 @@
 lb <= dq <= ub with lb = max(lower - q, -rate dt), ub = min(upper - q, rate dt): module lengths
 in [L0, L_max], insertion within its range, bending and tilt components within their boxes, and
 no coordinate faster than its rate (pivot and bending rad/s, insertion and lengths m/s; an arm's
-joints within the position and velocity limits of its URDF, as ``Robot.lower``/``upper`` and
-``Arm.velocity`` give them). A
+joints within its URDF's position limits less ``carrier.position_margin`` and at most
+``carrier.velocity_margin`` of its velocity limits, as ``Robot.lower``/``upper`` and
+``Arm.held_velocity`` give them: the real arm's joint controller lags its command). A
 coordinate already outside its box (noise on a measured q) is brought back in one step whatever
 the rate: being inside the limits comes first (the current state must stay admissible, or the
 QP is infeasible). Box bounds rather than rows: solvers take them natively,
@@ -40,13 +41,13 @@ class StepBounds(Limit):
 
 def rate_bounds(layout, settings, dt: float) -> np.ndarray:
     """(n_dof,) largest |dq| per step of dt seconds, from the settings' rates (an arm's joints:
-    from its URDF's velocity limits)."""
+    velocity_margin of its URDF's velocity limits, Arm.held_velocity)."""
     rates = np.empty(layout.n_dof)
     if layout.arm is None:
         rates[list(layout.pivot)] = settings.pivot_rate
         rates[layout.insertion] = settings.insertion_rate
     else:
-        rates[layout.arm_joints] = layout.arm.velocity
+        rates[layout.arm_joints] = layout.arm.held_velocity
     rates[layout.bending.ravel()] = settings.bending_rate
     rates[layout.lengths] = settings.length_rate
     return rates * dt
