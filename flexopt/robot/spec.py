@@ -12,13 +12,14 @@ from typing import Any, Mapping
 
 from ..data import shipped_dir
 from ..errors import ConfigError
+from ..units import allow_large, check_robot_lengths
 from ..validation import check_keys, integer, read_yaml, real
 from .arm import load_arm
 from .carrier import CarrierSpec
 
 REQUIRED = ("name", "modules", "rest_length", "radius", "max_elongation", "max_bending",
             "nominal_elongation", "insertion", "pivot")
-OPTIONAL = ("description", "carrier")
+OPTIONAL = ("description", "carrier", "allow_large")
 #: Fields of the ideal carrier, which a model with a carrier arm does not have (its joints move
 #: the shaft, within the URDF's limits).
 IDEAL_CARRIER_FIELDS = ("insertion", "pivot")
@@ -45,6 +46,8 @@ class RobotSpec:
         description: free text.
         carrier: the arm that holds the shaft (:class:`flexopt.robot.carrier.CarrierSpec`), or None
             for the ideal pivot and insertion.
+        allow_large: lengths implausible in metres are accepted (:mod:`flexopt.units`); without
+            it a model written in millimetres is refused.
     """
 
     name: str
@@ -58,6 +61,7 @@ class RobotSpec:
     pivot: float | None
     description: str = ""
     carrier: CarrierSpec | None = None
+    allow_large: bool = False
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str = "<robot>",
@@ -94,7 +98,9 @@ class RobotSpec:
             pivot=None if on_arm else real(source, "pivot", data["pivot"], ge=0, lt=3.141592653589793 / 2),
             description=description,
             carrier=CarrierSpec.from_dict(data["carrier"], source, relative_to) if on_arm else None,
+            allow_large=allow_large(source, data),
         )
+        check_robot_lengths(source, spec)
         # the paper's start (Robot.initial_configuration): tip at the trocar, body outside, so
         # the base sits at -M L_nominal, which the carrier must reach
         start = -spec.modules * spec.rest_length * (1 + spec.nominal_elongation)
@@ -122,6 +128,8 @@ class RobotSpec:
             del d["insertion"], d["pivot"]
         if not d["description"]:
             del d["description"]
+        if not d["allow_large"]:
+            del d["allow_large"]
         return d
 
 

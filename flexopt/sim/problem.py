@@ -17,6 +17,7 @@ from ..data import shipped_dir
 from ..errors import ConfigError
 from ..robot import RobotSpec, load_spec
 from ..robot.arm import load_arm
+from ..units import check_scene_lengths
 from ..validation import check_keys, integer, read_yaml, real, vector
 from ..control.zones import zone_from_dict
 from .geometry import obstacle_from_dict
@@ -63,7 +64,8 @@ def load_problem(name_or_path: str | Path) -> Problem:
 def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: Path | None = None) -> Problem:
     """Validate a problem mapping; model paths are relative to ``base``."""
     check_keys(source, data, ("name", "robot", "dt", "obstacles", "tip_path"),
-               ("controller", "feedback_gain", "description", "forbidden", "plant", "sensing"))
+               ("controller", "feedback_gain", "description", "forbidden", "plant", "sensing", "allow_large"))
+    check_scene_lengths(source, data)
     name = data["name"]
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{source}: name must be a non-empty string, got {name!r}")
