@@ -121,11 +121,12 @@ def _items(entries: Any) -> Iterator[tuple[int, Mapping[str, Any]]]:
 
 
 def _numbers(key: str, value: Any) -> Iterator[tuple[str, float]]:
-    """(key, |value|) of a number, (key[i], |value[i]|) of each number of a list."""
+    """(key, |value|) of a number, (key[i], |value[i]|) of each coordinate of a point (a list of 3
+    numbers; any other list is the parser's to refuse, with its own message)."""
     if isinstance(value, list):
-        for i, v in enumerate(value):
-            if (x := _number(v)) is not None:
-                yield f"{key}[{i}]", x
+        coordinates = [_number(v) for v in value]
+        if len(value) == 3 and None not in coordinates:
+            yield from ((f"{key}[{i}]", x) for i, x in enumerate(coordinates))
     elif (x := _number(value)) is not None:
         yield key, x
 

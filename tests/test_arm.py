@@ -102,21 +102,31 @@ def test_an_arm_that_cannot_reach_the_port_is_refused_in_one_line(tmp_path, caps
 
 
 @pytest.mark.parametrize("change, message", [
-    (dict(flange="panda_link9"), "carrier.flange 'panda_link9' is not a frame of the arm 'panda'"),
-    (dict(arm="iiwa"), "carrier.arm 'iiwa' is neither a shipped arm"),
+    (dict(flange="panda_link9"), "carrier.flange 'panda_link9' is not a frame of the arm 'panda'; frames: "),
+    (dict(arm="iiwa"), "carrier.arm 'iiwa' is neither a shipped arm (panda, ur3, ur5, ur10, xarm7, kinova, z1) "
+                       "nor a URDF file: give one of those names or the path of a URDF"),
+    (dict(arm="broken.urdf"), "does not contain a valid URDF model.): give a readable URDF file"),
     (dict(shaft_length=-0.1), "carrier.shaft_length must be > 0"),
     (dict(home=[0.0, 0.0]), "carrier.home must have 7 joint angles"),
     (dict(gripper=True), "carrier.gripper: unknown key"),
+    (dict(base={"position": [1.5, 0.0, 0.0], "rotation": [3.14159, 0.0, 0.0]}),
+     "mm off); move carrier.base, or change carrier.home or carrier.shaft_length"),
 ])
-def test_a_bad_carrier_is_refused_naming_the_field(tmp_path, change, message):
-    with pytest.raises(ConfigError, match=message):
-        load_spec(write_model(tmp_path, **change))
+def test_a_bad_carrier_is_refused_naming_the_file_the_field_and_what_to_do(tmp_path, change, message):
+    (tmp_path / "broken.urdf").write_text("<robot name='x'><link name='a'/>")
+    path = write_model(tmp_path, **change)
+    with pytest.raises(ConfigError) as err:
+        load_spec(path)
+    text = str(err.value)
+    assert text.startswith(f"{path}: ") and message in text and "\n" not in text, text
 
 
 def test_a_model_on_an_arm_has_no_ideal_carrier_fields(tmp_path):
     data = flexopt.load_robot(MODEL).spec.to_dict()
     data["insertion"] = [-0.3, 0.3]
     with pytest.raises(ConfigError, match="insertion: not a field of a model with a carrier arm"):
+        flexopt.RobotSpec.from_dict(data, "m.yaml")
+    with pytest.raises(ConfigError, match=r"m.yaml: insertion: .*: remove it$"):
         flexopt.RobotSpec.from_dict(data, "m.yaml")
 
 

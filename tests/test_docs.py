@@ -44,3 +44,22 @@ def test_the_readme_script_runs():
     done = subprocess.run([sys.executable, "-c", block], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.startswith("optimal")
+
+
+def test_the_readme_script_runs_as_written_on_a_model_the_user_writes(tmp_path, capsys):
+    """A new user's first steps: a 3-module model written from the keys of Robots and scenes
+    (not a shipped one), given to the README's first script by its path; what the script's
+    comments promise holds on it: the last step optimal, the tip 6 cm inside (2 s at 3 cm/s)."""
+    (tmp_path / "mine.yaml").write_text(
+        "name: mine\nmodules: 3\nrest_length: 0.03   # m\nradius: 0.008   # m\nmax_elongation: 0.8\n"
+        "max_bending: 3.14   # rad\nnominal_elongation: 0.4\ninsertion: [-0.2, 0.2]   # m\npivot: 0.5   # rad\n")
+    block = re.search(r"## From a script\n\n```python\n(.*?)```", README, re.S).group(1)
+    script, count = re.subn(r'load_robot\("[^"]+"\)', f'load_robot("{tmp_path / "mine.yaml"}")', block)
+    assert count == 1, "the README's script loads its model with flexopt.load_robot(NAME)"
+    names: dict = {}
+    exec(compile(script, "README.md", "exec"), names)
+    robot, q, step = names["robot"], names["q"], names["step"]
+    assert robot.name == "mine" and robot.n_modules == 3
+    assert step.status == "optimal" and capsys.readouterr().out.startswith("optimal")
+    tip = robot.point(q, robot.n_modules)
+    assert abs(tip[2] - 0.06) < 1e-3 and abs(tip[:2]).max() < 1e-3, tip

@@ -234,8 +234,9 @@ def changed(change) -> str:
      "tip_path[0] must have exactly one of to, explore, random, cut, retract, got keys ['1', 'a']"),
     (changed(lambda d: d["tip_path"].insert(0, {"to": [0, 0, 0.05], "via": [[1, 2]], "duration": 1})),
      "tip_path[0].via[0] must be a list of 3 numbers, got [1, 2]"),
-    (changed(lambda d: d["tip_path"].insert(0, {"to": [0, 0, 5.0], "duration": 1})),
-     "tip_path[0].to [0.0, 0.0, 5.0] is 5 m from the port, beyond the robot's reach (0.48 m): unreachable"),
+    (changed(lambda d: d["tip_path"].insert(0, {"to": [0, 0, 0.9], "duration": 1})),
+     "tip_path[0].to [0.0, 0.0, 0.9] is 0.9 m from the port, beyond the robot's reach (0.48 m): unreachable tip "
+     "target; bring it nearer"),
     (changed(lambda d: d["tip_path"].insert(0, {"to": [0.06, 0, 0.08], "duration": 1})),
      "lies inside obstacles[0]: unreachable tip target"),
     (changed(lambda d: d["obstacles"].append({"type": "sphere", "center": [0, 0, 0], "radius": 0.01})),

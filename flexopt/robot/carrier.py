@@ -81,7 +81,7 @@ class CarrierSpec:
                 path = relative_to / path
             if not path.is_file():
                 raise ConfigError(f"{source}: carrier.arm {arm!r} is neither a shipped arm ({', '.join(ARMS)}) "
-                                  "nor a URDF file")
+                                  "nor a URDF file: give one of those names or the path of a URDF")
             arm = str(path.resolve())
         if not isinstance(flange, str) or not flange:
             raise ConfigError(f"{source}: carrier.flange must be a frame name, got {flange!r}")

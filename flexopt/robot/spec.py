@@ -74,7 +74,7 @@ class RobotSpec:
             for key in IDEAL_CARRIER_FIELDS:
                 if key in data:
                     raise ConfigError(f"{source}: {key}: not a field of a model with a carrier arm (the arm's "
-                                      "joints move the shaft, within the URDF's limits)")
+                                      "joints move the shaft, within the URDF's limits): remove it")
         required = [k for k in REQUIRED if not (on_arm and k in IDEAL_CARRIER_FIELDS)]
         check_keys(source, data, required, OPTIONAL)
         name = data["name"]

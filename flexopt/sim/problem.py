@@ -83,7 +83,7 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
     for i, o in enumerate(obs):
         if o.contains(np.zeros(3), margin=robot.radius):
             raise ConfigError(f"{source}: obstacles[{i}] covers the trocar (the origin lies within "
-                              f"one body radius of it)")
+                              f"one body radius of it): move its center or make it smaller")
     path = data["tip_path"]
     if not isinstance(path, list) or not path:
         raise ConfigError(f"{source}: tip_path must be a non-empty list of segments, got {path!r}")
@@ -99,17 +99,17 @@ def problem_from_dict(data: Mapping[str, Any], source: str = "<problem>", base: 
     for i, seg in enumerate(segments):
         if seg.duration is not None and seg.duration / dt > MAX_SEGMENT_STEPS:
             raise ConfigError(f"{source}: tip_path[{i}].duration {seg.duration:g} s is more than "
-                              f"{MAX_SEGMENT_STEPS} steps of dt = {dt:g} s")
+                              f"{MAX_SEGMENT_STEPS} steps of dt = {dt:g} s: shorten it or split the segment")
         named = ([("to", seg.target)] if seg.target else []) + [(f"via[{j}]", v) for j, v in enumerate(seg.via)]
         for where, point in named:
             if np.linalg.norm(point) > reach:
                 raise ConfigError(f"{source}: tip_path[{i}].{where} {[float(v) for v in point]} is "
                                   f"{np.linalg.norm(point):.3g} m from the port, beyond the robot's reach "
-                                  f"({reach:.3g} m): unreachable tip target")
+                                  f"({reach:.3g} m): unreachable tip target; bring it nearer")
             for k, o in enumerate(obs):
                 if o.contains(np.asarray(point), margin=0.0):
                     raise ConfigError(f"{source}: tip_path[{i}].{where} {[float(v) for v in point]} lies "
-                                      f"inside obstacles[{k}]: unreachable tip target")
+                                      f"inside obstacles[{k}]: unreachable tip target; move it out of the organ")
     controller = data.get("controller") or {}
     if not isinstance(controller, dict):
         raise ConfigError(f"{source}: controller must be a mapping of settings, got {controller!r}")

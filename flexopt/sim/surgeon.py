@@ -101,7 +101,8 @@ def random_targets(segment: Segment, start: np.ndarray, clearance: ClearanceMode
                 break
         else:
             raise ConfigError(f"{source}: {where}.random: found no tip target {k + 1} clear of the "
-                              f"organs within radius {segment.radius:g} m of {np.round(start, 4).tolist()}")
+                              f"organs within radius {segment.radius:g} m of {np.round(start, 4).tolist()}; give another "
+                              f"{where}.random.seed or a smaller count")
     return np.array(points)
 
 
@@ -163,7 +164,7 @@ def _check_random_radius(problem: Problem, index: int, start: np.ndarray) -> Non
     if radius > free[organ]:
         raise ConfigError(f"{problem.source}: tip_path[{index}].random.radius {radius:g} m is larger than "
                           f"the free space around its start {np.round(start, 4).tolist()} ({free[organ]:.3g} m "
-                          f"to obstacles[{organ}]): its targets would lie beyond the organs")
+                          f"to obstacles[{organ}]): its targets would lie beyond the organs; give at most {free[organ]:.3g} m")
 
 
 def tip_command(reference_now: np.ndarray, reference_next: np.ndarray, tip: np.ndarray, dt: float,
