@@ -81,3 +81,4 @@ nav:
       - flexopt.control: api/control.md
       - flexopt.sim: api/sim.md
       - flexopt.errors: api/errors.md
+      - flexopt.units: api/units.md
