@@ -47,11 +47,12 @@ def test_the_readme_script_runs():
 
 
 def test_the_readme_script_runs_as_written_on_a_model_the_user_writes(tmp_path, capsys):
-    """A new user's first steps: a 3-module model written from the keys of Robots and scenes
-    (not a shipped one), given to the README's first script by its path; what the script's
-    comments promise holds on it: the last step optimal, the tip 6 cm inside (2 s at 3 cm/s)."""
+    """A new user's first steps: a 2-module model of 40 mm modules written from the keys of Robots
+    and scenes (not a shipped one), given to the README's first script by its path; what the
+    script's comments promise holds on it: the last step optimal, the tip 6 cm inside (2 s at
+    3 cm/s)."""
     (tmp_path / "mine.yaml").write_text(
-        "name: mine\nmodules: 3\nrest_length: 0.03   # m\nradius: 0.008   # m\nmax_elongation: 0.8\n"
+        "name: mine\nmodules: 2\nrest_length: 0.04   # m\nradius: 0.01   # m\nmax_elongation: 0.8\n"
         "max_bending: 3.14   # rad\nnominal_elongation: 0.4\ninsertion: [-0.2, 0.2]   # m\npivot: 0.5   # rad\n")
     block = re.search(r"## From a script\n\n```python\n(.*?)```", README, re.S).group(1)
     script, count = re.subn(r'load_robot\("[^"]+"\)', f'load_robot("{tmp_path / "mine.yaml"}")', block)
@@ -59,7 +60,7 @@ def test_the_readme_script_runs_as_written_on_a_model_the_user_writes(tmp_path, 
     names: dict = {}
     exec(compile(script, "README.md", "exec"), names)
     robot, q, step = names["robot"], names["q"], names["step"]
-    assert robot.name == "mine" and robot.n_modules == 3
+    assert robot.name == "mine" and robot.rest_length == 0.04
     assert step.status == "optimal" and capsys.readouterr().out.startswith("optimal")
     tip = robot.point(q, robot.n_modules)
     assert abs(tip[2] - 0.06) < 1e-3 and abs(tip[:2]).max() < 1e-3, tip
