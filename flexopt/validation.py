@@ -74,7 +74,7 @@ def check_keys(source: str, data: Mapping[str, Any], required: Iterable[str], op
             raise unknown_key(source, f"{prefix}{shown_key(key)}", key, allowed)
     for key in required:
         if key not in data:
-            raise ConfigError(f"{source}: {prefix}{key} is missing (required)")
+            raise ConfigError(f"{source}: {prefix}{key} is missing (required): add it")
 
 
 def unknown_key(source: str, shown: str, key: Any, allowed: Iterable[str]) -> ConfigError:

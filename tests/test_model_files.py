@@ -52,7 +52,7 @@ def test_missing_field(tmp_path):
     del data["radius"]
     path = tmp_path / "x.yaml"
     path.write_text(yaml.safe_dump(data))
-    with pytest.raises(flexopt.ConfigError, match="radius is missing"):
+    with pytest.raises(flexopt.ConfigError, match=r"x.yaml: radius is missing \(required\): add it$"):
         flexopt.load_robot(path)
 
 
