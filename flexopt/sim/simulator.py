@@ -24,7 +24,7 @@ from ..robot import Robot
 from .forbidden import ZoneClearance, warn_zones_on_path, zone_arrays
 from .geometry import ClearanceModel
 from .plant import BackboneSampler, Sensor, make_plant
-from .record import RunRecord, mixture_arrays
+from .record import RunRecord, mixture_arrays, status_array
 from .retrace import ShapeHistory
 from .retraction_phase import RetractionPhase
 from .scene import Problem
@@ -145,7 +145,7 @@ class Simulation(RetractionPhase):
     def record(self) -> RunRecord:
         """The record of the steps so far."""
         arrays = {k: np.asarray(v) for k, v in self.rows.items() if k != "status"}
-        arrays["status"] = np.asarray(self.rows["status"], dtype="U24")
+        arrays["status"] = status_array(self.rows["status"])
         phase_names = [f"{i}-{s.kind}" for i, s in enumerate(self.problem.tip_path)]
         saved = {"zone_clearance": arrays["zone_clearance"], **zone_arrays(self.zone_spans(), self.steps)}
         return RunRecord(arrays, phase_names, self.problem, self.controller_name, self.settings,
