@@ -272,3 +272,17 @@ def test_a_run_resumed_from_a_checkpoint_saves_the_zones_and_their_times_as_an_u
     for key, value in whole.items():
         np.testing.assert_array_equal(again.saved[key], value, err_msg=key)
     np.testing.assert_array_equal(again.saved["zone_from_step"], [0, 100])
+
+
+def test_a_tip_step_between_two_zones_is_projected_onto_both_and_one_that_keeps_them_passes():
+    """Two half-spaces' rows at a corner (x <= 1 mm, y <= 1 mm): the step (3, 2, 1) mm is
+    brought to the corner (the Euclidean projection, by the QP); a step inside passes as it is."""
+    from flexopt.control.limits.points import stop_at_boundary
+
+    normals, room = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]), np.array([0.001, 0.001])
+    step, stopped = stop_at_boundary(np.array([0.003, 0.002, 0.001]), normals, room)
+    assert stopped
+    np.testing.assert_allclose(step, [0.001, 0.001, 0.001], atol=1e-12)
+    inside = np.array([0.0005, -0.002, 0.001])
+    step, stopped = stop_at_boundary(inside, normals, room)
+    assert not stopped and step is inside
