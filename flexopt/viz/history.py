@@ -49,6 +49,7 @@ def history_figure(run: RunData, panels: int = PANELS) -> Figure:
         sa = SceneAxes(fig, 1, len(picked), i + 1,
                        title=f"t = {t:.2f} s, {len(mixture['gmm_priors'])} components")
         sa.organs(run.obstacles)
+        sa.zones(run.zones)
         sa.trocar(radius)
         sa.body(a["backbone"][row], a["backbone_s"][row], radius, colour, label="body at that time", alpha=0.35)
         if step:
