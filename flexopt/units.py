@@ -28,8 +28,8 @@ ARM_BASE = 2.0
 #: elongation, m (the base starts outside at about the body's length).
 INSERTION_BEYOND_BODY = 1.0
 #: Largest length of a scene, m: every coordinate of an organ's or a zone's center or point and
-#: of a tip target, every radius and semi-axis, every amplitude and random radius of the tip path
-#: (the size of a patient's abdomen).
+#: of a tip target, every radius and semi-axis, every amplitude and random radius of the tip path,
+#: the tip tolerance (the size of a patient's abdomen).
 SCENE = 1.0
 #: Largest sensing.noise (a standard deviation), m.
 NOISE = 0.05
@@ -98,6 +98,7 @@ def check_scene_lengths(source: str, data: Mapping[str, Any]) -> None:
 
 def _scene_lengths(data: Mapping[str, Any]) -> Iterator[tuple[str, float]]:
     """(key, |value| m) of every number among the length keys of a problem mapping."""
+    yield from _numbers("tip_tolerance", data.get("tip_tolerance"))
     for section, keys in _ENTRY_KEYS.items():
         for i, entry in _items(data.get(section)):
             for key in keys:
