@@ -178,7 +178,8 @@ def arm_figures(record: RunRecord) -> dict[str, Any] | None:
     """How the arm did (None without one): the smallest margin of any joint to its URDF position
     limits (rad) and to its velocity limit (rad/s, from the steps of q), with the joints', and the
     largest distance of the shaft's line from the port (m) over the steps at which the shaft
-    crosses the port (the base inside, the flange outside)."""
+    crosses the port (the base inside, the flange outside); and the largest speed of any joint as a
+    fraction of its URDF velocity limit."""
     spec = record.problem.robot
     if spec.carrier is None:
         return None
@@ -187,11 +188,14 @@ def arm_figures(record: RunRecord) -> dict[str, Any] | None:
     arm_q = a["q"][:, :arm.n_joints]
     position = np.minimum(arm_q - arm.lower, arm.upper - arm_q).min(axis=0)
     before = np.vstack([_start(record, arm)[None, :], arm_q[:-1]])  # each step's starting joints
-    velocity = (arm.velocity - np.abs(arm_q - before) / record.problem.dt).min(axis=0)
+    speed = np.abs(arm_q - before) / record.problem.dt
+    velocity = (arm.velocity - speed).min(axis=0)
     rcm = [arm.rcm_error(q) for q in arm_q if 0 < arm.insertion(q) < arm.shaft_length]
     return {"joint_names": list(arm.joint_names), "position_margin": position.tolist(),
             "velocity_margin": velocity.tolist(), "min_position_margin": float(position.min()),
-            "min_velocity_margin": float(velocity.min()), "shaft_crossing_steps": len(rcm),
+            "min_velocity_margin": float(velocity.min()),
+            # against the arm's velocity_margin: the controller holds it at most that
+            "max_velocity_fraction": float((speed / arm.velocity).max()), "shaft_crossing_steps": len(rcm),
             "rcm_error_max": float(max(rcm)) if rcm else None}
 
 
