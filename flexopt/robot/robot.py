@@ -17,10 +17,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..errors import InputError
+from ..errors import ConfigError, InputError
 from ..compiled import Buffered
 from ..validation import as_array
 from . import pcc
+from .actuation import ActuationSpec, actuator_lengths
 from .arm import Arm, load_arm
 from .configuration import Layout
 from .spec import RobotSpec, load_spec
@@ -64,6 +65,8 @@ class Robot:
         self.max_length: float = spec.rest_length * (1.0 + spec.max_elongation)
         self.nominal_length: float = spec.rest_length * (1.0 + spec.nominal_elongation)
         self.max_bending: float = spec.max_bending
+        #: Each module's chambers or tendons (None: the arc parameters are commanded directly).
+        self.actuation: ActuationSpec | None = spec.actuation
         lower, upper = np.empty(layout.n_dof), np.empty(layout.n_dof)
         if self.arm is None:
             self.max_pivot: float = spec.pivot
@@ -149,6 +152,15 @@ class Robot:
         """(M,) bending angles |theta_m| = hypot(theta_x, theta_y), rad."""
         q = self.check_q(q)
         return np.hypot(q[self._bending_idx[:, 0]], q[self._bending_idx[:, 1]])
+
+    def actuator_lengths(self, q) -> np.ndarray:
+        """(M, n) each module's chamber (or tendon) lengths, m, by the exact map of
+        :func:`flexopt.robot.actuation.actuator_lengths`; a ConfigError on a model without actuation."""
+        if self.actuation is None:
+            raise ConfigError(f"robot {self.name}: has no actuation block: add one to the model file "
+                              f"to have chamber lengths")
+        q = self.check_q(q)
+        return actuator_lengths(self.actuation, q[self._bending_idx], q[self._length_idx])
 
     def pivot_angle(self, q) -> float:
         """Tilt of the carrier axis from the trocar axis, |(pivot_x, pivot_y)|, rad (0 on an arm,

@@ -14,12 +14,13 @@ from ..data import shipped_dir
 from ..errors import ConfigError
 from ..units import allow_large, check_robot_lengths
 from ..validation import check_keys, integer, read_yaml, real
+from .actuation import ActuationSpec
 from .arm import load_arm
 from .carrier import CarrierSpec
 
 REQUIRED = ("name", "modules", "rest_length", "radius", "max_elongation", "max_bending",
             "nominal_elongation", "insertion", "pivot")
-OPTIONAL = ("description", "carrier", "allow_large")
+OPTIONAL = ("description", "carrier", "allow_large", "actuation")
 #: Fields of the ideal carrier, which a model with a carrier arm does not have (its joints move
 #: the shaft, within the URDF's limits).
 IDEAL_CARRIER_FIELDS = ("insertion", "pivot")
@@ -48,6 +49,9 @@ class RobotSpec:
             for the ideal pivot and insertion.
         allow_large: lengths implausible in metres are accepted (:mod:`flexopt.units`); without
             it a model written in millimetres is refused.
+        actuation: each module's chambers or tendons
+            (:class:`flexopt.robot.actuation.ActuationSpec`), or None: the module's arc parameters
+            are commanded directly, within the box of max_elongation and max_bending.
     """
 
     name: str
@@ -62,6 +66,7 @@ class RobotSpec:
     description: str = ""
     carrier: CarrierSpec | None = None
     allow_large: bool = False
+    actuation: ActuationSpec | None = None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str = "<robot>",
@@ -99,6 +104,8 @@ class RobotSpec:
             description=description,
             carrier=CarrierSpec.from_dict(data["carrier"], source, relative_to) if on_arm else None,
             allow_large=allow_large(source, data),
+            actuation=(ActuationSpec.from_dict(data["actuation"], source, float(data["radius"]))
+                       if "actuation" in data else None),
         )
         check_robot_lengths(source, spec)
         # the paper's start (Robot.initial_configuration): tip at the trocar, body outside, so
@@ -130,6 +137,10 @@ class RobotSpec:
             del d["description"]
         if not d["allow_large"]:
             del d["allow_large"]
+        if self.actuation is None:
+            del d["actuation"]
+        else:
+            d["actuation"] = self.actuation.to_dict()
         return d
 
 
