@@ -21,6 +21,7 @@ import numpy as np
 
 from . import priorities
 from .priorities import Attempt, weight_value
+from .correction import on_boundary
 from .protocol import Rows, as_rows, defining_method
 from .qp import Block
 from .tasks_function import LIMITS, TASKS
@@ -38,7 +39,8 @@ class StepRows:
 
 def evaluate(state, limits, tasks, points: dict) -> StepRows:
     """Every limit of ``limits`` (stacked: the place "user"), task of ``tasks`` and point limit of
-    ``points`` ({place: limit}) at ``state``, checked: finite rows of n_dof columns."""
+    ``points`` ({place: limit}) at ``state``, checked: finite rows of n_dof columns; a user
+    limit broken by at most correction.TOLERANCE at q is on its boundary (correction.on_boundary)."""
     if not (limits or tasks or points):  # (the common step: nothing to evaluate)
         return StepRows()
     n = state.robot.n_dof
@@ -48,7 +50,7 @@ def evaluate(state, limits, tasks, points: dict) -> StepRows:
                else limit.qp_rows(state))
         rows = as_rows(out, f"limit {limit.name!r}", n, defining_method(limit))
         g.append(rows.G)
-        h.append(rows.h)
+        h.append(on_boundary(rows.h))  # touched at round-off: on the boundary, not broken
         labels += [limit.name] * len(rows.h)
     user = Rows(np.vstack(g), np.concatenate(h), labels) if labels else None
     evaluated = []

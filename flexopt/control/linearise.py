@@ -66,6 +66,12 @@ class _Linearised:
             raise InputError(f"{self.name!r}: jacobian must return shape ({len(g)}, {len(q)}), got {jac.shape}")
         return g, jac
 
+    def value(self, robot, q: np.ndarray) -> np.ndarray:
+        """g (k,) at q alone, without its Jacobian's finite differences."""
+        if self.function is not None:
+            return np.asarray(self.function(q)[0]).ravel()
+        return self._value(robot, q)
+
     def _value(self, robot, q: np.ndarray) -> np.ndarray:
         return np.atleast_1d(np.asarray(getattr(self.obj, self.method)(robot, q.copy()), float)).ravel()
 

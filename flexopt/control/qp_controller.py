@@ -18,7 +18,7 @@ from ..learning.explored import ExploredPath
 from ..learning.index import warm as warm_index
 from ..learning.swept import SweptSpace
 from ..robot import Robot
-from . import fallback
+from . import correction, fallback
 from .base import Controller, StepResult, norm, trocar_residual
 from .blocks import BlockPlan, StepRows, evaluate, present, step_blocks
 from .limits import active_limits, clip, limit_violation, project_to_limits
@@ -269,7 +269,12 @@ class QPController(Controller):
     def _result(self, state: StepState, v, x, problem: QPProblem, attempt: Attempt, rows: StepRows,
                 alpha: float = 1.0, miss: np.ndarray | None = None) -> StepResult:
         q, dt, numbers = state.q, state.dt, state.numbers
-        n = problem.n_dq
+        n, blocks = problem.n_dq, problem.blocks
+        relaxed = (sorted({name for name, bad in zip(problem.user_names, x[blocks["user"]] > correction.TOLERANCE)
+                           if bad}) if "user" in blocks else [])
+        # the curved hard limits after the step, not only to first order (control.correction)
+        curved = correction.held_limits(self.limits, self.point_limits(state), problem, x, relaxed)
+        x, held = correction.hold(state, x, problem, curved, self.settings, self.robot.rest_length)
         lb, ub = problem.lb[:n], problem.ub[:n]
         dq = clip(x[:n], lb, ub)
         if limit_violation(self.robot, q + dq) > 1e-12:
@@ -277,18 +282,16 @@ class QPController(Controller):
             # last guard of the contract "never emit a command that breaks a hard limit"
             dq = project_to_limits(self.robot, q + dq) - q
         jac = numbers.kinematics.tip_jacobian
-        blocks = problem.blocks
 
         def largest(name: str) -> float:
             block = blocks.get(name)
             return float(x[block].max(initial=0.0)) if block else 0.0
-        relaxed = (sorted({name for name, bad in zip(problem.user_names, x[blocks["user"]] > 1e-12) if bad})
-                   if "user" in blocks else [])
         keep = problem.hard_rows
         explored = rows.points.get("explored")
         return StepResult(
             dq=dq, tip_residual=norm(jac.dot(dq) - v * dt + (0.0 if miss is None else miss)),
-            trocar_residual=trocar_residual(numbers, dq), status=attempt.status, tip_scale=alpha,
+            trocar_residual=trocar_residual(numbers, dq),
+            status=attempt.status if held else correction.joined(attempt.status, correction.UNHELD), tip_scale=alpha,
             scaled=attempt.scale_tip, trocar_relaxed="trocar" in attempt.relax and numbers.crossing,
             tube_slack=largest("tube"), explored_slack=largest("explored"),
             explored_distance=explored.measure if explored is not None else 0.0,
