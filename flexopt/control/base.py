@@ -62,7 +62,8 @@ class StepResult:
         "orientation_relaxed", "tip_scaled", "limits_relaxed" or "trocar_relaxed"; ``oracle``:
         "optimal" or "limits_relaxed" (tip and trocar heavy penalties); ``ik``, ``pinv``,
         ``closest``: "unconstrained" (no hard level); any: "solver_failed" (nothing answered, or
-        a command not finite: the step back inside the limits instead).
+        a command not finite: the step back inside the limits instead); ``qp``: "limit_unheld"
+        joined with "+" where a curved limit was not held to 1e-9 after the step (control.correction).
     tip_scale: the fraction alpha of the tip command that was executed (1 = all of it).
     scaled: whether the tip command had to be scaled to keep the hard limits.
     trocar_relaxed: whether the trocar was a penalty, not a hard constraint, while a soft body

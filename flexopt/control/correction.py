@@ -98,11 +98,11 @@ def hold(state: StepState, x: np.ndarray, problem: QPProblem, limits: list[tuple
     if not limits:
         return x, True
     n = problem.n_dq
-    lb, ub = problem.lb[:n], problem.ub[:n]
-    start = np.clip(x[:n], lb, ub)
-    rows = _broken(state, start, limits)
+    rows = _broken(state, x[:n], limits)
     if rows is None:
         return x, True
+    lb, ub = problem.lb[:n], problem.ub[:n]
+    start = np.clip(x[:n], lb, ub)
     base = _projection(problem, x, start, state.step_scale / length_unit)
     dq = start
     for _ in range(ITERATIONS):

@@ -16,6 +16,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..compiled import Buffered
 from ..errors import InputError
 
 #: Relative step of the central finite differences of a numpy constraint or error (in q's units).
@@ -28,22 +29,25 @@ class _Linearised:
 
     def __init__(self, obj, method: str, robot):
         self.obj, self.method, self.name = obj, method, str(getattr(obj, "name", type(obj).__name__))
-        self.function = self._symbolic(robot)
+        #: [g, dg/dq] of a symbolic definition, and g alone through the buffer interface (~1 us a
+        #: call instead of ~30: the check after a step, correction.hold); None for numpy
+        self.function, self._values = self._symbolic(robot)
 
-    def _symbolic(self, robot) -> ca.Function | None:
+    def _symbolic(self, robot) -> tuple[ca.Function | None, Buffered | None]:
         q = ca.SX.sym("q", robot.n_dof)
         try:
             out = getattr(self.obj, self.method)(robot, q)
         except Exception:  # a numpy definition that cannot take a symbol
-            return None
+            return None, None
         items = (out.ravel().tolist() if isinstance(out, np.ndarray) and out.dtype == object
                  else list(out) if isinstance(out, (list, tuple)) else ())
         if any(isinstance(x, ca.SX) for x in items):  # an array of expressions
             out = ca.vertcat(*items)
         if not isinstance(out, ca.SX):
-            return None
+            return None, None
         g = ca.densify(ca.vec(out))
-        return ca.Function(f"flexopt_{self.method}", [q], [g, ca.densify(ca.jacobian(g, q))])
+        return (ca.Function(f"flexopt_{self.method}", [q], [g, ca.densify(ca.jacobian(g, q))]),
+                Buffered(ca.Function(f"flexopt_{self.method}_value", [q], [g])))
 
     def __call__(self, robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(g (k,), dg/dq (k, n_dof)) at q."""
@@ -68,8 +72,8 @@ class _Linearised:
 
     def value(self, robot, q: np.ndarray) -> np.ndarray:
         """g (k,) at q alone, without its Jacobian's finite differences."""
-        if self.function is not None:
-            return np.asarray(self.function(q)[0]).ravel()
+        if self._values is not None:
+            return self._values(q)[0].copy()
         return self._value(robot, q)
 
     def _value(self, robot, q: np.ndarray) -> np.ndarray:

@@ -270,11 +270,10 @@ class QPController(Controller):
                 alpha: float = 1.0, miss: np.ndarray | None = None) -> StepResult:
         q, dt, numbers = state.q, state.dt, state.numbers
         n, blocks = problem.n_dq, problem.blocks
-        relaxed = (sorted({name for name, bad in zip(problem.user_names, x[blocks["user"]] > correction.TOLERANCE)
-                           if bad}) if "user" in blocks else [])
-        # the curved hard limits after the step, not only to first order (control.correction)
+        broken = x[blocks["user"]] > correction.TOLERANCE if "user" in blocks else ()
+        relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})
         curved = correction.held_limits(self.limits, self.point_limits(state), problem, x, relaxed)
-        x, held = correction.hold(state, x, problem, curved, self.settings, self.robot.rest_length)
+        x, held = correction.hold(state, x, problem, curved, self.settings, self.robot.rest_length)  # after the step
         lb, ub = problem.lb[:n], problem.ub[:n]
         dq = clip(x[:n], lb, ub)
         if limit_violation(self.robot, q + dq) > 1e-12:
