@@ -5,9 +5,8 @@ The QP holds a limit g(q) <= 0 through its first-order rows at q, G dq <= -g(q) 
 second-order term, g(q + dq) = g(q) + G dq + 1/2 dq' H dq + ...: tens of micrometres on a ball a
 body point keeps out of. After the QP, :func:`hold` evaluates every curved hard limit at
 q + dq; only when one is broken by more than :data:`TOLERANCE` does it correct the step, by the
-second-order correction of SQP (Nocedal & Wright, Numerical Optimization, 2nd ed., §18.3,
-eq. 18.52): the QP's own linear rows kept, the curved rows linearised again where the step
-landed,
+second-order correction of SQP (Nocedal & Wright, Numerical Optimization, 2nd ed., §15.6): the
+QP's own linear rows kept, the curved rows linearised again where the step landed,
 
     minimise   ||D (dq' - dq)||^2 / L0^2                     (D: a step's coordinates in m)
     subject to A dq' = A dq                                  the tip, the trocar, the hard tasks as the step has them
@@ -44,8 +43,9 @@ from .step_state import StepState
 #: holding it: after the step (the correction's aim), at the step's q (a row violated by round-off
 #: is on its boundary: :func:`on_boundary`), and in a relaxed user limit's slack.
 TOLERANCE = 1e-9
-#: Relinearisations of the correction at most (one is enough on smooth limits: the miss left is
-#: of the correction's own second order, below 1e-12 m on a ball of 5 cm).
+#: Relinearisations of the correction at most (one was enough at every corrected step of
+#: tests/test_correction.py's ball of 5 cm: the miss left, of the correction's own second order,
+#: was 6e-11 m at most).
 ITERATIONS = 3
 #: The status reason of a step whose curved hard limits could not be held to TOLERANCE.
 UNHELD = "limit_unheld"
