@@ -90,11 +90,12 @@ def held_limits(user: list[Limit], points: dict[str, Limit], problem: QPProblem,
 
 
 def hold(state: StepState, x: np.ndarray, problem: QPProblem, limits: list[tuple[Limit, np.ndarray | None]],
-         settings, length_unit: float) -> tuple[np.ndarray, bool]:
+         settings, length_unit: float, miss: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
     """(x, held): the QP's answer ``x`` to ``problem`` at ``state`` with its step corrected so
     that every limit of ``limits`` (:func:`held_limits`) holds within TOLERANCE at q + dq
     (module docstring), and whether it does; ``x`` itself when they hold already, or when the
-    correction fails (held False). ``length_unit``: L0 (m)."""
+    correction fails (held False). ``length_unit``: L0 (m); ``miss``: the tip's second-order
+    miss (3,) m that x's step was solved for (fallback.second_order), None for none."""
     if not limits:
         return x, True
     n = problem.n_dq
@@ -104,12 +105,19 @@ def hold(state: StepState, x: np.ndarray, problem: QPProblem, limits: list[tuple
     lb, ub = problem.lb[:n], problem.ub[:n]
     start = np.clip(x[:n], lb, ub)
     base = _projection(problem, x, start, state.step_scale / length_unit)
+    tip_rows = problem.eq_rows.get("tip")
+    if tip_rows is not None:  # the tip's own goal, where the QP's step meant to put it
+        goal = state.tip + problem.A[tip_rows, :n].dot(start) + (0.0 if miss is None else miss)
     dq = start
     for _ in range(ITERATIONS):
         g1 = np.vstack([r.G for r in rows])
         h1 = np.concatenate([r.h for r in rows]) + g1.dot(dq)
+        b = base.b
+        if tip_rows is not None:  # the tip on its goal, to second order
+            b = b.copy()
+            b[tip_rows] = base.A[tip_rows].dot(dq) + goal - _tip(state, dq)
         corrected = answer(_qp(base.P, base.c, np.vstack([base.G, g1]), np.concatenate([base.h, h1]),
-                               base.A, base.b, lb, ub), settings)
+                               base.A, b, lb, ub), settings)
         if corrected is None:
             return x, False
         dq = np.clip(corrected, lb, ub)
@@ -119,6 +127,12 @@ def hold(state: StepState, x: np.ndarray, problem: QPProblem, limits: list[tuple
             out[:n] = dq
             return out, True
     return x, False
+
+
+def _tip(state: StepState, dq: np.ndarray) -> np.ndarray:
+    """The tip at q + dq, m."""
+    robot = state.robot
+    return robot.fixed_points(state.q + dq, (float(robot.n_modules),))[0]
 
 
 def _broken(state: StepState, dq: np.ndarray, limits: list[tuple[Limit, np.ndarray | None]]) -> list[Rows] | None:

@@ -273,7 +273,7 @@ class QPController(Controller):
         broken = x[blocks["user"]] > correction.TOLERANCE if "user" in blocks else ()
         relaxed = sorted({name for name, bad in zip(problem.user_names, broken) if bad})
         curved = correction.held_limits(self.limits, self.point_limits(state), problem, x, relaxed)
-        x, held = correction.hold(state, x, problem, curved, self.settings, self.robot.rest_length)  # after the step
+        x, held = correction.hold(state, x, problem, curved, self.settings, self.robot.rest_length, miss)
         lb, ub = problem.lb[:n], problem.ub[:n]
         dq = clip(x[:n], lb, ub)
         if limit_violation(self.robot, q + dq) > 1e-12:
