@@ -9,16 +9,18 @@ second-order correction of SQP (Nocedal & Wright, Numerical Optimization, 2nd ed
 QP's own linear rows kept, the curved rows linearised again where the step landed,
 
     minimise   ||D (dq' - dq)||^2 / L0^2                     (D: a step's coordinates in m)
-    subject to A dq' = A dq                                  the tip, the trocar, the hard tasks as the step has them
+    subject to A dq' = A dq                                  the trocar, the hard tasks as the step has them
+               J (dq' - dq_k) = goal - P_tip(q + dq_k)       the tip on the step's goal, to second order
                lb <= dq' <= ub                               box and rates
                G dq' <= h                                    every row of the step's QP without a slack
                G_k (dq' - dq_k) <= -g(q + dq_k)              each curved limit held, at q + dq_k
 
 from dq_0 = dq, a few times (:data:`ITERATIONS`, each from the last dq_k) until every curved
 limit is within TOLERANCE at q + dq_k. It is a least-norm projection of the QP's step: the tip
-moves as the QP moved it (to first order), nothing the QP held is given up, and only the
-coordinates the curved rows need move. A step whose curved limits hold already (every step of a
-scene without them) is the QP's, unchanged.
+stays on the goal the QP's step was solved for (tip + J dq + its second-order miss,
+fallback.second_order), nothing the QP held is given up, and only the coordinates the curved
+rows need move. A step whose curved limits hold already (every step of a scene without them) is
+the QP's, unchanged.
 
 The curved limits are the user limits defined by ``constraint(robot, q)`` (a limit with its own
 ``qp_rows`` or the older ``inequalities`` gives rows of the step, not a g of q, and keeps them),
@@ -45,7 +47,7 @@ from .step_state import StepState
 TOLERANCE = 1e-9
 #: Relinearisations of the correction at most (one was enough at every corrected step of
 #: tests/test_correction.py's ball of 5 cm: the miss left, of the correction's own second order,
-#: was 6e-11 m at most).
+#: was 7e-11 m at most).
 ITERATIONS = 3
 #: The status reason of a step whose curved hard limits could not be held to TOLERANCE.
 UNHELD = "limit_unheld"
