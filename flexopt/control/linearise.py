@@ -13,6 +13,8 @@ adding the same one again keeps the old numbers.
 """
 from __future__ import annotations
 
+import threading
+
 import casadi as ca
 import numpy as np
 
@@ -29,11 +31,12 @@ class _Linearised:
 
     def __init__(self, obj, method: str, robot):
         self.obj, self.method, self.name = obj, method, str(getattr(obj, "name", type(obj).__name__))
-        #: [g, dg/dq] of a symbolic definition, and g alone through the buffer interface (~1 us a
-        #: call instead of ~30: the check after a step, correction.hold); None for numpy
-        self.function, self._values = self._symbolic(robot)
+        #: [g, dg/dq] of a symbolic definition, and g alone (the check after a step,
+        #: correction.hold); None for numpy
+        self.function, self._value_function = self._symbolic(robot)
+        self._local = threading.local()  # g alone through buffers (~1 us a call instead of ~30), per thread
 
-    def _symbolic(self, robot) -> tuple[ca.Function | None, Buffered | None]:
+    def _symbolic(self, robot) -> tuple[ca.Function | None, ca.Function | None]:
         q = ca.SX.sym("q", robot.n_dof)
         try:
             out = getattr(self.obj, self.method)(robot, q)
@@ -47,7 +50,7 @@ class _Linearised:
             return None, None
         g = ca.densify(ca.vec(out))
         return (ca.Function(f"flexopt_{self.method}", [q], [g, ca.densify(ca.jacobian(g, q))]),
-                Buffered(ca.Function(f"flexopt_{self.method}_value", [q], [g])))
+                ca.Function(f"flexopt_{self.method}_value", [q], [g]))
 
     def __call__(self, robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(g (k,), dg/dq (k, n_dof)) at q."""
@@ -72,9 +75,12 @@ class _Linearised:
 
     def value(self, robot, q: np.ndarray) -> np.ndarray:
         """g (k,) at q alone, without its Jacobian's finite differences."""
-        if self._values is not None:
-            return self._values(q)[0].copy()
-        return self._value(robot, q)
+        if self._value_function is None:
+            return self._value(robot, q)
+        values = getattr(self._local, "values", None)
+        if values is None:
+            values = self._local.values = Buffered(self._value_function)
+        return values(q)[0].copy()
 
     def _value(self, robot, q: np.ndarray) -> np.ndarray:
         return np.atleast_1d(np.asarray(getattr(self.obj, self.method)(robot, q.copy()), float)).ravel()
