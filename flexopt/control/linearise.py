@@ -13,9 +13,12 @@ adding the same one again keeps the old numbers.
 """
 from __future__ import annotations
 
+import threading
+
 import casadi as ca
 import numpy as np
 
+from ..compiled import Buffered
 from ..errors import InputError
 
 #: Relative step of the central finite differences of a numpy constraint or error (in q's units).
@@ -28,22 +31,26 @@ class _Linearised:
 
     def __init__(self, obj, method: str, robot):
         self.obj, self.method, self.name = obj, method, str(getattr(obj, "name", type(obj).__name__))
-        self.function = self._symbolic(robot)
+        #: [g, dg/dq] of a symbolic definition, and g alone (the check after a step,
+        #: correction.hold); None for numpy
+        self.function, self._value_function = self._symbolic(robot)
+        self._local = threading.local()  # g alone through buffers (~1 us a call instead of ~30), per thread
 
-    def _symbolic(self, robot) -> ca.Function | None:
+    def _symbolic(self, robot) -> tuple[ca.Function | None, ca.Function | None]:
         q = ca.SX.sym("q", robot.n_dof)
         try:
             out = getattr(self.obj, self.method)(robot, q)
         except Exception:  # a numpy definition that cannot take a symbol
-            return None
+            return None, None
         items = (out.ravel().tolist() if isinstance(out, np.ndarray) and out.dtype == object
                  else list(out) if isinstance(out, (list, tuple)) else ())
         if any(isinstance(x, ca.SX) for x in items):  # an array of expressions
             out = ca.vertcat(*items)
         if not isinstance(out, ca.SX):
-            return None
+            return None, None
         g = ca.densify(ca.vec(out))
-        return ca.Function(f"flexopt_{self.method}", [q], [g, ca.densify(ca.jacobian(g, q))])
+        return (ca.Function(f"flexopt_{self.method}", [q], [g, ca.densify(ca.jacobian(g, q))]),
+                ca.Function(f"flexopt_{self.method}_value", [q], [g]))
 
     def __call__(self, robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(g (k,), dg/dq (k, n_dof)) at q."""
@@ -65,6 +72,15 @@ class _Linearised:
         if jac.shape != (len(g), len(q)):
             raise InputError(f"{self.name!r}: jacobian must return shape ({len(g)}, {len(q)}), got {jac.shape}")
         return g, jac
+
+    def value(self, robot, q: np.ndarray) -> np.ndarray:
+        """g (k,) at q alone, without its Jacobian's finite differences."""
+        if self._value_function is None:
+            return self._value(robot, q)
+        values = getattr(self._local, "values", None)
+        if values is None:
+            values = self._local.values = Buffered(self._value_function)
+        return values(q)[0].copy()
 
     def _value(self, robot, q: np.ndarray) -> np.ndarray:
         return np.atleast_1d(np.asarray(getattr(self.obj, self.method)(robot, q.copy()), float)).ravel()
