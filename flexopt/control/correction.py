@@ -11,6 +11,8 @@ QP's own linear rows kept, the curved rows linearised again where the step lande
     minimise   ||D (dq' - dq)||^2 / L0^2                     (D: a step's coordinates in m)
     subject to A dq' = A dq                                  the trocar, the hard tasks as the step has them
                J (dq' - dq_k) = goal - P_tip(q + dq_k)       the tip on the step's goal, to second order
+                                                             (not on a step whose tip command was
+                                                             stopped at a zone: its zone rows hold it)
                lb <= dq' <= ub                               box and rates
                G dq' <= h                                    every row of the step's QP without a slack
                G_k (dq' - dq_k) <= -g(q + dq_k)              each curved limit held, at q + dq_k
@@ -102,6 +104,12 @@ def hold(state: StepState, x: np.ndarray, problem: QPProblem, limits: list[tuple
     start = np.clip(x[:n], lb, ub)
     base = _projection(problem, x, start, state.step_scale / length_unit)
     tip_rows = problem.eq_rows.get("tip")
+    if tip_rows is not None and state.tip_stopped:
+        # a tip stopped at a zone's first-order boundary: its goal is that boundary, whose
+        # curvature (and the bend's margin) the tip's zone rows hold instead
+        keep = np.setdiff1d(np.arange(len(base.b)), np.arange(len(base.b))[tip_rows])
+        base = _qp(base.P, base.c, base.G, base.h, base.A[keep], base.b[keep], base.lb, base.ub)
+        tip_rows = None
     if tip_rows is not None:  # the tip's own goal, where the QP's step meant to put it
         goal = state.tip + problem.A[tip_rows, :n].dot(start) + (0.0 if miss is None else miss)
     dq = start

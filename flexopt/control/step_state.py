@@ -64,7 +64,8 @@ class StepNumbers:
 class StepState:
     """q (n_dof,) of a step over dt (s) on ``robot``; ``compiled_of``: a function that gives the
     controller's step functions (stepfunction.CompiledStep: the safety points, the controller's
-    constants), called when first needed; ``tip_step`` (3,) m and ``turn`` (orientation.TipTurn or None): the step's command.
+    constants), called when first needed; ``tip_step`` (3,) m and ``turn`` (orientation.TipTurn or None): the step's command;
+    ``tip_stopped``: whether that command was stopped at a forbidden zone's boundary.
     ``numbers``: the step function evaluated at q (step_state.StepNumbers), set by the
     controller that evaluates it; without them the kinematics come from the robot."""
 
@@ -72,6 +73,7 @@ class StepState:
         self.robot, self.q, self.dt = robot, q, dt
         self._compiled_of = compiled_of
         self.tip_step, self.turn = tip_step, turn
+        self.tip_stopped = False
         self.numbers = None
 
     @_once

@@ -107,7 +107,7 @@ class ForbiddenLimit(Limit):
         normals, room = self.tip_half_spaces(state)
         step, stopped = stop_at_boundary(state.tip_step, normals, room)
         if stopped:
-            state.tip_step = step
+            state.tip_step, state.tip_stopped = step, True
             state.rows["tip.b"][:] = step
         return stopped
 
