@@ -176,6 +176,19 @@ def distance_rows(robot, q: np.ndarray, sigma: tuple[float, ...]) -> np.ndarray:
     return np.asarray(fun(**inputs)["rows"]).reshape(len(sigma), robot.n_dof)
 
 
+def robot_constants(robot) -> dict[str, float | np.ndarray]:
+    """The robot's numbers that the compiled rows read by name (m, rad): its limits and sizes,
+    and on an actuated model the chambers' map and range (limits.chambers: ``chamber_dirs``
+    (n, 2) row-major, the columns of ActuationSpec.length_matrix on the bending, m/rad;
+    ``chamber_low``, ``chamber_high``, m)."""
+    out: dict[str, float | np.ndarray] = {"radius": robot.radius, "length_scale": robot.rest_length,
+                                          "max_pivot": robot.max_pivot, "max_bending": robot.max_bending}
+    if robot.actuation is not None:
+        out["chamber_dirs"] = robot.actuation.length_matrix[:, :2].ravel()
+        out["chamber_low"], out["chamber_high"] = robot.actuation.length_range(robot.rest_length)
+    return out
+
+
 def row_major(expr: ca.SX) -> ca.SX:
     """``expr`` laid out so that numpy reads it with reshape(rows, cols) (dense)."""
     return ca.densify(expr.T if expr.shape[1] > 1 else expr)

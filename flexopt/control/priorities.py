@@ -7,7 +7,8 @@ Read top to bottom, this is the controller (paper §5.1, its body control solved
   commanded and the setting orientation_priority makes it hard (ORIENTATION), the trocar (the body at the port stays on
   it; on an arm, while no soft body crosses the port, the shaft's line through the port), the
   step bounds (box and rates of every coordinate: an arm's URDF position and velocity limits),
-  the tilt and bending polygons, the arm's links outside the patient, every user limit, and, each
+  the tilt and bending polygons (on an actuated model the chambers' strain ranges, exact rows, in
+  place of the bending polygons), the arm's links outside the patient, every user limit, and, each
   row with a penalised slack (SLACKED: exact whenever the rows can be kept, the least violation
   otherwise), the explored-space rule, the forbidden zones, the learned tube and, with the trocar,
   the port point's slide along the body (limits.slip: a bound that a bent outside body cannot
@@ -40,7 +41,7 @@ ORIENTATION = ("direction", "orientation")
 #: The hard limits whose rows have no slack, by name: the bounds (a block of their own), the
 #: built-in limits stacked as the place "hard", and the user limits. The hard limits with a
 #: slack are SLACKED; a built-in limit is in one of the two.
-HARD_LIMITS = ("bounds", "tilt", "bending", "outside", "user")
+HARD_LIMITS = ("bounds", "tilt", "bending", "chambers", "outside", "user")
 #: Hard rows with a slack, and the setting that weighs the slack (linear and quadratic), in the
 #: order the QP stacks them (last in G). The point limits' rows are in m, weighed per L0.
 SLACKED = {"explored": "explored_weight", "forbidden": "forbidden_weight", "tube": "tube_weight",

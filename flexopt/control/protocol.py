@@ -42,7 +42,7 @@ import numpy as np
 from ..errors import ConfigError, InputError
 from ..robot import Robot
 from ..robot.configuration import Layout
-from .context import StepContext
+from .context import StepContext, robot_constants
 from .linearise import linearised
 from .step_state import StepState
 
@@ -92,8 +92,7 @@ class Limit:
             return rows.G, rows.h
         ctx = StepContext(robot.layout, ())
         g, h = self.qp_rows(ctx)
-        constants = {"q": q, "max_pivot": robot.max_pivot, "max_bending": robot.max_bending,
-                     "radius": robot.radius, "length_scale": robot.rest_length}
+        constants = {"q": q, **robot_constants(robot)}
         missing = [name for name in ctx.inputs if name not in constants]
         if missing:
             raise ConfigError(f"limit {self.name!r} needs the step's {', '.join(missing)}: it is a "

@@ -26,7 +26,7 @@ import numpy as np
 from ..compiled import Buffered, compile_c
 from ..robot import Robot
 from ..robot.robot import StepKinematics
-from .context import Outputs
+from .context import Outputs, robot_constants
 from .kinematics import kinematics_function, safety_function
 from .limits import rate_bounds
 from .orientation import TipTurn, rotation_step
@@ -80,7 +80,8 @@ class CompiledStep:
         #: each safety point's fraction of each module (Layout.distance's, made once)
         self.safety_fraction = np.clip(self.safety[:, None] - np.arange(layout.n_modules)[None, :], 0.0, 1.0)
         self._carrier_now: np.ndarray | None = None
-        tasks = tasks_function(layout, key, settings.polygon_sides)
+        tasks = tasks_function(layout, key, settings.polygon_sides,
+                               0 if robot.actuation is None else robot.actuation.chambers)
         self._shapes, self.row_layout = tasks.shapes, tasks.layout
         fun = _compiled(tasks.function, self._c)
         shared = {name: np.zeros(fun.nnz_in(fun.index_in(name))) for name in ("on_curve", "sig", "prec", "learned")}
@@ -92,9 +93,9 @@ class CompiledStep:
             self._carrier = bind["carrier"] = kin.arg("carrier")
         self._tasks = Buffered(fun, args=bind)
         self._shared = shared
-        self._values = values = dict(radius=robot.radius, nominal_length=nominal_length, length_scale=robot.rest_length,
-                      max_pivot=robot.max_pivot, max_bending=robot.max_bending, lower=robot.lower,
-                      upper=robot.upper, **{name: getattr(settings, name) for name in self.SETTINGS_PARAMS})
+        self._values = values = dict(robot_constants(robot), nominal_length=nominal_length, lower=robot.lower,
+                                     upper=robot.upper,
+                                     **{name: getattr(settings, name) for name in self.SETTINGS_PARAMS})
         if robot.arm is not None:
             values["arm_lever"] = robot.arm.shaft_length + layout.n_modules * nominal_length
         for name in self._tasks.names_in:

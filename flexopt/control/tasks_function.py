@@ -15,7 +15,7 @@ from ..errors import ConfigError
 from ..robot.configuration import Layout
 from . import priorities
 from .context import StepContext, row_major
-from .limits import BendingLimit, OutsideLimit, StepBounds, TiltLimit, TubeLimit
+from .limits import BendingLimit, ChamberLimit, OutsideLimit, StepBounds, TiltLimit, TubeLimit
 from .limits.slip import TrocarSlipLimit
 from .tasks import (BendingSpreadTask, BodyTrackingTask, DampingTask, FollowTheLeaderTask, ModuleLengthTask,
                     RemoteCentreTask, TipDirectionTask, TipDistanceTask, TipOrientationTask, TipTask, TrocarTask)
@@ -27,9 +27,16 @@ TASKS = (TipTask(), TrocarTask(), TipDirectionTask(), TipOrientationTask(), Body
 LIMITS = (TrocarSlipLimit(), StepBounds(), TiltLimit(16), BendingLimit(16), OutsideLimit(), TubeLimit())
 
 
-def limits_of(sides: int) -> tuple:
-    """The built-in limits, polygons with ``sides`` sides."""
-    return tuple(type(limit)(sides) if hasattr(limit, "sides") else limit for limit in LIMITS)
+def limits_of(sides: int, chambers: int = 0) -> tuple:
+    """The built-in limits, polygons with ``sides`` sides; on a model with ``chambers`` actuators
+    a module (> 0) their rows (limits.chambers) in place of the bending polygons."""
+    out = []
+    for limit in LIMITS:
+        if isinstance(limit, BendingLimit) and chambers:
+            out.append(ChamberLimit(chambers))
+        else:
+            out.append(type(limit)(sides) if hasattr(limit, "sides") else limit)
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -53,11 +60,12 @@ class TasksFunction:
 
 
 @lru_cache(maxsize=64)
-def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int) -> TasksFunction:
+def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int, chambers: int = 0) -> TasksFunction:
     """The hard tasks' rows (``tip.A``, ``tip.b``, ``trocar.A``, ``trocar.b``), the soft level's
     rows stacked with their weights (``cost.A``, ``cost.b``, weights as in priorities.SOFT; the
     rows of each task are ``cost_blocks``), the bounds (``bounds.lb``, ``bounds.ub``), every limit's rows
-    (``NAME.G``, ``NAME.h``; the tube's ``tube.active``) and the body targets (``target`` (N, 3),
+    (``NAME.G``, ``NAME.h``; the tube's ``tube.active``; with ``chambers`` actuators a module, the
+    chambers' rows in place of the bending polygons) and the body targets (``target`` (N, 3),
     ``covariance`` (N, 9), ``error``, ``mahalanobis``, ``weight``, ``V``)."""
     ctx = StepContext(layout, sigma)
     out: dict[str, ca.SX] = {}
@@ -89,7 +97,7 @@ def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int) -> Task
     # every built-in limit: the bounds, the slacked ones apart, the hard rows of the others
     # stacked (hard.G dq <= hard.h)
     hard_names, hard_blocks, hard_g, hard_h = [], {}, [], []
-    for limit in limits_of(sides):
+    for limit in limits_of(sides, chambers):
         if limit.name not in priorities.HARD_LIMITS + tuple(priorities.SLACKED):
             raise ConfigError(f"built-in limit {limit.name!r} has no place in the priorities "
                               f"(HARD_LIMITS or SLACKED of control/priorities.py)")
@@ -104,7 +112,7 @@ def tasks_function(layout: Layout, sigma: tuple[float, ...], sides: int) -> Task
             hard_g.append(g)
             hard_h.append(h)
     out["hard.G"], out["hard.h"] = ca.vertcat(*hard_g), ca.vertcat(*hard_h)
-    for limit in limits_of(sides):  # the rows that enter the QP, where a limit says so
+    for limit in limits_of(sides, chambers):  # the rows that enter the QP, where a limit says so
         if callable(getattr(limit, "active", None)):
             out[f"{limit.name}.active"] = limit.active(ctx)
     body = ctx.body

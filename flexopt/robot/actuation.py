@@ -125,6 +125,12 @@ class ActuationSpec:
         return np.vstack([-2 / (n * self.offset) * np.cos(phi), -2 / (n * self.offset) * np.sin(phi),
                           np.full(n, 1.0 / n)])
 
+    def length_range(self, rest_length: float) -> tuple[float, float]:
+        """((1 + lo) L0, (1 + hi) L0): the shortest and longest actuator of a module whose rest
+        length is ``rest_length`` (m)."""
+        lo, hi = self.strain
+        return (1 + lo) * rest_length, (1 + hi) * rest_length
+
     def largest_bend(self, rest_length: float, length: float) -> float:
         """The largest bending angle (rad) a module of backbone length ``length`` (m) reaches in
         every direction with each actuator within its strain range: d theta <= min(L - (1 + lo) L0,
@@ -151,3 +157,26 @@ def configuration_of(spec: ActuationSpec, actuators: np.ndarray) -> tuple[np.nda
     lengths (..., n) m."""
     out = np.asarray(actuators, float) @ spec.inverse_matrix.T
     return out[..., :2], out[..., 2]
+
+
+def strain_excess(spec: ActuationSpec, rest_length: float, bending: np.ndarray, lengths: np.ndarray) -> float:
+    """The largest strain by which an actuator of modules (``bending`` (M, 2) rad, ``lengths``
+    (M,) m, rest length ``rest_length`` m) lies outside ``spec.strain``: > 0 outside, <= 0 inside."""
+    shortest, longest = spec.length_range(rest_length)
+    actuators = actuator_lengths(spec, bending, lengths)
+    return float(max((shortest - actuators).max(), (actuators - longest).max())) / rest_length
+
+
+def bend_within_range(spec: ActuationSpec, rest_length: float, bending: np.ndarray,
+                      lengths: np.ndarray) -> np.ndarray:
+    """The bending vectors (M, 2) rad shrunk radially, each module at its length ``lengths`` (M,)
+    m (within ``spec.length_range``), by the least factor that puts every actuator in its range:
+    the largest s in [0, 1] with (1 + lo) L0 <= L + s c_i <= (1 + hi) L0, c_i = l_i - L, a closed
+    form (the bending circle's radial shrink, for the chamber polytope at the module's length)."""
+    shortest, longest = spec.length_range(rest_length)
+    offsets = actuator_lengths(spec, bending, np.zeros(len(lengths)))  # c_mi = l_mi - L_m
+    room = np.where(offsets > 0, longest - lengths[:, None], lengths[:, None] - shortest)
+    need = np.abs(offsets)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(need > room, room / need, 1.0)
+    return bending * np.clip(ratio.min(axis=1), 0.0, 1.0)[:, None]

@@ -21,7 +21,7 @@ from ..errors import ConfigError, InputError
 from ..compiled import Buffered
 from ..validation import as_array
 from . import pcc
-from .actuation import ActuationSpec, actuator_lengths
+from .actuation import ActuationSpec, actuator_lengths, strain_excess
 from .arm import Arm, load_arm
 from .configuration import Layout
 from .spec import RobotSpec, load_spec
@@ -169,10 +169,15 @@ class Robot:
         return float(np.hypot(*q[list(self.layout.pivot)])) if self.arm is None else 0.0
 
     def within_limits(self, q, tol: float = 0.0) -> bool:
-        """Whether q satisfies every hard limit (box, bending, tilt) within ``tol``."""
+        """Whether q satisfies every hard limit (box, bending, tilt) within ``tol``; on an
+        actuated model every chamber in its strain range (within ``tol`` in strain) in place of
+        the bending circles."""
         q = self.check_q(q)
-        return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol)
-                    and np.all(self.bending_angles(q) <= self.max_bending + tol)
+        if self.actuation is None:
+            bend = bool(np.all(self.bending_angles(q) <= self.max_bending + tol))
+        else:
+            bend = strain_excess(self.actuation, self.rest_length, q[self._bending_idx], q[self._length_idx]) <= tol
+        return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol) and bend
                     and self.pivot_angle(q) <= self.max_pivot + tol)
 
     # -- kinematics -------------------------------------------------------------------------

@@ -108,6 +108,11 @@ class RobotSpec:
                        if "actuation" in data else None),
         )
         check_robot_lengths(source, spec)
+        if spec.actuation is not None and not spec.actuation.strain[0] <= spec.nominal_elongation <= spec.actuation.strain[1]:
+            lo, hi = spec.actuation.strain
+            raise ConfigError(f"{source}: actuation.strain [{lo:g}, {hi:g}] must hold nominal_elongation "
+                              f"{spec.nominal_elongation:g} (a straight module's actuators are as long as it): "
+                              "widen the range")
         # the paper's start (Robot.initial_configuration): tip at the trocar, body outside, so
         # the base sits at -M L_nominal, which the carrier must reach
         start = -spec.modules * spec.rest_length * (1 + spec.nominal_elongation)

@@ -7,14 +7,16 @@ import math
 import numpy as np
 
 from ...robot import Robot
+from ...robot.actuation import bend_within_range, strain_excess
 from ..protocol import Limit, UserLimit
 from .arm import OutsideLimit
 from .bounds import StepBounds, rate_bounds
+from .chambers import ChamberLimit
 from .polygon import BendingLimit, TiltLimit
 from .slip import TrocarSlipLimit
 from .tube import TubeLimit
 
-__all__ = ["BendingLimit", "Limit", "OutsideLimit", "StepBounds", "TiltLimit", "TrocarSlipLimit", "TubeLimit",
+__all__ = ["BendingLimit", "ChamberLimit", "Limit", "OutsideLimit", "StepBounds", "TiltLimit", "TrocarSlipLimit", "TubeLimit",
            "UserLimit", "active_limits", "limit_violation", "project_to_limits", "rate_bounds"]
 
 try:  # np.clip's ufunc, without np.clip's Python wrapper: the same numbers, a few us less a step
@@ -24,11 +26,15 @@ except ImportError:  # numpy < 2
 
 
 def limit_violation(robot: Robot, q: np.ndarray) -> float:
-    """Largest violation of any hard limit at q (0 inside): box in q's units, circles in rad."""
+    """Largest violation of any hard limit at q (0 inside): box in q's units, circles in rad, an
+    actuated model's chambers (in place of its bending circles) in strain."""
     layout = robot.layout
     box = max(float((robot.lower - q).max()), float((q - robot.upper).max()))
     bx, by = layout.bending_columns
-    bend = float(np.hypot(q[bx], q[by]).max()) - robot.max_bending
+    if robot.actuation is None:
+        bend = float(np.hypot(q[bx], q[by]).max()) - robot.max_bending
+    else:
+        bend = strain_excess(robot.actuation, robot.rest_length, q[layout.bending], q[layout.lengths])
     if layout.pivot:
         ix, iy = layout.pivot
         tilt = math.hypot(q[ix], q[iy]) - robot.max_pivot
@@ -39,7 +45,9 @@ def limit_violation(robot: Robot, q: np.ndarray) -> float:
 
 def project_to_limits(robot: Robot, q: np.ndarray) -> np.ndarray:
     """The nearest-by-coordinates configuration inside every hard limit (clip the box, shrink
-    bending and tilt vectors radially onto their circles)."""
+    bending and tilt vectors radially onto their circles; on an actuated model each module's
+    length clipped to its chambers' range and its bending vector shrunk radially until every
+    chamber is in range, ``actuation.bend_within_range``)."""
     out = clip(q, robot.lower, robot.upper)
     layout = robot.layout
     if layout.pivot:
@@ -48,6 +56,9 @@ def project_to_limits(robot: Robot, q: np.ndarray) -> np.ndarray:
         if norm > robot.max_pivot:
             scale = robot.max_pivot / norm
             out[ix], out[iy] = out[ix] * scale, out[iy] * scale
+    if robot.actuation is not None:  # the chambers bound the bend in place of the circles
+        _chambers_in_range(robot, out)
+        return out
     # the modules' circles at once (disjoint pairs: the same numbers as one circle at a time)
     bx, by = layout.bending_columns
     x, y = out[bx], out[by]
@@ -57,6 +68,15 @@ def project_to_limits(robot: Robot, q: np.ndarray) -> np.ndarray:
         scale = robot.max_bending / norm[over]
         out[bx[over]], out[by[over]] = x[over] * scale, y[over] * scale
     return out
+
+
+def _chambers_in_range(robot: Robot, q: np.ndarray) -> None:
+    """Put every chamber of q (inside its box) in its strain range, in place."""
+    spec, layout = robot.actuation, robot.layout
+    shortest, longest = spec.length_range(robot.rest_length)
+    lengths = np.clip(q[layout.lengths], shortest, longest)
+    q[layout.lengths] = lengths
+    q[layout.bending] = bend_within_range(spec, robot.rest_length, q[layout.bending], lengths)
 
 
 def active_limits(names: list[str], lb: np.ndarray, ub: np.ndarray, G: np.ndarray, h: np.ndarray,
