@@ -172,11 +172,19 @@ def bend_within_range(spec: ActuationSpec, rest_length: float, bending: np.ndarr
     """The bending vectors (M, 2) rad shrunk radially, each module at its length ``lengths`` (M,)
     m (within ``spec.length_range``), by the least factor that puts every actuator in its range:
     the largest s in [0, 1] with (1 + lo) L0 <= L + s c_i <= (1 + hi) L0, c_i = l_i - L, a closed
-    form (the bending circle's radial shrink, for the chamber polytope at the module's length)."""
+    form (the bending circle's radial shrink, for the chamber polytope at the module's length),
+    less a few units of rounding, so that the result is inside. Modules already inside are kept."""
     shortest, longest = spec.length_range(rest_length)
-    offsets = actuator_lengths(spec, bending, np.zeros(len(lengths)))  # c_mi = l_mi - L_m
-    room = np.where(offsets > 0, longest - lengths[:, None], lengths[:, None] - shortest)
+    actuators = actuator_lengths(spec, bending, lengths)
+    out = ((actuators > longest) | (actuators < shortest)).any(axis=1)  # the others stay as they are
+    if not out.any():
+        return bending
+    offsets = actuators[out] - lengths[out, None]  # c_mi = l_mi - L_m
+    room = np.where(offsets > 0, longest - lengths[out, None], lengths[out, None] - shortest)
+    room = np.maximum(room - 8 * np.finfo(float).eps * longest, 0.0)  # inside, not on the edge by rounding
     need = np.abs(offsets)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(need > room, room / need, 1.0)
-    return bending * np.clip(ratio.min(axis=1), 0.0, 1.0)[:, None]
+    bending = bending.copy()
+    bending[out] *= np.clip(ratio.min(axis=1), 0.0, 1.0)[:, None]
+    return bending
