@@ -185,3 +185,40 @@ def test_a_range_without_the_nominal_length_is_refused():
     with pytest.raises(ConfigError, match=r"^mine.yaml: actuation.strain \[0.5, 0.8\] must hold nominal_elongation "
                                           r"0.4 .*: widen the range$"):
         RobotSpec.from_dict(data, "mine.yaml")
+
+
+@pytest.mark.slow
+def test_the_insertion_scene_keeps_every_chamber_in_range(tmp_path):
+    """The insertion scene's qp run (stiff-flop-2, three chambers a module): on its recorded q
+    every chamber is within its range to 1e-9 in strain, and the map's two identities hold to
+    1e-9 m (the chambers' mean is L, sqrt(2/n sum (l_i - L)^2) = d theta)."""
+    from flexopt.cli.parser import main
+
+    assert main(["run", "insertion", "--out", str(tmp_path)]) == 0
+    robot = flexopt.load_robot("stiff-flop-2")
+    act = robot.actuation
+    q = np.load(tmp_path / "trajectory.npz")["q"]
+    lengths = np.array([robot.actuator_lengths(row) for row in q])  # (T, M, n)
+    shortest, longest = act.length_range(robot.rest_length)
+    assert (shortest - lengths).max() / robot.rest_length <= 1e-9
+    assert (lengths - longest).max() / robot.rest_length <= 1e-9
+    backbone = q[:, robot.layout.lengths]
+    theta = np.hypot(q[:, robot.layout.bending[:, 0]], q[:, robot.layout.bending[:, 1]])
+    assert np.abs(lengths.mean(axis=2) - backbone).max() <= 1e-9
+    spread = np.sqrt(2 / act.chambers * ((lengths - backbone[..., None]) ** 2).sum(axis=2))
+    assert np.abs(spread - act.offset * theta).max() <= 1e-9
+
+
+def test_flexopt_robot_prints_the_actuation_and_the_reach(capsys):
+    from flexopt.cli.parser import main
+
+    assert main(["robot", "stiff-flop-2"]) == 0
+    out = capsys.readouterr().out
+    assert ("actuation: pneumatic, 3 chambers a module at 10.0 mm from its axis, phase 0 rad, strain [0, 0.8] "
+            "(each in [50.0, 90.0] mm), pressure <= 1.5e+05 Pa") in out
+    assert "largest bend in every direction at mid length (70.0 mm): 2.00 rad" in out
+    assert " |theta| [rad]   0.00   1.00   2.00   1.00   0.00" in out
+    assert main(["robot", "tendon-3"]) == 0
+    assert "actuation: tendon, 3 tendons a module" in capsys.readouterr().out
+    assert main(["robot", "surgical-4"]) == 0
+    assert "actuation" not in capsys.readouterr().out

@@ -27,6 +27,8 @@ def _robot(args: argparse.Namespace) -> None:
     print(f"{spec.name}: {robot.n_modules} modules, n_dof = {robot.n_dof}, radius {robot.radius * 1e3:.1f} mm, "
           f"L0 {robot.rest_length * 1e3:.1f} mm, L in [{robot.rest_length * 1e3:.1f}, {robot.max_length * 1e3:.1f}] mm, "
           f"|theta| <= {robot.max_bending:.2f} rad, {carrier}")
+    if robot.actuation is not None:
+        _describe_actuation(robot)
     if robot.arm is not None:
         _describe_arm(robot, q)
     print("initial configuration q0 =", np.array2string(q, precision=4))
@@ -57,3 +59,23 @@ def _describe_arm(robot: Any, q: np.ndarray) -> None:
     print(f"flange at q0: {np.array2string(frames.p * 1e3, precision=2)} mm, shaft axis "
           f"{np.array2string(frames.R[:, 2], precision=4)}; the shaft's line passes "
           f"{arm.rcm_error(q[robot.layout.arm_joints]) * 1e3:.2g} mm from the port")
+
+
+def _describe_actuation(robot: Any) -> None:
+    """The actuation block of ``robot`` and the bend its actuators reach in every direction
+    against the module's length (ActuationSpec.largest_bend), largest at mid length."""
+    act, rest = robot.actuation, robot.rest_length
+    force = (f"pressure <= {act.max_force:.4g} Pa" if act.type == "pneumatic"
+             else f"tension <= {act.max_force:.4g} N")
+    shortest, longest = act.length_range(rest)
+    print(f"actuation: {act.type}, {act.chambers} {'chambers' if act.type == 'pneumatic' else 'tendons'} a module "
+          f"at {act.offset * 1e3:.1f} mm from its axis, phase {act.phase:.4g} rad, strain [{act.strain[0]:g}, "
+          f"{act.strain[1]:g}] (each in [{shortest * 1e3:.1f}, {longest * 1e3:.1f}] mm), {force}")
+    lengths = np.linspace(rest, robot.max_length, 5)
+    mid = lengths[2]
+    print(f"largest bend in every direction at mid length ({mid * 1e3:.1f} mm): "
+          f"{act.largest_bend(rest, mid):.2f} rad; the actuators' ranges bound the bend (in place of "
+          f"|theta| <= {robot.max_bending:.2f} rad)")
+    print("reach in every direction against the module's length:")
+    print(f"{'L [mm]':>14} " + " ".join(f"{x * 1e3:6.1f}" for x in lengths))
+    print(f"{'|theta| [rad]':>14} " + " ".join(f"{act.largest_bend(rest, x):6.2f}" for x in lengths))
