@@ -17,13 +17,22 @@ DT = 0.01
 INSERTED = 0.6
 
 
-def make_robot(modules: int) -> flexopt.Robot:
-    """The STIFF-FLOP module (L0 = 50 mm, r = 20 mm, +80 %) chained M times; the insertion range
-    lets the whole body sit outside the patient."""
-    spec = flexopt.load_robot("stiff-flop-3").spec
-    low = -modules * spec.rest_length * (1 + spec.max_elongation) - 0.01
-    return flexopt.load_robot(RobotSpec(**{**spec.to_dict(), "name": f"bench-{modules}",
-                                           "modules": modules, "insertion": (low, 0.3)}))
+def make_robot(modules: int, chambers: bool = True) -> flexopt.Robot:
+    """The STIFF-FLOP module (L0 = 50 mm, r = 20 mm, +80 %, three chambers whose strain ranges
+    bound its bend) chained M times; ``chambers=False``: the same without its actuation block
+    (the bending polygons instead). The insertion range lets the whole body sit outside the
+    patient."""
+    data = flexopt.load_robot("stiff-flop-3").spec.to_dict()
+    low = -modules * data["rest_length"] * (1 + data["max_elongation"]) - 0.01
+    data.update(name=f"bench-{modules}", modules=modules, insertion=[low, 0.3])
+    if not chambers:
+        data.pop("actuation", None)
+    return flexopt.load_robot(RobotSpec.from_dict(data, f"bench-{modules}"))
+
+
+def make_box_robot(modules: int) -> flexopt.Robot:
+    """make_robot's chain without its chambers: the bending polygons bound each module's bend."""
+    return make_robot(modules, chambers=False)
 
 
 def make_arm_robot(modules: int) -> flexopt.Robot:

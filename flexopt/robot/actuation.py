@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Mapping
 
 import casadi as ca
@@ -112,11 +113,19 @@ class ActuationSpec:
         """(n,) phi_i = phase + 2 pi i / n, rad: each actuator's angle in the module's base frame."""
         return self.phase + 2 * math.pi * np.arange(self.chambers) / self.chambers
 
-    @property
+    @cached_property
     def length_matrix(self) -> np.ndarray:
-        """(n, 3) A of l = A [theta_x, theta_y, L] (m): one module's actuator lengths."""
+        """(n, 3) A of l = A [theta_x, theta_y, L] (m): one module's actuator lengths (read-only:
+        made once, the limit checks read it at every step)."""
         phi = self.angles
-        return np.column_stack([-self.offset * np.cos(phi), -self.offset * np.sin(phi), np.ones(self.chambers)])
+        out = np.column_stack([-self.offset * np.cos(phi), -self.offset * np.sin(phi), np.ones(self.chambers)])
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def _bending_map(self) -> np.ndarray:
+        """(2, n) the bending columns of :attr:`length_matrix`, transposed, contiguous."""
+        return np.ascontiguousarray(self.length_matrix[:, :2].T)
 
     @property
     def inverse_matrix(self) -> np.ndarray:
@@ -145,11 +154,10 @@ def actuator_lengths(spec: ActuationSpec, bending: Any, lengths: Any) -> Any:
     """The actuators' lengths (M, n) m of modules with bending vectors ``bending`` (M, 2) rad and
     backbone lengths ``lengths`` (M,) m: l_mi = L_m - d (theta_x cos phi_i + theta_y sin phi_i).
     numpy arrays give a numpy array; CasADi matrices (SX or MX) a CasADi matrix of the same shape."""
-    a = spec.length_matrix
     if isinstance(bending, (ca.SX, ca.MX, ca.DM)) or isinstance(lengths, (ca.SX, ca.MX, ca.DM)):
-        return ca.mtimes(bending, ca.DM(a[:, :2].T)) + ca.repmat(lengths, 1, spec.chambers)
+        return ca.mtimes(bending, ca.DM(spec._bending_map)) + ca.repmat(lengths, 1, spec.chambers)
     bending, lengths = np.asarray(bending, float), np.asarray(lengths, float)
-    return bending @ a[:, :2].T + lengths[..., None]
+    return bending @ spec._bending_map + lengths[..., None]
 
 
 def configuration_of(spec: ActuationSpec, actuators: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -163,8 +171,8 @@ def strain_excess(spec: ActuationSpec, rest_length: float, bending: np.ndarray, 
     """The largest strain by which an actuator of modules (``bending`` (M, 2) rad, ``lengths``
     (M,) m, rest length ``rest_length`` m) lies outside ``spec.strain``: > 0 outside, <= 0 inside."""
     shortest, longest = spec.length_range(rest_length)
-    actuators = actuator_lengths(spec, bending, lengths)
-    return float(max((shortest - actuators).max(), (actuators - longest).max())) / rest_length
+    actuators = bending @ spec._bending_map + lengths[:, None]  # actuator_lengths of numbers
+    return max(shortest - float(actuators.min()), float(actuators.max()) - longest) / rest_length
 
 
 def bend_within_range(spec: ActuationSpec, rest_length: float, bending: np.ndarray,
@@ -175,10 +183,10 @@ def bend_within_range(spec: ActuationSpec, rest_length: float, bending: np.ndarr
     form (the bending circle's radial shrink, for the chamber polytope at the module's length),
     less a few units of rounding, so that the result is inside. Modules already inside are kept."""
     shortest, longest = spec.length_range(rest_length)
-    actuators = actuator_lengths(spec, bending, lengths)
-    out = ((actuators > longest) | (actuators < shortest)).any(axis=1)  # the others stay as they are
-    if not out.any():
+    actuators = bending @ spec._bending_map + lengths[:, None]  # actuator_lengths of numbers
+    if actuators.min() >= shortest and actuators.max() <= longest:
         return bending
+    out = ((actuators > longest) | (actuators < shortest)).any(axis=1)  # the others stay as they are
     offsets = actuators[out] - lengths[out, None]  # c_mi = l_mi - L_m
     room = np.where(offsets > 0, longest - lengths[out, None], lengths[out, None] - shortest)
     room = np.maximum(room - 8 * np.finfo(float).eps * longest, 0.0)  # inside, not on the edge by rounding
