@@ -69,7 +69,7 @@ def test_a_module_at_rest_or_full_length_cannot_bend_and_bends_most_at_mid_range
 
 def test_the_block_round_trips_through_the_model_file():
     data = load_spec("stiff-flop-2").to_dict()
-    data["actuation"] = {"type": "tendon", "chambers": 4, "offset": 0.015, "strain": [-0.1, 0.1],
+    data["actuation"] = {"type": "tendon", "chambers": 4, "offset": 0.015, "strain": [-0.1, 0.9],
                          "tension": {"max": 20.0}}
     spec = RobotSpec.from_dict(data, "mine.yaml")
     assert RobotSpec.from_dict(spec.to_dict(), "mine.yaml") == spec and spec.actuation.max_force == 20.0
@@ -91,7 +91,7 @@ def test_a_bad_block_is_refused_in_one_line_naming_the_key(change, message):
 
 
 def test_a_model_without_the_block_has_no_chambers():
-    robot = flexopt.load_robot("stiff-flop-2")
+    robot = flexopt.load_robot("surgical-4")
     assert robot.actuation is None
     with pytest.raises(ConfigError, match="no actuation block"):
         robot.actuator_lengths(robot.initial_configuration())
