@@ -222,3 +222,23 @@ def test_flexopt_robot_prints_the_actuation_and_the_reach(capsys):
     assert "actuation: tendon, 3 tendons a module" in capsys.readouterr().out
     assert main(["robot", "surgical-4"]) == 0
     assert "actuation" not in capsys.readouterr().out
+
+
+def test_the_oracle_keeps_the_chambers_in_its_program():
+    """The oracle's NLP bounds every chamber's length by its range (one row a chamber, both
+    bounds) in place of the bending circles, and its steps keep them, from a module 1 mm past
+    rest length under a sideways tip command."""
+    from flexopt.control.oracle import oracle_problem
+
+    robot = flexopt.load_robot("stiff-flop-2")
+    lbg, ubg = oracle_problem(robot.layout, 0, robot.max_bending, robot.max_pivot, robot.actuation,
+                              robot.rest_length)[4:6]
+    shortest, longest = robot.actuation.length_range(robot.rest_length)
+    assert np.sum((lbg == shortest) & (ubg == longest)) == robot.n_modules * robot.actuation.chambers
+    q = inserted(robot, [robot.rest_length + 0.001, robot.nominal_length])
+    ctrl = make_controller("oracle", robot)
+    ctrl.reset(q)
+    for _ in range(5):
+        dq = ctrl.step(q, np.array([0.05, 0.0, 0.0]), DT).dq
+        assert strain_excess(robot, q + dq) <= 1e-9
+        q = q + dq

@@ -7,7 +7,10 @@ Unlike every other controller it knows the organs. At each step it solves a nonl
     subject to  P_tip(q + dq) = tip + v dt                        the surgeon's command, exactly
                 P(q + dq, s) = 0, distance(q + dq, s) = 0          the trocar (s: the body index
                                                                   at the port, a variable)
-                |theta_m| <= max_bending, |tilt| <= max_pivot    the limits, exactly (circles)
+                |theta_m| <= max_bending, |tilt| <= max_pivot    the limits, exactly (circles; an
+                                                                  actuated model's chambers in
+                                                                  their ranges instead of the
+                                                                  bending circles)
                 lb <= dq <= ub                                   box and rates, as the QP's
                 c_jk(q + dq) - r >= t                            every body point j inside the
                                                                   patient, every organ k
@@ -38,6 +41,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..robot import Robot, pcc
+from ..robot.actuation import ActuationSpec, actuator_lengths
 from ..robot.configuration import Layout
 from .base import Controller, StepResult
 from .limits import limit_violation, project_to_limits, rate_bounds
@@ -60,10 +64,12 @@ IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
 
 
 @lru_cache(maxsize=16)
-def oracle_problem(layout: Layout, n_organs: int, max_bending: float, max_pivot: float):
+def oracle_problem(layout: Layout, n_organs: int, max_bending: float, max_pivot: float,
+                   actuation: ActuationSpec | None = None, rest_length: float = 0.0):
     """(the NLP solver (IPOPT), the SQP's derivatives and values, its number of epigraph points,
     the bounds of its constraints g (lbg, ubg), the body indices of its points) for a robot layout
-    and a number of organs. Variables x = [dq (n), t, s, tip slack (3), trocar slack (3)];
+    and a number of organs; with ``actuation`` (and the modules' ``rest_length``, m) every
+    actuator's length in its range (actuation.actuator_lengths) replaces the bending circles. Variables x = [dq (n), t, s, tip slack (3), trocar slack (3)];
     parameters p = [q (n), tip target (3), crossing (1), point weights (S), L0, radius, nominal
     length, organs (n_organs x 15: center, semi-axes, rotation matrix row-major)]. The SQP's
     functions are those of the exact problem (slacks zero) over z = [dq, t, s]: derivatives (z, p,
@@ -90,10 +96,19 @@ def oracle_problem(layout: Layout, n_organs: int, max_bending: float, max_pivot:
         g.append(ca.sumsqr(tilt))
         lbg.append(-ca.inf)
         ubg.append(max_pivot ** 2)
-    for idx in layout.bending:
-        g.append(qn[int(idx[0])] ** 2 + qn[int(idx[1])] ** 2)
-        lbg.append(-ca.inf)
-        ubg.append(max_bending ** 2)
+    if actuation is None:
+        for idx in layout.bending:
+            g.append(qn[int(idx[0])] ** 2 + qn[int(idx[1])] ** 2)
+            lbg.append(-ca.inf)
+            ubg.append(max_bending ** 2)
+    else:
+        bending = ca.horzcat(*[ca.vertcat(*[qn[int(i)] for i in column]) for column in layout.bending.T])  # (M, 2)
+        backbone = ca.vertcat(*[qn[int(i)] for i in layout.lengths])
+        actuators = actuator_lengths(actuation, bending, backbone)  # (M, n), m
+        shortest, longest = actuation.length_range(rest_length)
+        g.append(ca.vec(actuators))
+        lbg += [shortest] * actuators.numel()
+        ubg += [longest] * actuators.numel()
     big = 10.0  # m: a point out of the epigraph (weight 0) is never binding
     for k in range(n_organs):
         o = organs[15 * k:15 * (k + 1)]
@@ -150,7 +165,8 @@ class OracleController(Controller):
                 raise ConfigError(f"oracle: organs must be ellipsoids or spheres, got {zone.type!r}")
         self.organs = tuple(organs)
         (self._solver, derivatives, values, self._n_points, self._lbg, self._ubg,
-         self._sigma) = oracle_problem(robot.layout, len(self.organs), robot.max_bending, robot.max_pivot)
+         self._sigma) = oracle_problem(robot.layout, len(self.organs), robot.max_bending, robot.max_pivot,
+                                       robot.actuation, robot.rest_length if robot.actuation else 0.0)
         layout = robot.layout
         scale = np.full(layout.n_dof + 2, 1.0 / robot.rest_length)  # m -> L0; rad, t (m) and s as they are
         scale[layout.angles] = 1.0
