@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Mapping
 
 import casadi as ca
@@ -112,11 +113,19 @@ class ActuationSpec:
         """(n,) phi_i = phase + 2 pi i / n, rad: each actuator's angle in the module's base frame."""
         return self.phase + 2 * math.pi * np.arange(self.chambers) / self.chambers
 
-    @property
+    @cached_property
     def length_matrix(self) -> np.ndarray:
-        """(n, 3) A of l = A [theta_x, theta_y, L] (m): one module's actuator lengths."""
+        """(n, 3) A of l = A [theta_x, theta_y, L] (m): one module's actuator lengths (read-only:
+        made once, the limit checks read it at every step)."""
         phi = self.angles
-        return np.column_stack([-self.offset * np.cos(phi), -self.offset * np.sin(phi), np.ones(self.chambers)])
+        out = np.column_stack([-self.offset * np.cos(phi), -self.offset * np.sin(phi), np.ones(self.chambers)])
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def _bending_map(self) -> np.ndarray:
+        """(2, n) the bending columns of :attr:`length_matrix`, transposed, contiguous."""
+        return np.ascontiguousarray(self.length_matrix[:, :2].T)
 
     @property
     def inverse_matrix(self) -> np.ndarray:
@@ -124,6 +133,12 @@ class ActuationSpec:
         phi, n = self.angles, self.chambers
         return np.vstack([-2 / (n * self.offset) * np.cos(phi), -2 / (n * self.offset) * np.sin(phi),
                           np.full(n, 1.0 / n)])
+
+    def length_range(self, rest_length: float) -> tuple[float, float]:
+        """((1 + lo) L0, (1 + hi) L0): the shortest and longest actuator of a module whose rest
+        length is ``rest_length`` (m)."""
+        lo, hi = self.strain
+        return (1 + lo) * rest_length, (1 + hi) * rest_length
 
     def largest_bend(self, rest_length: float, length: float) -> float:
         """The largest bending angle (rad) a module of backbone length ``length`` (m) reaches in
@@ -139,11 +154,10 @@ def actuator_lengths(spec: ActuationSpec, bending: Any, lengths: Any) -> Any:
     """The actuators' lengths (M, n) m of modules with bending vectors ``bending`` (M, 2) rad and
     backbone lengths ``lengths`` (M,) m: l_mi = L_m - d (theta_x cos phi_i + theta_y sin phi_i).
     numpy arrays give a numpy array; CasADi matrices (SX or MX) a CasADi matrix of the same shape."""
-    a = spec.length_matrix
     if isinstance(bending, (ca.SX, ca.MX, ca.DM)) or isinstance(lengths, (ca.SX, ca.MX, ca.DM)):
-        return ca.mtimes(bending, ca.DM(a[:, :2].T)) + ca.repmat(lengths, 1, spec.chambers)
+        return ca.mtimes(bending, ca.DM(spec._bending_map)) + ca.repmat(lengths, 1, spec.chambers)
     bending, lengths = np.asarray(bending, float), np.asarray(lengths, float)
-    return bending @ a[:, :2].T + lengths[..., None]
+    return bending @ spec._bending_map + lengths[..., None]
 
 
 def configuration_of(spec: ActuationSpec, actuators: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -151,3 +165,34 @@ def configuration_of(spec: ActuationSpec, actuators: np.ndarray) -> tuple[np.nda
     lengths (..., n) m."""
     out = np.asarray(actuators, float) @ spec.inverse_matrix.T
     return out[..., :2], out[..., 2]
+
+
+def strain_excess(spec: ActuationSpec, rest_length: float, bending: np.ndarray, lengths: np.ndarray) -> float:
+    """The largest strain by which an actuator of modules (``bending`` (M, 2) rad, ``lengths``
+    (M,) m, rest length ``rest_length`` m) lies outside ``spec.strain``: > 0 outside, <= 0 inside."""
+    shortest, longest = spec.length_range(rest_length)
+    actuators = bending @ spec._bending_map + lengths[:, None]  # actuator_lengths of numbers
+    return max(shortest - float(actuators.min()), float(actuators.max()) - longest) / rest_length
+
+
+def bend_within_range(spec: ActuationSpec, rest_length: float, bending: np.ndarray,
+                      lengths: np.ndarray) -> np.ndarray:
+    """The bending vectors (M, 2) rad shrunk radially, each module at its length ``lengths`` (M,)
+    m (within ``spec.length_range``), by the least factor that puts every actuator in its range:
+    the largest s in [0, 1] with (1 + lo) L0 <= L + s c_i <= (1 + hi) L0, c_i = l_i - L, a closed
+    form (the bending circle's radial shrink, for the chamber polytope at the module's length),
+    less a few units of rounding, so that the result is inside. Modules already inside are kept."""
+    shortest, longest = spec.length_range(rest_length)
+    actuators = bending @ spec._bending_map + lengths[:, None]  # actuator_lengths of numbers
+    if actuators.min() >= shortest and actuators.max() <= longest:
+        return bending
+    out = ((actuators > longest) | (actuators < shortest)).any(axis=1)  # the others stay as they are
+    offsets = actuators[out] - lengths[out, None]  # c_mi = l_mi - L_m
+    room = np.where(offsets > 0, longest - lengths[out, None], lengths[out, None] - shortest)
+    room = np.maximum(room - 8 * np.finfo(float).eps * longest, 0.0)  # inside, not on the edge by rounding
+    need = np.abs(offsets)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(need > room, room / need, 1.0)
+    bending = bending.copy()
+    bending[out] *= np.clip(ratio.min(axis=1), 0.0, 1.0)[:, None]
+    return bending
