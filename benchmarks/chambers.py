@@ -4,10 +4,10 @@
 
 Two ``qp`` loops run benchmarks/run.py's scenario (a body 60 % inside the patient following a
 smooth tip command) with their steps interleaved, the first turning round, so that a noisy
-machine slows both alike: ``qp`` on the STIFF-FLOP chain with its three chambers a module (their
-strain ranges, 2 n exact rows a module, in the hard level: flexopt.control.limits.chambers) and
-``qp_box`` on the same chain without its actuation block (the bending polygons, 16 rows a
-module). Both step functions are compiled (or loaded) before the clock starts. Writes JSON
+machine slows both alike: ``qp_chambers`` on the STIFF-FLOP chain with its three chambers a
+module (examples/models/stiff-flop-3-actuated.yaml: their strain ranges, 2 n exact rows a module,
+in the hard level: flexopt.control.limits.chambers) and ``qp`` on the same chain without its
+actuation block (the bending polygons, 16 rows a module). Both step functions are compiled (or loaded) before the clock starts. Writes JSON
 (default benchmarks/chambers.json): each loop's step time (median, p99, us), the ratio of medians
 ``ratio_chambers_box_median`` and whether it meets the goal (<= 1.2).
 """
@@ -34,12 +34,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--warmup", type=int, default=200, help="untimed steps before them")
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name("chambers.json"))
     args = parser.parse_args(argv)
-    result = run.bench_size(args.modules, args.components, args.warmup, args.steps, ("qp", "qp_box"))
+    result = run.bench_size(args.modules, args.components, args.warmup, args.steps, ("qp_chambers", "qp"))
     ratio = result["ratio_chambers_box_median"]
     out = {"command": command_line(argv), "machine": run.machine(), "goal_ratio": GOAL_RATIO,
            "goal_met": ratio <= GOAL_RATIO, **result}
     args.out.write_text(json.dumps(out, indent=2) + "\n")
-    for name, label in (("qp", "chambers"), ("qp_box", "polygons")):
+    for name, label in (("qp_chambers", "chambers"), ("qp", "polygons")):
         total = result[name]["total"]
         print(f"{label:9s} median {total['median_us']:6.0f} us, p99 {total['p99_us']:6.0f} us, "
               f"statuses {result[name]['status']}")

@@ -28,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from command import command_line  # noqa: E402
-from scenario import Loop, make_arm_robot, make_box_robot, make_robot  # noqa: E402
+from scenario import Loop, make_arm_robot, make_chambers_robot, make_robot  # noqa: E402
 
 import flexopt  # noqa: E402
 from flexopt.compiled import compilations  # noqa: E402
@@ -42,12 +42,12 @@ CONTROLLERS = ("qp", "pinv")
 #: explored samples (the nearest-point index, not the QP, is what grows with them).
 VARIANTS = {"qp": ("qp", {}), "pinv": ("pinv", {}), "qp_vm": ("qp", {"compiled": False}),
             "qp_explored": ("qp", {"explored_rule": True, "explored": 10_000}), "qp_arm": ("qp", {}),
-            "qp_box": ("qp", {})}
+            "qp_chambers": ("qp", {})}
 #: Loops on another robot than make_robot's: ``qp_arm`` is qp with the same modules on the 7-joint
-#: Franka Panda, interleaved with qp on the ideal carrier to compare them in one run; ``qp_box``
-#: is qp on the same modules without their chambers (the bending polygons instead of the chamber
-#: rows, benchmarks/chambers.py).
-ROBOTS = {"qp_arm": make_arm_robot, "qp_box": make_box_robot}
+#: Franka Panda, interleaved with qp on the ideal carrier to compare them in one run;
+#: ``qp_chambers`` is qp on the same modules with their three chambers a module (the chamber rows
+#: instead of the bending polygons, benchmarks/chambers.py).
+ROBOTS = {"qp_arm": make_arm_robot, "qp_chambers": make_chambers_robot}
 #: The sizes swept: M at K = 32, and K at M = 3 (the reference size is M = 3, K = 32).
 MODULES = (2, 3, 4, 6, 8)
 COMPONENTS = (8, 32, 128, 256)
@@ -146,8 +146,8 @@ def bench_size(modules: int, components: int, warmup: int, steps: int,
     if "pinv" in out:
         out["ratio_qp_pinv_median"] = out["qp"]["total"]["median_us"] / out["pinv"]["total"]["median_us"]
         out["ratio_qp_pinv_p99"] = out["qp"]["total"]["p99_us"] / out["pinv"]["total"]["p99_us"]
-    if "qp_box" in out:
-        out["ratio_chambers_box_median"] = out["qp"]["total"]["median_us"] / out["qp_box"]["total"]["median_us"]
+    if "qp_chambers" in out:
+        out["ratio_chambers_box_median"] = out["qp_chambers"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
     if "qp_vm" in out:
         out["speedup_compiled_median"] = out["qp_vm"]["total"]["median_us"] / out["qp"]["total"]["median_us"]
     if "qp_explored" in out:

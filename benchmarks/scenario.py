@@ -5,34 +5,38 @@ same configurations. Units: m, rad, s.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 import flexopt
 from flexopt.control.limits import project_to_limits
-from flexopt.robot import RobotSpec
+from flexopt.robot import RobotSpec, load_spec
 
 #: Control period, s (the loop is timed as fast as it runs; dt only scales the commands).
 DT = 0.01
 #: Fraction of the body inside the patient at the start: the trocar constraint is active.
 INSERTED = 0.6
+#: The STIFF-FLOP module with its three chambers.
+ACTUATED = Path(__file__).resolve().parent.parent / "examples" / "models" / "stiff-flop-3-actuated.yaml"
 
 
-def make_robot(modules: int, chambers: bool = True) -> flexopt.Robot:
-    """The STIFF-FLOP module (L0 = 50 mm, r = 20 mm, +80 %, three chambers whose strain ranges
-    bound its bend) chained M times; ``chambers=False``: the same without its actuation block
-    (the bending polygons instead). The insertion range lets the whole body sit outside the
-    patient."""
+def make_robot(modules: int, chambers: bool = False) -> flexopt.Robot:
+    """The STIFF-FLOP module (L0 = 50 mm, r = 20 mm, +80 %) chained M times; ``chambers``: with its
+    three chambers a module (examples/models/stiff-flop-3-actuated.yaml), whose strain ranges bound
+    its bend in place of the bending polygons. The insertion range lets the whole body sit outside
+    the patient."""
     data = flexopt.load_robot("stiff-flop-3").spec.to_dict()
     low = -modules * data["rest_length"] * (1 + data["max_elongation"]) - 0.01
     data.update(name=f"bench-{modules}", modules=modules, insertion=[low, 0.3])
-    if not chambers:
-        data.pop("actuation", None)
+    if chambers:
+        data["actuation"] = load_spec(ACTUATED).to_dict()["actuation"]
     return flexopt.load_robot(RobotSpec.from_dict(data, f"bench-{modules}"))
 
 
-def make_box_robot(modules: int) -> flexopt.Robot:
-    """make_robot's chain without its chambers: the bending polygons bound each module's bend."""
-    return make_robot(modules, chambers=False)
+def make_chambers_robot(modules: int) -> flexopt.Robot:
+    """make_robot's chain with its three chambers a module."""
+    return make_robot(modules, chambers=True)
 
 
 def make_arm_robot(modules: int) -> flexopt.Robot:

@@ -5,9 +5,11 @@ and the robot's limit checks and projection know the chambers."""
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from scipy.optimize import linprog
 
 import flexopt
@@ -17,6 +19,10 @@ from flexopt.errors import ConfigError
 from flexopt.robot.spec import RobotSpec, load_spec
 
 DT = 0.01
+#: The actuated models: the STIFF-FLOP robots with their three chambers a module, and a tendon robot.
+MODELS = Path(__file__).resolve().parent.parent / "examples" / "models"
+STIFF_FLOP_2, STIFF_FLOP_3, TENDON_3 = (str(MODELS / f"{name}.yaml")
+                                        for name in ("stiff-flop-2-actuated", "stiff-flop-3-actuated", "tendon-3"))
 
 
 def strain_excess(robot, q) -> float:
@@ -45,7 +51,7 @@ def test_a_module_at_rest_or_full_length_cannot_bend(actuated):
     """Module 1 at L0 and module 2 at 1.8 L0, their lengths held (a length rate of 1e-12 m/s):
     whatever the tip is commanded, neither bends (chamber rows exact: 2 dL / d at most). The same
     robot without chambers bends them (its polygon allows 3.14 rad at any length)."""
-    robot = flexopt.load_robot("stiff-flop-3")
+    robot = flexopt.load_robot(STIFF_FLOP_3)
     if not actuated:
         robot = flexopt.load_robot(dataclasses.replace(robot.spec, actuation=None))
     q0 = inserted(robot, [robot.rest_length, robot.max_length, robot.nominal_length])
@@ -86,7 +92,7 @@ def reach(problem, index: tuple[int, int], count: int = 36) -> float:
 def test_the_largest_bend_in_every_direction_is_at_mid_range():
     """From a straight module at length L, one step of the QP's hard level (rates opened) reaches
     ActuationSpec.largest_bend(L) in every direction: 0 at L0 and 1.8 L0, 2 rad at 1.4 L0."""
-    robot = flexopt.load_robot("stiff-flop-2")
+    robot = flexopt.load_robot(STIFF_FLOP_2)
     act = robot.actuation
     ctrl = make_controller("qp", robot, compiled=False, bending_rate=1e3, length_rate=1e-12)
     lengths = np.linspace(robot.rest_length, robot.max_length, 9)
@@ -105,7 +111,7 @@ def test_random_qp_steps_keep_every_chamber_in_range():
     """A seeded random run of 400 qp steps on stiff-flop-3 (a new fast tip command every 20 steps,
     the base inside): no chamber leaves its range by more than 1e-9 in strain, and the ranges
     bind (the run is pressed against them)."""
-    robot = flexopt.load_robot("stiff-flop-3")
+    robot = flexopt.load_robot(STIFF_FLOP_3)
     rng = np.random.default_rng(7)
     q = inserted(robot, [robot.nominal_length] * 3)
     ctrl = make_controller("qp", robot, compiled=False)
@@ -126,7 +132,7 @@ def test_random_qp_steps_keep_every_chamber_in_range():
 def test_the_chamber_rows_are_the_map_exactly():
     """G dq <= h of the chamber rows is l(q + dq) within range, to rounding, for any dq (the map
     is linear): the rows' slack is the range's."""
-    robot = flexopt.load_robot("stiff-flop-3")
+    robot = flexopt.load_robot(STIFF_FLOP_3)
     rng = np.random.default_rng(3)
     q = inserted(robot, [0.06, 0.07, 0.08])
     q[robot.layout.bending.ravel()] = rng.uniform(-0.5, 0.5, 6)
@@ -140,7 +146,7 @@ def test_the_chamber_rows_are_the_map_exactly():
 
 
 def test_projection_lands_inside_the_chambers_and_keeps_what_is_inside():
-    robot = flexopt.load_robot("stiff-flop-3")
+    robot = flexopt.load_robot(STIFF_FLOP_3)
     rng = np.random.default_rng(11)
     for _ in range(200):
         q = robot.initial_configuration()
@@ -166,12 +172,12 @@ def test_models_without_the_block_keep_the_bending_circle():
     assert np.hypot(*project_to_limits(robot, q)[robot.layout.bending[0]]) == pytest.approx(robot.max_bending)
 
 
-def test_the_shipped_actuated_models():
-    for name in ("stiff-flop-2", "stiff-flop-3"):
+def test_the_actuated_example_models():
+    for name in (STIFF_FLOP_2, STIFF_FLOP_3):
         act = flexopt.load_robot(name).actuation
         assert (act.type, act.chambers, act.offset, act.strain, act.max_force) == ("pneumatic", 3, 0.01, (0.0, 0.8),
                                                                                   1.5e5)
-    tendon = flexopt.load_robot("tendon-3")
+    tendon = flexopt.load_robot(TENDON_3)
     act = tendon.actuation
     assert act.type == "tendon" and act.strain[0] < 0 < tendon.spec.max_elongation < act.strain[1]
     # the tendons bound the bend at every backbone length, within the box of max_bending
@@ -180,7 +186,7 @@ def test_the_shipped_actuated_models():
 
 
 def test_a_range_without_the_nominal_length_is_refused():
-    data = load_spec("stiff-flop-2").to_dict()
+    data = load_spec(STIFF_FLOP_2).to_dict()
     data["actuation"]["strain"] = [0.5, 0.8]
     with pytest.raises(ConfigError, match=r"^mine.yaml: actuation.strain \[0.5, 0.8\] must hold nominal_elongation "
                                           r"0.4 .*: widen the range$"):
@@ -194,10 +200,12 @@ def test_the_insertion_scene_keeps_every_chamber_in_range(tmp_path):
     1e-9 m (the chambers' mean is L, sqrt(2/n sum (l_i - L)^2) = d theta)."""
     from flexopt.cli.parser import main
 
-    assert main(["run", "insertion", "--out", str(tmp_path)]) == 0
-    robot = flexopt.load_robot("stiff-flop-2")
+    scene = yaml.safe_load((Path(__file__).resolve().parent.parent / "problems" / "insertion.yaml").read_text())
+    (tmp_path / "insertion.yaml").write_text(yaml.safe_dump({**scene, "robot": STIFF_FLOP_2}))
+    assert main(["run", str(tmp_path / "insertion.yaml"), "--out", str(tmp_path / "run")]) == 0
+    robot = flexopt.load_robot(STIFF_FLOP_2)
     act = robot.actuation
-    q = np.load(tmp_path / "trajectory.npz")["q"]
+    q = np.load(tmp_path / "run" / "trajectory.npz")["q"]
     lengths = np.array([robot.actuator_lengths(row) for row in q])  # (T, M, n)
     shortest, longest = act.length_range(robot.rest_length)
     assert (shortest - lengths).max() / robot.rest_length <= 1e-9
@@ -212,13 +220,13 @@ def test_the_insertion_scene_keeps_every_chamber_in_range(tmp_path):
 def test_flexopt_robot_prints_the_actuation_and_the_reach(capsys):
     from flexopt.cli.parser import main
 
-    assert main(["robot", "stiff-flop-2"]) == 0
+    assert main(["robot", STIFF_FLOP_2]) == 0
     out = capsys.readouterr().out
     assert ("actuation: pneumatic, 3 chambers a module at 10.0 mm from its axis, phase 0 rad, strain [0, 0.8] "
             "(each in [50.0, 90.0] mm), pressure <= 1.5e+05 Pa") in out
     assert "largest bend in every direction at mid length (70.0 mm): 2.00 rad" in out
     assert " |theta| [rad]   0.00   1.00   2.00   1.00   0.00" in out
-    assert main(["robot", "tendon-3"]) == 0
+    assert main(["robot", TENDON_3]) == 0
     assert "actuation: tendon, 3 tendons a module" in capsys.readouterr().out
     assert main(["robot", "surgical-4"]) == 0
     assert "actuation" not in capsys.readouterr().out
@@ -230,7 +238,7 @@ def test_the_oracle_keeps_the_chambers_in_its_program():
     rest length under a sideways tip command."""
     from flexopt.control.oracle import oracle_problem
 
-    robot = flexopt.load_robot("stiff-flop-2")
+    robot = flexopt.load_robot(STIFF_FLOP_2)
     lbg, ubg = oracle_problem(robot.layout, 0, robot.max_bending, robot.max_pivot, robot.actuation,
                               robot.rest_length)[4:6]
     shortest, longest = robot.actuation.length_range(robot.rest_length)

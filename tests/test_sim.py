@@ -1,7 +1,6 @@
 """Scenes, surgeon, geometry, the run files and the CLI."""
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -241,9 +240,4 @@ def test_qp_is_collision_free_on_every_shipped_scene(name):
 
 @pytest.mark.parametrize("name", ["insertion", pytest.param("obstacle-cutting", marks=pytest.mark.slow)])
 def test_a_body_without_control_collides(name):
-    """The scenes are demanding: a body without control of its own (ik, the tip alone), its
-    modules bounded by their arc parameters' box, hits the organs. (With the STIFF-FLOP chambers'
-    ranges, which bound each module's bend tighter, ik clears the insertion scene's organ.)"""
-    problem = load_problem(name)
-    boxed = dataclasses.replace(problem, robot=dataclasses.replace(problem.robot, actuation=None))
-    assert run_metrics(simulate(boxed, "ik"))["collision_steps"] > 0
+    assert run_metrics(simulate(load_problem(name), "ik"))["collision_steps"] > 0
