@@ -42,6 +42,10 @@ def summary(metrics: dict[str, Any]) -> str:
     if model["max"] > 0:  # a rod plant, or measured with noise: the controller's model is off
         lines.append(f"  model error       mean {_mm(model['mean'])}, max {_mm(model['max'])} "
                      f"({metrics['plant']['type']} plant, {metrics['sensing']['type']} sensing)")
+    actuation = metrics.get("actuation_error")
+    if actuation and actuation["max"] > 1e-9:  # the plant's body is not the commanded arc
+        lines.append(f"  actuation error   mean {_mm(actuation['mean'])}, max {_mm(actuation['max'])} "
+                     f"(commanded arc's tip to the plant's)")
     if "retract" in " ".join(metrics["phases"]):
         lines.append(f"  retraction        done {rt['done']}, success {rt['success']}, min clearance {_mm(rt['min_clearance'])}")
         if "steps" in rt:  # the retraction has begun (flexopt.sim.metrics.retraction_figures)

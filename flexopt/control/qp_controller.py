@@ -23,6 +23,7 @@ from .base import Controller, StepResult, norm, trocar_residual
 from .blocks import BlockPlan, StepRows, evaluate, present, step_blocks
 from .limits import active_limits, clip, limit_violation, project_to_limits
 from .limits.points import ExploredLimit, ForbiddenLimit
+from .limits.pressure import PressureLimit
 from .orientation import TipTurn, orientation_error, tip_turn
 from .priorities import FALLBACK, ZONE_BLOCKED, Attempt, join_status, orientation_hard
 from .protocol import Limit, Task, as_limit, as_task, remove_object
@@ -64,6 +65,10 @@ class QPController(Controller):
         for name in fallback.backups(self.settings):
             check_solver(name)
         self.limits: list[Limit] = []
+        #: an actuated robot's pressures (tensions) within their range, hard (limits.pressure)
+        self._pressure = PressureLimit() if robot.actuation is not None else None
+        if self._pressure is not None:
+            self.limits.append(self._pressure)
         for limit in limits:
             self.add_limit(limit)
         self.tasks: list[Task] = []
@@ -129,6 +134,20 @@ class QPController(Controller):
         body's own past instead of the tip's. The retraction holds it (flexopt.sim.simulator);
         ``on=False`` lets the body go where the tip leads again, and the space grow."""
         self.held = bool(on)
+
+    @property
+    def gravity(self) -> tuple[float, float, float] | None:
+        """The gravity vector (m/s^2, trocar frame) the pressure limit's feedforward holds the body
+        against (flexopt.robot.pressure); None: not known, no feedforward."""
+        return None if self._pressure is None else self._pressure.gravity
+
+    @gravity.setter
+    def gravity(self, value) -> None:
+        if self._pressure is None:
+            return  # no actuators: nothing to hold
+        limit = PressureLimit(value)  # a new object: a CasADi limit keeps the numbers of its first trace
+        self.limits[self.limits.index(self._pressure)] = limit
+        self._pressure = limit
 
     @property
     def zones(self) -> tuple[Zone, ...]:

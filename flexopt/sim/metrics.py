@@ -130,6 +130,9 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
         "collision_steps_tip_off_5mm": int(np.sum(hit & (tip_err > 0.005))),
         # the true body against the PCC body of the measured q (0 on the kinematic plant read exactly)
         "model_error": {"max": float(a["model_error"][rows].max()), "mean": float(a["model_error"][rows].mean())},
+        # the commanded arc's tip against the plant's (0 on the kinematic plant; None: a run without the column)
+        "actuation_error": ({"max": float(a["actuation_error"][rows].max()),
+                             "mean": float(a["actuation_error"][rows].mean())} if "actuation_error" in a else None),
     }
 
 

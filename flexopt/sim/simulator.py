@@ -21,6 +21,8 @@ from ..control.limits import limit_violation, project_to_limits
 from ..control.zone_log import ZoneSpan
 from ..control.zones import Zone
 from ..robot import Robot
+from ..robot.pressure import ActuatorModel
+from .following import follow_reason, honest_status
 from .forbidden import ZoneClearance, warn_zones_on_path, zone_arrays
 from .geometry import ClearanceModel
 from .plant import BackboneSampler, Sensor, make_plant
@@ -43,12 +45,13 @@ class Simulation(RetractionPhase):
     COLUMNS = ("t", "q", "tip", "tip_ref", "backbone", "backbone_s", "module_lengths", "bending",
                "phase", "clearance", "point_clearance", "trocar_error", "step_time", "limit_request",
                "tip_scaled", "trocar_relaxed", "tube_slack", "explored_slack", "explored_distance",
-               "forbidden_slack", "status", "q_measured", "model_error", "tip_direction_error", "zone_clearance")
+               "forbidden_slack", "status", "q_measured", "model_error", "tip_direction_error", "zone_clearance",
+               "actuation_error", "actuator_lengths", "pressures")
     #: Steps between two snapshots of the controller's mixture (also taken at every phase end).
     HISTORY_EVERY = 100
 
     def __init__(self, problem: Problem, controller: str = "qp",
-                 overrides: Mapping[str, Any] | None = None):
+                 overrides: Mapping[str, Any] | None = None, feedforward: bool = True):
         self.problem = problem
         self.robot = robot = Robot(problem.robot)
         self.settings = ControllerSettings.from_dict({**problem.controller, **dict(overrides or {})},
@@ -63,8 +66,18 @@ class Simulation(RetractionPhase):
         self.sampler = BackboneSampler(robot)
         self._length_idx, self._bending_idx = robot.layout.lengths, robot.layout.bending
         self.m = float(robot.n_modules)
-        #: the simulated robot: q is its command, the body it returns is the truth
-        self.plant = make_plant(robot, problem.plant, problem.dt, self.sampler, self.q)
+        #: the gravity the controller is told (m/s^2): the plant's, on a plant with weight (the
+        #: kinematic plant is the weightless PCC body of the command); None: no feedforward (nor
+        #: with ``feedforward=False``: the controller is not told, to measure what the feedforward does)
+        weighs = feedforward and problem.plant.type != "kinematic" and any(problem.plant.gravity)
+        gravity = problem.plant.gravity if weighs else None
+        if hasattr(self.ctrl, "gravity"):
+            self.ctrl.gravity = gravity
+        #: the command's chamber lengths and the pressures (tensions) that hold it (None: no actuation block)
+        self.actuators = ActuatorModel(robot, gravity) if robot.actuation is not None else None
+        #: the simulated robot: q is its command (its pressures, on an actuated model), the body it returns is the truth
+        self.plant = make_plant(robot, problem.plant, problem.dt, self.sampler, self.q,
+                                None if self.actuators is None else self._forces(self.q)[2])
         body = self.plant.reset(self.q)
         warn_zones_on_path(problem, body.inside)
         self.zone_clearance = ZoneClearance(robot.radius)
@@ -147,7 +160,12 @@ class Simulation(RetractionPhase):
         arrays = {k: np.asarray(v) for k, v in self.rows.items() if k != "status"}
         arrays["status"] = status_array(self.rows["status"])
         phase_names = [f"{i}-{s.kind}" for i, s in enumerate(self.problem.tip_path)]
-        saved = {"zone_clearance": arrays["zone_clearance"], **zone_arrays(self.zone_spans(), self.steps)}
+        saved = {"zone_clearance": arrays["zone_clearance"], **zone_arrays(self.zone_spans(), self.steps),
+                 "actuation_error": arrays["actuation_error"]}
+        if self.actuators is not None:  # the commanded chambers (m), the pressures (Pa; tendons: tensions, N)
+            shape = (self.steps, self.robot.n_modules, -1)
+            saved.update(actuator_lengths=arrays["actuator_lengths"].reshape(shape),
+                         pressures=arrays["pressures"].reshape(shape))
         return RunRecord(arrays, phase_names, self.problem, self.controller_name, self.settings,
                          mixture_arrays(self.ctrl.model), self.retraction, list(self.mixture_history), saved)
 
@@ -168,7 +186,8 @@ class Simulation(RetractionPhase):
         request = limit_violation(robot, wanted) > 1e-12
         q = self.q = self.plant.follow(project_to_limits(robot, wanted) if request else wanted)
         self.t += dt
-        body = self.plant.step(q)
+        lengths, forces, delivered = self._forces(q)
+        body = self.plant.step(q, delivered)
         q_measured = self.q_measured = self.sensor.measure(body, q)
         # the PCC body of the measured q; on the kinematic plant read exactly, the body itself
         model = body if self._exact and np.array_equal(q_measured, q) else self.sampler(q_measured)
@@ -177,6 +196,12 @@ class Simulation(RetractionPhase):
         if body.track_inside.any():
             point_clear[body.track_inside] = self.clearance.points(body.track[body.track_inside])
         self.tip = body.points[-1]
+        # the commanded arc's tip against the plant's (to round-off the same on the kinematic plant)
+        commanded = robot.point(q, self.m)
+        actuation_error = float(np.linalg.norm(commanded - self.tip))
+        reason = follow_reason(float(np.linalg.norm(self.tip - ref_next)), float(np.linalg.norm(commanded - ref_next)),
+                               actuation_error, self.problem.tip_tolerance, robot.actuation,
+                               None if lengths is None else lengths / robot.rest_length - 1, forces)
         bending = np.hypot(q[self._bending_idx[:, 0]], q[self._bending_idx[:, 1]])  # robot.bending_angles
         # the tip's tangent against the commanded one, on the body (the last chord on a rod)
         turn_error = np.nan
@@ -186,14 +211,23 @@ class Simulation(RetractionPhase):
         row = (self.t, q.copy(), self.tip, ref_next, body.points, body.s, q[self._length_idx], bending,
                phase, self.clearance.minimum(body.inside), point_clear, body.trocar_error, step.time_s,
                request, step.scaled, step.trocar_relaxed, step.tube_slack, step.explored_slack,
-               step.explored_distance, step.forbidden_slack, step.status, q_measured.copy(), model_error,
-               turn_error, self.zone_clearance(zones, body.inside))
+               step.explored_distance, step.forbidden_slack, honest_status(step.status, reason), q_measured.copy(),
+               model_error, turn_error, self.zone_clearance(zones, body.inside), actuation_error,
+               np.zeros(0) if lengths is None else lengths.ravel(), np.zeros(0) if forces is None else forces.ravel())
         rows = self.rows
         for key, value in zip(self.COLUMNS, row):
             rows[key].append(value)
         if self.steps % self.HISTORY_EVERY == 0:
             self.mixture_history.append((self.steps, mixture_arrays(self.ctrl.model)))
         return step
+
+    def _forces(self, q: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """(chamber lengths (M, n) m, pressures (M, n) Pa or tensions N, the same within [0, max]
+        as the actuators deliver them) of the command q; (None, None, None) without actuation."""
+        if self.actuators is None:
+            return None, None, None
+        lengths, forces = self.actuators(q)
+        return lengths, forces, self.actuators.clipped(forces)
 
     def _give_zones(self) -> tuple[Zone, ...]:
         """Tell the controller the forbidden zones whose time has come (problem.forbidden), each

@@ -12,8 +12,9 @@ from .settings import PLANTS, SENSORS, PlantSettings, SensingSettings, check_pai
 
 
 def make_plant(robot: Robot, settings: PlantSettings, dt: float, sampler: BackboneSampler,
-               q0: np.ndarray) -> Plant:
-    """The plant of ``settings`` for ``robot`` at control period dt (s), starting at q0."""
+               q0: np.ndarray, forces0: np.ndarray | None = None) -> Plant:
+    """The plant of ``settings`` for ``robot`` at control period dt (s), starting at q0 (with the
+    actuators' forces ``forces0`` (M, n) there, on an actuated model)."""
     if settings.type == "kinematic":
         return KinematicPlant(sampler)
     if robot.arm is not None:  # the rod's base motion is written for the ideal pivot and insertion
@@ -21,7 +22,7 @@ def make_plant(robot: Robot, settings: PlantSettings, dt: float, sampler: Backbo
                           f"{robot.spec.carrier.arm!r} (use the kinematic plant)")
     from .rod import ElasticaPlant  # imports PyElastica (and numba) only when a rod is used
 
-    return ElasticaPlant(robot, settings, dt, sampler, q0)
+    return ElasticaPlant(robot, settings, dt, sampler, q0, forces0)
 
 
 __all__ = ["BackboneSampler", "BodySample", "KinematicPlant", "PLANTS", "Plant", "PlantSettings", "SENSORS",

@@ -38,5 +38,5 @@ class Plant:
     def follow(self, q: np.ndarray) -> np.ndarray:
         return q
 
-    def step(self, q: np.ndarray) -> BodySample:
+    def step(self, q: np.ndarray, forces: np.ndarray | None = None) -> BodySample:
         raise NotImplementedError

@@ -136,5 +136,6 @@ class KinematicPlant(Plant):
     def reset(self, q: np.ndarray) -> BodySample:
         return self.sampler(q)
 
-    def step(self, q: np.ndarray) -> BodySample:
+    def step(self, q: np.ndarray, forces: np.ndarray | None = None) -> BodySample:
+        """The PCC body of q: it takes the commanded shape whatever the actuators' ``forces``."""
         return self.sampler(q)

@@ -1,10 +1,14 @@
 """A Cosserat-rod plant (PyElastica): a body that sags, bends between its arcs and lags.
 
 One rod spans the modules, ``n`` elements per module, each of rest length L0 / n. The controller's
-command q sets the rod's *rest* shape: the strains (rest_sigma, rest_kappa) of the PCC body of q
+command q sets the rod's *rest* shape: the strains (rest_sigma, rest_kappa) of a PCC body
 discretised at the rod's nodes and element midpoints, so that without gravity the rod at rest
 *is* that PCC body (each element the chord of its arc, its director the arc's frame at its
-midpoint). The carrier moves the rod's base: node 0 and element 0's director are prescribed
+midpoint). On a model without an actuation block that body is the command's; on an actuated
+model it is what the actuators' pressures (tensions) make of each module
+(:func:`flexopt.robot.pressure.rest_configuration`: the rest strains of the pressures' chambers,
+or the tendons' moment over the rod's own E I): the command's feedforward for gravity, delivered
+within [0, max], and the rod's own weight and stiffness then make the shape. The carrier moves the rod's base: node 0 and element 0's director are prescribed
 (element 0's director is the frame at its midpoint, half an element into module 1, as every
 element's director is), interpolated over the control period. Gravity, a uniform linear damping and a
 frictionless ring at the trocar (a spring pulling the body's crossing of the port plane onto
@@ -27,6 +31,7 @@ from ...compiled import Buffered
 from ...errors import PlantError
 from ...robot import Robot, pcc
 from ...robot.configuration import Layout
+from ...robot.pressure import rest_configuration
 from .base import BodySample, Plant
 from .kinematic import BackboneSampler
 from .settings import PlantSettings
@@ -76,7 +81,7 @@ class ElasticaPlant(Plant):
     BackboneSampler (the rod's body is sampled at its body indices)."""
 
     def __init__(self, robot: Robot, settings: PlantSettings, dt: float, sampler: BackboneSampler,
-                 q0: np.ndarray):
+                 q0: np.ndarray, forces0: np.ndarray | None = None):
         import elastica as ea  # numba compiles its kernels on first use (~40 s, then cached on disk)
 
         self.robot, self.settings, self.dt, self.sampler = robot, settings, dt, sampler
@@ -125,13 +130,13 @@ class ElasticaPlant(Plant):
         rod.position_collection[:] = nodes
         rod.director_collection[:] = directors
         self.q_rest = q0.copy()
-        self._rest = self._strains(nodes, directors)
+        self._rest = self._strains(*self._rest_shape(q0, forces0, nodes, directors))
         rod.rest_sigma[:], rod.rest_kappa[:] = self._rest
         self.time = self.start = 0.0
         # then let it sag to rest under gravity with the carrier still: the run starts from the
         # robot at rest, not from a body released as the surgeon begins (its tip drops 6-29 mm at 1e6 Pa)
         for _ in range(int(round(SETTLE / dt))):
-            self.step(q0)
+            self.step(q0, forces0)
             if np.abs(rod.velocity_collection).max() < SETTLED_SPEED:
                 break
         #: the rod's clock (s) when the run starts
@@ -167,13 +172,26 @@ class ElasticaPlant(Plant):
         target[bending] = self.q_rest[bending] + scale[:, None] * step
         return target
 
-    def step(self, q: np.ndarray) -> BodySample:
-        """One control period toward the command q (n_dof,; as :meth:`follow` returned it); the
-        rod's body at its end."""
+    def _rest_shape(self, q: np.ndarray, forces: np.ndarray | None, nodes: np.ndarray,
+                    directors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(nodes, directors) of the rest shape under command q (whose PCC shape is ``nodes``,
+        ``directors``): that shape itself, or with ``forces`` (M, n) the shape they make of each
+        module (module docstring)."""
+        if forces is None or self.robot.actuation is None:
+            return nodes, directors
+        layout, rest = self.robot.layout, q.copy()
+        rest[layout.bending], rest[layout.lengths] = rest_configuration(
+            self.robot.actuation, forces, q[layout.lengths], self.robot.rest_length, self.robot.radius,
+            self.settings.youngs_modulus)
+        return self._pcc_shape(rest)
+
+    def step(self, q: np.ndarray, forces: np.ndarray | None = None) -> BodySample:
+        """One control period toward the command q (n_dof,; as :meth:`follow` returned it), on an
+        actuated model with the actuators' ``forces`` (M, n) Pa or N; the rod's body at its end."""
         target = q.copy()
         nodes, directors = self._pcc_shape(target)
         start = self._rest
-        end = self._strains(nodes, directors)
+        end = self._strains(*self._rest_shape(target, forces, nodes, directors))
         self.motion.plan(self.time, self.dt, nodes[:, 0], directors[:, :, 0])
         rod, system, h = self.rod, self.system, self.time_step
         d_sigma, d_kappa = end[0] - start[0], end[1] - start[1]

@@ -1,0 +1,38 @@
+"""The actuators' force range, hard: every chamber pressure in [0, p_max] (every tendon tension in
+[0, T_max]) at the command, with the gravity feedforward of :mod:`flexopt.robot.pressure`.
+
+g = L0 [-f / f_max, f / f_max - 1] <= 0 for the forces f (M n,) of q: rows in m (the force's
+fraction of its range times L0, as the other limits' rows are lengths), one pair per chamber.
+The pressures are a CasADi function of q, so the QP's rows G dq <= -g(q) are the first-order rows
+of the protocol (:mod:`flexopt.control.protocol`), with G = dg/dq by automatic differentiation.
+Without gravity (or told none) a pneumatic module's pressures are its chambers' strains scaled:
+the range is then the strain range exactly. Dimensionless forces times L0: m.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import casadi as ca
+
+from ...robot.pressure import forces_expr
+from ..protocol import Limit
+
+
+class PressureLimit(Limit):
+    """0 <= f_i(q) <= f_max for every actuator of an actuated robot; ``gravity`` (m/s^2, the
+    trocar frame) the feedforward's, None when the controller knows none."""
+
+    name = "pressure"
+
+    def __init__(self, gravity: Sequence[float] | None = None):
+        self.gravity = None if gravity is None else tuple(float(x) for x in gravity)
+
+    def constraint(self, robot, q):
+        """L0 [-f / f_max, f / f_max - 1] (m) of the forces f of q (CasADi; none without actuation)."""
+        if robot.actuation is None:
+            return ca.SX.zeros(0)
+        fraction = ca.vec(forces_expr(robot, q, self.gravity).T) / robot.actuation.max_force
+        return robot.rest_length * ca.vertcat(-fraction, fraction - 1)
+
+    def __repr__(self) -> str:
+        return f"PressureLimit(gravity={self.gravity})"
