@@ -65,6 +65,7 @@ nav:
   - Getting started: getting-started.md
   - Concepts: concepts.md
   - Robots and scenes: robots-and-scenes.md
+  - Pressures and gravity: pressures.md
   - Controllers: controllers.md
   - Writing a task or limit: tasks-and-limits.md
   - Architecture: architecture.md

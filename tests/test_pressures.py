@@ -53,7 +53,7 @@ def insertion_run(tmp_path_factory):
 
 def test_the_feedforward_bends_the_rest_shape_against_a_hand_computed_moment():
     # the last module of a straight body along z, gravity along y: its rest shape bends toward
-    # -y by the integral of its own weight's moment, (w / L) (L - s)^2 / 2 at s, over E I (the
+    # -y by the integral of its own weight's moment, (w / L) (L - s)^2 / 2 at s, over E I / e^2 (the
     # weight lumped at 4 points a module, the moment integrated by the trapezoid rule)
     data = load_spec("stiff-flop-2").to_dict()
     data.update(actuation={"type": "pneumatic", "chambers": 3, "offset": 0.01, "strain": [0.0, 0.8],
@@ -65,7 +65,8 @@ def test_the_feedforward_bends_the_rest_shape_against_a_hand_computed_moment():
                                     robot.radius, 1e6)
     length = q[robot.layout.lengths][1]
     w = 1100 * math.pi * robot.radius ** 2 * robot.rest_length * 9.81  # N, the module's weight
-    exact = w / length * length ** 3 / 6 / (1e6 * second_moment(robot.radius))  # integral of w (L - s)^2 / (2 L) / EI
+    # integral of w (L - s)^2 / (2 L) / (E I), the section stretched by e = L / L0: I = I0 / e^2
+    exact = w / length * length ** 3 / 6 / (1e6 * second_moment(robot.radius)) * (length / robot.rest_length) ** 2
     assert bending[1, 0] == pytest.approx(0.0, abs=1e-12)
     assert -bending[1, 1] == pytest.approx(exact, rel=0.05)  # 4 lumped sections: within 5 %
 
@@ -112,10 +113,10 @@ def test_a_model_without_actuation_writes_no_pressures(tmp_path):
 
 
 def test_the_controller_never_commands_a_pressure_past_its_range_against_gravity():
-    # a soft body (E = 20 kPa in the controller's model) whose weight needs over 1 rad of rest
+    # a soft body (E = 40 kPa in the controller's model) whose weight needs over 1 rad of rest
     # bending straight: the tip pushed sideways as far as it goes needs more than the chambers give
     data = yaml.safe_load(CHAMBERS.read_text())
-    data["actuation"]["youngs_modulus"] = 2e4
+    data["actuation"]["youngs_modulus"] = 4e4
     robot = Robot(RobotSpec.from_dict(data, "soft.yaml"))
     ctrl = QPController(robot)
     ctrl.gravity = G
@@ -139,7 +140,7 @@ def test_the_controller_never_commands_a_pressure_past_its_range_against_gravity
 def test_a_pose_the_actuators_cannot_hold_is_reported(tmp_path):
     # the same soft body on the kinematic plant, the controller and the actuators told gravity:
     # the tip led sideways until the pressures run out; the steps that miss say why
-    robot = chambered(tmp_path, youngs_modulus=2e4)
+    robot = chambered(tmp_path, youngs_modulus=4e4)
     problem = scene(robot, tip_path=[{"to": [0.0, 0.0, 0.08], "duration": 1.0},
                                      {"to": [0.25, 0.0, 0.08], "duration": 2.0}], obstacles=[])
     sim = Simulation(problem)

@@ -2,12 +2,13 @@
 the feedforward that holds each module's shape against the weight of the body beyond it.
 
 **The rest shape.** A soft module loaded by the weight of everything beyond it bends by that
-load: by Euler-Bernoulli its curvature is its rest curvature plus M(s) / (E I) (I = pi r^4 / 4,
-a solid section of the body's radius r; reference notes §15), M(s) the moment about the section
-at s of the weight distal to it. For the module to take the commanded shape (bending vector b,
+load: by Euler-Bernoulli its curvature is its rest curvature plus M(s) / (E I) (reference notes
+§15), M(s) the moment about the section at s of the weight distal to it, I = pi r^4 / (4 e^2) of
+a solid section of the body's radius r stretched by e = L / L0 (an incompressible body: the
+section's area is A0 / e, so I = I0 / e^2; the Cosserat rod bends so, reference notes §10). For the module to take the commanded shape (bending vector b,
 length L), its rest shape (the shape it would take unloaded) must be
 
-    b_rest = b - db,   db = (1 / (E I)) integral over the module of (M_y(s), -M_x(s)) ds,
+    b_rest = b - db,   db = (e^2 / (E I0)) integral over the module of (M_y(s), -M_x(s)) ds,
 
 M(s) = sum_j (x_j - x(s)) x m_j g in the frame of the section (M_x, M_y its bending components;
 the bending vector (theta_x, theta_y) and the curvature vector (-theta_y, theta_x) / L, as in
@@ -47,6 +48,9 @@ from .pcc import module_ends, module_transform
 
 #: Points per module at which the weight is lumped (at fractions (j + 1/2) / SECTIONS).
 SECTIONS = 4
+#: How far past its range (a fraction of the maximum) a command's force may be and count as in
+#: it (the QP holds the range to first order), and the bisections of ActuatorModel.hold.
+HOLD_TOLERANCE, HOLD_BISECTIONS = 1e-6, 30
 
 
 def second_moment(radius: float) -> float:
@@ -85,7 +89,8 @@ def gravity_bending(robot, q: ca.SX, gravity: Sequence[float], youngs_modulus: f
                 moment += ca.cross(p - pos, weight)
             moments.append(rot.T @ moment)  # in the section's frame
         trapezoid = (sum(moments[1:-1], ca.SX.zeros(3)) + (moments[0] + moments[-1]) / 2) / SECTIONS
-        integral = trapezoid * length / stiffness  # integral of M / (E I) ds, rad
+        stretch = length / robot.rest_length
+        integral = trapezoid * length * stretch ** 2 / stiffness  # integral of M / (E I) ds, rad
         out.append(ca.vertcat(integral[1], -integral[0]))
     return out
 
@@ -134,6 +139,28 @@ class ActuatorModel:
 
     def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.robot.actuator_lengths(q), np.asarray(self._function(q)).reshape(self.robot.n_modules, -1)
+
+    def within(self, q: np.ndarray, tolerance: float = HOLD_TOLERANCE) -> bool:
+        """Whether every force of the command q is in [0, max] (within ``tolerance`` of max)."""
+        forces = np.asarray(self._function(q))
+        slack = tolerance * self.spec.max_force
+        return bool(forces.min() >= -slack and forces.max() <= self.spec.max_force + slack)
+
+    def hold(self, start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(the command, whether ``end`` was kept): ``end`` when its forces are in range, else
+        the farthest command toward it from ``start`` whose are (bisection along the step, to
+        2^-HOLD_BISECTIONS of it); ``end`` when ``start``'s are not (the pose cannot be held:
+        the actuators deliver their range's end, :meth:`clipped`)."""
+        if self.within(end) or not self.within(start):
+            return end, self.within(end)
+        low, high = 0.0, 1.0
+        for _ in range(HOLD_BISECTIONS):
+            mid = (low + high) / 2
+            if self.within(start + mid * (end - start)):
+                low = mid
+            else:
+                high = mid
+        return start + low * (end - start), False
 
     def clipped(self, forces: np.ndarray) -> np.ndarray:
         """``forces`` within [0, max]: what the actuators' regulators deliver."""

@@ -184,7 +184,11 @@ class Simulation(RetractionPhase):
         # as bending) fed back into the command would make the body sag further every period
         wanted = self.q + step.dq
         request = limit_violation(robot, wanted) > 1e-12
-        q = self.q = self.plant.follow(project_to_limits(robot, wanted) if request else wanted)
+        wanted = project_to_limits(robot, wanted) if request else wanted
+        if self.actuators is not None:  # the command the actuators' range holds (the measured q's may not)
+            wanted, held = self.actuators.hold(self.q, wanted)
+            request = request or not held
+        q = self.q = self.plant.follow(wanted)
         self.t += dt
         lengths, forces, delivered = self._forces(q)
         body = self.plant.step(q, delivered)
