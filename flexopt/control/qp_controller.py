@@ -146,8 +146,15 @@ class QPController(Controller):
         if self._pressure is None:
             return  # no actuators: nothing to hold
         limit = PressureLimit(value)  # a new object: a CasADi limit keeps the numbers of its first trace
+        limit.command = self._pressure.command
         self.limits[self.limits.index(self._pressure)] = limit
         self._pressure = limit
+
+    def hold_command(self, q) -> None:
+        """The command the actuators hold now (n_dof,): the pressure limit's rows are taken there,
+        where the step's dq is added (on a rod the measured q the step receives is not the command)."""
+        if self._pressure is not None:
+            self._pressure.command = np.array(q, float)
 
     @property
     def zones(self) -> tuple[Zone, ...]:

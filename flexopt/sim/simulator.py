@@ -179,16 +179,18 @@ class Simulation(RetractionPhase):
         zones = self._give_zones()
         if direction is not None and not self.ctrl.orients:
             direction = None  # the oracle holds the tip's position only
+        if self.actuators is not None and hasattr(self.ctrl, "hold_command"):
+            self.ctrl.hold_command(self.q)  # the actuators' range is the command's
         step = self.ctrl.step(self.q_measured, v, dt, tip_direction=direction, planned=planned)
         # the command integrates the controller's increments: on a rod, the measured q (sag read
         # as bending) fed back into the command would make the body sag further every period
         wanted = self.q + step.dq
         request = limit_violation(robot, wanted) > 1e-12
-        wanted = project_to_limits(robot, wanted) if request else wanted
+        wanted = self.plant.follow(project_to_limits(robot, wanted) if request else wanted)
         if self.actuators is not None:  # the command the actuators' range holds (the measured q's may not)
             wanted, held = self.actuators.hold(self.q, wanted)
             request = request or not held
-        q = self.q = self.plant.follow(wanted)
+        q = self.q = wanted
         self.t += dt
         lengths, forces, delivered = self._forces(q)
         body = self.plant.step(q, delivered)

@@ -7,6 +7,7 @@ from typing import Any, Mapping
 
 from ..control import ControllerSettings
 from ..robot import RobotSpec
+from .actuators import pressures_figure, reach_figure
 from .canvas import save_png
 from .run import load_run
 from .scene import scene_figure
@@ -17,6 +18,7 @@ from .shape import learned_shape
 
 SCENE, CLEARANCE, LENGTHS, RETRACTION = "scene.png", "clearance.png", "length_ratio.png", "retraction.png"
 PORT = "retraction_port.png"
+PRESSURES, REACH = "pressures.png", "reach.png"
 HISTORY = "mixture_history.png"
 ANIMATION, VIDEO, VIEW = "animation.gif", "animation.mp4", "view.html"
 
@@ -26,7 +28,7 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, *, html: bo
              settings: ControllerSettings | Mapping[str, Any] | None = None) -> list[Path]:
     """Write the figures of the run in ``run_dir`` into ``out_dir`` (default: the run folder):
     scene.png, clearance.png, length_ratio.png, retraction.png and retraction_port.png (runs with
-    a retract phase),
+    a retract phase), pressures.png and reach.png (runs of a model with an actuation block),
     mixture_history.png (runs that recorded it),
     view.html (``html``), animation.gif and animation.mp4 (``animate``; without an MP4 encoder a
     one-line note on stderr says why there is no MP4). Returns the written paths."""
@@ -39,6 +41,9 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, *, html: bo
     if run.retract_phase is not None:
         written.append(save_png(retraction_figure(run, shape), out / RETRACTION))
         written.append(save_png(port_figure(run), out / PORT))
+    if "pressures" in run.arrays and run.spec.actuation is not None:
+        written.append(save_png(pressures_figure(run), out / PRESSURES))
+        written.append(save_png(reach_figure(run), out / REACH))
     if run.mixture_history:
         written.append(save_png(history_figure(run), out / HISTORY))
     if html:

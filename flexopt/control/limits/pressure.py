@@ -4,7 +4,9 @@
 g = L0 [-f / f_max, f / f_max - 1] <= 0 for the forces f (M n,) of q: rows in m (the force's
 fraction of its range times L0, as the other limits' rows are lengths), one pair per chamber.
 The pressures are a CasADi function of q, so the QP's rows G dq <= -g(q) are the first-order rows
-of the protocol (:mod:`flexopt.control.protocol`), with G = dg/dq by automatic differentiation.
+of the protocol (:mod:`flexopt.control.protocol`), with G = dg/dq by automatic differentiation,
+taken at the command the actuators hold (``command``, when told: the step's dq is added to it)
+rather than at the measured q.
 Without gravity (or told none) a pneumatic module's pressures are its chambers' strains scaled:
 the range is then the strain range exactly. Dimensionless forces times L0: m.
 """
@@ -13,8 +15,10 @@ from __future__ import annotations
 from typing import Sequence
 
 import casadi as ca
+import numpy as np
 
 from ...robot.pressure import forces_expr
+from ..linearise import linearised
 from ..protocol import Limit
 
 
@@ -26,6 +30,16 @@ class PressureLimit(Limit):
 
     def __init__(self, gravity: Sequence[float] | None = None):
         self.gravity = None if gravity is None else tuple(float(x) for x in gravity)
+        #: the command the actuators hold now (n_dof,), whose forces the step's dq changes; None:
+        #: the step's q (the same on a plant that takes the commanded shape; on a rod the
+        #: measured q is not the command, and the forces are the command's)
+        self.command: np.ndarray | None = None
+
+    def qp_rows(self, step):
+        """(G, h) = (dg/dq, -g) at the command (or the step's q): first order in dq."""
+        q = step.q if self.command is None else self.command
+        g, jac = linearised(self, "constraint", step.robot)(step.robot, q)
+        return jac, -g
 
     def constraint(self, robot, q):
         """L0 [-f / f_max, f / f_max - 1] (m) of the forces f of q (CasADi; none without actuation)."""
