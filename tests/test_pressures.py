@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -82,6 +83,21 @@ def test_without_gravity_the_pressures_are_the_chambers_strains_scaled():
                                        robot.radius, 1e6)
     np.testing.assert_allclose(bending, q[robot.layout.bending], atol=1e-12)  # the plant's inverse
     np.testing.assert_allclose(back, q[robot.layout.lengths], atol=1e-12)
+
+
+def test_tendons_pull_the_least_that_makes_the_bend_and_the_rod_reads_it_back():
+    data = load_spec("stiff-flop-2").to_dict()
+    data["actuation"] = {"type": "tendon", "chambers": 4, "offset": 0.012, "strain": [-0.3, 0.3],
+                         "tension": {"max": 50.0}, "youngs_modulus": 1e6}
+    robot = Robot(RobotSpec.from_dict(data, "tendons.yaml"))
+    q = robot.initial_configuration()
+    q[robot.layout.bending[0]], q[robot.layout.bending[1]] = (0.5, 0.2), (-0.3, 0.0)
+    _, tensions = ActuatorModel(robot)(q)
+    assert tensions.min() == pytest.approx(0.0, abs=1e-12)  # tendons only pull: the slackest is slack
+    np.testing.assert_allclose(tensions.min(axis=1), 0.0, atol=1e-12)
+    bending, _ = rest_configuration(robot.actuation, tensions, q[robot.layout.lengths], robot.rest_length,
+                                    robot.radius, 1e6)
+    np.testing.assert_allclose(bending, q[robot.layout.bending], atol=1e-12)
 
 
 def test_every_pressure_of_the_insertion_scene_stays_in_range(insertion_run):
@@ -189,13 +205,22 @@ def test_the_reasons_are_tried_in_order():
 
 @pytest.mark.slow
 def test_the_feedforward_holds_a_loaded_pose_on_the_rod_better_than_none():
-    # the thin arm straight and still on the rod with 1 g sideways: its tip's sag from the
-    # commanded arc, with the controller told gravity and not
+    # the thin arm straight, its base at the port, on the rod with 1 g sideways, the pressures of
+    # the command held for 1 s: its tip's sag from the commanded arc with the feedforward and without
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    from thin_arm import static_sag
+
+    sag = static_sag(load_problem(HERE / "thin-arm-organs.yaml").plant)
+    assert sag["none"] > 0.05  # a cantilever that soft sags by centimetres (reference notes §15)
+    assert sag["feedforward"] < 0.002  # held within the tip tolerance
+
+
+@pytest.mark.slow
+def test_the_thin_arm_on_the_rod_is_collision_free_and_says_where_it_cannot_follow():
     problem = load_problem(HERE / "thin-arm-organs.yaml")
-    problem = dataclasses.replace(problem, tip_path=problem.tip_path[:1])
-    sag = {}
-    for feedforward in (True, False):
-        sim = Simulation(problem, feedforward=feedforward)
-        a = sim.run().arrays
-        sag[feedforward] = float(np.median(a["actuation_error"][-50:]))
-    assert sag[True] < 0.5 * sag[False]
+    a = Simulation(problem).run().arrays
+    assert (a["clearance"] >= 0).all()
+    missed = np.linalg.norm(a["tip"] - a["tip_ref"], axis=1) > problem.tip_tolerance
+    assert missed.any()
+    assert all("cannot_follow" in s for s in a["status"][missed])
+    assert a["pressures"].min() >= 0 and a["pressures"].max() <= 1.5e5 * (1 + 1e-6)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..control.limits.pressure import MARGIN
 from ..control.priorities import join_status
 
 #: The reason's stem: a status reason reads "cannot_follow:sag".
@@ -29,8 +30,9 @@ CANNOT_FOLLOW = "cannot_follow"
 REASONS = ("chamber_limit", "pressure_limit", "sag", "command")
 #: How near an end of its strain range a chamber counts as at it (strain, dimensionless).
 STRAIN_TOLERANCE = 1e-6
-#: How near 0 or the maximum a force counts as at it, as a fraction of the maximum.
-FORCE_TOLERANCE = 1e-6
+#: How near 0 or the maximum a force counts as at it, as a fraction of the maximum (twice the
+#: margin the controller keeps from each end, limits.pressure.MARGIN).
+FORCE_TOLERANCE = 2 * MARGIN
 
 
 def follow_reason(tip_error: float, commanded_error: float, actuation_error: float, tolerance: float,

@@ -186,8 +186,14 @@ class Simulation(RetractionPhase):
         # as bending) fed back into the command would make the body sag further every period
         wanted = self.q + step.dq
         request = limit_violation(robot, wanted) > 1e-12
-        wanted = self.plant.follow(project_to_limits(robot, wanted) if request else wanted)
-        if self.actuators is not None:  # the command the actuators' range holds (the measured q's may not)
+        wanted = project_to_limits(robot, wanted) if request else wanted
+        if self.actuators is None:
+            wanted = self.plant.follow(wanted)
+        else:
+            # the step slowed as a whole to what the plant follows (slowing some modules' bending
+            # alone would leave the step's pressures, and the range the controller held them in),
+            # then held within the actuators' range (the controller held it to first order)
+            wanted = self.q + along(self.q, wanted, self.plant.follow(wanted)) * (wanted - self.q)
             wanted, held = self.actuators.hold(self.q, wanted)
             request = request or not held
         q = self.q = wanted
@@ -264,6 +270,14 @@ class Simulation(RetractionPhase):
             if k < self.steps:
                 spans.append(ZoneSpan(zone, k, float(starts[k] - 1e-9)))
         return spans
+
+
+def along(start: np.ndarray, end: np.ndarray, followed: np.ndarray) -> float:
+    """The largest fraction s in [0, 1] of the step from ``start`` to ``end`` that ``followed``
+    (a per-coordinate shortening of it) keeps of every coordinate."""
+    step = end - start
+    moved = np.abs(step) > 1e-300
+    return float(np.clip(((followed - start)[moved] / step[moved]).min(initial=1.0), 0.0, 1.0))
 
 
 def simulate(problem: Problem, controller: str = "qp",

@@ -12,4 +12,4 @@ tip_path:
   - {explore: {amplitude: 0.015, cycles: 2}, duration: 6.0}
   - {to: [0.045, 0.0, 0.17], via: [[0.045, 0.0, 0.07]], duration: 8.0}
 plant: {type: elastica, youngs_modulus: 1000000.0, density: 1100.0, gravity: [0.0, 9.81, 0.0]}
-controller: {}
+controller: {bending_rate: 2.0}

@@ -1,8 +1,12 @@
 """The actuators' force range, hard: every chamber pressure in [0, p_max] (every tendon tension in
 [0, T_max]) at the command, with the gravity feedforward of :mod:`flexopt.robot.pressure`.
 
-g = L0 [-f / f_max, f / f_max - 1] <= 0 for the forces f (M n,) of q: rows in m (the force's
-fraction of its range times L0, as the other limits' rows are lengths), one pair per chamber.
+g = L0 [MARGIN - f / f_max, f / f_max - 1 + MARGIN] <= 0 for the forces f (M n,) of q: rows in m
+(the force's fraction of its range times L0, as the other limits' rows are lengths), one pair per
+chamber. The rows keep :data:`MARGIN` of the range inside its ends: the forces are curved in q
+(the feedforward's moments), so a step along an end overshoots it by its second-order term,
+and the simulator holds the command within the range itself (it cuts a step back to where its
+forces are in range): at the very end, every step along it would be cut to nothing.
 The pressures are a CasADi function of q, so the QP's rows G dq <= -g(q) are the first-order rows
 of the protocol (:mod:`flexopt.control.protocol`), with G = dg/dq by automatic differentiation,
 taken at the command the actuators hold (``command``, when told: the step's dq is added to it)
@@ -20,6 +24,11 @@ import numpy as np
 from ...robot.pressure import forces_expr
 from ..linearise import linearised
 from ..protocol import Limit
+
+
+#: The fraction of the force range the rows keep inside each of its ends (a tangent step's
+#: overshoot of an end is of second order: far below it at a step's bending of 0.02 rad).
+MARGIN = 1e-3
 
 
 class PressureLimit(Limit):
@@ -42,11 +51,12 @@ class PressureLimit(Limit):
         return jac, -g
 
     def constraint(self, robot, q):
-        """L0 [-f / f_max, f / f_max - 1] (m) of the forces f of q (CasADi; none without actuation)."""
+        """L0 [MARGIN - f / f_max, f / f_max - 1 + MARGIN] (m) of the forces f of q (CasADi; none
+        without actuation)."""
         if robot.actuation is None:
             return ca.SX.zeros(0)
         fraction = ca.vec(forces_expr(robot, q, self.gravity).T) / robot.actuation.max_force
-        return robot.rest_length * ca.vertcat(-fraction, fraction - 1)
+        return robot.rest_length * ca.vertcat(MARGIN - fraction, fraction - 1 + MARGIN)
 
     def __repr__(self) -> str:
         return f"PressureLimit(gravity={self.gravity})"
