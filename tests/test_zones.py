@@ -90,14 +90,19 @@ def test_the_tip_and_the_whole_body_stay_out_of_a_zone_on_the_tip_path(blocked_r
 def test_the_steps_whose_tip_command_was_stopped_say_zone_blocked(blocked_run):
     """Every step at which the reference lies more than 2 mm inside the grown zone asked the tip
     into it (the tip lags the reference and is held outside): those steps are zone_blocked, and
-    no other reason appears."""
+    no other reason appears but cannot_follow:command, where the held tip is more than the tip
+    tolerance from its reference."""
     record, _ = blocked_run
     a = record.arrays
     status = a["status"]
-    assert set(status) == {"optimal", "zone_blocked"}
+    reasons = [set(str(s).split("+")) for s in status]
+    assert set().union(*reasons) <= {"optimal", "zone_blocked", "cannot_follow:command"}
+    blocked = np.array(["zone_blocked" in r for r in reasons])
+    missed = np.linalg.norm(a["tip"] - a["tip_ref"], axis=1) > record.problem.tip_tolerance
+    np.testing.assert_array_equal(["cannot_follow:command" in r for r in reasons], missed)
     deep = sphere_clearance(a["tip_ref"], record.problem.robot.radius) < -0.002
-    assert deep.sum() > 50 and 120 <= np.sum(status == "zone_blocked") <= 150  # 134 of 500 today
-    assert np.all(status[deep] == "zone_blocked")
+    assert deep.sum() > 50 and 120 <= blocked.sum() <= 150  # 134 of 500 today
+    assert np.all(blocked[deep])
     assert np.all(status[a["t"] < 2.5] == "optimal")  # far from the zone the commands pass as given
 
 
