@@ -3,7 +3,11 @@
 Physics: the command q is integrated with the controller's dq, and a module cannot exceed its
 limits, so a command beyond them is clamped (and counted). The plant (flexopt.sim.plant) turns
 the command into the true body, on which clearance and the metrics are computed and whose tip
-the surgeon follows: by default the PCC body of the command itself, or a Cosserat rod. The
+the surgeon follows: by default the PCC body of the command itself, or a Cosserat rod. On a
+model with an ``actuation`` block the command's chamber pressures (tensions) are computed with
+the gravity the controller is told (flexopt.robot.pressure), kept within their range and
+delivered to the plant; a step whose tip misses its reference by more than the problem's tip
+tolerance says ``cannot_follow`` and why (flexopt.sim.following). The
 controller receives only the configuration its sensing model measures, and never sees the
 organs; only the surgeon and the metrics do. A ``retract`` segment, the last, takes the body out
 through the port (flexopt.sim.retraction_phase). Units: m, rad, s.
