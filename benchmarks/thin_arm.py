@@ -8,8 +8,9 @@ The statics: the arm straight at nominal length with its base at the port (a hor
 cantilever under its weight), settled for 1 s with the pressures of the command held: the tip's
 distance from the commanded arc's. The scene (tests/tmp/thin-arm-organs.yaml) runs with ``qp``:
 collisions, the smallest clearance, the tip error, the steps beyond the problem's tip tolerance
-and how many of them are marked ``cannot_follow``, the status reasons, the largest actuation
-error and the commanded pressures' range. ``--damping-rate`` sets the rod's plant.damping_rate
+and how many of them are marked ``cannot_follow``, the status reasons, the largest trocar error
+and the steps the trocar was relaxed, the largest actuation error and the commanded pressures'
+range. ``--damping-rate`` sets the rod's plant.damping_rate
 (1/s; default the plant's own, 6 w1). Writes JSON (default benchmarks/thin_arm.json) and prints it.
 """
 from __future__ import annotations
@@ -61,6 +62,7 @@ def scene_figures(problem, feedforward: bool) -> dict:
             "tip_error_rms": float(np.sqrt(np.mean(err ** 2))), "beyond_tolerance_steps": int(beyond.sum()),
             "beyond_tolerance_unmarked_steps": int((beyond & ~marked).sum()),
             "cannot_follow_steps": int(marked.sum()), "status_reasons": metrics["status_reasons"],
+            "trocar_error_max": metrics["trocar_error_max"], "trocar_relaxed_steps": metrics["trocar_relaxed_steps"],
             "actuation_error_max": float(a["actuation_error"].max()),
             "pressure_range": [float(a["pressures"].min()), float(a["pressures"].max())]}
 
