@@ -37,7 +37,7 @@ the slackest tendon at 0. Units: m, rad, Pa, N, kg/m^3, m/s^2.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import casadi as ca
 import numpy as np
@@ -45,6 +45,9 @@ import numpy as np
 from ..errors import ConfigError
 from .actuation import ActuationSpec, actuator_lengths, configuration_of
 from .pcc import module_ends, module_transform
+
+if TYPE_CHECKING:
+    from .robot import Robot
 
 #: Points per module at which the weight is lumped (at fractions (j + 1/2) / SECTIONS).
 SECTIONS = 4
@@ -58,7 +61,7 @@ def second_moment(radius: float) -> float:
     return math.pi * radius ** 4 / 4
 
 
-def gravity_bending(robot, q: ca.SX, gravity: Sequence[float], youngs_modulus: float,
+def gravity_bending(robot: "Robot", q: ca.SX, gravity: Sequence[float], youngs_modulus: float,
                     density: float) -> list[ca.SX]:
     """db (2,) rad of every module: how much the weight of the body beyond each section bends
     it (module docstring), symbolic in q, for gravity g (3,) m/s^2 in the trocar frame."""
@@ -110,7 +113,7 @@ def actuator_forces(spec: ActuationSpec, rest_bending: ca.SX, lengths: ca.SX, re
     return ca.repmat(gain, 1, spec.chambers) * (along - ca.repmat(least, 1, spec.chambers))
 
 
-def forces_expr(robot, q: ca.SX, gravity: Sequence[float] | None) -> ca.SX:
+def forces_expr(robot: "Robot", q: ca.SX, gravity: Sequence[float] | None) -> ca.SX:
     """(M, n) pressures or tensions of the command q (symbolic), with the feedforward of
     ``gravity`` (m/s^2; None or zero: none)."""
     spec = robot.actuation
@@ -129,7 +132,7 @@ class ActuatorModel:
     q, with the gravity ``gravity`` (m/s^2, trocar frame; None: not known, no feedforward):
     ``model(q)`` gives (chamber lengths (M, n) m, pressures (M, n) Pa or tensions N)."""
 
-    def __init__(self, robot, gravity: Sequence[float] | None = None):
+    def __init__(self, robot: "Robot", gravity: Sequence[float] | None = None):
         if robot.actuation is None:
             raise ConfigError(f"robot {robot.name}: has no actuation block: add one to the model file")
         self.robot, self.spec = robot, robot.actuation
@@ -138,6 +141,7 @@ class ActuatorModel:
         self._function = ca.Function("flexopt_forces", [q], [ca.densify(forces_expr(robot, q, self.gravity))])
 
     def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(chamber lengths (M, n) m, forces (M, n) Pa or N) of the command q (n_dof,)."""
         return self.robot.actuator_lengths(q), np.asarray(self._function(q)).reshape(self.robot.n_modules, -1)
 
     def within(self, q: np.ndarray, tolerance: float = HOLD_TOLERANCE) -> bool:
@@ -151,8 +155,9 @@ class ActuatorModel:
         the farthest command toward it from ``start`` whose are (bisection along the step, to
         2^-HOLD_BISECTIONS of it); ``end`` when ``start``'s are not (the pose cannot be held:
         the actuators deliver their range's end, :meth:`clipped`)."""
-        if self.within(end) or not self.within(start):
-            return end, self.within(end)
+        kept = self.within(end)
+        if kept or not self.within(start):
+            return end, kept
         low, high = 0.0, 1.0
         for _ in range(HOLD_BISECTIONS):
             mid = (low + high) / 2
