@@ -49,7 +49,7 @@ def insertion_run(tmp_path_factory):
     record = sim.run()
     out = tmp_path_factory.mktemp("run")
     write_run(record, out)
-    return sim, record, np.load(out / "trajectory.npz")
+    return sim, record, np.load(out / "trajectory.npz"), out
 
 
 def test_the_feedforward_bends_the_rest_shape_against_a_hand_computed_moment():
@@ -101,14 +101,14 @@ def test_tendons_pull_the_least_that_makes_the_bend_and_the_rod_reads_it_back():
 
 
 def test_every_pressure_of_the_insertion_scene_stays_in_range(insertion_run):
-    sim, record, saved = insertion_run
+    sim, record, saved, _ = insertion_run
     pressures = saved["pressures"]
     assert pressures.min() >= -1e-6 and pressures.max() <= 1.5e5 * (1 + 1e-9)
     assert pressures.max() - pressures.min() > 5e4  # the scene bends the modules: pressures move
 
 
 def test_the_trajectory_holds_the_commanded_chambers_and_their_pressures(insertion_run):
-    sim, record, saved = insertion_run
+    sim, record, saved, _ = insertion_run
     steps = len(saved["t"])
     assert saved["actuator_lengths"].shape == (steps, 2, 3) and saved["pressures"].shape == (steps, 2, 3)
     assert saved["actuation_error"].shape == (steps,) and saved["actuation_error"].max() < 1e-12  # kinematic plant
@@ -117,6 +117,14 @@ def test_the_trajectory_holds_the_commanded_chambers_and_their_pressures(inserti
     k = steps // 2
     np.testing.assert_allclose(saved["actuator_lengths"][k], robot.actuator_lengths(saved["q"][k]), atol=1e-15)
     np.testing.assert_allclose(saved["actuator_lengths"].mean(axis=2), saved["module_lengths"], atol=1e-12)
+
+
+def test_the_plots_show_the_pressures_and_the_reachable_set(insertion_run, tmp_path):
+    from flexopt.viz.plot import plot_run
+
+    written = {path.name for path in plot_run(insertion_run[3], tmp_path, html=False)}
+    assert {"pressures.png", "reach.png"} <= written
+    assert (tmp_path / "pressures.png").stat().st_size > 10_000
 
 
 def test_a_model_without_actuation_writes_no_pressures(tmp_path):
