@@ -18,7 +18,7 @@ from flexopt.robot import Robot
 from flexopt.robot.pressure import ActuatorModel, rest_configuration, second_moment
 from flexopt.robot.spec import RobotSpec, load_spec
 from flexopt.sim.following import follow_reason
-from flexopt.sim.metrics import write_run
+from flexopt.sim.metrics import run_metrics, write_run
 from flexopt.sim.problem import load_problem, problem_from_dict, problem_path
 from flexopt.sim.simulator import Simulation
 
@@ -179,6 +179,7 @@ def test_a_pose_the_actuators_cannot_hold_is_reported(tmp_path):
     marked = np.array(["cannot_follow" in s for s in a["status"]])
     np.testing.assert_array_equal(marked, missed)
     assert any("cannot_follow:pressure_limit" in s for s in a["status"])
+    assert run_metrics(record)["cannot_follow_steps"] == missed.sum()
 
 
 def test_the_status_of_step_k_describes_step_k(tmp_path):

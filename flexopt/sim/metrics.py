@@ -109,6 +109,8 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
         "statuses": statuses,
         "status_reasons": reasons,
         "non_optimal_steps": steps - statuses.get("optimal", 0),
+        # the steps whose tip missed its reference by more than the tolerance, as they said so
+        "cannot_follow_steps": sum(n for reason, n in reasons.items() if reason.startswith("cannot_follow")),
         # the hard levels that gave way: the trocar, the forbidden zones' rows, the user limits
         "relaxed_steps": {"trocar": int(a["trocar_relaxed"][rows].sum()),
                           "zones": _count(a, "forbidden_slack", rows),
