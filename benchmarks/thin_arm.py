@@ -6,7 +6,7 @@ feedforward (flexopt.robot.pressure): its straight pose's sag, and a whole scene
 
 The statics: the arm straight at nominal length with its base at the port (a horizontal
 cantilever under its weight), settled for 1 s with the pressures of the command held: the tip's
-distance from the commanded arc's. The scene (tests/tmp/thin-arm-organs.yaml) runs with ``qp``:
+distance from the commanded arc's. The scene (examples/problems/thin-arm-organs.yaml) runs with ``qp``:
 collisions, the smallest clearance, the tip error, the steps beyond the problem's tip tolerance
 and how many of them are marked ``cannot_follow``, the status reasons, the largest trocar error
 and the steps the trocar was relaxed, the largest actuation error and the commanded pressures'
@@ -33,12 +33,12 @@ from flexopt.sim.metrics import run_metrics
 from flexopt.sim.plant import BackboneSampler, PlantSettings, make_plant
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENE = ROOT / "tests" / "tmp" / "thin-arm-organs.yaml"
+SCENE = ROOT / "examples" / "problems" / "thin-arm-organs.yaml"
 
 
 def static_sag(plant: PlantSettings) -> dict[str, float]:
     """The straight arm's tip from its commanded arc after 1 s, m, with and without the feedforward."""
-    robot = Robot(load_spec(str(SCENE.parent / "thin-arm-6.yaml")))
+    robot = Robot(load_spec(str(ROOT / "examples" / "models" / "thin-arm-6.yaml")))
     q = robot.initial_configuration()
     q[robot.layout.insertion] = 0.0
     out = {}

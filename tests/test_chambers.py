@@ -15,6 +15,7 @@ from scipy.optimize import linprog
 import flexopt
 from flexopt.control import make_controller
 from flexopt.control.limits import ChamberLimit, limit_violation, project_to_limits
+from flexopt.control.limits.pressure import MARGIN
 from flexopt.errors import ConfigError
 from flexopt.robot.spec import RobotSpec, load_spec
 
@@ -91,7 +92,9 @@ def reach(problem, index: tuple[int, int], count: int = 36) -> float:
 
 def test_the_largest_bend_in_every_direction_is_at_mid_range():
     """From a straight module at length L, one step of the QP's hard level (rates opened) reaches
-    ActuationSpec.largest_bend(L) in every direction: 0 at L0 and 1.8 L0, 2 rad at 1.4 L0."""
+    ActuationSpec.largest_bend(L) in every direction: 0 at L0 and 1.8 L0, 2 rad at 1.4 L0, less
+    the pressure limit's margin (without gravity the pressures are the strains scaled, and their
+    rows keep MARGIN of the range inside its ends: MARGIN (hi - lo) L0 / d, 4 mrad here)."""
     robot = flexopt.load_robot(STIFF_FLOP_2)
     act = robot.actuation
     ctrl = make_controller("qp", robot, compiled=False, bending_rate=1e3, length_rate=1e-12)
@@ -101,16 +104,17 @@ def test_the_largest_bend_in_every_direction_is_at_mid_range():
         q = inserted(robot, [length, robot.nominal_length])
         ctrl.reset(q)
         reached.append(reach(ctrl.build(q, np.zeros(3), DT), tuple(robot.layout.bending[0])))
-    expected = [act.largest_bend(robot.rest_length, length) for length in lengths]
+    margin = MARGIN * (act.strain[1] - act.strain[0]) * robot.rest_length / act.offset
+    expected = [max(act.largest_bend(robot.rest_length, length) - margin, 0.0) for length in lengths]
     np.testing.assert_allclose(reached, expected, atol=1e-6)
-    assert int(np.argmax(reached)) == 4 and reached[4] == pytest.approx(2.0, abs=1e-6)
+    assert int(np.argmax(reached)) == 4 and reached[4] == pytest.approx(2.0 - margin, abs=1e-6)
     assert reached[0] <= 1e-9 and reached[-1] <= 1e-9
 
 
 def test_random_qp_steps_keep_every_chamber_in_range():
     """A seeded random run of 400 qp steps on stiff-flop-3 (a new fast tip command every 20 steps,
     the base inside): no chamber leaves its range by more than 1e-9 in strain, and the ranges
-    bind (the run is pressed against them)."""
+    bind (the run is pressed against them, as near as the pressure limit's margin lets it)."""
     robot = flexopt.load_robot(STIFF_FLOP_3)
     rng = np.random.default_rng(7)
     q = inserted(robot, [robot.nominal_length] * 3)
@@ -124,7 +128,7 @@ def test_random_qp_steps_keep_every_chamber_in_range():
         q = q + ctrl.step(q, v, DT).dq
         excess = strain_excess(robot, q)
         worst = max(worst, excess)
-        pressed += excess > -1e-6
+        pressed += excess > -MARGIN * (robot.actuation.strain[1] - robot.actuation.strain[0]) - 1e-6
     assert worst <= 1e-9
     assert pressed >= 20
 

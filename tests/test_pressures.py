@@ -17,19 +17,21 @@ from flexopt.control.qp_controller import QPController
 from flexopt.robot import Robot
 from flexopt.robot.pressure import ActuatorModel, rest_configuration, second_moment
 from flexopt.robot.spec import RobotSpec, load_spec
+from flexopt.validation import read_yaml
 from flexopt.sim.following import follow_reason
 from flexopt.sim.metrics import run_metrics, write_run
 from flexopt.sim.problem import load_problem, problem_from_dict, problem_path
 from flexopt.sim.simulator import Simulation
 
-HERE = Path(__file__).parent / "tmp"
-CHAMBERS = HERE / "stiff-flop-2-chambers.yaml"
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+CHAMBERS = EXAMPLES / "models" / "stiff-flop-2-actuated.yaml"
+THIN_ARM_SCENE = EXAMPLES / "problems" / "thin-arm-organs.yaml"
 G = (0.0, 9.81, 0.0)
 
 
 def chambered(tmp_path: Path, **actuation) -> Path:
     """The chambered stiff-flop-2 with its actuation block changed, written to tmp_path."""
-    data = yaml.safe_load(CHAMBERS.read_text())
+    data = read_yaml(CHAMBERS)
     data["actuation"].update(actuation)
     path = tmp_path / "robot.yaml"
     path.write_text(yaml.safe_dump(data))
@@ -87,7 +89,7 @@ def test_without_gravity_the_pressures_are_the_chambers_strains_scaled():
 
 def test_tendons_pull_the_least_that_makes_the_bend_and_the_rod_reads_it_back():
     data = load_spec("stiff-flop-2").to_dict()
-    data["actuation"] = {"type": "tendon", "chambers": 4, "offset": 0.012, "strain": [-0.3, 0.3],
+    data["actuation"] = {"type": "tendon", "chambers": 4, "offset": 0.012, "strain": [-0.3, 0.9],
                          "tension": {"max": 50.0}, "youngs_modulus": 1e6}
     robot = Robot(RobotSpec.from_dict(data, "tendons.yaml"))
     q = robot.initial_configuration()
@@ -139,7 +141,7 @@ def test_a_model_without_actuation_writes_no_pressures(tmp_path):
 def test_the_controller_never_commands_a_pressure_past_its_range_against_gravity():
     # a soft body (E = 40 kPa in the controller's model) whose weight needs over 1 rad of rest
     # bending straight: the tip pushed sideways as far as it goes needs more than the chambers give
-    data = yaml.safe_load(CHAMBERS.read_text())
+    data = read_yaml(CHAMBERS)
     data["actuation"]["youngs_modulus"] = 4e4
     robot = Robot(RobotSpec.from_dict(data, "soft.yaml"))
     ctrl = QPController(robot)
@@ -219,7 +221,7 @@ def test_the_feedforward_holds_a_loaded_pose_on_the_rod_better_than_none():
     sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
     from thin_arm import static_sag
 
-    sag = static_sag(load_problem(HERE / "thin-arm-organs.yaml").plant)
+    sag = static_sag(load_problem(THIN_ARM_SCENE).plant)
     assert sag["none"] > 0.05  # a cantilever that soft sags by centimetres (reference notes §15)
     assert sag["feedforward"] < 0.002  # held within the tip tolerance
 
@@ -227,7 +229,7 @@ def test_the_feedforward_holds_a_loaded_pose_on_the_rod_better_than_none():
 @pytest.mark.slow
 def test_the_thin_arm_on_the_rod_says_where_it_cannot_follow():
     # (its figures, collisions included, are benchmarks/thin_arm.py's, on docs/pressures.md)
-    problem = load_problem(HERE / "thin-arm-organs.yaml")
+    problem = load_problem(THIN_ARM_SCENE)
     a = Simulation(problem).run().arrays
     missed = np.linalg.norm(a["tip"] - a["tip_ref"], axis=1) > problem.tip_tolerance
     assert missed.any()

@@ -45,10 +45,13 @@ class PressureLimit(Limit):
         self.command: np.ndarray | None = None
 
     def qp_rows(self, step):
-        """(G, h) = (dg/dq, -g) at the command (or the step's q): first order in dq."""
+        """(G, h) = (dg/dq, max(-g, 0)) at the command (or the step's q): first order in dq. A
+        force already within MARGIN of an end (a module at rest length: its chambers at strain 0)
+        may stay there but not go further (h = 0), so the current state stays admissible and the
+        hard level feasible."""
         q = step.q if self.command is None else self.command
         g, jac = linearised(self, "constraint", step.robot)(step.robot, q)
-        return jac, -g
+        return jac, np.maximum(-g, 0.0)
 
     def constraint(self, robot, q):
         """L0 [MARGIN - f / f_max, f / f_max - 1 + MARGIN] (m) of the forces f of q (CasADi; none

@@ -2,7 +2,7 @@ name: thin-arm-organs
 description: >
   The thin 6-module arm on the Cosserat rod with 1 g sideways (out of the plane it bends in):
   it enters, explores in front of the trocar, then reaches sideways past two organs.
-robot: thin-arm-6.yaml
+robot: ../models/thin-arm-6.yaml
 dt: 0.01
 obstacles:
   - {type: ellipsoid, center: [-0.02, 0.0, 0.14], semi_axes: [0.03, 0.05, 0.05], rotation: [0.0, 0.0, 0.0]}
