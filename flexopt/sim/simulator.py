@@ -229,7 +229,7 @@ class Simulation(RetractionPhase):
                request, step.scaled, step.trocar_relaxed, step.tube_slack, step.explored_slack,
                step.explored_distance, step.forbidden_slack, honest_status(step.status, reason), q_measured.copy(),
                model_error, turn_error, self.zone_clearance(zones, body.inside), actuation_error,
-               np.zeros(0) if lengths is None else lengths.ravel(), np.zeros(0) if forces is None else forces.ravel())
+               np.zeros(0) if lengths is None else lengths.ravel(), np.zeros(0) if delivered is None else delivered.ravel())
         rows = self.rows
         for key, value in zip(self.COLUMNS, row):
             rows[key].append(value)
