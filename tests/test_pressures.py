@@ -180,7 +180,9 @@ def test_a_pose_the_actuators_cannot_hold_is_reported(tmp_path):
     assert missed.any()
     marked = np.array(["cannot_follow" in s for s in a["status"]])
     np.testing.assert_array_equal(marked, missed)
-    assert any("cannot_follow:pressure_limit" in s for s in a["status"])
+    # an actuator's range is the reason: the pressures', or the commanded chambers' that the
+    # simulator clamps the command into (limits.chambers)
+    assert any("cannot_follow:pressure_limit" in s or "cannot_follow:chamber_limit" in s for s in a["status"])
     assert run_metrics(record)["cannot_follow_steps"] == missed.sum()
 
 

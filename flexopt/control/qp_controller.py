@@ -23,6 +23,7 @@ from .base import Controller, StepResult, norm, trocar_residual
 from .blocks import BlockPlan, StepRows, evaluate, present, step_blocks
 from .limits import active_limits, clip, limit_violation, project_to_limits
 from .limits.points import ExploredLimit, ForbiddenLimit
+from .limits.chambers import held_range
 from .limits.pressure import PressureLimit
 from .orientation import TipTurn, orientation_error, tip_turn
 from .priorities import FALLBACK, ZONE_BLOCKED, Attempt, join_status, orientation_hard
@@ -138,7 +139,8 @@ class QPController(Controller):
     @property
     def gravity(self) -> tuple[float, float, float] | None:
         """The gravity vector (m/s^2, trocar frame) the pressure limit's feedforward holds the body
-        against (flexopt.robot.pressure); None: not known, no feedforward."""
+        against (flexopt.robot.pressure); None: not known, no feedforward. Known, the pressure
+        limit alone bounds the actuators: the chamber rows open (limits.chambers.held_range)."""
         return None if self._pressure is None else self._pressure.gravity
 
     @gravity.setter
@@ -149,6 +151,7 @@ class QPController(Controller):
         limit.command = self._pressure.command
         self.limits[self.limits.index(self._pressure)] = limit
         self._pressure = limit
+        self._step_function().set_chamber_range(*held_range(self.robot, limit.gravity))
 
     def hold_command(self, q) -> None:
         """The command the actuators hold now (n_dof,): the pressure limit's rows are taken there,

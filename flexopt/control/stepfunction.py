@@ -121,6 +121,10 @@ class CompiledStep:
         self._rates: tuple[float, np.ndarray] | None = None
         self._crossing = False
 
+    def set_chamber_range(self, low: float, high: float) -> None:
+        """The range (m) the chamber rows hold each actuator's length in (limits.chambers)."""
+        self._tasks.arg("chamber_low")[:], self._tasks.arg("chamber_high")[:] = low, high
+
     def _model(self, k: int, t: int) -> Buffered:
         if (k, t) not in self._models:
             kin = self._kin

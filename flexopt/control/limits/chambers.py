@@ -12,13 +12,30 @@ the bend it reaches in every direction, min(L - (1 + lo) L0, (1 + hi) L0 - L) / 
 mid range. The right-hand sides are clipped at 0, as the polygon's: a q measured past a range
 may not go further, and the projection onto the limits (``project_to_limits``) brings it back.
 The map's numbers are inputs (``chamber_dirs``, ``chamber_low``, ``chamber_high``), so one
-compiled function serves every actuated robot of a size.
+compiled function serves every actuated robot of a size. A controller that holds the body against
+a known gravity opens the range (:func:`held_range`): the pressure limit (limits.pressure) bounds
+the actuators then.
 """
 from __future__ import annotations
 
 import casadi as ca
 
 from ..protocol import Limit
+
+#: How far (m) beyond an actuator's range the chamber rows are set when they give way to the
+#: pressure limit: far past any length a module reaches, so the rows never bind.
+OPEN = 1.0
+
+
+def held_range(robot, gravity) -> tuple[float, float]:
+    """The range (m) the chamber rows hold each actuator of ``robot`` in: its strain range when the
+    controller knows no gravity; open (OPEN beyond it) when it holds the body against ``gravity``
+    (m/s^2). The actuators' limit is on the pressures, which bound the chambers of the *rest* shape
+    (flexopt.robot.pressure): with no load the rest shape is the command, and both limits are
+    one; under a known load the commanded, loaded chambers are not what the range bounds, and
+    holding them in it too cuts the body's reach where it must lean on its weight."""
+    low, high = robot.actuation.length_range(robot.rest_length)
+    return (low, high) if gravity is None else (low - OPEN, high + OPEN)
 
 
 class ChamberLimit(Limit):
