@@ -55,7 +55,7 @@ class Simulation(RetractionPhase):
     HISTORY_EVERY = 100
 
     def __init__(self, problem: Problem, controller: str = "qp",
-                 overrides: Mapping[str, Any] | None = None, feedforward: bool = True):
+                 overrides: Mapping[str, Any] | None = None, feedforward: bool = True, ctrl: Any = None):
         self.problem = problem
         self.robot = robot = Robot(problem.robot)
         self.settings = ControllerSettings.from_dict({**problem.controller, **dict(overrides or {})},
@@ -64,7 +64,9 @@ class Simulation(RetractionPhase):
         # the oracle alone is told the organs (it bounds what any controller could do)
         organs = tuple(Zone("ellipsoid", center=o.center, semi_axes=o.semi_axes, rotation=o.rotation)
                        for o in problem.obstacles) if controller == "oracle" else ()
-        self.ctrl = make_controller(controller, robot, self.settings, organs=organs)
+        #: ``ctrl``: a controller made elsewhere and named ``controller`` (flexopt.ros.remote: one
+        #: across a DDS link), instead of the one make_controller makes
+        self.ctrl = ctrl if ctrl is not None else make_controller(controller, robot, self.settings, organs=organs)
         self.q = robot.initial_configuration()
         self.clearance = ClearanceModel(problem.obstacles, robot.radius)
         self.sampler = BackboneSampler(robot)

@@ -1,0 +1,24 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- flexopt's Cyclone DDS configuration: this machine only. Traffic stays on the loopback
+     interface, multicast is off, and participants find each other by unicast to 127.0.0.1
+     (participant indices 0-19: up to 20 participants per domain on this machine). Used only when
+     CYCLONEDDS_URI is unset; a ROS 2 system on rmw_cyclonedds on the same machine joins with
+     CYCLONEDDS_URI=file://THIS_FILE (`flexopt node --print-dds-config` prints its path). -->
+<CycloneDDS xmlns="https://cdds.io/config">
+  <Domain Id="any">
+    <General>
+      <Interfaces>
+        <NetworkInterface address="127.0.0.1"/>
+      </Interfaces>
+      <AllowMulticast>false</AllowMulticast>
+    </General>
+    <Discovery>
+      <ParticipantIndex>auto</ParticipantIndex>
+      <LeaseDuration>2 s</LeaseDuration>
+      <MaxAutoParticipantIndex>19</MaxAutoParticipantIndex>
+      <Peers>
+        <Peer address="127.0.0.1"/>
+      </Peers>
+    </Discovery>
+  </Domain>
+</CycloneDDS>
