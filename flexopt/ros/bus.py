@@ -150,8 +150,8 @@ class Reader:
 
 
 #: Seconds to listen for another publisher of a topic before taking it (discovery on loopback
-#: takes milliseconds), and to wait for a killed one's lease to run out (loopback.xml: 2 s).
-LISTEN, LEASE = 0.5, 3.0
+#: takes milliseconds), and to wait for a killed one's lease to run out (loopback.xml: 3 s).
+LISTEN, LEASE = 0.5, 4.0
 
 
 def refuse_second(bus: Bus, topic: str, who: str) -> None:

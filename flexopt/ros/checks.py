@@ -63,12 +63,12 @@ class StampGuard:
         self.last: dict[str, int] = {}
         self.counts: Counter[str] = Counter()
 
-    def newer(self, topic: str, ns: int) -> bool:
+    def newer(self, topic: str, ns: int, kind: str = "") -> bool:
         """Whether a message of ``topic`` stamped ``ns`` is newer than the last one used (then it
-        becomes the last); an older one is counted ``out_of_order``, the same one ``repeated``."""
+        becomes the last); an older one is counted ``{kind}out_of_order``, the same one ``{kind}repeated``."""
         last = self.last.get(topic)
         if last is not None and ns <= last:
-            self.counts["repeated" if ns == last else "out_of_order"] += 1
+            self.counts[kind + ("repeated" if ns == last else "out_of_order")] += 1
             return False
         self.last[topic] = ns
         return True

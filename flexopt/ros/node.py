@@ -29,7 +29,7 @@ from .bus import Bus
 from .checks import Refused, StampGuard, joint_vectors, stamp_ns, time_of, tip_velocity
 from .convert import build
 from .node_checkpoint import NODE_CHECKPOINT, load_node, save_node
-from .requests import pack, parse_request, reply_text
+from .requests import pack, parse_request, reply_text, request_id as read_id
 
 #: Periods the node waits for the tip command of a state's stamp before it uses the newest one.
 TIP_WAIT = 0.5
@@ -104,7 +104,7 @@ class ControllerNode:
                 self._refuse(str(exc))
                 continue
             ns = stamp_ns(sample.header)
-            if self.guard.newer(topics.TIP_COMMAND.name, ns):
+            if self.guard.newer(topics.TIP_COMMAND.name, ns, "tip_"):
                 self.tip = (ns, v)
 
     def _states(self) -> bool:
@@ -181,7 +181,8 @@ class ControllerNode:
 
     def _extra(self) -> dict[str, Any]:
         return {"step": self.steps, "dt": self.dt, "zones": len(getattr(self.ctrl, "zones", ())),
-                **{k: self.counts[k] for k in ("refused", "out_of_order", "stale", "repeated", "tip_lost")}}
+                **{k: self.counts[k] for k in ("refused", "out_of_order", "stale", "repeated", "tip_lost",
+                                          "tip_out_of_order", "tip_repeated")}}
 
     def _idle_status(self) -> None:
         never = self.last_state_wall is None
@@ -210,8 +211,8 @@ class ControllerNode:
             try:
                 if bad:
                     raise Refused(bad)
+                request_id = read_id(sample.data)
                 request = parse_request(sample.data)
-                request_id = request.get("id")
                 text = reply_text(request_id, **self._answer(request))
             except Exception as exc:  # a request the node cannot answer is refused, never fatal
                 self._refuse(f"request {request_id!r}: {exc}")

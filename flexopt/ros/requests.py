@@ -42,6 +42,15 @@ def parse_request(text: str) -> dict[str, Any]:
     return request
 
 
+def request_id(text: str) -> Any:
+    """The id of a request, even one refused (None when there is none to read)."""
+    try:
+        request = json.loads(text)
+    except ValueError:
+        return None
+    return request.get("id") if isinstance(request, dict) else None
+
+
 def reply_text(request_id: Any, ok: bool = True, **fields: Any) -> str:
     """The JSON reply to the request ``request_id``."""
     return json.dumps({"id": request_id, "ok": ok, **fields})
