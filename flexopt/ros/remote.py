@@ -5,8 +5,9 @@
 measured state under one stamp and waits for the node's command and status of that stamp
 (flexopt.ros.node). In lockstep (the default) it waits as long as it takes (up to ``timeout`` s,
 asking again every :data:`RESEND` s), so the run is the one ``flexopt run`` makes; with
-``realtime`` the step is paced at dt on the wall clock and waits until :data:`BUDGET` of the
-period: a period without a command holds the robot still (``command_late``), and after
+``realtime`` the first step is waited for so (the node's first step loads its compiled step),
+then the steps are paced at dt on the wall clock from its answer, each waiting until
+:data:`BUDGET` of the period: a period without a command holds the robot still (``command_late``), and after
 ``deadline`` periods without one it says ``link_lost`` and keeps holding its last safe pose
 until commands come again. A command that is malformed, or whose stamp is not the state's, is
 refused (logged, counted) and never moves the robot.
@@ -38,6 +39,8 @@ from .requests import unpack
 RESEND = 1.0
 #: Fraction of the period a real-time step waits for its command.
 BUDGET = 0.8
+#: Seconds a real-time run waits for the learned model (a lost link must not stall it).
+MODEL_WAIT = 0.5
 
 
 class LinkError(FlexoptError):
@@ -66,6 +69,7 @@ class RemoteController:
         self.steps, self.missed = 0, 0
         self.identity: dict[str, Any] = {}
         self._start: float | None = None
+        self._model: SimpleNamespace | None = None
         self._commands: dict[int, tuple[np.ndarray, int]] = {}
         self._statuses: dict[int, dict[str, str]] = {}
 
@@ -136,51 +140,60 @@ class RemoteController:
 
     @property
     def model(self) -> SimpleNamespace:
-        """The node's learned model now (priors, means m, covariances m^2)."""
-        mixture = unpack(self.request("model")["mixture"])
-        return SimpleNamespace(priors=mixture["gmm_priors"], means=mixture["gmm_means"],
-                               covariances=mixture["gmm_covariances"])
+        """The node's learned model now (priors, means m, covariances m^2); in real time, when
+        the node does not answer within :data:`MODEL_WAIT` s, the last one it sent."""
+        try:
+            mixture = unpack(self.request("model", MODEL_WAIT if self.realtime else None)["mixture"])
+        except LinkError:
+            if not self.realtime or self._model is None:
+                raise
+            self.counts["model_unanswered"] += 1
+            return self._model
+        self._model = SimpleNamespace(priors=mixture["gmm_priors"], means=mixture["gmm_means"],
+                                      covariances=mixture["gmm_covariances"])
+        return self._model
 
     def step(self, q: np.ndarray, v: np.ndarray, dt: float, tip_direction: Any = None,
              planned: bool = False) -> StepResult:
         """Publish the tip command ``v`` (m/s) and the measured state ``q``; the node's step."""
-        if self.realtime:
-            if self._start is None:
-                self._start = time.monotonic()
+        if self.realtime and self._start is not None:
             pause = self._start + self.steps * self.dt - time.monotonic()
             if pause > 0:
                 time.sleep(pause)
             ns = time.time_ns()
-        else:
-            ns = self.steps * self.dt_ns
+        else:  # lockstep, and the first real-time step (the node's first step loads its compiled step)
+            ns = self.steps * self.dt_ns if not self.realtime else time.time_ns()
         header = {"stamp": time_of(ns), "frame_id": markers.FRAME}
         tip = build(msg.TwistStamped, {"header": header, "twist": {"linear": dict(zip("xyz", map(float, v)))}})
         state = build(msg.JointState, {"header": header, "name": self.names, "position": np.asarray(q, float).tolist()})
         sent = time.time_ns()
         self.writers[topics.TIP_COMMAND.name].write(tip)
         self.writers[topics.MEASURED_STATE.name].write(state)
-        result = self._wait(ns, np.asarray(q, float), tip, state, sent)
+        result = self._wait(ns, np.asarray(q, float), tip, state, sent, paced=self._start is not None)
+        if self.realtime and self._start is None:  # the clock starts with the first answer
+            self._start = time.monotonic() - self.dt
         self.steps += 1
         self.zone_log.tick(dt)
         return result
 
-    def _wait(self, ns: int, q: np.ndarray, tip: Any, state: Any, sent: int) -> StepResult:
+    def _wait(self, ns: int, q: np.ndarray, tip: Any, state: Any, sent: int, paced: bool) -> StepResult:
         start = time.monotonic()
-        end = start + (BUDGET * self.dt if self.realtime else self.timeout)
+        end = start + (BUDGET * self.dt if paced else self.timeout)
         resent = start
         while time.monotonic() < end:
             self._take(ns)
             if ns in self._commands and ns in self._statuses:
                 position, arrived = self._commands.pop(ns)
-                self.latency_ns.append(arrived - sent)
+                if paced or not self.realtime:  # (the first real-time step loads the node's compiled step)
+                    self.latency_ns.append(arrived - sent)
                 self.missed = 0
                 return st.step_result(self._statuses.pop(ns), position - q)
-            if not self.realtime and time.monotonic() - resent > RESEND:
+            if not paced and time.monotonic() - resent > RESEND:
                 self.writers[topics.TIP_COMMAND.name].write(tip)
                 self.writers[topics.MEASURED_STATE.name].write(state)
                 resent = time.monotonic()
-            time.sleep(2e-5 if self.realtime else 2e-4)
-        if not self.realtime:
+            time.sleep(2e-5 if paced else 2e-4)
+        if not paced:
             raise LinkError(f"no command from the node for {self.timeout:.0f} s at step {self.steps} "
                             f"(stamp {ns} ns); is `flexopt node` still running on DDS domain {self.bus.domain}?")
         self.missed += 1
