@@ -119,13 +119,14 @@ def _node(args: argparse.Namespace) -> int:
 def _robot_sim(args: argparse.Namespace) -> int:
     from .. import outputs
     from ..ros.bus import refuse_second
-    from ..ros.robot_sim import run_robot
+    from ..ros.robot_sim import check_supported, run_robot
     from ..sim import load_problem
     from .summary import summary
 
     _positive("--timeout", args.timeout)
     _positive("--deadline", args.deadline)
     problem = load_problem(args.problem)
+    check_supported(problem)
     out = Path(args.out)
     outputs.prepare(out, "run", args.force)
     bus, recorder = _open_bus(args.domain, args.record)

@@ -1,5 +1,4 @@
-"""ROS 2 messages as plain dicts (flexopt.ros.markers' form) and as DDS samples
-(flexopt.ros.messages), one into the other.
+"""ROS 2 messages from plain dicts (flexopt.ros.markers' form) to DDS samples (flexopt.ros.messages).
 
 A dict holds a message's fields by their ROS 2 names; a field left out takes its ROS 2 default
 (0, "", False, an empty sequence, a nested message of defaults), so that the same dict fills a
@@ -48,7 +47,7 @@ def _value(kind: str, what: Any, value: Any) -> Any:
 
 def build(cls: type, data: Mapping[str, Any] | None = None) -> Any:
     """The ``cls`` sample (an IDL struct of flexopt.ros.messages) of the dict ``data``; fields
-    left out take their ROS 2 defaults. KeyError-free: unknown keys raise a TypeError naming them."""
+    left out take their ROS 2 defaults; a TypeError names keys that are no field of it."""
     data = dict(data or {})
     fields = _fields(cls)
     unknown = set(data) - {name for name, _, _ in fields}
@@ -56,18 +55,3 @@ def build(cls: type, data: Mapping[str, Any] | None = None) -> Any:
         raise TypeError(f"{cls.__name__}: no field {', '.join(sorted(unknown))}")
     return cls(**{name: _value(kind, what, data.get(name)) for name, kind, what in fields})
 
-
-def to_dict(sample: Any) -> Message:
-    """The dict of a DDS sample: its fields by name, nested messages as dicts, sequences as lists."""
-    out: Message = {}
-    for name, kind, what in _fields(type(sample)):
-        value = getattr(sample, name)
-        if kind == "struct":
-            out[name] = to_dict(value)
-        elif kind == "sequence" and isinstance(what, type) and issubclass(what, IdlStruct):
-            out[name] = [to_dict(v) for v in value]
-        elif kind == "sequence":
-            out[name] = list(value)
-        else:
-            out[name] = value
-    return out
