@@ -15,8 +15,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..control.state import ControllerState, atomic_savez, load_npz
+from ..control.state import ControllerState, atomic_savez
 from ..errors import ConfigError
+from ..sim.checkpoint import read_checkpoint
 
 NODE_CHECKPOINT = "node.npz"
 VERSION = 1
@@ -34,13 +35,7 @@ def save_node(path: Path, ctrl: Any, meta: Mapping[str, Any], command: Mapping[s
 def load_node(path: Path, expected: Mapping[str, Any]) -> tuple[dict[str, Any], ControllerState, dict[str, np.ndarray]]:
     """(meta, controller state, last command) of a node checkpoint; ConfigError naming the file
     when it is damaged or was written for another robot, controller, settings or dt than ``expected``."""
-    data = load_npz(path)
-    try:
-        meta = json.loads(str(data["meta"]))
-    except (KeyError, ValueError):
-        raise ConfigError(f"{path}: is not a flexopt node checkpoint (no readable meta entry)") from None
-    if meta.get("version") != VERSION:
-        raise ConfigError(f"{path}: node checkpoint version {meta.get('version')!r} is not {VERSION}")
+    meta, data = read_checkpoint(path, VERSION)
     for key, value in expected.items():
         if meta.get(key) != value:
             raise ConfigError(f"{path}: was written with {key} {meta.get(key)!r}, not {value!r}; "

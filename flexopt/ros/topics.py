@@ -1,39 +1,39 @@
-"""The ROS 2 topics of ``flexopt node`` and ``flexopt robot-sim``: names, types and who sends.
+"""The ROS 2 topics of ``flexopt node`` and ``flexopt robot-sim``: names and types.
+
+=====================  ====================================  ==========  ==============================================
+topic                  type                                  sent by     what it carries
+=====================  ====================================  ==========  ==============================================
+``/tip_cmd``           ``geometry_msgs/msg/TwistStamped``    robot       the tip's velocity command (twist.linear, m/s,
+                                                                         trocar frame)
+``/joint_states``      ``sensor_msgs/msg/JointState``        robot       the measured q in flexopt's order (rad, m)
+``/joint_commands``    ``sensor_msgs/msg/JointState``        node        position q + dq, velocity dq / dt, stamped with
+                                                                         the state it answers
+``/flexopt/markers``   ``visualization_msgs/msg/MarkerArray``  node      the body's cylinders, zones, explored space
+``/diagnostics``       ``diagnostic_msgs/msg/DiagnosticArray``  node     the step's result and the node's counts
+``/flexopt/request``   ``std_msgs/msg/String``               anyone      JSON requests (flexopt.ros.requests)
+``/flexopt/reply``     ``std_msgs/msg/String``               node        JSON replies, by the request's id
+=====================  ====================================  ==========  ==============================================
 
 Every topic has ROS 2's default QoS (reliable, volatile, keep last 10; flexopt.ros.bus). Stamps
 are the robot's clock (``flexopt robot-sim``: the simulated time in lockstep, the wall clock with
---realtime), in ``header.stamp``; the node's command and status carry the stamp of the measured
-state they answer.
+--realtime); the node's command and status carry the stamp of the measured state they answer.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from . import messages as msg
 
 
-@dataclass(frozen=True)
-class TopicSpec:
-    """A ROS 2 topic: ``name`` (``/joint_states``), message class, who publishes it, what it carries."""
+class TopicSpec(NamedTuple):
+    """A ROS 2 topic: its name (``/joint_states``) and message class."""
 
     name: str
     cls: type
-    publisher: str
-    carries: str
 
 
-TIP_COMMAND = TopicSpec("/tip_cmd", msg.TwistStamped, "robot (surgeon)",
-                        "the tip's velocity command, m/s (twist.linear) in the trocar frame")
-MEASURED_STATE = TopicSpec("/joint_states", msg.JointState, "robot",
-                           "the measured configuration q in flexopt's order (position; rad and m)")
-COMMANDED_STATE = TopicSpec("/joint_commands", msg.JointState, "node",
-                            "the command: position q + dq and velocity dq / dt, stamped with the state it answers")
-MARKERS = TopicSpec("/flexopt/markers", msg.MarkerArray, "node",
-                    "the body's modules as cylinders and the zones in force, for RViz")
-STATUS = TopicSpec("/diagnostics", msg.DiagnosticArray, "node",
-                   "the step's status and figures (key/value), and the node's counts of refused messages")
-REQUEST = TopicSpec("/flexopt/request", msg.String, "anyone",
-                    "JSON requests: forbid or allow a zone, hello, model (flexopt.ros.requests)")
-REPLY = TopicSpec("/flexopt/reply", msg.String, "node", "JSON replies to the requests, by their id")
-
-ALL = (TIP_COMMAND, MEASURED_STATE, COMMANDED_STATE, MARKERS, STATUS, REQUEST, REPLY)
+TIP_COMMAND = TopicSpec("/tip_cmd", msg.TwistStamped)
+MEASURED_STATE = TopicSpec("/joint_states", msg.JointState)
+COMMANDED_STATE = TopicSpec("/joint_commands", msg.JointState)
+MARKERS, STATUS = TopicSpec("/flexopt/markers", msg.MarkerArray), TopicSpec("/diagnostics", msg.DiagnosticArray)
+REQUEST, REPLY = TopicSpec("/flexopt/request", msg.String), TopicSpec("/flexopt/reply", msg.String)

@@ -97,16 +97,16 @@ def save_checkpoint(sim: Simulation, path: str | Path, run: Mapping[str, Any] | 
     return atomic_savez(path, checkpoint_arrays(sim, sim.row_chunks, run))
 
 
-def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+def read_checkpoint(path: str | Path, version: int = VERSION) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """(meta, arrays) of a checkpoint file; ConfigError naming the file when it is missing,
-    damaged or of another version."""
+    damaged or of another ``version`` (a run's; flexopt.ros.node_checkpoint's for a node's)."""
     data = load_npz(path)
     try:
         meta = json.loads(str(data["meta"]))
     except (KeyError, ValueError):
         raise ConfigError(f"{path}: is not a flexopt checkpoint (no readable meta entry)") from None
-    if meta.get("version") != VERSION:
-        raise ConfigError(f"{path}: checkpoint version {meta.get('version')!r} is not {VERSION}")
+    if meta.get("version") != version:
+        raise ConfigError(f"{path}: checkpoint version {meta.get('version')!r} is not {version}")
     return meta, data
 
 
