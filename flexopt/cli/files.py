@@ -22,10 +22,13 @@ def register(command: Command) -> None:
     p = command("list", "list the shipped problems or robot models, the controller settings or the controllers")
     p.add_argument("what", choices=("problems", "robots", "settings", "controllers"), help="what to list")
     p.set_defaults(func=_list)
-    p = command("export", "a saved run's per-step table as CSV (columns: flexopt/sim/export.py, README)")
+    p = command("export", "a saved run as a per-step CSV table (columns: flexopt/sim/export.py) or a ROS 2 "
+                          "recording, MCAP and/or rosbag2 (topics: docs/recordings.md)")
     p.add_argument("run_dir", help="a run folder (trajectory.npz)")
-    p.add_argument("--csv", action="store_true", help="write CSV (the only format so far)")
-    p.add_argument("--out", help="output file (default RUN_DIR/trajectory.csv)")
+    p.add_argument("--csv", action="store_true", help="write the CSV table")
+    p.add_argument("--out", help="the CSV table's file (default RUN_DIR/trajectory.csv)")
+    p.add_argument("--mcap", metavar="FILE", help="write an MCAP file of ROS 2 messages (replaced if it exists)")
+    p.add_argument("--rosbag2", metavar="DIR", help="write a rosbag2 folder (a new one)")
     p.set_defaults(func=_export)
 
 
@@ -54,6 +57,12 @@ def _list(args: argparse.Namespace) -> None:
 def _export(args: argparse.Namespace) -> None:
     from ..sim.export import export_csv
 
-    if not args.csv:
-        raise ConfigError("export: name a format (--csv)")
-    print(f"written {export_csv(args.run_dir, args.out)}")
+    if not (args.csv or args.mcap or args.rosbag2):
+        raise ConfigError("export: name a format (--csv, --mcap FILE, --rosbag2 DIR)")
+    if args.csv:
+        print(f"written {export_csv(args.run_dir, args.out)}")
+    if args.mcap or args.rosbag2:
+        from ..ros.recording import export
+
+        for path, count in export(args.run_dir, args.mcap, args.rosbag2).items():
+            print(f"written {path} ({count} messages)")

@@ -53,7 +53,7 @@ EXPLORED_COLOUR = (0.302, 0.686, 0.290, 0.25)
 #: Cylinders per module in :func:`body_markers` (chords of the arc: 8 keep the tube within 0.2 %
 #: of a module's length of the arc at the largest bends).
 CYLINDERS_PER_MODULE = 8
-#: Thickness (m) drawn for a flat object (the trocar's ring, a halfspace's plate) and the side
+#: Thickness (m) drawn for a flat object (the trocar's disc, a halfspace's plate) and the side
 #: (m) of a halfspace's plate.
 FLAT, PLATE = 1e-3, 0.3
 
@@ -82,14 +82,16 @@ def joint_state(t: float, names: Sequence[str], position: Sequence[float],
             "velocity": _floats(velocity), "effort": _floats(effort)}
 
 
-def pose(position: Sequence[float], orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0)) -> Message:
-    """``geometry_msgs/msg/Pose``: a position (m) and a unit quaternion (x, y, z, w)."""
+def pose(position: Sequence[float], orientation: np.ndarray | Sequence[float] = (0.0, 0.0, 0.0, 1.0)) -> Message:
+    """``geometry_msgs/msg/Pose``: a position (m) and an orientation, a unit quaternion
+    (x, y, z, w) or a (3, 3) rotation matrix."""
     return {"position": _xyz(position), "orientation": _quaternion(orientation)}
 
 
-def pose_stamped(t: float, position: Sequence[float], orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
-                 frame_id: str = FRAME) -> Message:
-    """``geometry_msgs/msg/PoseStamped`` at ``t`` s: a position (m), a quaternion (x, y, z, w)."""
+def pose_stamped(t: float, position: Sequence[float],
+                 orientation: np.ndarray | Sequence[float] = (0.0, 0.0, 0.0, 1.0), frame_id: str = FRAME) -> Message:
+    """``geometry_msgs/msg/PoseStamped`` at ``t`` s: a position (m), an orientation (a quaternion
+    (x, y, z, w) or a (3, 3) rotation matrix)."""
     return {"header": header(t, frame_id), "pose": pose(position, orientation)}
 
 
@@ -98,10 +100,8 @@ def transform_stamped(t: float, child: str, translation: Sequence[float], rotati
     """``geometry_msgs/msg/TransformStamped`` at ``t`` s of frame ``child`` in ``parent``: its
     origin (m) and its rotation, a quaternion (x, y, z, w) or a (3, 3) matrix (columns: the
     child's axes)."""
-    rotation = np.asarray(rotation, float)
-    quat = Rotation.from_matrix(rotation).as_quat() if rotation.shape == (3, 3) else rotation
     return {"header": header(t, parent), "child_frame_id": child,
-            "transform": {"translation": _xyz(translation), "rotation": _quaternion(quat)}}
+            "transform": {"translation": _xyz(translation), "rotation": _quaternion(rotation)}}
 
 
 def tf_message(transforms: Sequence[Message]) -> Message:
@@ -159,8 +159,8 @@ def scene_markers(t: float, obstacles: Sequence[Any] = (), zones: Sequence[Any] 
     """The scene at ``t`` s as a ``visualization_msgs/msg/MarkerArray``, whole: a DELETEALL
     first, then the organs (``flexopt.sim.geometry.Obstacle``: ellipsoids, ns "organs"), the
     forbidden zones in force (``flexopt.control.zones.Zone``, ns "zones": spheres, ellipsoids, a
-    halfspace as a plate of PLATE m on its plane), the trocar port (ns "trocar": a ring of 1.5
-    ``trocar_radius``, the body's radius in m, in the z = 0 plane; none when 0) and optionally the
+    halfspace as a plate of PLATE m on its plane), the trocar port (ns "trocar": a disc of radius
+    1.5 ``trocar_radius``, the body's radius in m, in the z = 0 plane; none when 0) and optionally the
     explored space: the 1-sigma ellipsoids of the mixture's position block, ``explored`` =
     (means (K, 4), covariances (K, 4, 4)) over [L, x, y, z] (m, m^2), ns "explored"."""
     out = [delete_all(t, frame_id)]
@@ -203,8 +203,9 @@ def _cylinder(t: float, ns: str, id: int, a: np.ndarray, b: np.ndarray, radius: 
 def _z_to(direction: np.ndarray) -> tuple[float, float, float, float]:
     """The shortest rotation (x, y, z, w) that turns e_z into the unit ``direction``."""
     x, y, z = direction
-    w = 1.0 + z
-    if w < 1e-12:  # opposite to e_z: half a turn about x
+    # 1 + z, written as (x^2 + y^2) / (1 - z) where 1 + z would cancel (a direction near -e_z)
+    w = 1.0 + z if z >= 0 else (x * x + y * y) / (1.0 - z)
+    if w == 0.0:  # opposite to e_z: half a turn about x
         return (1.0, 0.0, 0.0, 0.0)
     n = math.sqrt(2.0 * w)  # |(-y, x, 0, 1 + z)|
     return (-y / n, x / n, 0.0, w / n)
@@ -224,8 +225,10 @@ def _xyz(v: Sequence[float]) -> Message:
     return {"x": x, "y": y, "z": z}
 
 
-def _quaternion(q: Sequence[float]) -> Message:
-    x, y, z, w = (float(c) for c in q)
+def _quaternion(q: np.ndarray | Sequence[float]) -> Message:
+    """A Quaternion of (x, y, z, w) or of a (3, 3) rotation matrix."""
+    q = np.asarray(q, float)
+    x, y, z, w = (float(c) for c in (Rotation.from_matrix(q).as_quat() if q.shape == (3, 3) else q))
     return {"x": x, "y": y, "z": z, "w": w}
 
 
