@@ -111,7 +111,8 @@ def tf_message(transforms: Sequence[Message]) -> Message:
 
 def body_frames(t: float, rotations: Sequence[np.ndarray], origins: Sequence[np.ndarray]) -> Message:
     """``tf2_msgs/msg/TFMessage`` at ``t`` s of the body's M + 1 backbone frames at sigma = 0 ... M
-    (``Robot.frame(q, sigma)``: rotation (3, 3), its z the tangent; origin (3,) m), named
+    (``Robot.frame(q, sigma)``: rotation, a (3, 3) matrix whose z is the tangent or its quaternion
+    (x, y, z, w); origin (3,) m), named
     ``module1_base`` ... ``moduleM_base`` and ``tip``."""
     names = [f"module{m + 1}_base" for m in range(len(origins) - 1)] + ["tip"]
     return tf_message([transform_stamped(t, n, p, r) for n, r, p in zip(names, rotations, origins)])

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError
 from . import markers
@@ -63,15 +64,16 @@ def run_messages(run: Any) -> Iterator[Message]:
 
     a, robot = run.arrays, Robot(run.spec)
     names = markers.joint_names(robot.layout)
-    sigma = np.arange(robot.n_modules + 1.0)
     scenes = _scene_changes(run)
     for k, t in enumerate(float(x) for x in a["t"]):
         q = a["q"][k]
-        rotations, origins = zip(*(robot.frame(q, s) for s in sigma))
+        frames = [robot.frame(q, float(s)) for s in range(robot.n_modules + 1)]
+        # one conversion of the step's matrices to quaternions (scipy's costs ~0.1 ms a call)
+        rotations = Rotation.from_matrix(np.stack([r for r, _ in frames])).as_quat()
         yield Message("/flexopt/joint_states", t, markers.joint_state(t, names, q))
         yield Message("/flexopt/tip", t, markers.pose_stamped(t, a["tip"][k], rotations[-1]))
         yield Message("/flexopt/tip_reference", t, markers.pose_stamped(t, a["tip_ref"][k]))
-        yield Message("/tf", t, markers.body_frames(t, rotations, origins))
+        yield Message("/tf", t, markers.body_frames(t, rotations, [p for _, p in frames]))
         yield Message("/flexopt/body_markers", t, markers.body_markers(
             t, a["backbone"][k], a["backbone_s"][k], a["module_lengths"][k], float(a["radius"])))
         if k in scenes:

@@ -8,8 +8,8 @@ encapsulation header, as ROS 2 puts it on the wire and in a rosbag2).
 """
 from __future__ import annotations
 
-from functools import lru_cache
-from typing import Any, Mapping
+from functools import lru_cache, partial
+from typing import Any, Callable, Mapping
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
@@ -40,10 +40,7 @@ def msgdef(typename: str) -> str:
 def to_rosbags(typename: str, content: Mapping[str, Any] | None) -> Any:
     """The rosbags message object of ``typename`` with the fields of the dict ``content``
     (missing fields: ROS 2's defaults)."""
-    store = typestore()
-    content = content or {}
-    _, fields = store.fielddefs[_known(typename)]
-    return store.types[typename](**{name: _value(kind, content.get(name)) for name, kind in fields})
+    return _converter(_known(typename))(content)
 
 
 def cdr(typename: str, content: Mapping[str, Any] | None) -> bytes:
@@ -57,19 +54,37 @@ def _known(typename: str) -> str:
     return typename
 
 
-def _value(kind: tuple, value: Any) -> Any:
+@lru_cache(maxsize=None)
+def _converter(typename: str) -> Callable[[Mapping[str, Any] | None], Any]:
+    """dict -> rosbags object of ``typename``, its fields' converters looked up once."""
+    store = typestore()
+    cls, fields = store.types[typename], [(name, _field(kind)) for name, kind in store.fielddefs[typename][1]]
+
+    def convert(content: Mapping[str, Any] | None) -> Any:
+        content = content or {}
+        return cls(**{name: field(content.get(name)) for name, field in fields})
+    return convert
+
+
+def _field(kind: tuple) -> Callable[[Any], Any]:
+    """The converter of one field of rosbags' field definition ``kind``."""
     node, detail = kind
     if node == Nodetype.NAME:  # a nested message
-        return to_rosbags(detail, value)
+        return lambda value: _converter(detail)(value)
     if node == Nodetype.BASE:
-        return _primitive(detail[0], value)
+        return partial(_primitive, detail[0])
     (inner_node, inner), length = detail  # an array (fixed length) or a sequence
-    values = list(value if value is not None else [])
-    if node == Nodetype.ARRAY and len(values) < length:
-        values += [None] * (length - len(values))
-    if inner_node == Nodetype.BASE and inner[0] in _NUMPY:
-        return np.array([_primitive(inner[0], v) for v in values], dtype=_NUMPY[inner[0]])
-    return [_value((inner_node, inner), v) for v in values]
+    item = _field((inner_node, inner))
+    numeric = inner_node == Nodetype.BASE and inner[0] in _NUMPY
+
+    def convert(value: Any) -> Any:
+        values = list(value if value is not None else [])
+        if node == Nodetype.ARRAY and len(values) < length:
+            values += [None] * (length - len(values))
+        if numeric:
+            return np.array([item(v) for v in values], dtype=_NUMPY[inner[0]])
+        return [item(v) for v in values]
+    return convert
 
 
 def _primitive(name: str, value: Any) -> Any:
