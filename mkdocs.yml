@@ -73,6 +73,7 @@ nav:
   - Retraction: retraction.md
   - Command line: cli.md
   - Run files and figures: outputs.md
+  - Recordings: recordings.md
   - Benchmarks: benchmarks.md
   - Reproduction: reproduction.md
   - Reliability and tests: reliability.md
@@ -82,5 +83,6 @@ nav:
       - flexopt.learning: api/learning.md
       - flexopt.control: api/control.md
       - flexopt.sim: api/sim.md
+      - flexopt.ros: api/ros.md
       - flexopt.errors: api/errors.md
       - flexopt.units: api/units.md

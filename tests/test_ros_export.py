@@ -4,6 +4,8 @@ with its ROS 2 Humble type store."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -180,3 +182,15 @@ def test_export_refuses_a_bad_run_folder_or_destination_in_one_line(exported, tm
     assert len(err) == 1 and f"--mcap {tmp_path / 'file' / 'z.mcap'}" in err[0]
     assert main(["export", str(run)]) == 2
     assert "--mcap FILE" in capsys.readouterr().err
+
+
+def test_the_example_reader_reports_the_recording_equal_to_the_run(exported):
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, str(root / "examples" / "read_recording.py"),
+                           str(exported[1].parent.parent / "run"), str(exported[1])],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    steps = len(exported[0]["t"])
+    assert f"steps in the run: {steps}; joint states: {steps}" in done.stdout
+    assert "max |position - q|: 0\n" in done.stdout
+    assert f"{steps:6d}  /flexopt/joint_states (sensor_msgs/msg/JointState)" in done.stdout

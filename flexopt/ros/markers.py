@@ -50,8 +50,8 @@ ORGAN_COLOUR = (0.851, 0.467, 0.420, 0.5)
 ZONE_COLOUR = (0.902, 0.655, 0.0, 0.35)
 TROCAR_COLOUR = (0.2, 0.2, 0.2, 1.0)
 EXPLORED_COLOUR = (0.302, 0.686, 0.290, 0.25)
-#: Cylinders per module in :func:`body_markers` (chords of the arc: 8 keep the tube within 0.2 %
-#: of a module's length of the arc at the largest bends).
+#: Cylinders per module in :func:`body_markers`: chords of the arc, each within L (1 - cos(θ/16)) / θ
+#: of it for a module of length L bent by θ.
 CYLINDERS_PER_MODULE = 8
 #: Thickness (m) drawn for a flat object (the trocar's disc, a halfspace's plate) and the side
 #: (m) of a halfspace's plate.
