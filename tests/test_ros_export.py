@@ -194,3 +194,11 @@ def test_the_example_reader_reports_the_recording_equal_to_the_run(exported):
     assert f"steps in the run: {steps}; joint states: {steps}" in done.stdout
     assert "max |position - q|: 0\n" in done.stdout
     assert f"{steps:6d}  /flexopt/joint_states (sensor_msgs/msg/JointState)" in done.stdout
+
+
+def test_export_without_the_ros_extra_says_what_to_install(exported, tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "mcap_ros2.writer", None)  # as if mcap-ros2-support were not installed
+    assert main(["export", str(exported[1].parent.parent / "run"), "--mcap", str(tmp_path / "x.mcap")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "mcap_ros2" in err[0] and "pip install 'flexopt[ros]'" in err[0]
+    assert not (tmp_path / "x.mcap").exists()

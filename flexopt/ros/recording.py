@@ -21,7 +21,6 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError
 from . import markers
-from .serialize import cdr, msgdef, typestore
 
 JOINT_STATE, POSE, MARKERS, TF = ("sensor_msgs/msg/JointState", "geometry_msgs/msg/PoseStamped",
                                   "visualization_msgs/msg/MarkerArray", "tf2_msgs/msg/TFMessage")
@@ -77,15 +76,16 @@ def run_messages(run: Any) -> Iterator[Message]:
         yield Message("/flexopt/body_markers", t, markers.body_markers(
             t, a["backbone"][k], a["backbone_s"][k], a["module_lengths"][k], float(a["radius"])))
         if k in scenes:
+            in_force = [s.zone for s in run.zones if s.from_step <= k and (s.until_step is None or k < s.until_step)]
             yield Message("/flexopt/scene_markers", t, markers.scene_markers(
-                t, run.obstacles, [s.zone for s in run.zones if s.from_step <= k and (s.until_step is None
-                                                                                    or k < s.until_step)],
-                float(a["radius"]), scenes[k]))
+                t, run.obstacles, in_force, float(a["radius"]), scenes[k]))
 
 
 def write_mcap(messages: Iterator[Message], path: str | Path) -> int:
     """Write ``messages`` to the MCAP file ``path`` (replaced if it exists); the number written."""
     from mcap_ros2.writer import Writer
+
+    from .serialize import msgdef
 
     path = Path(path)
     count = 0
@@ -108,6 +108,8 @@ def write_rosbag2(messages: Iterator[Message], folder: str | Path) -> int:
     """Write ``messages`` into the new rosbag2 folder ``folder`` (ConfigError if it exists, as
     ``ros2 bag record`` refuses one); the number written."""
     from rosbags.rosbag2 import Writer
+
+    from .serialize import cdr, typestore
 
     folder = _new_folder(folder)
     count = 0
