@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
@@ -144,6 +145,16 @@ def test_mcap_scene_shows_the_organ_the_zone_while_it_holds_and_the_explored_spa
     assert [len(z) for z in zones] == [0, 1, 1, 1]
     assert _seconds(scenes[1].markers[0].header.stamp) == pytest.approx(exported[0]["t"][10], abs=1e-9)
     assert zones[1][0].pose.position.y == pytest.approx(0.04) and zones[1][0].scale.x == pytest.approx(0.02)
+
+
+def test_both_files_say_which_run_they_hold(exported):
+    with open(exported[1], "rb") as f:
+        records = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    custom = yaml.safe_load((exported[2] / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+    for said in (records["flexopt"], custom):
+        assert said["problem"] == "ros" and said["controller"] == "qp"
+        assert json.loads(said["robot"]) == json.loads(str(exported[0]["robot"]))
+        assert said["joint_names"].split(",")[:3] == ["pivot_x", "pivot_y", "insertion"]
 
 
 def test_rosbag2_holds_the_same_messages_read_by_rosbags(exported, from_rosbag2, from_mcap):

@@ -8,10 +8,13 @@ a snapshot of the controller's mixture). Messages are written in time order, at 
 order of :data:`TOPICS`. The MCAP file holds ros2msg schemas (each type's definition with its
 dependencies, from rosbags' ROS 2 Humble type store) and CDR messages, serialized by
 mcap-ros2-support's writer; the rosbag2 folder (rosbag2 format 8, sqlite3 storage) is written by
-rosbags, which serializes the same content by its own CDR code.
+rosbags, which serializes the same content by its own CDR code. Both say what run they hold
+(:func:`run_metadata`): the MCAP file in a metadata record "flexopt", the rosbag2 folder in its
+``custom_data``.
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
@@ -81,8 +84,19 @@ def run_messages(run: Any) -> Iterator[Message]:
                 t, run.obstacles, in_force, float(a["radius"]), scenes[k]))
 
 
-def write_mcap(messages: Iterator[Message], path: str | Path) -> int:
-    """Write ``messages`` to the MCAP file ``path`` (replaced if it exists); the number written."""
+def run_metadata(run: Any) -> dict[str, str]:
+    """What a recording says of its run (an MCAP metadata record "flexopt", a rosbag2's
+    custom_data): problem, controller, robot (the model, JSON) and joint_names (comma-separated)."""
+    from ..robot import Robot
+
+    names = markers.joint_names(Robot(run.spec).layout)
+    return {"problem": str(run.metrics.get("problem", run.path.name)), "controller": str(run.metrics.get("controller", "")),
+            "robot": json.dumps(run.spec.to_dict()), "joint_names": ",".join(names)}
+
+
+def write_mcap(messages: Iterator[Message], path: str | Path, metadata: dict[str, str] | None = None) -> int:
+    """Write ``messages`` to the MCAP file ``path`` (replaced if it exists), with a metadata
+    record "flexopt" of ``metadata``; the number written."""
     from mcap_ros2.writer import Writer
 
     from .serialize import msgdef
@@ -100,13 +114,15 @@ def write_mcap(messages: Iterator[Message], path: str | Path) -> int:
         for count, m in enumerate(messages, 1):
             writer.write_message(m.topic, schemas[m.type], m.content, log_time=m.nanoseconds,
                                  publish_time=m.nanoseconds, sequence=count)
+        if metadata:
+            writer.add_metadata("flexopt", metadata)
         writer.finish()
     return count
 
 
-def write_rosbag2(messages: Iterator[Message], folder: str | Path) -> int:
+def write_rosbag2(messages: Iterator[Message], folder: str | Path, metadata: dict[str, str] | None = None) -> int:
     """Write ``messages`` into the new rosbag2 folder ``folder`` (ConfigError if it exists, as
-    ``ros2 bag record`` refuses one); the number written."""
+    ``ros2 bag record`` refuses one), ``metadata`` as its custom_data; the number written."""
     from rosbags.rosbag2 import Writer
 
     from .serialize import cdr, typestore
@@ -118,6 +134,8 @@ def write_rosbag2(messages: Iterator[Message], folder: str | Path) -> int:
         writer.open()
     except OSError as exc:
         raise ConfigError(f"--rosbag2 {folder}: cannot create it ({exc.strerror}); name a folder in a writable one") from None
+    for key, value in (metadata or {}).items():
+        writer.set_custom_data(key, value)
     try:
         connections = {topic: writer.add_connection(topic, name, typestore=typestore())
                        for topic, (name, _) in TOPICS.items()}
@@ -141,11 +159,11 @@ def export(run_dir: str | Path, mcap: str | Path | None = None, rosbag2: str | P
     run = load_run(run_dir)
     if rosbag2 is not None:  # refused before any file is written
         _new_folder(rosbag2)
-    out = {}
+    out, metadata = {}, run_metadata(run)
     if mcap is not None:
-        out[str(mcap)] = write_mcap(run_messages(run), mcap)
+        out[str(mcap)] = write_mcap(run_messages(run), mcap, metadata)
     if rosbag2 is not None:
-        out[str(rosbag2)] = write_rosbag2(run_messages(run), rosbag2)
+        out[str(rosbag2)] = write_rosbag2(run_messages(run), rosbag2, metadata)
     return out
 
 
