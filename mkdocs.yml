@@ -74,6 +74,7 @@ nav:
   - Command line: cli.md
   - Run files and figures: outputs.md
   - Recordings: recordings.md
+  - ROS 2: ros2.md
   - Benchmarks: benchmarks.md
   - Reproduction: reproduction.md
   - Reliability and tests: reliability.md
