@@ -4,7 +4,8 @@
      (participant indices 0-19: up to 20 participants per domain on this machine; a participant
      announces itself every 0.5 s and is gone 3 s after its last sign of life). Used only when
      CYCLONEDDS_URI is unset; a ROS 2 system on rmw_cyclonedds on the same machine joins with
-     CYCLONEDDS_URI=file://THIS_FILE (`flexopt node --print-dds-config` prints its path). -->
+     CYCLONEDDS_URI=file://THIS_FILE (its path: python -c "from flexopt.ros.bus import
+     LOOPBACK_CONFIG; print(LOOPBACK_CONFIG)"). -->
 <CycloneDDS xmlns="https://cdds.io/config">
   <Domain Id="any">
     <General>
