@@ -189,6 +189,9 @@ class RemoteController:
                 self.missed = 0
                 return st.step_result(self._statuses.pop(ns), position - q)
             if not paced and time.monotonic() - resent > RESEND:
+                if resent == start:
+                    self.log(f"waiting for the node's command of step {self.steps} (sending the state again "
+                             f"every {RESEND:.0f} s, up to {self.timeout:.0f} s)")
                 self.writers[topics.TIP_COMMAND.name].write(tip)
                 self.writers[topics.MEASURED_STATE.name].write(state)
                 resent = time.monotonic()
