@@ -6,9 +6,11 @@ from __future__ import annotations
 import json
 import signal
 import time
+from collections import Counter
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from flexopt.ros.node_checkpoint import NODE_CHECKPOINT
 from flexopt.sim import load_problem, simulate
@@ -82,7 +84,7 @@ def test_in_real_time_a_robot_without_commands_holds_its_pose_and_says_link_lost
     node = start("node", "stiff-flop-2", "--domain", str(dom), log=node_log)
     wait_for("waiting for /joint_states", node_log)
     robot = start("robot-sim", str(problem), "--domain", str(dom), "--out", str(tmp_path / "out"), "--realtime",
-                  "--deadline", "5", log=sim_log)
+                  "--deadline", "5", "--record", str(tmp_path / "robot.mcap"), log=sim_log)
     try:
         wait_for("running insertion (real time)", sim_log)
         time.sleep(2.5)
@@ -104,3 +106,7 @@ def test_in_real_time_a_robot_without_commands_holds_its_pose_and_says_link_lost
     link = json.loads((tmp_path / "out" / "metrics.json").read_text())["link"]
     assert link["link_lost"] == sum(x.startswith("link_lost") for x in statuses)
     assert link["latency_ms"]["median"] > 0
+    with open(tmp_path / "robot.mcap", "rb") as fh:  # the robot's recording: each state it sent, each command it took
+        counts = Counter(channel.topic for _, channel, _ in make_reader(fh).iter_messages())
+    assert counts["/joint_states"] >= len(statuses) and counts["/tip_cmd"] == counts["/joint_states"]
+    assert counts["/joint_commands"] >= link["answered_steps"]
