@@ -82,6 +82,21 @@ class Bus:
 
         return Reader(self, name, cls, DataReader(self.participant, self._topic(name, cls), qos=self.qos))
 
+    def waiter(self, readers: "list[Reader]") -> Callable[[float], None]:
+        """``wait(s)``: block until a sample waits on one of ``readers``, or ``s`` seconds pass
+        (a DDS WaitSet: the process sleeps, and leaves the CPU to the other side of the link)."""
+        from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
+
+        waitset = WaitSet(self.participant)
+        conditions = [ReadCondition(r.dds, SampleState.Any | ViewState.Any | InstanceState.Any) for r in readers]
+        for condition in conditions:
+            waitset.attach(condition)
+
+        def wait(seconds: float) -> None:
+            waitset.wait(max(int(seconds * 1e9), 0))
+
+        return wait
+
     def close(self) -> None:
         """Leave the domain (the participant's readers and writers go with it)."""
         participant, self.participant = self.participant, None

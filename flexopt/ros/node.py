@@ -69,19 +69,15 @@ class ControllerNode:
         self.readers = {t.name: bus.reader(t.name, t.cls) for t in (topics.MEASURED_STATE, topics.TIP_COMMAND, topics.REQUEST)}
         self.writers = {t.name: bus.writer(t.name, t.cls)
                         for t in (topics.COMMANDED_STATE, topics.STATUS, topics.MARKERS, topics.REPLY)}
+        self._tip_wait = bus.waiter([self.readers[topics.TIP_COMMAND.name]])
 
     # -- the loop ---------------------------------------------------------------------------
     def run(self, stopped: Callable[[], bool]) -> None:
         """Serve until ``stopped()`` is true (checked at least every 0.1 s)."""
-        from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
-        from cyclonedds.util import duration
-
-        waitset = WaitSet(self.bus.participant)
-        for reader in self.readers.values():
-            waitset.attach(ReadCondition(reader.dds, SampleState.Any | ViewState.Any | InstanceState.Any))
+        wait = self.bus.waiter(list(self.readers.values()))
         idle = 0.0
         while not stopped():
-            waitset.wait(duration(milliseconds=100))
+            wait(0.1)
             self._requests()
             self._tips()
             if self._states():
@@ -140,7 +136,7 @@ class ControllerNode:
         """The tip velocity for the state stamped ``ns`` and whether it is fresh."""
         wait_until = time.monotonic() + TIP_WAIT * self.dt
         while (self.tip is None or self.tip[0] < ns) and time.monotonic() < wait_until:
-            time.sleep(1e-4)
+            self._tip_wait(wait_until - time.monotonic())
             self._tips()
         if self.tip is None or ns - self.tip[0] > self.deadline * self.dt_ns:
             return np.zeros(3), False

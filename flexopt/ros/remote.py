@@ -61,6 +61,8 @@ class RemoteController:
         self.log = log or (lambda line: print(f"flexopt robot-sim: {line}", file=sys.stderr, flush=True))
         self.writers = {t.name: bus.writer(t.name, t.cls) for t in (topics.TIP_COMMAND, topics.MEASURED_STATE, topics.REQUEST)}
         self.readers = {t.name: bus.reader(t.name, t.cls) for t in (topics.COMMANDED_STATE, topics.STATUS, topics.REPLY)}
+        self._answers = bus.waiter([self.readers[topics.COMMANDED_STATE.name], self.readers[topics.STATUS.name]])
+        self._replies = bus.waiter([self.readers[topics.REPLY.name]])
         self.zone_log = ZoneLog()
         self._zones: list[Zone] = []
         self._ids = itertools.count(1)
@@ -95,7 +97,7 @@ class RemoteController:
                     if not reply.get("ok"):
                         raise LinkError(f"the node refused {op}: {reply.get('reason')}")
                     return reply
-            time.sleep(1e-3)
+            self._replies(min(RESEND, end - time.monotonic()))
         raise LinkError(f"no reply to {op} on {topics.REPLY.name} within {wait:.0f} s on DDS domain "
                         f"{self.bus.domain}; is `flexopt node` running there (same --domain, same CYCLONEDDS_URI)?")
 
@@ -195,7 +197,7 @@ class RemoteController:
                 self.writers[topics.TIP_COMMAND.name].write(tip)
                 self.writers[topics.MEASURED_STATE.name].write(state)
                 resent = time.monotonic()
-            time.sleep(2e-5 if paced else 2e-4)
+            self._answers(min(end, resent + RESEND) - time.monotonic())
         if not paced:
             raise LinkError(f"no command from the node for {self.timeout:.0f} s at step {self.steps} "
                             f"(stamp {ns} ns); is `flexopt node` still running on DDS domain {self.bus.domain}?")
