@@ -140,7 +140,8 @@ def _robot_sim(args: argparse.Namespace) -> int:
         refuse_second(bus, "/joint_states", "a robot")
         started = time.monotonic()
         with stop:
-            metrics = run_robot(problem, bus, out, args.realtime, args.timeout, args.deadline, on_step)
+            metrics = run_robot(problem, bus, out, args.realtime, args.timeout, args.deadline, on_step,
+                                lambda: stop.signal is not None)
     except _Stopped:
         print(f"flexopt robot-sim: stopped by signal {stop.signal}; no results written", file=sys.stderr)
         return 128 + stop.signal

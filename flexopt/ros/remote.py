@@ -53,8 +53,11 @@ class RemoteController:
     orients = False  # the tip's direction does not travel on /tip_cmd
 
     def __init__(self, bus: Bus, robot: Robot, dt: float, realtime: bool = False, timeout: float = 60.0,
-                 deadline: int = 5, log: Callable[[str], None] | None = None):
+                 deadline: int = 5, log: Callable[[str], None] | None = None,
+                 stopped: Callable[[], bool] = lambda: False):
         self.bus, self.robot, self.dt, self.realtime = bus, robot, float(dt), realtime
+        #: checked while waiting: true (SIGINT, SIGTERM) ends a wait with KeyboardInterrupt
+        self.stopped = stopped
         self.timeout, self.deadline = float(timeout), int(deadline)
         self.dt_ns = int(round(self.dt * 1e9))
         self.names = markers.joint_names(robot.layout)
@@ -84,7 +87,7 @@ class RemoteController:
         wait = self.timeout if wait is None else wait
         end = time.monotonic() + wait
         sent = -np.inf
-        while time.monotonic() < end:
+        while time.monotonic() < end and not self._interrupted():
             if time.monotonic() - sent > RESEND:
                 self.writers[topics.REQUEST.name].write(msg.String(text))
                 sent = time.monotonic()
@@ -182,7 +185,7 @@ class RemoteController:
         start = time.monotonic()
         end = start + (BUDGET * self.dt if paced else self.timeout)
         resent = start
-        while time.monotonic() < end:
+        while time.monotonic() < end and not self._interrupted():
             self._take(ns)
             if ns in self._commands and ns in self._statuses:
                 position, arrived = self._commands.pop(ns)
@@ -207,6 +210,11 @@ class RemoteController:
         if status == "link_lost" and self.missed == self.deadline + 1:
             self.log(f"link_lost: no command for {self.deadline} periods at step {self.steps}; holding the pose")
         return StepResult(dq=np.zeros_like(q), tip_residual=0.0, status=status)
+
+    def _interrupted(self) -> bool:
+        if self.stopped():
+            raise KeyboardInterrupt
+        return False
 
     def _take(self, ns: int) -> None:
         """Sort the commands and statuses that came: the state's stamp is kept, others dropped."""

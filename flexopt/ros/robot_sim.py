@@ -55,13 +55,14 @@ def check_node(identity: dict[str, Any], problem: Problem, dt: float, realtime: 
 
 
 def run_robot(problem: Problem, bus: Bus, out: Path, realtime: bool = False, timeout: float = 60.0,
-              deadline: int = 5, on_step: Callable[[Simulation], None] | None = None) -> dict[str, Any]:
+              deadline: int = 5, on_step: Callable[[Simulation], None] | None = None,
+              stopped: Callable[[], bool] = lambda: False) -> dict[str, Any]:
     """Play ``problem`` against the node on ``bus``; write ``out``/trajectory.npz and metrics.json;
-    the metrics (with ``link``)."""
+    the metrics (with ``link``). ``stopped()`` true ends a wait for the node (KeyboardInterrupt)."""
     check_supported(problem)
     from ..robot import Robot
 
-    remote = RemoteController(bus, Robot(problem.robot), problem.dt, realtime, timeout, deadline)
+    remote = RemoteController(bus, Robot(problem.robot), problem.dt, realtime, timeout, deadline, stopped=stopped)
     identity = remote.connect()
     check_node(identity, problem, problem.dt, realtime)
     remote.log(f"node found: {identity['controller']} on {identity['robot']}; running {problem.name} "
