@@ -37,7 +37,7 @@ def start(*args: str, log: Path) -> subprocess.Popen:
                             stderr=subprocess.STDOUT, cwd=ROOT, env=env())
 
 
-def wait_for(text: str, log: Path, timeout: float = 120.0) -> None:
+def wait_for(text: str, log: Path, timeout: float = 600.0) -> None:
     """Until ``text`` shows in ``log`` (AssertionError with the log after ``timeout`` s)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:

@@ -35,7 +35,8 @@ def _run(tmp_path, problem, dom, *robot_args, node_args=(), kill_at=None):
     wait_for("waiting for /joint_states", logs[0])
     out = tmp_path / "out"
     sim_log = tmp_path / "robot-sim.log"
-    robot = start("robot-sim", str(problem), "--domain", str(dom), "--out", str(out), *robot_args, log=sim_log)
+    robot = start("robot-sim", str(problem), "--domain", str(dom), "--out", str(out), "--timeout", "600", *robot_args,
+                  log=sim_log)  # (a cold cache compiles the node's step first)
     try:
         if kill_at is not None:
             checkpoint = tmp_path / "ck" / NODE_CHECKPOINT
@@ -45,7 +46,7 @@ def _run(tmp_path, problem, dom, *robot_args, node_args=(), kill_at=None):
             stop(node, signal.SIGKILL)
             logs.append(tmp_path / "node2.log")
             node = start("node", "stiff-flop-2", "--domain", str(dom), *node_args, log=logs[1])
-        status = robot.wait(900)
+        status = robot.wait(1200)
     finally:
         stop(robot)
         stop(node)
@@ -84,9 +85,9 @@ def test_in_real_time_a_robot_without_commands_holds_its_pose_and_says_link_lost
     node = start("node", "stiff-flop-2", "--domain", str(dom), log=node_log)
     wait_for("waiting for /joint_states", node_log)
     robot = start("robot-sim", str(problem), "--domain", str(dom), "--out", str(tmp_path / "out"), "--realtime",
-                  "--deadline", "5", "--record", str(tmp_path / "robot.mcap"), log=sim_log)
+                  "--deadline", "5", "--record", str(tmp_path / "robot.mcap"), "--timeout", "600", log=sim_log)
     try:
-        wait_for("running insertion (real time)", sim_log)
+        wait_for("pacing the steps at 0.01 s", sim_log)
         time.sleep(2.5)
         stop(node, signal.SIGKILL)
         assert robot.wait(120) == 0, sim_log.read_text()

@@ -91,7 +91,7 @@ def node(tmp_path_factory):
 def test_the_node_answers_each_state_with_ros2_messages(node):
     proc, robot, tmp, log = node
     robot.send(0)
-    end = time.monotonic() + 60  # the first step loads the compiled step
+    end = time.monotonic() + 600  # the first step loads the compiled step (compiles it on a cold cache)
     while not robot.answered() and time.monotonic() < end:
         robot.pump(0.1)
     for k in (1, 2):

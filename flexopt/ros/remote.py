@@ -177,6 +177,7 @@ class RemoteController:
         result = self._wait(ns, np.asarray(q, float), tip, state, sent, paced=self._start is not None)
         if self.realtime and self._start is None:  # the clock starts with the first answer
             self._start = time.monotonic() - self.dt
+            self.log(f"the node answered the first state; pacing the steps at {self.dt} s")
         self.steps += 1
         self.zone_log.tick(dt)
         return result
