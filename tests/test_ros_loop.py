@@ -1,10 +1,12 @@
 """flexopt node with flexopt robot-sim over DDS (loopback): in lockstep the run is flexopt run's;
 a node killed in mid-run and restarted from its checkpoint resumes exactly; in real time a robot
-whose commands stop holds its pose and says link_lost."""
+whose commands stop holds its pose and says link_lost; the latency benchmark writes its JSON."""
 from __future__ import annotations
 
 import json
 import signal
+import subprocess
+import sys
 import time
 from collections import Counter
 
@@ -15,7 +17,7 @@ from mcap.reader import make_reader
 from flexopt.ros.node_checkpoint import NODE_CHECKPOINT
 from flexopt.sim import load_problem, simulate
 
-from ros_loop import domain, short_insertion, start, stop, wait_for
+from ros_loop import ROOT, domain, env, short_insertion, start, stop, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -111,3 +113,15 @@ def test_in_real_time_a_robot_without_commands_holds_its_pose_and_says_link_lost
         counts = Counter(channel.topic for _, channel, _ in make_reader(fh).iter_messages())
     assert counts["/joint_states"] >= len(statuses) and counts["/tip_cmd"] == counts["/joint_states"]
     assert counts["/joint_commands"] >= link["answered_steps"]
+
+
+def test_the_latency_benchmark_writes_its_json(tmp_path):
+    problem = short_insertion(tmp_path / "short.yaml", 0.1)
+    out = tmp_path / "latency.json"
+    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "node_latency.py"), "--problem", str(problem),
+                    "--domain", str(domain(6)), "--out", str(out)], check=True, capture_output=True, timeout=900, env=env())
+    data = json.loads(out.read_text())
+    assert data["command"].startswith("python benchmarks/node_latency.py --problem ")
+    assert data["steps"] == 170 and 0 < data["answered_steps"] <= 170
+    assert 0 < data["latency_ms"]["median"] <= data["latency_ms"]["p99"] <= data["latency_ms"]["max"]
+    assert {"nproc", "load_average_before"} <= data["machine"].keys()
