@@ -12,6 +12,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
+import yaml
 from mcap.reader import make_reader
 
 from flexopt.ros.node_checkpoint import NODE_CHECKPOINT
@@ -69,6 +70,9 @@ def test_lockstep_reproduces_flexopt_run_on_insertion(tmp_path):
 
 def test_a_killed_node_restarts_from_its_checkpoint_and_the_run_is_the_same(tmp_path):
     problem = short_insertion(tmp_path / "short.yaml", 0.1)  # 170 steps
+    data = yaml.safe_load(problem.read_text())  # a zone given over the wire at 0.5 s, kept by the checkpoint
+    data["forbidden"] = [{"type": "sphere", "center": [0.05, 0.0, 0.03], "radius": 0.005, "from": 0.5}]
+    problem.write_text(yaml.safe_dump(data))
     status, out, text, logs = _run(tmp_path, problem, domain(2), node_args=("--checkpoint", str(tmp_path / "ck")),
                                    kill_at=60)
     assert status == 0, text
@@ -78,6 +82,9 @@ def test_a_killed_node_restarts_from_its_checkpoint_and_the_run_is_the_same(tmp_
     run = np.load(out / "trajectory.npz")
     assert np.array_equal(run["q"], batch.arrays["q"])
     assert list(run["status"]) == list(batch.arrays["status"])
+    spans = {k: v for k, v in batch.saved.items() if k.startswith("zone")}
+    assert spans and all(np.array_equal(run[k], v) for k, v in spans.items())  # given at the same step and time
+    assert "forbid {'type': 'sphere'" in logs[0]
 
 
 def test_in_real_time_a_robot_without_commands_holds_its_pose_and_says_link_lost(tmp_path):
