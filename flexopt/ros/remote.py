@@ -190,8 +190,10 @@ class RemoteController:
             self._take(ns)
             if ns in self._commands and ns in self._statuses:
                 position, arrived = self._commands.pop(ns)
-                if paced or not self.realtime:  # (the first real-time step loads the node's compiled step)
-                    self.latency_ns.append(arrived - sent)
+                # from the state's stamp (the wall clock in real time; in lockstep, from its sending);
+                # not the first real-time step, which loads the node's compiled step
+                if paced or not self.realtime:
+                    self.latency_ns.append(arrived - (ns if self.realtime else sent))
                 self.missed = 0
                 return st.step_result(self._statuses.pop(ns), position - q)
             if not paced and time.monotonic() - resent > RESEND:
