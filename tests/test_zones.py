@@ -91,12 +91,15 @@ def test_the_steps_whose_tip_command_was_stopped_say_zone_blocked(blocked_run):
     """Every step at which the reference lies more than 2 mm inside the grown zone asked the tip
     into it (the tip lags the reference and is held outside): those steps are zone_blocked, and
     no other reason appears but cannot_follow:command, where the held tip is more than the tip
-    tolerance from its reference."""
+    tolerance from its reference, and tip_scaled, where the body could not also keep out at the
+    held command (always with zone_blocked: no zone's slack was taken)."""
     record, _ = blocked_run
     a = record.arrays
     status = a["status"]
     reasons = [set(str(s).split("+")) for s in status]
-    assert set().union(*reasons) <= {"optimal", "zone_blocked", "cannot_follow:command"}
+    assert set().union(*reasons) <= {"optimal", "zone_blocked", "cannot_follow:command", "tip_scaled"}
+    assert all("zone_blocked" in r for r in reasons if "tip_scaled" in r)
+    assert a["forbidden_slack"].max() <= 1e-9  # (a slack held at 0 is bounded by 1e-10)
     blocked = np.array(["zone_blocked" in r for r in reasons])
     missed = np.linalg.norm(a["tip"] - a["tip_ref"], axis=1) > record.problem.tip_tolerance
     np.testing.assert_array_equal(["cannot_follow:command" in r for r in reasons], missed)
@@ -291,3 +294,26 @@ def test_a_tip_step_between_two_zones_is_projected_onto_both_and_one_that_keeps_
     inside = np.array([0.0005, -0.002, 0.001])
     step, stopped = stop_at_boundary(inside, normals, room)
     assert not stopped and step is inside
+
+
+def test_where_the_held_tip_leaves_the_body_no_way_out_the_command_is_scaled_before_the_zone_gives_way(tmp_path):
+    """A robot and scene written from the docs: three 30 mm modules of radius 8 mm, a 4 mm
+    sphere on the tip's path from t = 1 s. The tip is held at the boundary, but there the last
+    module cannot also keep out to first order: with the zone's rows slacked, the body went
+    5.1 mm into the zone (13 steps). A zone outranks the tip: the command is scaled first, and
+    no part of the robot enters."""
+    (tmp_path / "mine.yaml").write_text(
+        "name: mine-3\nmodules: 3\nrest_length: 0.03\nradius: 0.008\nmax_elongation: 0.6\n"
+        "max_bending: 2.5\nnominal_elongation: 0.3\ninsertion: [-0.2, 0.2]\npivot: 0.5\n")
+    scene = {"name": "mine-scene", "robot": str(tmp_path / "mine.yaml"), "dt": 0.01,
+             "obstacles": [{"type": "sphere", "center": [0.06, 0.0, 0.07], "radius": 0.012}],
+             "tip_path": [{"to": [0.0, 0.0, 0.05], "duration": 2.0}, {"to": [0.02, 0.0, 0.08], "duration": 3.0}],
+             "forbidden": [{"type": "sphere", "center": [0.012, 0.0, 0.068], "radius": 0.004, "from": 1.0}]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the zone lies on the path: warned, as above
+        a = Simulation(problem_from_dict(scene, "scene.yaml", tmp_path)).run().arrays
+    assert a["forbidden_slack"].max() <= 1e-9  # (a slack held at 0 is bounded by 1e-10)
+    assert a["zone_clearance"].min() > 0.0
+    scaled = np.array(["tip_scaled" in str(s) for s in a["status"]])
+    assert 0 < scaled.sum() < 100
+    assert all("zone_blocked" in str(s) for s in a["status"][scaled])

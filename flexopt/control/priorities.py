@@ -25,7 +25,9 @@ Read top to bottom, this is the controller (paper §5.1, its body control solved
   and then its user limits (the retraction's own) relaxed, before the trocar is: the port is
   never torn to keep to a schedule or a shape. An attempt that
   relaxes nothing present in the step (no body at the port, no user limit, no hard orientation)
-  is the problem before it, and is skipped. If none is answered, the controller steps back
+  is the problem before it, and is skipped. An attempt answered with a slack on a forbidden
+  zone is solved again with the tip scaled, its status then ``tip_scaled`` with ZONE_BLOCKED: a
+  zone outranks the surgeon's command. If none is answered, the controller steps back
   inside the limits and reports ``solver_failed``.
 """
 from __future__ import annotations
@@ -144,7 +146,14 @@ def orientation_hard(settings, n_dof: int, turn) -> bool:
 ZONE_BLOCKED = "zone_blocked"
 
 
+#: What joins the reasons of one step's status ("tip_scaled+zone_blocked").
+REASON_SEPARATOR = "+"
+
+
 def join_status(status: str, reason: str) -> str:
-    """A step's status with one more ``reason``, after the fallback's attempt, joined by "+"
-    ("tip_scaled+zone_blocked"); "optimal" is never joined: it gives way to the reason."""
-    return reason if status == "optimal" else f"{status}+{reason}"
+    """A step's status with one more ``reason``, after the fallback's attempt, joined by
+    REASON_SEPARATOR ("tip_scaled+zone_blocked"); "optimal" is never joined: it gives way to
+    the reason, and a reason the status already gives is not repeated."""
+    if status == "optimal":
+        return reason
+    return status if reason in status.split(REASON_SEPARATOR) else f"{status}{REASON_SEPARATOR}{reason}"

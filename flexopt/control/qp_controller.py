@@ -300,21 +300,42 @@ class QPController(Controller):
             if not attempt.scale_tip:
                 x, miss = fallback.second_order(self.robot, q, numbers.kinematics.tip, x, problem, self.settings,
                                                 self.SECOND_ORDER_TOL)
-                return self._result(state, v, x, problem, attempt, rows, miss=miss)
-            # lexicographic: the largest feasible fraction, then the body a hair inside it
-            # (so that the second stage is not degenerate)
-            alpha = float(np.clip(x[problem.alpha_index], 0.0, 1.0))
-            inside = alpha * (1 - 1e-6)
-            stage2 = self._build(state, rows, Attempt(attempt.status, attempt.relax), inside, hard_turn)
-            x2 = fallback.solve(stage2, self.settings, self.robot.rest_length)
-            if x2 is not None:
-                return self._result(state, v, x2, stage2, attempt, rows, inside)
-            return self._result(state, v, x, problem, attempt, rows, alpha)
+                result = self._result(state, v, x, problem, attempt, rows, miss=miss)
+                if result.forbidden_slack > 1e-9:
+                    # a zone outranks the tip: where the body cannot keep out of it at the whole
+                    # command, the command is scaled before the zone gives way
+                    scaled = self._scaled(state, v, rows, Attempt("tip_scaled", attempt.relax, True), hard_turn)
+                    if scaled is not None and scaled.forbidden_slack < result.forbidden_slack - 1e-9:
+                        scaled.status = join_status(scaled.status, ZONE_BLOCKED)
+                        return scaled
+                return result
+            scaled = self._scaled(state, v, rows, attempt, hard_turn, problem, x)
+            if scaled is not None:
+                return scaled
         # nothing feasible (e.g. q measured outside its limits): step back inside, flagged
         dq = project_to_limits(self.robot, q) - q
         jac = numbers.kinematics.tip_jacobian
         return StepResult(dq, float(np.linalg.norm(jac @ dq - v * dt)), status="solver_failed",
                           tip_scale=0.0, scaled=True, targets=numbers.targets)
+
+    def _scaled(self, state: StepState, v: np.ndarray, rows: StepRows, attempt: Attempt, hard_turn: bool,
+                problem: QPProblem | None = None, x: np.ndarray | None = None) -> StepResult | None:
+        """The step of a tip-scaling ``attempt``, lexicographic: the largest feasible fraction
+        alpha of the command (its first stage, ``problem`` answered by ``x`` when already
+        solved), then the body a hair inside it (so that the second stage is not degenerate);
+        None when the first stage has no answer."""
+        if problem is None:
+            problem = self._build(state, rows, attempt, hard_turn=hard_turn)
+            x = fallback.solve(problem, self.settings, self.robot.rest_length)
+            if x is None:
+                return None
+        alpha = float(np.clip(x[problem.alpha_index], 0.0, 1.0))
+        inside = alpha * (1 - 1e-6)
+        stage2 = self._build(state, rows, Attempt(attempt.status, attempt.relax), inside, hard_turn)
+        x2 = fallback.solve(stage2, self.settings, self.robot.rest_length)
+        if x2 is not None:
+            return self._result(state, v, x2, stage2, attempt, rows, inside)
+        return self._result(state, v, x, problem, attempt, rows, alpha)
 
     def _result(self, state: StepState, v, x, problem: QPProblem, attempt: Attempt, rows: StepRows,
                 alpha: float = 1.0, miss: np.ndarray | None = None) -> StepResult:

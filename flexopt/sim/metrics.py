@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..control.priorities import REASON_SEPARATOR
 from ..robot.arm import load_arm
 from .history import pack_history
 from .record import RunRecord
@@ -59,10 +60,6 @@ def at_length_limit(lengths: np.ndarray, rest: float, top: float) -> np.ndarray:
     """(T,) bool: steps at which any module of ``lengths`` (T, M) m is within LIMIT_TOLERANCE of
     its shortest (``rest``) or longest (``top``) length."""
     return np.any((lengths <= rest + LIMIT_TOLERANCE) | (lengths >= top - LIMIT_TOLERANCE), axis=1)
-
-
-#: What joins the reasons of one step's status ("tip_scaled+zone_blocked").
-REASON_SEPARATOR = "+"
 
 
 def status_counts(statuses: np.ndarray) -> tuple[dict[str, int], dict[str, int]]:
