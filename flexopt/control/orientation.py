@@ -15,7 +15,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..errors import InputError
 from ..validation import as_array
@@ -74,6 +73,8 @@ def remaining_rotation(tip_rotation: np.ndarray, turn: TipTurn) -> np.ndarray:
     if turn.kind == "angular_velocity":
         return np.zeros(3)
     if turn.kind == "orientation":
+        from scipy.spatial.transform import Rotation  # (on first use: ~0.1 s of import)
+
         return Rotation.from_matrix(turn.value @ tip_rotation.T).as_rotvec()
     t = tip_rotation[:, 2]
     axis = np.cross(t, turn.value)
@@ -113,6 +114,8 @@ def orientation_error(numbers, turn: TipTurn | None, dq: np.ndarray) -> float:
     the rotation vector W_tip dq); 0 without a command."""
     if turn is None:
         return 0.0
+    from scipy.spatial.transform import Rotation  # (on first use: ~0.1 s of import)
+
     kin = numbers.kinematics
     turned = Rotation.from_rotvec(kin.tip_angular_jacobian @ dq).as_matrix() @ kin.tip_rotation
     return turn_error(turned, turn)

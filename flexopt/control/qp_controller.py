@@ -95,13 +95,14 @@ class QPController(Controller):
         self.swept_bending = np.zeros(self.robot.n_modules)
         self.held = False
 
-    def prepare(self, max_components: int = 64) -> None:
-        """As Controller.prepare, and the numba kernels of the explored path, the swept space and
-        their index (~10 s the first time on a machine, else loaded from numba's cache), which
-        the first step, the explored rule and the retraction's hold need."""
+    def prepare(self, max_components: int = 64, index: bool | None = None) -> None:
+        """As Controller.prepare, and (``index``; default: with the explored rule) the numba
+        kernels of the nearest-point index (~10 s the first time on a machine, else loaded from
+        numba's cache), which the explored rule and the retraction's hold need; without them a
+        step imports no numba."""
         super().prepare(max_components)
-        warm_index()
-        SweptSpace(1e-3, 1).add(np.zeros((1, 3)), np.ones(1, bool))
+        if self.settings.explored_rule if index is None else index:
+            warm_index()
 
     # -- what the controller is told and has seen ------------------------------------------
     def reset(self, q0) -> None:

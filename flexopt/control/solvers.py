@@ -4,11 +4,10 @@ rows' units: m or rad) before a step accepts it.
 """
 from __future__ import annotations
 
+import importlib.util
 import warnings
 
 import numpy as np
-import qpsolvers
-from scipy import sparse
 
 from ..errors import SolverError
 from .qp import QPProblem
@@ -25,8 +24,17 @@ SOLVER_OPTIONS: dict[str, dict] = {
 }
 
 
+#: Backends whose Python module has the backend's name: found installed without importing
+#: qpsolvers (which imports every backend it finds: ~70 ms and ~8 MB a process).
+SAME_MODULE = ("daqp", "quadprog", "clarabel", "osqp", "piqp", "ecos", "scs", "cvxopt", "qpalm")
+
+
 def check_solver(name: str) -> None:
     """Raise SolverError unless ``name`` is an installed qpsolvers backend."""
+    if name in SAME_MODULE and importlib.util.find_spec(name) is not None:
+        return
+    import qpsolvers
+
     if name not in qpsolvers.available_solvers:
         raise SolverError(f"QP solver {name!r} is not installed; installed: "
                           f"{', '.join(sorted(qpsolvers.available_solvers))}")
@@ -123,6 +131,9 @@ def solve_qp(problem: QPProblem, solver: str) -> np.ndarray | None:
         if solver == "daqp":
             x = _solve_daqp(problem)
         else:
+            import qpsolvers  # (the backends but daqp: imported when first asked)
+            from scipy import sparse
+
             matrices = [problem.P, problem.G, problem.A]
             if solver not in qpsolvers.dense_solvers:  # what these backends take natively
                 matrices = [sparse.csc_matrix(m) for m in matrices]

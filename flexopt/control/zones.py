@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError
 from ..validation import check_keys, real, vector
@@ -60,6 +59,8 @@ class Zone:
     @property
     def rotation_matrix(self) -> np.ndarray:
         """The ellipsoid's axes in the trocar frame, R = Rz(yaw) Ry(pitch) Rx(roll), as the organs'."""
+        from scipy.spatial.transform import Rotation  # (on first use: ~0.1 s of import)
+
         return Rotation.from_euler("ZYX", self.rotation[::-1]).as_matrix()
 
     def to_dict(self) -> dict[str, Any]:

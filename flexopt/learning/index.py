@@ -30,12 +30,18 @@ class PointIndex:
 
     def __init__(self, polyline: bool):
         self.polyline = bool(polyline)
-        self.build(np.zeros((0, 3)), 0)
+        self._tree = None  # no tree yet: made at the first build or query (numba imported then)
 
     @property
     def size(self) -> int:
         """Vertices in the tree (those after them are searched one by one)."""
-        return len(self._tree[0])
+        return 0 if self._tree is None else len(self._tree[0])
+
+    def _trees(self) -> tuple:
+        """The tree's arrays (an empty tree before the first build)."""
+        if self._tree is None:
+            self.build(np.zeros((0, 3)), 0)
+        return self._tree
 
     def build(self, vertices: np.ndarray, n: int) -> None:
         """The tree of ``vertices``' first ``n`` rows (m)."""
@@ -47,7 +53,7 @@ class PointIndex:
         points = np.ascontiguousarray(points, float).reshape(-1, 3)
         if n == 0:
             return points.copy(), np.zeros(len(points))
-        return _kernels().nearest(points, vertices, n, *self._tree, self.polyline)
+        return _kernels().nearest(points, vertices, n, *self._trees(), self.polyline)
 
     def distance_rows(self, vertices: np.ndarray, n: int, points: np.ndarray, jacobians: np.ndarray,
                       select: np.ndarray, delta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -66,7 +72,8 @@ class PointIndex:
                              f"got {points.shape}, {jacobians.shape} and {select.shape}")
         if n == 0:
             return np.zeros((0, jacobians.shape[2])), np.zeros(0), np.zeros(0, np.int64), 0.0
-        return _kernels().distance_rows(points, jacobians, select, float(delta), vertices, n, *self._tree, self.polyline)
+        return _kernels().distance_rows(points, jacobians, select, float(delta), vertices, n, *self._trees(),
+                                       self.polyline)
 
 
 def warm() -> None:

@@ -21,9 +21,10 @@ pass, where the grid keeps everything the spacing keeps. Every sampled position 
 vertex, never less than the distance to the sampled traces, at most ``spacing`` more. The cloud
 grows while the body moves and is frozen while it is held to; the index (flexopt.learning.index,
 the explored path's) is rebuilt at the first query after a growth.
-The thinning runs as a numba kernel over a hash set of (trace, cell) keys
-(:mod:`._swept_kernels`): it runs at every qp step, and in numpy with a Python set it took about
-5 % of it. Hand-written for the same reason as
+The thinning runs at every qp step: one numpy pass over the step's points for the distance to
+their trace's last vertex, then a Python set of (trace, cell) keys for the few points far enough
+(a step adds a vertex on about one trace in six at the benchmark's speeds), so that a step needs
+no numba (its import and kernels weigh ~100 MB of a process). Hand-written for the same reason as
 flexopt.learning.explored: the thinning per trace is ours.
 """
 from __future__ import annotations
@@ -31,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from .index import PointIndex, numba_kernels, with_room
+from .index import PointIndex, with_room
 
 
 class SweptSpace:
@@ -58,23 +59,12 @@ class SweptSpace:
         self._trace = np.empty(len(self._buffer), np.int64)
         self._trace[:len(given)] = owner
         self._n = len(given)
-        # (trace, cell) of a grid whose diagonal is the spacing, for each vertex a trace kept: a
-        # hash set (flexopt.learning._swept_kernels) of at most half its slots
+        # (trace, cx, cy, cz): the cells, of a grid whose diagonal is the spacing, in which each
+        # trace kept a vertex (a vertex of a space saved before traces were kept: in every trace)
         self._cell = self.spacing / np.sqrt(3.0)
-        self._keys, self._used, self._marked = np.zeros((0, 4), np.int64), np.zeros(0, bool), 0
-        self._grow_cells(len(given) * (n_traces if np.any(owner < 0) else 1) + n_traces)
+        cells = np.floor(given / self._cell).astype(np.int64).tolist()
+        self._cells = {(t, *c) for c, o in zip(cells, owner.tolist()) for t in ((o,) if o >= 0 else range(n_traces))}
         self._index = PointIndex(polyline=False)
-
-    def _grow_cells(self, keys: int) -> None:
-        """Room in the cell set for ``keys`` keys (a larger table, filled again) if it lacks it."""
-        if 2 * keys <= len(self._used):
-            return
-        size = 1024
-        while size < 2 * keys:
-            size *= 2
-        self._keys, self._used = np.zeros((size, 4), np.int64), np.zeros(size, bool)
-        self._marked = _kernels().fill(self._keys, self._used, self._buffer, self._trace, self._n, len(self.last),
-                                       self._cell)
 
     @property
     def vertices(self) -> np.ndarray:
@@ -92,13 +82,20 @@ class SweptSpace:
         if points.shape != self.last.shape or np.shape(inside) != (len(self.last),):
             raise InputError(f"swept space: add takes the {len(self.last)} traces' points (shape "
                              f"{self.last.shape}) and as many inside flags, got {points.shape} and {np.shape(inside)}")
-        k = len(points)
-        self._buffer, self._trace = with_room((self._buffer, self._trace), self._n, k)
-        self._grow_cells(self._marked + k)
-        kept = _kernels().add(points, np.ascontiguousarray(inside, bool), self.last, self.spacing ** 2, self._cell,
-                              self._keys, self._used, self._buffer, self._trace, self._n)
-        self._n += kept
-        self._marked += kept
+        self._buffer, self._trace = with_room((self._buffer, self._trace), self._n, len(points))
+        d = points - self.last  # (NaN before a trace's first vertex: not near it)
+        near = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2] < self.spacing ** 2
+        kept = 0
+        for i in (np.asarray(inside, bool) & ~near).nonzero()[0].tolist():
+            point = points[i]
+            key = (i, *np.floor(point / self._cell).astype(np.int64).tolist())
+            if key not in self._cells:
+                self._cells.add(key)
+                self._buffer[self._n] = point
+                self._trace[self._n] = i
+                self.last[i] = point
+                self._n += 1
+                kept += 1
         return kept
 
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -130,7 +127,3 @@ class SweptSpace:
         last = np.asarray(data["last"], float).reshape(-1, 3)
         traces = data.get("traces") if hasattr(data, "get") else None
         return cls(float(np.asarray(data["spacing"])), len(last), np.asarray(data["vertices"], float), last, traces)
-
-
-def _kernels():
-    return numba_kernels("_swept_kernels")

@@ -13,7 +13,6 @@ at each step's :class:`~flexopt.control.step_state.StepState`), with the limit's
 from __future__ import annotations
 
 import numpy as np
-from qpsolvers import solve_qp
 
 from ...learning.explored import ExploredPath
 from ...learning.swept import SweptSpace
@@ -155,6 +154,8 @@ def stop_at_boundary(step: np.ndarray, normals: np.ndarray, room: np.ndarray) ->
     projected = step - n * (excess[worst] / (n @ n))
     if (normals @ projected - room).max() <= STOP_TOL:
         return projected, True
+    from qpsolvers import solve_qp  # (imported at the first such step: it imports every backend)
+
     nearest = solve_qp(np.eye(3), -step, normals, room, solver="daqp")
     return (projected if nearest is None else nearest), True
 
