@@ -58,3 +58,22 @@ def test_a_retraction_run_is_replayed_phase_by_phase():
     bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "retraction_seed.py"), "chain-9", "0"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "chain-9" in bad.stderr.strip().splitlines()[-1]
+
+
+@pytest.mark.slow
+def test_the_step_benchmark_writes_its_figures_and_goals(tmp_path):
+    out = tmp_path / "step.json"
+    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "step.py"), "--steps", "5", "--sweep-steps", "2",
+                    "--warmup", "2", "--memory-steps", "1100", "--imports", "1", "--no-compile", "--out", str(out)],
+                   check=True, capture_output=True, text=True, timeout=900)
+    data = json.loads(out.read_text())
+    assert data["command"].startswith("python benchmarks/step.py --steps 5 ")
+    ref = data["reference"]
+    assert ref["compilations_while_timing"] == 0 and ref["qp_sizes"][0]["variables"] >= 12
+    assert ref["daqp"]["median_us"] > 0 and ref["ratio_qp_daqp_median"] == ref["qp"]["median_us"] / ref["daqp"]["median_us"]
+    assert {(r["modules"], r["components"]) for r in data["sweep"]} == (
+        {(m, 32) for m in (2, 3, 4, 6, 8)} | {(3, k) for k in (8, 128, 256)})
+    assert data["memory"]["steps"] == 1100 and "growth_after_1000_mb" in data["memory"]
+    assert data["imports"]["flexopt_beyond_core_s"] > 0
+    assert set(data["goals"]) >= {"qp_median_over_daqp", "qp_p99_over_daqp_median", "qp_over_pinv", "import_s",
+                                  "peak_rss_mb", "growth_M", "growth_K"}
