@@ -30,12 +30,13 @@ CFLAGS = ("-O1", "-fPIC", "-shared")
 _lock = threading.Lock()
 _warned: set[str] = set()
 _built = [0]  # libraries compiled by this process (not loaded from the cache)
+_seconds = [0.0]  # and the time (s) their compiles took
 #: Crude compile time (s) of C source of n bytes: ESTIMATE[0] (n / 100 kB) ** ESTIMATE[1], a
 #: least-squares fit in log-log of the step functions of 2, 4 and 8 modules (74-690 kB: 0.4-15 s
 #: with cc -O1 on the 2-core development machine; the largest took twice the fit).
 ESTIMATE = (0.55, 1.36)
-#: A compile expected to take longer than this (s) says so on stderr before it starts, and
-#: how long it has been running every PROGRESS_EVERY s.
+#: Every compile says so on stderr when it starts and when it ends; one expected to take longer
+#: than this (s) also gives its estimate, and how long it has been running every PROGRESS_EVERY s.
 ANNOUNCE = 3.0
 PROGRESS_EVERY = 10.0
 #: Longest a compile may take (s).
@@ -55,6 +56,11 @@ def compilations() -> int:
     """How many libraries this process has compiled so far (loads from the disk cache excluded):
     a benchmark checks that none happened inside its timed loop."""
     return _built[0]
+
+
+def compile_seconds() -> float:
+    """How long (s) this process's compiles took in all (a run's summary reports it)."""
+    return _seconds[0]
 
 
 class Buffered:
@@ -185,9 +191,9 @@ def _build(source: str, compiler: list[str], folder: Path, library: Path, name: 
     folder.mkdir(parents=True, exist_ok=True)
     estimate = compile_estimate(len(source))
     announce = estimate > ANNOUNCE
-    if announce:
-        print(f"flexopt: compiling {name} ({len(source) / 1e3:.0f} kB of C), about {estimate:.0f} s "
-              f"(once per machine; Ctrl-C stops it)", file=sys.stderr, flush=True)
+    about = f", about {estimate:.0f} s" if announce else ""
+    print(f"flexopt: compiling {name} ({len(source) / 1e3:.0f} kB of C){about} (once per machine; Ctrl-C "
+          f"stops it)", file=sys.stderr, flush=True)
     start = time.monotonic()
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         src = Path(tmp) / "f.c"
@@ -218,5 +224,5 @@ def _build(source: str, compiler: list[str], folder: Path, library: Path, name: 
             raise subprocess.CalledProcessError(proc.returncode, args, stderr=err)
         os.replace(out, library)
     _built[0] += 1
-    if announce:
-        print(f"flexopt: compiled {name} in {time.monotonic() - start:.1f} s", file=sys.stderr, flush=True)
+    _seconds[0] += time.monotonic() - start
+    print(f"flexopt: compiled {name} in {time.monotonic() - start:.1f} s", file=sys.stderr, flush=True)

@@ -194,7 +194,9 @@ def test_a_long_compile_prints_its_estimate_and_progress(tmp_path, monkeypatch, 
     monkeypatch.setenv("CC", "sh -c 'sleep 0.4; exec cc \"$@\"' sh")
     monkeypatch.setattr(compiled, "ANNOUNCE", 0.0)
     monkeypatch.setattr(compiled, "PROGRESS_EVERY", 0.1)
+    before = compiled.compile_seconds()
     compiled.compile_c(square("flexopt_test_announced"))
+    assert compiled.compile_seconds() >= before + 0.4  # the compiler's sleep counts (a run's summary says it)
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("flexopt: compiling flexopt_test_announced (") and "about" in err[0]
     assert err[1].startswith("flexopt: compiling flexopt_test_announced: ")
@@ -329,4 +331,6 @@ def test_ctrl_c_during_a_compile_inside_a_run_ends_it_saying_so(small, tmp_path)
     wait_until_compiling(ready, proc)  # in the first step, compiling
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the whole process group
     _, err = proc.communicate(timeout=20)
-    assert proc.returncode == 130 and err == "flexopt: interrupted in step 1; no checkpoint was written yet\n", err
+    lines = err.splitlines()
+    assert proc.returncode == 130 and lines[-1] == "flexopt: interrupted in step 1; no checkpoint was written yet", err
+    assert len(lines) == 2 and lines[0].startswith("flexopt: compiling flexopt_"), err  # the compile said so

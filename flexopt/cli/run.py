@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..compiled import cache_dir, compilations, compile_seconds
 from ..errors import ConfigError
 from .files import plot
 from .options import Command, check_envelope, parse_settings, plant_options, with_plant
@@ -97,6 +98,8 @@ def _run(args: argparse.Namespace) -> int:
     save_checkpoint(sim, checkpoint, run_info)
     metrics = write_run(record, out)
     print(summary(metrics))
+    print(f"  compiling         {compile_seconds():.1f} s ({compilations()} step functions compiled; the others "
+          f"loaded from {cache_dir()})")
     print(f"  written           {out}/trajectory.npz, {out}/metrics.json, {checkpoint}")
     if args.plot:
         plot(out, out, spec=problem.robot, settings=record.settings)
