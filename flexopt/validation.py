@@ -8,35 +8,43 @@ from __future__ import annotations
 import difflib
 import math
 import re
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import numpy as np
-import yaml
 
 from .errors import ConfigError, InputError
 
-
-class _Loader(yaml.SafeLoader):
-    """YAML 1.2's floats on top of PyYAML's 1.1 safe loader: ``1.0e6`` and ``1e-3`` (exponent
-    without a sign or without a dot) are numbers, as every file format of ours writes them,
-    not strings (PyYAML alone read ``youngs_modulus: 1.0e6`` as the text '1.0e6')."""
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+#: YAML 1.2's floats: a number with an exponent without a sign or without a dot (``1e-3``).
+_FLOAT = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
                     |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
                     |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
                     |[-+]?\.(?:inf|Inf|INF)
-                    |\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."))
+                    |\.(?:nan|NaN|NAN))$""", re.X)
+
+
+@lru_cache(maxsize=1)
+def _loader() -> type:
+    """YAML 1.2's floats on top of PyYAML's 1.1 safe loader: ``1.0e6`` and ``1e-3`` (exponent
+    without a sign or without a dot) are numbers, as every file format of ours writes them,
+    not strings (PyYAML alone read ``youngs_modulus: 1.0e6`` as the text '1.0e6'). Made at the
+    first file read: ``import flexopt`` does not import PyYAML."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+    return Loader
 
 
 def parse_yaml(text: str) -> Any:
     """``text`` as YAML (safe, with YAML 1.2's floats: ``1e-3`` is a number); yaml.YAMLError
     on bad YAML."""
-    return yaml.load(text, Loader=_Loader)
+    import yaml
+
+    return yaml.load(text, Loader=_loader())
 
 
 def read_yaml(path: Path) -> dict:
@@ -45,6 +53,8 @@ def read_yaml(path: Path) -> dict:
         text = Path(path).read_text()
     except OSError as exc:
         raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
+    import yaml
+
     try:
         data = parse_yaml(text)
     except yaml.YAMLError as exc:
