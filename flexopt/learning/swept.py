@@ -21,13 +21,14 @@ pass, where the grid keeps everything the spacing keeps. Every sampled position 
 vertex, never less than the distance to the sampled traces, at most ``spacing`` more. The cloud
 grows while the body moves and is frozen while it is held to; the index (flexopt.learning.index,
 the explored path's) is rebuilt at the first query after a growth.
-The thinning runs at every qp step: one numpy pass over the step's points for the distance to
-their trace's last vertex, then a Python set of (trace, cell) keys for the few points far enough
-(a step adds a vertex on about one trace in six at the benchmark's speeds), so that a step needs
-no numba (its import and kernels weigh ~100 MB of a process). Hand-written for the same reason as
+The thinning runs at every qp step, in Python floats over the step's dozen points with a Python
+set of (trace, cell) keys, so that a step needs no numba (its import and kernels weigh ~100 MB of
+a process). Hand-written for the same reason as
 flexopt.learning.explored: the thinning per trace is ours.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -83,17 +84,18 @@ class SweptSpace:
             raise InputError(f"swept space: add takes the {len(self.last)} traces' points (shape "
                              f"{self.last.shape}) and as many inside flags, got {points.shape} and {np.shape(inside)}")
         self._buffer, self._trace = with_room((self._buffer, self._trace), self._n, len(points))
-        d = points - self.last  # (NaN before a trace's first vertex: not near it)
-        near = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2] < self.spacing ** 2
-        kept = 0
-        for i in (np.asarray(inside, bool) & ~near).nonzero()[0].tolist():
-            point = points[i]
-            key = (i, *np.floor(point / self._cell).astype(np.int64).tolist())
+        # in Python floats: a dozen points, for which numpy's per-call costs were most of the time
+        s2, cell, last, kept = self.spacing ** 2, self._cell, self.last, 0
+        for i, (x, y, z), (lx, ly, lz), inner in zip(range(len(points)), points.tolist(), last.tolist(),
+                                                    np.asarray(inside, bool).tolist()):
+            dx, dy, dz = x - lx, y - ly, z - lz  # (NaN before a trace's first vertex: not near it)
+            if not inner or dx * dx + dy * dy + dz * dz < s2:
+                continue
+            key = (i, math.floor(x / cell), math.floor(y / cell), math.floor(z / cell))
             if key not in self._cells:
                 self._cells.add(key)
-                self._buffer[self._n] = point
+                self._buffer[self._n] = last[i] = points[i]
                 self._trace[self._n] = i
-                self.last[i] = point
                 self._n += 1
                 kept += 1
         return kept
