@@ -16,9 +16,10 @@ $(VENV)/.installed: pyproject.toml
 run: $(VENV)/.installed
 	$(VENV)/bin/flexopt compare insertion --jobs 2 --force
 
-# headless Chromium, for the (slow) test that renders the HTML view (Debian's package; needs root); .ci/run installs it
+# headless Chromium and its WebDriver, for the (slow) tests that render the HTML view and drive the console
+# (Debian's packages; needs root); .ci/run installs them
 chromium:
-	@command -v chromium >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
+	@{ command -v chromium && command -v chromedriver; } >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; }
 
 # the suite without the tests marked slow, on every core: 74-86 s on the 2-core development machine in a
 # fresh clone with empty compile caches; the slow tests (`.venv/bin/pytest -m slow`) take about 6.5 min more

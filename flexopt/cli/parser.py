@@ -8,7 +8,7 @@ import warnings
 from typing import Sequence
 
 from ..errors import FlexoptError, ZoneWarning
-from . import batch, files, robot, run
+from . import batch, console, files, robot, run
 
 
 class _Help(argparse.ArgumentDefaultsHelpFormatter):
@@ -43,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     def command(name: str, help: str) -> argparse.ArgumentParser:
         return sub.add_parser(name, help=help, description=help[0].upper() + help[1:] + ".", formatter_class=_Help)
 
-    for group in (robot, run, batch, files):  # the order of ``flexopt --help``
+    for group in (robot, run, batch, files, console):  # the order of ``flexopt --help``
         group.register(command)
     return parser
 

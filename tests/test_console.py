@@ -1,0 +1,219 @@
+"""The browser console: its loop without a browser (the target moves the tip, reset, the
+controller switch, finite readouts), its meshes, its command line, and (slow) the page in
+headless Chromium with WebGL, a button that moves the robot, checked on the server."""
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from flexopt.cli import main
+from flexopt.console import ConsoleLoop
+from flexopt.console.panel import readouts
+from flexopt.console.scene import body_mesh, grid_mesh, merged
+from flexopt.errors import ConfigError
+from flexopt.sim import load_problem
+from flexopt.viz.meshes import ellipsoid
+
+
+def free_port() -> int:
+    """A port on 127.0.0.1 no one listens on (the OS's pick: parallel workers do not collide)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def loop():
+    return ConsoleLoop(load_problem("insertion"))
+
+
+def steps(loop: ConsoleLoop, n: int) -> None:
+    for _ in range(n):
+        loop.step()
+
+
+def test_the_target_drives_the_tip_and_the_readouts_stay_finite(loop):
+    loop.reset()
+    start = loop.state()
+    assert start.status == "at rest" and start.steps == 0
+    np.testing.assert_allclose(start.target, [0.0, 0.0, 0.05])  # insertion's first target
+    steps(loop, 300)  # 3 s: the reference covers the 50 mm at 20 mm/s
+    inside = loop.state()
+    assert np.linalg.norm(inside.tip - inside.target) < 2e-3
+    loop.set_target([0.02, 0.0, 0.07])
+    steps(loop, 200)
+    moved = loop.state()
+    assert np.linalg.norm(moved.tip - [0.02, 0.0, 0.07]) < 3e-3
+    assert np.isfinite(moved.clearance) and moved.clearance > 0  # the body is inside, clear of the organs
+    for m in moved.modules:
+        assert m.min_length - 1e-9 <= m.length <= m.max_length + 1e-9
+        assert 0.0 <= m.bending <= m.max_bending
+    assert any(m.bending > 0.05 for m in moved.modules)  # reaching sideways bends the body
+    assert len(moved.means) >= 1 and moved.covariances.shape == (len(moved.means), 4, 4)
+    assert all(np.all(np.isfinite(a)) for a in (moved.tip, moved.backbone, moved.reference))
+    assert len(loop.sim.rows["t"]) <= 2  # a console runs without end: it keeps no record
+
+
+def test_a_target_not_a_finite_point_is_ignored(loop):
+    loop.reset()
+    before = loop.target.copy()
+    loop.set_target([np.nan, 0.0, 0.1])
+    loop.set_target([0.0, 0.1])
+    np.testing.assert_array_equal(loop.target, before)
+
+
+def test_reset_returns_to_the_rest_pose(loop):
+    loop.reset()
+    rest = loop.state()
+    loop.set_target([0.01, 0.0, 0.04])
+    steps(loop, 50)
+    assert np.linalg.norm(loop.state().tip - rest.tip) > 5e-3
+    loop.reset()
+    again = loop.state()
+    assert again.steps == 0 and again.t == 0.0 and not again.playing
+    np.testing.assert_allclose(again.tip, rest.tip, atol=1e-12)
+    np.testing.assert_allclose(again.target, rest.target)
+    np.testing.assert_allclose(again.backbone, rest.backbone, atol=1e-12)
+
+
+def test_the_controller_switch_runs_the_new_one_from_rest(loop):
+    loop.reset()
+    steps(loop, 30)
+    loop.set_controller("pinv")
+    state = loop.state()
+    assert state.controller == "pinv" and state.steps == 0 and type(loop.sim.ctrl).__name__ == "PinvController"
+    steps(loop, 100)
+    assert loop.state().tip[2] > 0.01  # pinv drives the tip in too
+    with pytest.raises(ConfigError, match="unknown controller 'nope'"):
+        loop.set_controller("nope")
+    loop.set_controller("qp")
+    assert loop.state().controller == "qp"
+
+
+def test_run_forever_steps_while_playing_and_stops(loop):
+    loop.reset()
+    stop, seen = threading.Event(), []
+
+    def on_step():
+        seen.append(loop.state().steps)
+        if len(seen) == 5:
+            stop.set()
+
+    loop.play()
+    worker = threading.Thread(target=loop.run_forever, args=(stop, on_step))
+    worker.start()
+    worker.join(timeout=60)
+    assert not worker.is_alive() and seen == [1, 2, 3, 4, 5]
+    loop.pause()
+    assert not loop.playing
+
+
+def test_readouts_give_each_module_against_its_limits(loop):
+    loop.reset()
+    text = readouts(loop.state())
+    assert "body outside" in text  # at rest the body is outside: no clearance yet
+    assert "| 1 | 70.0 | 50.0-90.0 | 0.0 | 180 |" in text and "| 2 |" in text
+    steps(loop, 200)
+    assert " mm" in readouts(loop.state()).split("**clearance** ")[1].split("\n")[0]
+
+
+def test_meshes_keep_their_faces_while_the_body_moves(loop):
+    v, f = grid_mesh(*ellipsoid(np.zeros(3), np.eye(3), n=8))
+    assert v.shape == (8 * 5, 3) and f.shape == (2 * 7 * 4, 3) and f.max() < len(v)
+    both_v, both_f = merged([(v, f), (v + 1, f)])
+    assert len(both_v) == 2 * len(v) and both_f.max() == 2 * len(v) - 1
+    loop.reset()
+    rest = body_mesh(loop.state(), loop.sim.robot.radius)
+    steps(loop, 150)  # 30 mm in at 20 mm/s
+    inside = body_mesh(loop.state(), loop.sim.robot.radius)
+    assert rest[0].shape == inside[0].shape and np.array_equal(rest[1], inside[1])
+    assert inside[0][:, 2].max() > 0.025  # the tube follows the body in
+
+
+def test_console_cli_refuses_a_taken_port_in_one_line(capsys):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert main(["console", "insertion", "--port", str(port)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and f"--port {port}: 127.0.0.1:{port} is in use" in err and "choose another port" in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--port", "70000"], "--port must be within 1-65535"),
+    (["--controller", "nope"], "--controller: unknown controller 'nope'"),
+    (["--set", "nokey=1"], "nokey"),
+])
+def test_console_cli_refuses_bad_flags_in_one_line(capsys, argv, message):
+    assert main(["console", "insertion", "--port", str(free_port()), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and message in err
+
+
+def test_console_cli_refuses_a_missing_problem(capsys, tmp_path):
+    assert main(["console", str(tmp_path / "none.yaml"), "--port", str(free_port())]) == 2
+    assert "none.yaml" in capsys.readouterr().err
+
+
+def test_console_has_help(capsys):
+    with pytest.raises(SystemExit) as exit:
+        main(["console", "--help"])
+    assert exit.value.code == 0
+    out = capsys.readouterr().out
+    assert "--port" in out and "--controller" in out and "127.0.0.1" in out
+
+
+def browser_ready() -> None:
+    """Skip where chromium or chromedriver is absent and cannot be installed (not root); as
+    root (CI: .ci/run runs `make chromium`) their absence is a failure."""
+    missing = [exe for exe in ("chromium", "chromedriver") if shutil.which(exe) is None]
+    if missing:
+        how = "(Debian: apt-get install -y chromium chromium-driver; `make chromium` does it as root, as .ci/run does)"
+        if os.geteuid() != 0:
+            pytest.skip(f"{', '.join(missing)} not installed and this user cannot install it {how}")
+        pytest.fail(f"{', '.join(missing)} not installed: the console's browser test needs it {how}")
+
+
+@pytest.mark.slow
+def test_the_console_renders_in_headless_chromium_and_its_buttons_move_the_robot(tmp_path):
+    browser_ready()
+    from selenium.webdriver.common.by import By
+
+    from flexopt.console.browser import chromium, wait_for_view
+    from flexopt.console.server import Console
+
+    with Console(load_problem("insertion"), free_port()) as console:
+        driver = chromium(tmp_path / "profile")
+        try:
+            driver.set_page_load_timeout(30)
+            driver.get(console.url)
+            view = wait_for_view(driver, timeout=60)
+            assert view["webgl"] and view["coloured"] > 0.02, view  # the 3-D view drew the scene
+            shown = driver.find_element(By.TAG_NAME, "body").text
+            assert "WebGL unavailable" not in shown and "Play" in shown  # viser's warning, its GUI
+            assert console.server.get_clients()  # the page connected over the websocket
+            rest = console.loop.state()
+            assert rest.steps == 0 and not rest.playing
+            driver.find_element(By.XPATH, "//button[normalize-space()='Play']").click()
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and np.linalg.norm(console.loop.state().tip - rest.tip) < 0.02:
+                time.sleep(0.2)
+            moved = console.loop.state()
+            assert moved.playing and moved.steps > 0
+            assert np.linalg.norm(moved.tip - rest.tip) >= 0.02  # the robot went in toward the target
+            driver.find_element(By.XPATH, "//button[normalize-space()='Reset']").click()
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and console.loop.state().steps != 0:
+                time.sleep(0.2)
+            back = console.loop.state()
+            assert back.steps == 0 and not back.playing
+            np.testing.assert_allclose(back.tip, rest.tip, atol=1e-12)
+        finally:
+            driver.quit()
