@@ -73,6 +73,7 @@ nav:
   - Retraction: retraction.md
   - Command line: cli.md
   - Run files and figures: outputs.md
+  - Browser console: console.md
   - Benchmarks: benchmarks.md
   - Reproduction: reproduction.md
   - Reliability and tests: reliability.md

@@ -16,16 +16,10 @@ from flexopt.cli import main
 from flexopt.console import ConsoleLoop
 from flexopt.console.panel import readouts
 from flexopt.console.scene import body_mesh, grid_mesh, merged
+from flexopt.console.server import free_port
 from flexopt.errors import ConfigError
 from flexopt.sim import load_problem
 from flexopt.viz.meshes import ellipsoid
-
-
-def free_port() -> int:
-    """A port on 127.0.0.1 no one listens on (the OS's pick: parallel workers do not collide)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
@@ -134,6 +128,42 @@ def test_meshes_keep_their_faces_while_the_body_moves(loop):
     inside = body_mesh(loop.state(), loop.sim.robot.radius)
     assert rest[0].shape == inside[0].shape and np.array_equal(rest[1], inside[1])
     assert inside[0][:, 2].max() > 0.025  # the tube follows the body in
+
+
+ZONED = {"name": "zoned", "robot": "stiff-flop-2", "dt": 0.01,
+         "obstacles": [{"type": "ellipsoid", "center": [0.05, 0.0, 0.12], "semi_axes": [0.02, 0.03, 0.03],
+                        "rotation": [0.0, 0.0, 0.0]}],
+         "tip_path": [{"to": [0.0, 0.0, 0.05], "duration": 2.0}],
+         "forbidden": [{"type": "sphere", "center": [-0.06, 0.0, 0.05], "radius": 0.01}]}
+
+
+def test_the_served_console_draws_zones_and_moves_the_handle_with_the_target():
+    """The viser side without a browser: the scene's nodes, the handle and the typed target."""
+    from flexopt.console.server import Console
+    from flexopt.sim.problem import problem_from_dict
+
+    with Console(problem_from_dict(ZONED), free_port()) as console:
+        loop = console.loop
+        assert "/zones" not in console.scene._nodes  # given to the controller at the first step
+        loop.step()
+        console.redraw()
+        assert "/zones" in console.scene._nodes and "/explored" in console.scene._nodes
+        assert len(loop.state().zones) == 1
+        console.set_target([0.01, 0.0, 0.04])
+        np.testing.assert_allclose(loop.target, [0.01, 0.0, 0.04])
+        np.testing.assert_allclose(console.scene.handle.position, [0.01, 0.0, 0.04])
+        np.testing.assert_allclose(console.panel.target.value, [10.0, 0.0, 40.0])
+        console.panel.target.value = (0.0, 5.0, 30.0)  # typed in the field, in mm
+        np.testing.assert_allclose(loop.target, [0.0, 0.005, 0.03])
+        np.testing.assert_allclose(console.scene.handle.position, [0.0, 0.005, 0.03])
+        zone = loop.forbid_at_target(0.004)
+        assert zone.radius == 0.004 and len(loop.state().zones) == 2
+        loop.lift_zones()
+        console.redraw()
+        assert loop.state().zones == () and "/zones" not in console.scene._nodes
+        loop.set_controller("pinv")
+        with pytest.raises(ConfigError, match="'pinv' takes no forbidden zones"):
+            loop.forbid_at_target(0.004)
 
 
 def test_console_cli_refuses_a_taken_port_in_one_line(capsys):

@@ -98,6 +98,7 @@ class ConsoleLoop:
         #: the last step's error, if one stopped the loop (shown by the view)
         self.error = ""
         self._lock = threading.RLock()
+        self._warm: set[str] = set()
         self.sim = self._new_simulation(controller)
         self.home = first_target(problem, self.sim.tip)
         self.target = self.home.copy()
@@ -113,7 +114,14 @@ class ConsoleLoop:
         return tuple(CONTROLLERS)
 
     def _new_simulation(self, controller: str) -> Simulation:
+        """A new run of ``controller`` at rest. The first run of each controller takes one step
+        and is thrown away, so that its compiled step is loaded (or compiled, on a machine's
+        first run: about 10 s) now rather than at the first step a person asks for."""
         sim = Simulation(self.problem, controller, self.overrides)
+        if controller not in self._warm:
+            sim.advance(sim.tip, sim.tip, 0)
+            sim = Simulation(self.problem, controller, self.overrides)
+            self._warm.add(controller)
         self.reference = sim.tip.copy()
         self.steps = 0
         return sim
@@ -146,6 +154,24 @@ class ConsoleLoop:
         target kept. Each controller learns the free space from the rest pose, as in a run."""
         with self._lock:
             self.sim = self._new_simulation(name)
+
+    def forbid_at_target(self, radius: float) -> Zone:
+        """Forbid the body a sphere of ``radius`` m around the target from the next step on
+        (the controller's ``forbid``: a person marks a place to keep away from, then moves the
+        target on); ConfigError for a controller that takes no zones."""
+        if not radius > 0:
+            raise ConfigError(f"console: a zone's radius must be > 0 m, got {radius}")
+        with self._lock:
+            forbid = getattr(self.sim.ctrl, "forbid", None)
+            if forbid is None:
+                raise ConfigError(f"controller {self.sim.controller_name!r} takes no forbidden zones (qp does)")
+            return forbid(Zone("sphere", center=tuple(float(x) for x in self.target), radius=float(radius)))
+
+    def lift_zones(self) -> None:
+        """Lift every zone in force (the controller's ``allow``), the scene's included."""
+        with self._lock:
+            for zone in getattr(self.sim.ctrl, "zones", ()):
+                self.sim.ctrl.allow(zone)
 
     def step(self) -> None:
         """One control step: the reference moves at most speed * dt toward the target, the

@@ -7,9 +7,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..errors import FlexoptError
 from .loop import ConsoleLoop, ConsoleState
 
 MM = 1e3
+LEGEND = """pink: organs · blue: the body's tube · black dot: its tip · red dot: the reference the
+controller is given · white dot with arrows: the tip target (drag it) · green wire: the explored
+space (the learned mixture, 1 sigma) · amber: forbidden zones · dark ring: the trocar port"""
 
 
 def readouts(state: ConsoleState, error: str = "") -> str:
@@ -28,7 +32,7 @@ def readouts(state: ConsoleState, error: str = "") -> str:
         lines.append(f"| {i} | {m.length * MM:.1f} | {m.min_length * MM:.1f}-{m.max_length * MM:.1f} | "
                      f"{np.degrees(m.bending):.1f} | {np.degrees(m.max_bending):.0f} |")
     if error:
-        lines += ["", f"**stopped:** {error}"]
+        lines += ["", f"**error:** {error}"]
     return "\n".join(lines)
 
 
@@ -49,17 +53,29 @@ class Panel:
                                                hint="picking one runs it from the rest pose")
             self.target = gui.add_vector3("Tip target (mm)", tuple(loop.target * MM), step=0.5,
                                           hint="the handle's position; drag the handle or type")
+        with gui.add_folder("Zones"):
+            self.radius = gui.add_number("Zone radius (mm)", 10.0, min=1.0, max=50.0, step=1.0)
+            forbid, lift = gui.add_button("Forbid a sphere at the target", icon="ban"), gui.add_button("Lift the zones")
         with gui.add_folder("Readouts"):
             self.text = gui.add_markdown(readouts(loop.state()))
+        with gui.add_folder("Colours", expand_by_default=False):
+            gui.add_markdown(LEGEND)
 
         play.on_click(lambda _: loop.play())
         pause.on_click(lambda _: self._then_redraw(loop.pause))
         reset.on_click(lambda _: self._then_redraw(self._reset))
         self.controller.on_update(lambda _: self._then_redraw(lambda: loop.set_controller(self.controller.value)))
         self.target.on_update(lambda _: self._typed_target())
+        forbid.on_click(lambda _: self._then_redraw(lambda: loop.forbid_at_target(self.radius.value / MM)))
+        lift.on_click(lambda _: self._then_redraw(loop.lift_zones))
 
-    def _then_redraw(self, action: Callable[[], None]) -> None:
-        action()
+    def _then_redraw(self, action: Callable[[], Any]) -> None:
+        """Do ``action`` and draw its result; a FlexoptError it raises is shown, not raised."""
+        self.loop.error = ""
+        try:
+            action()
+        except FlexoptError as exc:
+            self.loop.error = str(exc)
         self._redraw()
 
     def _reset(self) -> None:

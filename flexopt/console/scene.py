@@ -67,7 +67,7 @@ def view_pose(points: np.ndarray, fov: float = FOV) -> tuple[np.ndarray, np.ndar
     field of view ``fov`` (rad)."""
     lo, hi = points.min(axis=0), points.max(axis=0)
     centre, radius = (lo + hi) / 2, max(float(np.linalg.norm(hi - lo)) / 2, 1e-3)
-    distance = 1.05 * radius / np.sin(fov / 2)
+    distance = 1.15 * radius / np.sin(fov / 2)
     # z points into the patient, so "above" is -z
     direction = np.array([np.cos(ELEVATION) * np.cos(AZIMUTH), np.cos(ELEVATION) * np.sin(AZIMUTH),
                           -np.sin(ELEVATION)])
@@ -108,7 +108,7 @@ class SceneView:
         self._means = np.zeros((0, 4))
         self._mixture_time = -np.inf
         self.update(state)
-        extent = [body_mesh(state, radius)[0], state.target[None]]
+        extent = [body_mesh(state, radius)[0], state.target[None], state.means[:, 1:4]]
         extent += [v for v, _ in organs]
         position, look_at = view_pose(np.vstack(extent))
         server.initial_camera.position, server.initial_camera.look_at = position, look_at

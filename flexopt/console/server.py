@@ -22,6 +22,14 @@ FRAMES = 30.0
 READOUTS = 5.0
 
 
+def free_port(host: str = "127.0.0.1") -> int:
+    """A port of ``host`` no one listens on now (the system's pick, so that parallel tests and
+    scripts do not collide)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind((host, 0))
+        return probe.getsockname()[1]
+
+
 def check_port(host: str, port: int) -> None:
     """A ConfigError unless ``host:port`` can be listened on (viser would move to the next
     free port instead, and the person would be told a wrong address)."""
@@ -68,6 +76,12 @@ class Console:
     def _dragged(self, target: np.ndarray) -> None:
         self.loop.set_target(target)
         self.panel.show_target(target)
+
+    def set_target(self, target: np.ndarray) -> None:
+        """Move the tip target to ``target`` (3,) m, its handle and its typed field with it (a
+        script's hand on the console)."""
+        self._dragged(np.asarray(target, float))
+        self.scene.set_target(self.loop.target)
 
     def _stepped(self) -> None:
         now = time.monotonic()
