@@ -247,3 +247,36 @@ def test_the_console_renders_in_headless_chromium_and_its_buttons_move_the_robot
             np.testing.assert_allclose(back.tip, rest.tip, atol=1e-12)
         finally:
             driver.quit()
+
+
+@pytest.mark.slow
+def test_the_console_command_serves_the_page_and_stops_on_sigterm():
+    """The command as a person runs it: what it waits for, the URL, the page, a clean stop."""
+    import signal
+    import subprocess
+    import sys
+    import urllib.request
+    from pathlib import Path
+
+    port = free_port()
+    flexopt = Path(sys.executable).with_name("flexopt")
+    proc = subprocess.Popen([str(flexopt), "console", "insertion", "--port", str(port)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        lines = []
+        reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
+        reader.start()
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not any(line.startswith("flexopt console: http") for line in lines):
+            time.sleep(0.2)
+        assert lines and lines[0].startswith("building the qp controller of insertion"), lines
+        assert any(line.startswith(f"flexopt console: http://127.0.0.1:{port} (ready in ") for line in lines), lines
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=30) as page:
+            assert page.status == 200 and b"<html" in page.read().lower()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 0
+        reader.join(timeout=10)
+        assert "flexopt console: stopped\n" in lines
+    finally:
+        if proc.poll() is None:
+            proc.kill()
