@@ -83,5 +83,6 @@ nav:
       - flexopt.learning: api/learning.md
       - flexopt.control: api/control.md
       - flexopt.sim: api/sim.md
+      - flexopt.console: api/console.md
       - flexopt.errors: api/errors.md
       - flexopt.units: api/units.md

@@ -280,3 +280,23 @@ def test_the_console_command_serves_the_page_and_stops_on_sigterm():
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_a_failing_step_pauses_the_loop_and_says_why(loop, monkeypatch):
+    loop.reset()
+    stop = threading.Event()
+
+    def broken():
+        stop.set()
+        raise ConfigError("the step failed here")
+
+    monkeypatch.setattr(loop, "step", broken)
+    loop.play()
+    worker = threading.Thread(target=loop.run_forever, args=(stop,))
+    worker.start()
+    worker.join(timeout=30)
+    assert not worker.is_alive() and not loop.playing and loop.error == "the step failed here"
+    assert "**error:** the step failed here" in readouts(loop.state(), loop.error)
+    loop.play()
+    assert loop.error == ""
+    loop.pause()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
+import traceback
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
@@ -95,7 +96,7 @@ class ConsoleLoop:
         self.overrides = dict(overrides or {})
         self.speed = float(speed)
         self.playing = False
-        #: the last step's error, if one stopped the loop (shown by the view)
+        #: why the last step or a person's action failed, if one did (shown by the view)
         self.error = ""
         self._lock = threading.RLock()
         self._warm: set[str] = set()
@@ -214,8 +215,9 @@ class ConsoleLoop:
 
     def run_forever(self, stop: threading.Event, on_step: Callable[[], None] | None = None) -> None:
         """Step at the problem's dt while playing (as fast as the steps allow when one takes
-        longer), until ``stop`` is set; ``on_step()`` after each step. A step that fails with
-        a FlexoptError pauses the loop and leaves its message in :attr:`error`."""
+        longer), until ``stop`` is set; ``on_step()`` after each step. A step that fails pauses
+        the loop and leaves its message in :attr:`error`: the page shows it, and the loop is
+        still there to reset."""
         next_time = time.monotonic()
         while not stop.is_set():
             if not self.playing:
@@ -226,6 +228,9 @@ class ConsoleLoop:
                 self.step()
             except FlexoptError as exc:
                 self.playing, self.error = False, str(exc)
+            except Exception as exc:  # a fault of flexopt's: the page says so, the traceback goes to stderr
+                traceback.print_exc()
+                self.playing, self.error = False, f"{type(exc).__name__}: {exc}"
             if on_step is not None:
                 on_step()
             next_time = max(next_time + self.dt, time.monotonic())
