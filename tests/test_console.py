@@ -215,6 +215,7 @@ def browser_ready() -> None:
 def test_the_console_renders_in_headless_chromium_and_its_buttons_move_the_robot(tmp_path):
     browser_ready()
     from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
 
     from flexopt.console.browser import chromium, wait_for_view
     from flexopt.console.server import Console
@@ -231,6 +232,16 @@ def test_the_console_renders_in_headless_chromium_and_its_buttons_move_the_robot
             assert console.server.get_clients()  # the page connected over the websocket
             rest = console.loop.state()
             assert rest.steps == 0 and not rest.playing
+            # the target typed in the page (mm) reaches the loop and the handle
+            field = "//*[normalize-space(text())='Tip target (mm)']/ancestor::*[.//input][1]//input"
+            depth = driver.find_elements(By.XPATH, field)[2]
+            depth.send_keys(Keys.CONTROL, "a")
+            depth.send_keys("35", Keys.ENTER)
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and console.loop.target[2] != 0.035:
+                time.sleep(0.2)
+            np.testing.assert_allclose(console.loop.target, [0.0, 0.0, 0.035])
+            np.testing.assert_allclose(console.scene.handle.position, [0.0, 0.0, 0.035])
             driver.find_element(By.XPATH, "//button[normalize-space()='Play']").click()
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline and np.linalg.norm(console.loop.state().tip - rest.tip) < 0.02:
@@ -238,6 +249,7 @@ def test_the_console_renders_in_headless_chromium_and_its_buttons_move_the_robot
             moved = console.loop.state()
             assert moved.playing and moved.steps > 0
             assert np.linalg.norm(moved.tip - rest.tip) >= 0.02  # the robot went in toward the target
+            assert abs(moved.tip[0]) < 2e-3 and abs(moved.tip[1]) < 2e-3  # along the port's axis, as asked
             driver.find_element(By.XPATH, "//button[normalize-space()='Reset']").click()
             deadline = time.monotonic() + 30
             while time.monotonic() < deadline and console.loop.state().steps != 0:
