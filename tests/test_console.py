@@ -8,6 +8,7 @@ import shutil
 import socket
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,14 @@ from flexopt.console.server import free_port
 from flexopt.errors import ConfigError
 from flexopt.sim import load_problem
 from flexopt.viz.meshes import ellipsoid
+
+
+#: A scene with an organ and a forbidden zone (from t = 0) off the tip's way.
+ZONED = {"name": "zoned", "robot": "stiff-flop-2", "dt": 0.01,
+         "obstacles": [{"type": "ellipsoid", "center": [0.05, 0.0, 0.12], "semi_axes": [0.02, 0.03, 0.03],
+                        "rotation": [0.0, 0.0, 0.0]}],
+         "tip_path": [{"to": [0.0, 0.0, 0.05], "duration": 2.0}],
+         "forbidden": [{"type": "sphere", "center": [-0.06, 0.0, 0.05], "radius": 0.01}]}
 
 
 @pytest.fixture(scope="module")
@@ -112,9 +121,29 @@ def test_readouts_give_each_module_against_its_limits(loop):
     loop.reset()
     text = readouts(loop.state())
     assert "body outside" in text  # at rest the body is outside: no clearance yet
-    assert "| 1 | 70.0 | 50.0-90.0 | 0.0 | 180 |" in text and "| 2 |" in text
+    robot = loop.sim.robot
+    L, lo, hi = (x * 1e3 for x in (robot.nominal_length, robot.rest_length, robot.max_length))
+    assert f"| 1 | {L:.1f} | {lo:.1f}-{hi:.1f} | 0.0 | {np.degrees(robot.max_bending):.0f} |" in text
+    assert "| 2 |" in text and "| 3 |" not in text
     steps(loop, 200)
     assert " mm" in readouts(loop.state()).split("**clearance** ")[1].split("\n")[0]
+
+
+def test_on_a_model_with_chambers_the_readouts_give_them_against_their_range():
+    from flexopt.sim.problem import problem_from_dict
+
+    model = str(Path(__file__).resolve().parents[1] / "examples" / "models" / "stiff-flop-2-actuated.yaml")
+    chambers = ConsoleLoop(problem_from_dict({**ZONED, "robot": model, "forbidden": []}))
+    steps(chambers, 100)
+    state = chambers.state()
+    spec = chambers.sim.robot.actuation
+    for m in state.modules:
+        shortest, longest = spec.length_range(chambers.sim.robot.rest_length)
+        assert m.actuator_range == (shortest, longest)
+        assert shortest - 1e-9 <= m.actuators[0] <= m.actuators[1] <= longest + 1e-9
+    text = readouts(state)
+    assert "actuators (mm) | range (mm) |" in text
+    assert f"{shortest * 1e3:.1f}-{longest * 1e3:.1f} |" in text.splitlines()[-1]
 
 
 def test_meshes_keep_their_faces_while_the_body_moves(loop):
@@ -128,13 +157,6 @@ def test_meshes_keep_their_faces_while_the_body_moves(loop):
     inside = body_mesh(loop.state(), loop.sim.robot.radius)
     assert rest[0].shape == inside[0].shape and np.array_equal(rest[1], inside[1])
     assert inside[0][:, 2].max() > 0.025  # the tube follows the body in
-
-
-ZONED = {"name": "zoned", "robot": "stiff-flop-2", "dt": 0.01,
-         "obstacles": [{"type": "ellipsoid", "center": [0.05, 0.0, 0.12], "semi_axes": [0.02, 0.03, 0.03],
-                        "rotation": [0.0, 0.0, 0.0]}],
-         "tip_path": [{"to": [0.0, 0.0, 0.05], "duration": 2.0}],
-         "forbidden": [{"type": "sphere", "center": [-0.06, 0.0, 0.05], "radius": 0.01}]}
 
 
 def test_the_served_console_draws_zones_and_moves_the_handle_with_the_target():
@@ -268,7 +290,6 @@ def test_the_console_command_serves_the_page_and_stops_on_sigterm():
     import subprocess
     import sys
     import urllib.request
-    from pathlib import Path
 
     port = free_port()
     flexopt = Path(sys.executable).with_name("flexopt")

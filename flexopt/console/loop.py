@@ -34,13 +34,17 @@ KEPT_ROWS = 2
 @dataclass(frozen=True)
 class ModuleReadout:
     """One module's length L (m) in [min_length, max_length] and bending angle |theta| (rad)
-    against max_bending."""
+    against max_bending; on a model with chambers or tendons, its shortest and longest
+    actuator (m) against their range (the strain limit: on such a model the bend is limited
+    by it), else None."""
 
     length: float
     min_length: float
     max_length: float
     bending: float
     max_bending: float
+    actuators: tuple[float, float] | None = None
+    actuator_range: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -202,8 +206,13 @@ class ConsoleLoop:
                 backbone, s = body.points, body.s
                 clearance, status = sim.clearance.minimum(body.inside), "at rest"
             lengths, bending = robot.module_lengths(sim.q), robot.bending_angles(sim.q)
-            modules = tuple(ModuleReadout(float(L), robot.rest_length, robot.max_length, float(b), robot.max_bending)
-                            for L, b in zip(lengths, bending))
+            if robot.actuation is None:
+                actuators, span = [None] * len(lengths), None
+            else:
+                actuators = [(float(a.min()), float(a.max())) for a in robot.actuator_lengths(sim.q)]
+                span = robot.actuation.length_range(robot.rest_length)
+            modules = tuple(ModuleReadout(float(L), robot.rest_length, robot.max_length, float(b), robot.max_bending,
+                                          a, span) for L, b, a in zip(lengths, bending, actuators))
             zones = getattr(sim.ctrl, "zones", None)
             if zones is None:  # a controller not told the zones: the scene's whose time has come
                 zones = tuple(z for start, z in self.problem.forbidden if sim.t + 1e-9 >= start)

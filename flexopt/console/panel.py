@@ -18,7 +18,11 @@ space (the learned mixture, 1 sigma) · amber: forbidden zones · dark ring: the
 
 def readouts(state: ConsoleState, error: str = "") -> str:
     """The readouts as Markdown: time, step, controller, status, clearance (mm) and a table of
-    the modules' lengths (mm) and bending angles (deg) with their limits."""
+    the modules' lengths (mm) and bending angles (deg) with their limits, and on a model with
+    chambers or tendons their shortest and longest (mm) with their range."""
+    # on a model with chambers (tendons), their lengths against their range: the bend's limit there
+    actuated = bool(state.modules) and state.modules[0].actuators is not None
+    chambers = (" actuators (mm) | range (mm) |", "---|---|") if actuated else ("", "")
     clearance = "body outside" if not np.isfinite(state.clearance) else f"{state.clearance * MM:.1f} mm"
     lines = [f"**t** {state.t:.2f} s · **step** {state.steps} · {'playing' if state.playing else 'paused'}",
              "",
@@ -26,11 +30,15 @@ def readouts(state: ConsoleState, error: str = "") -> str:
              "",
              f"**tip** {' '.join(f'{x * MM:.1f}' for x in state.tip)} mm",
              "",
-             "| module | length (mm) | range (mm) | bend (deg) | max (deg) |",
-             "|---|---|---|---|---|"]
+             "| module | length (mm) | range (mm) | bend (deg) | max (deg) |" + chambers[0],
+             "|---|---|---|---|---|" + chambers[1]]
     for i, m in enumerate(state.modules, 1):
-        lines.append(f"| {i} | {m.length * MM:.1f} | {m.min_length * MM:.1f}-{m.max_length * MM:.1f} | "
-                     f"{np.degrees(m.bending):.1f} | {np.degrees(m.max_bending):.0f} |")
+        row = (f"| {i} | {m.length * MM:.1f} | {m.min_length * MM:.1f}-{m.max_length * MM:.1f} | "
+               f"{np.degrees(m.bending):.1f} | {np.degrees(m.max_bending):.0f} |")
+        if m.actuators is not None:
+            row += (f" {m.actuators[0] * MM:.1f}-{m.actuators[1] * MM:.1f} | "
+                    f"{m.actuator_range[0] * MM:.1f}-{m.actuator_range[1] * MM:.1f} |")
+        lines.append(row)
     if error:
         lines += ["", f"**error:** {error}"]
     return "\n".join(lines)
