@@ -14,8 +14,8 @@ def register(command: Command) -> None:
     p = command("console", "serve a browser console of a scene on 127.0.0.1: drag the tip target, "
                            "play, pause, reset, pick the controller, read clearance and limits")
     p.add_argument("problem", help="a problem name from problems/ or a path to a problem file: its robot, "
-                                   "organs, zones, dt and controller settings (its tip path is the person's)")
-    p.add_argument("--port", type=int, default=8080, help="the port on 127.0.0.1 to serve on")
+                                   "organs, zones, dt and controller settings (the person moves the tip in place of its tip path)")
+    p.add_argument("--port", type=int, default=8080, help="the port on 127.0.0.1 to serve on (one in use is refused)")
     p.add_argument("--controller", default="qp", help="the controller to start with (qp, pinv, closest, ik, oracle)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a controller setting (repeatable; flexopt list settings)")
