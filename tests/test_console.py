@@ -333,3 +333,24 @@ def test_a_failing_step_pauses_the_loop_and_says_why(loop, monkeypatch):
     loop.play()
     assert loop.error == ""
     loop.pause()
+
+
+@pytest.mark.slow
+def test_the_docs_screenshot_command_writes_the_picture(tmp_path):
+    """examples/console_screenshot.py, which makes docs/img/console.png, into a scratch file."""
+    import subprocess
+    import sys
+
+    from matplotlib.image import imread
+
+    from flexopt.console.browser import coloured_share
+
+    browser_ready()
+    shot = tmp_path / "console.png"
+    script = Path(__file__).resolve().parents[1] / "examples" / "console_screenshot.py"
+    done = subprocess.run([sys.executable, str(script), "--out", str(shot)], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    pixels = imread(shot)[..., :3]
+    assert pixels.shape[1] == 1280  # the script's window width
+    assert coloured_share(pixels) > 0.05  # the scene and the panel, not a blank page
