@@ -233,9 +233,21 @@ def browser_ready() -> None:
         pytest.fail(f"{', '.join(missing)} not installed: the console's browser test needs it {how}")
 
 
+def pixel(camera, point) -> tuple[float, float]:
+    """Where ``point`` (3,) m is on a viser client's view, in px from its top left: the client's
+    camera (its pose in the world, OpenCV axes: x right, y down, z ahead; vertical fov)."""
+    from scipy.spatial.transform import Rotation
+
+    w, x, y, z = camera.wxyz
+    seen = Rotation.from_quat([x, y, z, w]).as_matrix().T @ (np.asarray(point) - camera.position)
+    focal = camera.image_height / 2 / np.tan(camera.fov / 2)
+    return camera.image_width / 2 + focal * seen[0] / seen[2], camera.image_height / 2 + focal * seen[1] / seen[2]
+
+
 @pytest.mark.slow
-def test_the_console_renders_in_headless_chromium_and_its_buttons_move_the_robot(tmp_path):
+def test_the_console_renders_in_headless_chromium_and_its_handle_field_and_buttons_work(tmp_path):
     browser_ready()
+    from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
 
@@ -254,6 +266,21 @@ def test_the_console_renders_in_headless_chromium_and_its_buttons_move_the_robot
             assert console.server.get_clients()  # the page connected over the websocket
             rest = console.loop.state()
             assert rest.steps == 0 and not rest.playing
+            # drag the handle's z arrow (into the patient) 50 px down the screen, as a person would
+            camera = next(iter(console.server.get_clients().values())).camera
+            canvas = max(driver.find_elements(By.TAG_NAME, "canvas"), key=lambda e: e.size["width"] * e.size["height"])
+            arrow = rest.target + [0.0, 0.0, 0.5 * 5 * console.loop.sim.robot.radius]  # half way along it
+            x, y = pixel(camera, arrow)
+            ActionChains(driver).move_to_element_with_offset(canvas, int(x - canvas.size["width"] / 2),
+                                                             int(y - canvas.size["height"] / 2)) \
+                .click_and_hold().move_by_offset(0, 25).move_by_offset(0, 25).release().perform()
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and console.loop.target[2] <= rest.target[2] + 5e-3:
+                time.sleep(0.2)
+            dragged = console.loop.target
+            assert dragged[2] > rest.target[2] + 5e-3  # deeper
+            np.testing.assert_allclose(dragged[:2], rest.target[:2], atol=1e-9)  # along the arrow only
+            np.testing.assert_allclose(console.panel.target.value, dragged * 1e3, atol=0.01)  # the field follows
             # the target typed in the page (mm) reaches the loop and the handle
             field = "//*[normalize-space(text())='Tip target (mm)']/ancestor::*[.//input][1]//input"
             depth = driver.find_elements(By.XPATH, field)[2]
