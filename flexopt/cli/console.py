@@ -36,7 +36,7 @@ def _console(args: argparse.Namespace) -> int:
     problem = load_problem(args.problem)
     check_envelope(problem, [overrides])
     print(f"building the {args.controller} controller of {problem.name} (its compiled steps load from the "
-          f"disk cache; the first run compiles them, up to a minute) ...", flush=True)
+          f"disk cache; the first start on a machine compiles them, about 10 s more) ...", flush=True)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
