@@ -74,6 +74,7 @@ nav:
   - Command line: cli.md
   - Run files and figures: outputs.md
   - Recordings: recordings.md
+  - Browser console: console.md
   - ROS 2: ros2.md
   - Benchmarks: benchmarks.md
   - Reproduction: reproduction.md
@@ -85,5 +86,6 @@ nav:
       - flexopt.control: api/control.md
       - flexopt.sim: api/sim.md
       - flexopt.ros: api/ros.md
+      - flexopt.console: api/console.md
       - flexopt.errors: api/errors.md
       - flexopt.units: api/units.md
