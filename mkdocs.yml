@@ -75,6 +75,7 @@ nav:
   - Run files and figures: outputs.md
   - Recordings: recordings.md
   - Browser console: console.md
+  - ROS 2: ros2.md
   - Benchmarks: benchmarks.md
   - Reproduction: reproduction.md
   - Reliability and tests: reliability.md
