@@ -5,7 +5,7 @@
 Two ``qp`` loops run benchmarks/run.py's scenario (a body 60 % inside the patient following a
 smooth tip command) with their steps interleaved, the first turning round, so that a noisy
 machine slows both alike: ``qp_chambers`` on the STIFF-FLOP chain with its three chambers a
-module (examples/models/stiff-flop-3-actuated.yaml: their strain ranges, 2 n exact rows a module,
+module (models/stiff-flop-3.yaml: their strain ranges, 2 n exact rows a module,
 in the hard level: flexopt.control.limits.chambers) and ``qp`` on the same chain without its
 actuation block (the bending polygons, 16 rows a module). Both step functions are compiled (or loaded) before the clock starts. Writes JSON
 (default benchmarks/chambers.json): each loop's step time (median, p99, us), the ratio of medians

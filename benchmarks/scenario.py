@@ -5,32 +5,28 @@ same configurations. Units: m, rad, s.
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 import flexopt
 from flexopt.control.limits import project_to_limits
-from flexopt.robot import RobotSpec, load_spec
+from flexopt.robot import RobotSpec
 
 #: Control period, s (the loop is timed as fast as it runs; dt only scales the commands).
 DT = 0.01
 #: Fraction of the body inside the patient at the start: the trocar constraint is active.
 INSERTED = 0.6
-#: The STIFF-FLOP module with its three chambers.
-ACTUATED = Path(__file__).resolve().parent.parent / "examples" / "models" / "stiff-flop-3-actuated.yaml"
 
 
 def make_robot(modules: int, chambers: bool = False) -> flexopt.Robot:
-    """The STIFF-FLOP module (L0 = 50 mm, r = 20 mm, +80 %) chained M times; ``chambers``: with its
-    three chambers a module (examples/models/stiff-flop-3-actuated.yaml), whose strain ranges bound
-    its bend in place of the bending polygons. The insertion range lets the whole body sit outside
-    the patient."""
+    """The STIFF-FLOP module (L0 = 50 mm, r = 20 mm, +80 %) chained M times, within the box of
+    its arc parameters (the bending polygons); ``chambers``: with the three chambers a module of
+    models/stiff-flop-3.yaml, whose strain ranges bound its bend in place of the polygons. The
+    insertion range lets the whole body sit outside the patient."""
     data = flexopt.load_robot("stiff-flop-3").spec.to_dict()
     low = -modules * data["rest_length"] * (1 + data["max_elongation"]) - 0.01
     data.update(name=f"bench-{modules}", modules=modules, insertion=[low, 0.3])
-    if chambers:
-        data["actuation"] = load_spec(ACTUATED).to_dict()["actuation"]
+    if not chambers:
+        del data["actuation"]
     return flexopt.load_robot(RobotSpec.from_dict(data, f"bench-{modules}"))
 
 

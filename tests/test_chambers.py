@@ -5,11 +5,9 @@ and the robot's limit checks and projection know the chambers."""
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from scipy.optimize import linprog
 
 import flexopt
@@ -20,10 +18,8 @@ from flexopt.errors import ConfigError
 from flexopt.robot.spec import RobotSpec, load_spec
 
 DT = 0.01
-#: The actuated models: the STIFF-FLOP robots with their three chambers a module, and a tendon robot.
-MODELS = Path(__file__).resolve().parent.parent / "examples" / "models"
-STIFF_FLOP_2, STIFF_FLOP_3, TENDON_3 = (str(MODELS / f"{name}.yaml")
-                                        for name in ("stiff-flop-2-actuated", "stiff-flop-3-actuated", "tendon-3"))
+#: The shipped actuated models: the STIFF-FLOP robots with their three chambers a module, and a tendon robot.
+STIFF_FLOP_2, STIFF_FLOP_3, TENDON_3 = "stiff-flop-2", "stiff-flop-3", "tendon-3"
 
 
 def strain_excess(robot, q) -> float:
@@ -176,7 +172,7 @@ def test_models_without_the_block_keep_the_bending_circle():
     assert np.hypot(*project_to_limits(robot, q)[robot.layout.bending[0]]) == pytest.approx(robot.max_bending)
 
 
-def test_the_actuated_example_models():
+def test_the_shipped_actuated_models():
     for name in (STIFF_FLOP_2, STIFF_FLOP_3):
         act = flexopt.load_robot(name).actuation
         assert (act.type, act.chambers, act.offset, act.strain, act.max_force) == ("pneumatic", 3, 0.01, (0.0, 0.8),
@@ -199,21 +195,23 @@ def test_a_range_without_the_nominal_length_is_refused():
 
 @pytest.mark.slow
 def test_the_insertion_scene_keeps_every_chamber_in_range(tmp_path):
-    """The insertion scene's qp run (stiff-flop-2, three chambers a module): on its recorded q
-    every chamber is within its range to 1e-9 in strain, and the map's two identities hold to
-    1e-9 m (the chambers' mean is L, sqrt(2/n sum (l_i - L)^2) = d theta)."""
+    """The shipped insertion scene's qp run (stiff-flop-2, three chambers a module): its recorded
+    ``actuator_lengths`` are the map of its recorded q, every chamber is within its range to 1e-9
+    in strain, every pressure in [0, max], and the map's two identities hold to 1e-9 m (the
+    chambers' mean is L, sqrt(2/n sum (l_i - L)^2) = d theta)."""
     from flexopt.cli.parser import main
 
-    scene = yaml.safe_load((Path(__file__).resolve().parent.parent / "problems" / "insertion.yaml").read_text())
-    (tmp_path / "insertion.yaml").write_text(yaml.safe_dump({**scene, "robot": STIFF_FLOP_2}))
-    assert main(["run", str(tmp_path / "insertion.yaml"), "--out", str(tmp_path / "run")]) == 0
+    assert main(["run", "insertion", "--out", str(tmp_path / "run")]) == 0
     robot = flexopt.load_robot(STIFF_FLOP_2)
     act = robot.actuation
-    q = np.load(tmp_path / "run" / "trajectory.npz")["q"]
-    lengths = np.array([robot.actuator_lengths(row) for row in q])  # (T, M, n)
+    with np.load(tmp_path / "run" / "trajectory.npz") as saved:
+        q, lengths, pressures = saved["q"], saved["actuator_lengths"], saved["pressures"]
+    assert lengths.shape == pressures.shape == (len(q), robot.n_modules, act.chambers)
+    np.testing.assert_allclose(lengths, [robot.actuator_lengths(row) for row in q], atol=1e-12)
     shortest, longest = act.length_range(robot.rest_length)
     assert (shortest - lengths).max() / robot.rest_length <= 1e-9
     assert (lengths - longest).max() / robot.rest_length <= 1e-9
+    assert pressures.min() >= 0.0 and pressures.max() <= act.max_force
     backbone = q[:, robot.layout.lengths]
     theta = np.hypot(q[:, robot.layout.bending[:, 0]], q[:, robot.layout.bending[:, 1]])
     assert np.abs(lengths.mean(axis=2) - backbone).max() <= 1e-9

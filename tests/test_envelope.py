@@ -320,13 +320,29 @@ def test_output_into_a_closed_pipe_ends_quietly():
             assert proc.stdout.count("\n") == lines and proc.stderr == "", proc.stderr
 
 
-def test_ctrl_c_during_a_compile_inside_a_run_ends_it_saying_so(small, tmp_path):
+def interrupted_compile(problem: Path, tmp_path: Path) -> tuple[int, str]:
+    """Ctrl-C while ``flexopt run problem`` compiles its first function: the exit status and stderr."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
     ready = tmp_path / "compiling"
     env = dict(os.environ, FLEXOPT_CACHE=str(tmp_path / "cache"), CC=sleeping_compiler(ready))
-    proc = subprocess.Popen([sys.executable, "-m", "flexopt", "run", str(small), "--out", str(tmp_path / "r")],
+    proc = subprocess.Popen([sys.executable, "-m", "flexopt", "run", str(problem), "--out", str(tmp_path / "r")],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
-    wait_until_compiling(ready, proc)  # in the first step, compiling
+    wait_until_compiling(ready, proc)
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the whole process group
     _, err = proc.communicate(timeout=20)
-    assert proc.returncode == 130 and err == "flexopt: interrupted in step 1; no checkpoint was written yet\n", err
+    return proc.returncode, err
+
+
+def test_ctrl_c_during_a_compile_inside_a_run_ends_it_saying_so(small, tmp_path):
+    # a model without actuation compiles its step in the first step
+    spec = flexopt.load_robot("stiff-flop-2").spec.to_dict()
+    del spec["actuation"]
+    robot = write(tmp_path, {**spec, "name": "boxed"}, "boxed.yaml")
+    boxed = write(tmp_path, {**yaml.safe_load(small.read_text()), "robot": str(robot)}, "boxed-scene.yaml")
+    status, err = interrupted_compile(boxed, tmp_path / "boxed")
+    assert status == 130 and err == "flexopt: interrupted in step 1; no checkpoint was written yet\n", err
+    # stiff-flop-2's chambers: the step is compiled while the run is set up, told the plant's gravity
+    status, err = interrupted_compile(small, tmp_path / "chambers")
+    assert status == 130 and err == ("flexopt: interrupted before step 1, setting up the run; "
+                                     "no checkpoint was written yet\n"), err

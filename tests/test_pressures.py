@@ -24,7 +24,8 @@ from flexopt.sim.problem import load_problem, problem_from_dict, problem_path
 from flexopt.sim.simulator import Simulation
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-CHAMBERS = EXAMPLES / "models" / "stiff-flop-2-actuated.yaml"
+#: the shipped stiff-flop-2: three chambers a module
+CHAMBERS = Path(__file__).resolve().parent.parent / "models" / "stiff-flop-2.yaml"
 THIN_ARM_SCENE = EXAMPLES / "problems" / "thin-arm-organs.yaml"
 G = (0.0, 9.81, 0.0)
 
@@ -130,7 +131,9 @@ def test_the_plots_show_the_pressures_and_the_reachable_set(insertion_run, tmp_p
 
 
 def test_a_model_without_actuation_writes_no_pressures(tmp_path):
-    problem = dataclasses.replace(load_problem("insertion"), tip_path=load_problem("insertion").tip_path[:1])
+    insertion = load_problem("insertion")
+    boxed = dataclasses.replace(insertion.robot, name="stiff-flop-2-boxed", actuation=None)
+    problem = dataclasses.replace(insertion, robot=boxed, tip_path=insertion.tip_path[:1])
     record = Simulation(problem).run()
     write_run(record, tmp_path)
     saved = np.load(tmp_path / "trajectory.npz")

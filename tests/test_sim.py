@@ -238,6 +238,9 @@ def test_qp_is_collision_free_on_every_shipped_scene(name):
         assert rt["length_limit_fraction"] <= 0.01
 
 
-@pytest.mark.parametrize("name", ["insertion", pytest.param("obstacle-cutting", marks=pytest.mark.slow)])
-def test_a_body_without_control_collides(name):
-    assert run_metrics(simulate(load_problem(name), "ik"))["collision_steps"] > 0
+@pytest.mark.parametrize("name, controller", [("insertion", "pinv"),
+                                              pytest.param("obstacle-cutting", "ik", marks=pytest.mark.slow)])
+def test_a_body_without_control_collides(name, controller):
+    # on insertion the simulator's projection onto the chambers' ranges keeps ik's bends short of
+    # the organ (3.5 mm clear); pinv's null-space step still reaches it
+    assert run_metrics(simulate(load_problem(name), controller))["collision_steps"] > 0

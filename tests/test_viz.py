@@ -27,7 +27,7 @@ from flexopt.sim.metrics import write_run
 from flexopt.viz import load_run, plot_comparison, plot_run
 from flexopt.viz.animation import GIF_SIZE, write_gif
 from flexopt.viz.comparison import COMPARE_CLEARANCE, COMPARE_LENGTHS, COMPARE_SCENE, LEGEND_WIDTH, PANEL_HEIGHT, PANEL_WIDTH
-from flexopt.viz.plot import ANIMATION, CLEARANCE, HISTORY, LENGTHS, PORT, RETRACTION, SCENE, VIDEO, VIEW
+from flexopt.viz.plot import ANIMATION, CLEARANCE, HISTORY, LENGTHS, PORT, PRESSURES, REACH, RETRACTION, SCENE, VIDEO, VIEW
 from flexopt.viz.scene import SCENE_SIZE
 from flexopt.viz.series import CLEARANCE_SIZE, LENGTHS_SIZE
 from flexopt.viz.shape import learned_shape
@@ -103,7 +103,8 @@ def test_learned_shape_uses_the_last_configuration_before_retraction(run_dir):
 def test_no_retraction_figure_without_a_retract_phase(tmp_path):
     write_run(simulate(problem_from_dict(NO_RETRACT), "ik"), tmp_path / "run")
     written = plot_run(tmp_path / "run", tmp_path / "fig", html=False)
-    assert sorted(p.name for p in written) == sorted([SCENE, CLEARANCE, LENGTHS, HISTORY])
+    # stiff-flop-2's chambers: their pressures and the reachable set too
+    assert sorted(p.name for p in written) == sorted([SCENE, CLEARANCE, LENGTHS, HISTORY, PRESSURES, REACH])
 
 
 def test_gif_has_several_frames(run_dir, tmp_path):
@@ -165,7 +166,8 @@ def test_compare_keeps_trial_zero_and_draws_the_controllers_side_by_side(tmp_pat
 
 def test_cli_plot_run_plot_and_compare_no_plot(run_dir, tmp_path):
     assert main(["plot", str(run_dir), "--out", str(tmp_path / "p"), "--no-html"]) == 0
-    assert {p.name for p in (tmp_path / "p").iterdir()} == {SCENE, CLEARANCE, LENGTHS, RETRACTION, PORT, HISTORY}
+    assert {p.name for p in (tmp_path / "p").iterdir()} == {SCENE, CLEARANCE, LENGTHS, RETRACTION, PORT, HISTORY,
+                                                             PRESSURES, REACH}
     problem = tmp_path / "tiny.yaml"
     problem.write_text(yaml.safe_dump(NO_RETRACT))
     assert main(["run", str(problem), "--controller", "ik", "--out", str(tmp_path / "r"), "--plot"]) == 0

@@ -69,7 +69,12 @@ def _run(args: argparse.Namespace) -> int:
         sim = resume(Path(args.resume) / CHECKPOINT, problem, controller, overrides)
         print(f"resumed {args.resume}/{CHECKPOINT} at step {sim.steps}")
     else:
-        sim = Simulation(problem, controller, overrides)
+        try:
+            sim = Simulation(problem, controller, overrides)
+        except KeyboardInterrupt:  # building the controller (an actuated model compiles its step here)
+            print("flexopt: interrupted before step 1, setting up the run; no checkpoint was written yet",
+                  file=sys.stderr)
+            return 130
     checkpoint = out / CHECKPOINT
     every = args.checkpoint_every
 
