@@ -132,8 +132,7 @@ def test_readouts_give_each_module_against_its_limits(loop):
 def test_on_a_model_with_chambers_the_readouts_give_them_against_their_range():
     from flexopt.sim.problem import problem_from_dict
 
-    model = str(Path(__file__).resolve().parents[1] / "examples" / "models" / "stiff-flop-2-actuated.yaml")
-    chambers = ConsoleLoop(problem_from_dict({**ZONED, "robot": model, "forbidden": []}))
+    chambers = ConsoleLoop(problem_from_dict({**ZONED, "robot": "stiff-flop-2", "forbidden": []}))
     steps(chambers, 100)
     state = chambers.state()
     spec = chambers.sim.robot.actuation

@@ -34,7 +34,7 @@ class _Linearised:
         #: [g, dg/dq] of a symbolic definition, and g alone (the check after a step,
         #: correction.hold); None for numpy
         self.function, self._value_function = self._symbolic(robot)
-        self._local = threading.local()  # g alone through buffers (~1 us a call instead of ~30), per thread
+        self._local = threading.local()  # through buffers (~1 us a call instead of ~30), per thread
 
     def _symbolic(self, robot) -> tuple[ca.Function | None, ca.Function | None]:
         q = ca.SX.sym("q", robot.n_dof)
@@ -55,8 +55,12 @@ class _Linearised:
     def __call__(self, robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(g (k,), dg/dq (k, n_dof)) at q."""
         if self.function is not None:
-            g, jac = self.function(q)
-            return np.asarray(g).ravel(), np.asarray(jac)
+            pair = getattr(self._local, "pair", None)
+            if pair is None:
+                pair = self._local.pair = Buffered(self.function)
+            g, jac = pair(q)
+            # fresh arrays: the buffers are overwritten by the next call (jac: column-major)
+            return g.copy(), jac.reshape(len(q), len(g)).T.copy()
         g = self._value(robot, q)
         jacobian = getattr(self.obj, "jacobian", None)
         if callable(jacobian):
