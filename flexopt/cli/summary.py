@@ -31,6 +31,7 @@ def summary(metrics: dict[str, Any]) -> str:
         f"  tip error         rms {1e3 * metrics['tip_error']['rms']:.3f} mm, max {1e3 * metrics['tip_error']['max']:.3f} mm; "
         f"beyond {_mm(metrics['tip_tolerance'])} on {metrics['tip_beyond_tolerance_steps']} steps",
         f"  trocar error max  {_mm(metrics['trocar_error_max'], 3)} while inside",
+        _ftl_line(metrics),
         f"  step time         median {metrics['step_time_ms']['median']:.2f} ms, p99 {metrics['step_time_ms']['p99']:.2f} ms",
         _statuses_line(metrics),
         f"  relaxed           tip scaled {metrics['tip_scaled_steps']}, trocar {relaxed['trocar']}, zones {relaxed['zones']}, limits {relaxed['limits']} steps; "
@@ -51,6 +52,13 @@ def summary(metrics: dict[str, Any]) -> str:
         if "steps" in rt:  # the retraction has begun (flexopt.sim.metrics.retraction_figures)
             lines.extend(_retraction_lines(rt))
     return "\n".join(lines)
+
+
+def _ftl_line(metrics: dict[str, Any]) -> str:
+    """The body's follow-the-leader deviation (flexopt.sim.ftl): its median and largest over the steps."""
+    ftl = metrics.get("ftl_deviation")
+    return (f"  ftl deviation     median {_mm(ftl and ftl['median'])}, max {_mm(ftl and ftl['max'])} "
+            f"(body from the tip's traced path at the same distance from the trocar)")
 
 
 def _statuses_line(metrics: dict[str, Any]) -> str:

@@ -127,6 +127,10 @@ def figures(a: dict[str, np.ndarray], robot_rest: float, robot_max: float, rows:
         # command), the tip more than 5 mm from the surgeon's reference
         "collision_steps_at_length_limit": int(np.sum(hit & at_limit)),
         "collision_steps_tip_off_5mm": int(np.sum(hit & (tip_err > 0.005))),
+        # the body's largest distance from the tip's traced path at its own distance from the trocar
+        # (flexopt.sim.ftl; None: a run without the column)
+        "ftl_deviation": ({"median": float(np.median(a["ftl_deviation"][rows])),
+                           "max": float(a["ftl_deviation"][rows].max())} if "ftl_deviation" in a else None),
         # the true body against the PCC body of the measured q (0 on the kinematic plant read exactly)
         "model_error": {"max": float(a["model_error"][rows].max()), "mean": float(a["model_error"][rows].mean())},
         # the commanded arc's tip against the plant's (0 on the kinematic plant; None: a run without the column)
@@ -251,7 +255,7 @@ def write_run(record: RunRecord, out_dir: str | Path) -> dict[str, Any]:
         trocar_error=a["trocar_error"], step_time=a["step_time"], limit_request=a["limit_request"],
         q_measured=a["q_measured"], model_error=a["model_error"], explored_slack=a["explored_slack"],
         explored_distance=a["explored_distance"], forbidden_slack=a["forbidden_slack"], status=a["status"],
-        tip_direction_error=a["tip_direction_error"], obstacles=np.array(json.dumps([o.to_dict() for o in record.problem.obstacles])),
+        tip_direction_error=a["tip_direction_error"], ftl_deviation=a["ftl_deviation"], obstacles=np.array(json.dumps([o.to_dict() for o in record.problem.obstacles])),
         robot=np.array(json.dumps(record.problem.robot.to_dict())),
         settings=np.array(json.dumps(record.settings.to_dict())),
         **record.final_mixture, **pack_history(record.mixture_history), **arm_arrays(record), **record.saved)

@@ -27,6 +27,7 @@ from ..control.zones import Zone
 from ..robot import Robot
 from ..robot.pressure import ActuatorModel
 from .following import follow_reason, honest_status
+from .ftl import ftl_deviation
 from .forbidden import ZoneClearance, warn_zones_on_path, zone_arrays
 from .geometry import ClearanceModel
 from .plant import BackboneSampler, Sensor, make_plant
@@ -163,6 +164,8 @@ class Simulation(RetractionPhase):
         """The record of the steps so far."""
         arrays = {k: np.asarray(v) for k, v in self.rows.items() if k != "status"}
         arrays["status"] = status_array(self.rows["status"])
+        # computed from the recorded body after the run, exactly (flexopt.sim.ftl)
+        arrays["ftl_deviation"] = ftl_deviation(arrays["backbone"], arrays["backbone_s"])
         phase_names = [f"{i}-{s.kind}" for i, s in enumerate(self.problem.tip_path)]
         saved = {"zone_clearance": arrays["zone_clearance"], **zone_arrays(self.zone_spans(), self.steps),
                  "actuation_error": arrays["actuation_error"]}
