@@ -29,9 +29,11 @@ def register(command: Command) -> None:
     p.set_defaults(func=_compare)
     p = command("montecarlo", "every controller on the same seeded random scenes, in parallel")
     p.add_argument("--trials", type=int, default=20, help="random scenes per robot")
-    p.add_argument("--family", default="corner", choices=("corner", "corridor"),
-                   help="the scene family: corner (an organ on each side of a corner) or corridor "
-                        "(a narrow corridor around an organ ahead: flexopt.sim.scenegen.corridor_scene)")
+    p.add_argument("--family", default="corner", choices=("corner", "corridor", "hook"),
+                   help="the scene family: corner (an organ on each side of a corner), corridor "
+                        "(a narrow corridor around an organ ahead: flexopt.sim.scenegen.corridor_scene) "
+                        "or hook (the tip past an organ, then hooking back around it by 90 to 180 degrees: "
+                        "flexopt.sim.scenegen.hook_scene)")
     p.add_argument("--retract", action="store_true",
                    help="end every scene with the automatic retraction and report its done and success "
                         "rates (95 %% Wilson intervals), trocar relaxations and trocar error")

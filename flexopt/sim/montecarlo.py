@@ -52,7 +52,8 @@ def _trial(robot: str, seed: int, controller: str, family: str = "corner",
     keep = ("collision_steps", "collision_fraction", "min_clearance", "limit_requests", "steps")
     out = {k: m[k] for k in keep}
     out.update(robot=robot, seed=seed, controller=controller, family=family, tip_error_max=m["tip_error"]["max"],
-               length_ratio_min=m["length_ratio"]["min"], length_ratio_max=m["length_ratio"]["max"])
+               length_ratio_min=m["length_ratio"]["min"], length_ratio_max=m["length_ratio"]["max"],
+               ftl_deviation_median=m["ftl_deviation"]["median"], ftl_deviation_max=m["ftl_deviation"]["max"])
     if retract is not None:
         out["retraction"] = {k: m["retraction"].get(k) for k in RETRACTION_KEYS}
     return out
@@ -143,7 +144,7 @@ def _cluster(tasks: list[tuple], scheduler: str, jobs: int
 def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, jobs: int = -1,
                progress: bool = True, scheduler: str | None = None, family: str = "corner",
                retract: float | None = None, retract_along: str = "recorded") -> dict[str, Any]:
-    """``trials`` seeded random scenes of ``family`` (scenegen.FAMILIES: "corner", "corridor")
+    """``trials`` seeded random scenes of ``family`` (scenegen.FAMILIES: "corner", "corridor", "hook")
     per robot (seeds 0 .. trials - 1), every controller on each; returns the runs and a summary
     per (robot, controller). ``scheduler``: run them on a Dask cluster (an address, or "local"
     for a LocalCluster of ``jobs`` workers) instead of ``jobs`` joblib processes; the result is
@@ -180,6 +181,8 @@ def montecarlo(robots: Sequence[str], controllers: Sequence[str], trials: int, j
                 "collision_fraction": mean_ci([x["collision_fraction"] for x in rs]),
                 "min_clearance": mean_ci([x["min_clearance"] for x in rs]),
                 "limit_requests": mean_ci([x["limit_requests"] for x in rs]),
+                # the runs' median follow-the-leader deviation (flexopt.sim.ftl), m
+                "ftl_deviation_median": mean_ci([x["ftl_deviation_median"] for x in rs]),
             })
             if retract is not None:
                 summary[-1]["retraction"] = retraction_summary(rs)
@@ -214,18 +217,25 @@ def _table(rows: list[tuple[str, ...]], markdown: bool) -> str:
 
 
 def format_summary(result: dict[str, Any], markdown: bool = False) -> str:
-    """The Monte Carlo table: collision probability with its 95 % interval, means with theirs."""
+    """The Monte Carlo table: collision probability with its 95 % interval, means with theirs (the
+    runs' median follow-the-leader deviation too, when every row has it)."""
+    ftl = all("ftl_deviation_median" in s for s in result["summary"])
     head = ("robot", "controller", "runs colliding [95 % CI]", "collision % of steps",
-            "min clearance [mm]", "limit requests")
+            "min clearance [mm]", "limit requests") + (("median ftl deviation [mm]",) if ftl else ())
     rows = [head]
     for s in result["summary"]:
         cf, mc, lr = s["collision_fraction"], s["min_clearance"], s["limit_requests"]
         hits = round(s["collision_probability"] * s["trials"])
         rows.append((s["robot"], s["controller"], _rate(hits, s["trials"], s["collision_probability_ci"]),
                      f"{_num(100 * cf['mean'], 2)} [{_num(100 * cf['low'], 2)}, {_num(100 * cf['high'], 2)}]",
-                     f"{_num(1e3 * mc['mean'], 1)} [{_num(1e3 * mc['low'], 1)}, {_num(1e3 * mc['high'], 1)}]",
-                     f"{_num(lr['mean'], 0)} [{_num(lr['low'], 0)}, {_num(lr['high'], 0)}]"))
+                     _interval(mc, 1e3, 1), f"{_num(lr['mean'], 0)} [{_num(lr['low'], 0)}, {_num(lr['high'], 0)}]")
+                    + ((_interval(s["ftl_deviation_median"], 1e3, 2),) if ftl else ()))
     return _table(rows, markdown)
+
+
+def _interval(ci: dict[str, float], scale: float, digits: int) -> str:
+    """"mean [low, high]" of a :func:`mean_ci` result, each times ``scale``."""
+    return f"{_num(scale * ci['mean'], digits)} [{_num(scale * ci['low'], digits)}, {_num(scale * ci['high'], digits)}]"
 
 
 def format_retraction(result: dict[str, Any], markdown: bool = False) -> str:

@@ -136,6 +136,78 @@ def corridor_scene(spec: RobotSpec, seed: int, dt: float = 0.01, retract: float 
     raise ConfigError(f"corridor scene {seed}: no clear layout found for robot {spec.name}")
 
 
+#: Clearance of the hook scenes' tip path from the organ, m (beyond the tip's own radius).
+HOOK_MARGINS = (0.006, 0.012)
+#: The hook's turn, rad: from the insertion direction to the tip's direction at the path's end.
+HOOK_TURN = (0.5 * np.pi, np.pi)
+#: The fraction of a reach a hook scene may use: of the soft body at full elongation for the
+#: hook's arc, of the farthest insertion plus that for the whole path.
+HOOK_REACH = 0.9
+
+
+def hook_scene(spec: RobotSpec, seed: int, dt: float = 0.01, retract: float | None = None) -> Problem:
+    """A random stretch-and-hook scene for the robot ``spec`` (seeded): the tip goes in along the
+    axis, past an organ beside it, then hooks around the organ's far end and back by 90 to 180
+    degrees (HOOK_TURN): down, under the organ and, at 180 degrees, up its other side.
+
+    In the plane of the axis and a random direction u about it, the organ (an ellipsoid, semi-
+    axes a_u, a_z in that plane 0.5 to 1.25 r, r the body radius, and 1.5 to 3 r across it) lies
+    at lateral distance R = max(a_u, a_z) + r + m, m 6 to 12 mm (HOOK_MARGINS); its top 0.25 to
+    0.45 of the nominal body length M L0 (1 + e) below the trocar, and at least 3 r. The tip goes to 0.4 to 0.7 of the organ's top depth, explores, then
+    straight in beside the organ to the depth of its centre, and along the circle of radius R about
+    the centre by the hook's turn. A body that cuts the hook's corner meets the organ, as the tip
+    never did.
+
+    Checked before a layout is kept, else another is drawn: the hook's arc (R times the turn)
+    is at most HOOK_REACH of the soft body's longest length M (1 + e_max) L0; the whole path at
+    most HOOK_REACH of the tip's farthest distance from the trocar (the farthest insertion plus
+    that); a module of nominal length L lying on the arc bends L / R, within its largest bend
+    (``max_bending``, and on a model with actuators the bend its chambers reach at that length);
+    the tip path keeps m less 1 mm from the organ (sampled densely) and the organ keeps 3 r from
+    the trocar, where the body starts. With ``retract`` (m/s) the path ends with the automatic
+    retraction at that speed."""
+    from ..robot import Robot
+
+    rng = np.random.default_rng(seed)
+    r, rest = spec.radius, spec.rest_length
+    longest = spec.modules * rest * (1 + spec.max_elongation)
+    farthest = Robot(spec).max_insertion + longest
+    nominal = rest * (1 + spec.nominal_elongation)
+    bend = spec.max_bending if spec.actuation is None else min(
+        spec.max_bending, spec.actuation.largest_bend(rest, nominal))
+    for _ in range(100):
+        turn = rng.uniform(*HOOK_TURN)
+        margin = rng.uniform(*HOOK_MARGINS)
+        a_u, a_z = rng.uniform(0.5, 1.25, 2) * r
+        radius = max(a_u, a_z) + r + margin
+        top = max(3 * r, rng.uniform(0.25, 0.45) * spec.modules * nominal)
+        centre_z = top + a_z
+        phi = rng.uniform(0, 2 * np.pi)
+        side = np.array([np.cos(phi), np.sin(phi), 0.0])
+        if (radius * turn > HOOK_REACH * longest or centre_z + radius * turn > HOOK_REACH * farthest
+                or nominal / radius > bend):
+            continue
+        organ = Obstacle(_point(radius * side + np.array([0.0, 0.0, centre_z])),
+                         (float(a_u), float(rng.uniform(1.5, 3.0) * r), float(a_z)), (0.0, 0.0, float(phi)))
+        # the circle about the organ's centre from the axis (angle 0), under the organ, and up
+        angles = np.linspace(0.0, turn, max(3, int(np.ceil(turn / np.radians(15))) + 1))
+        arc = [_point((radius - radius * np.cos(a)) * side + np.array([0.0, 0.0, centre_z + radius * np.sin(a)]))
+               for a in angles]
+        path = [Segment("to", 2.0, target=(0.0, 0.0, float(rng.uniform(0.4, 0.7) * top))),
+                Segment("explore", 4.0, amplitude=float(0.25 * r), cycles=2.0),
+                Segment("to", 3.0, target=(0.0, 0.0, float(centre_z))),
+                Segment("to", float(np.ceil(radius * turn / 0.015)), target=arc[-1], via=tuple(arc[1:-1]))]
+        clearance = ClearanceModel((organ,), r)
+        if _path_is_clear(path, clearance, margin - 0.001, source=f"hook {seed}") and not organ.contains(
+                np.zeros(3), margin=3 * r):
+            return Problem(name=f"hook-{spec.name}-{seed}", robot=spec, dt=dt, obstacles=(organ,),
+                           tip_path=_ending(path, retract), source=f"hook scene {seed}",
+                           description=f"seeded random stretch-and-hook scene (flexopt.sim.scenegen), "
+                                       f"a {np.degrees(turn):.0f} degree hook")
+    raise ConfigError(f"hook scene {seed}: no layout found for robot {spec.name} that its reach and "
+                      f"bending allow and that keeps the tip path clear")
+
+
 def _ending(path: list[Segment], retract: float | None) -> tuple[Segment, ...]:
     """The checked tip path, then the automatic retraction at ``retract`` m/s (None: none; its
     path is the learned one, known only during the run, so the check above cannot see it)."""
@@ -147,4 +219,4 @@ def _point(p: np.ndarray) -> tuple[float, float, float]:
 
 
 #: The scene families of ``flexopt montecarlo --family``.
-FAMILIES = {"corner": random_scene, "corridor": corridor_scene}
+FAMILIES = {"corner": random_scene, "corridor": corridor_scene, "hook": hook_scene}
