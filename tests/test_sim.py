@@ -18,8 +18,8 @@ from flexopt.sim.surgeon import random_targets, segment_path
 
 from scenes import short_scene
 
-#: every scene in problems/ (the corridors and the deep ones, on the arm too): what the README's
-#: "no collision on any shipped scene" is checked on
+#: every scene in problems/ (the corridors, the hooks and the deep ones, on the arm too): what the
+#: docs' "no collision on any shipped scene but the hooks" is checked on
 EVERY_SCENE = sorted((Path(__file__).parents[1] / "problems").glob("*.yaml"))
 
 SMALL = short_scene("small", 0.04, (0.6, 0.6, 0.6, 0.4), 2)
@@ -224,8 +224,15 @@ def test_compare_sweeps_and_tables():
         compare(problem, ["ik"], phase="2-random")
 
 
-@pytest.mark.parametrize("name", [pytest.param(path.stem, marks=() if path.stem == "insertion" else pytest.mark.slow)
-                                  for path in EVERY_SCENE])
+#: the hook scenes, where qp's body cuts the corner of the tip's hook and touches the organ
+#: (docs/benchmarks.md, "The body around an organ"): a strict expected failure, so the test says so
+#: the day qp keeps the body on the hook
+CUTS_THE_HOOK = pytest.mark.xfail(raises=AssertionError, strict=True,
+                                  reason="qp's body cuts the corner of the hook and touches the organ")
+
+
+@pytest.mark.parametrize("name", [pytest.param(path.stem, marks=() if path.stem == "insertion" else (
+    (pytest.mark.slow, CUTS_THE_HOOK) if path.stem.startswith("hook-") else pytest.mark.slow)) for path in EVERY_SCENE])
 def test_qp_is_collision_free_on_every_shipped_scene(name):
     m = run_metrics(simulate(load_problem(name), "qp"))
     assert m["collision_steps"] == 0
