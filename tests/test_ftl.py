@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from flexopt.cli.summary import summary
 from flexopt.sim import simulate
 from flexopt.sim.ftl import ftl_deviation
 from flexopt.sim.metrics import write_run
@@ -55,6 +56,8 @@ def test_a_run_records_the_deviation_the_definition_gives(tmp_path):
     np.testing.assert_array_equal(np.load(tmp_path / "trajectory.npz")["ftl_deviation"], dev)
     saved = json.loads((tmp_path / "metrics.json").read_text())["ftl_deviation"]
     assert saved == metrics["ftl_deviation"] == {"median": float(np.median(dev)), "max": float(dev.max())}
+    line = next(x for x in summary(metrics).splitlines() if "ftl deviation" in x)
+    assert f"median {1e3 * np.median(dev):.1f} mm, max {1e3 * dev.max():.1f} mm" in line
 
 
 def body_along(path: np.ndarray, s_path: np.ndarray, s_body: np.ndarray) -> np.ndarray:
