@@ -6,15 +6,17 @@ little in, explores, then sideways and deep, with an organ on the inside of the 
 its outside, so that a body cutting the corner meets the inner one. The corridor is kept wide
 enough for the tip: every point of the surgeon's path stays at least one body radius plus a
 random margin from every organ, and no organ comes near the trocar; the whole tip path, the random
-motions included, keeps at least PATH_MARGIN body radii of clearance (sampled densely). With
-``retract`` (a speed, m/s) a scene of either family ends with the automatic retraction.
+motions included, keeps at least PATH_MARGIN body radii of clearance (sampled densely). The
+corridor family (:func:`corridor_scene`) narrows that corridor; the hook family
+(:func:`hook_scene`) turns the corner into a hook around an organ, within the robot's reach. With
+``retract`` (a speed, m/s) a scene of any family ends with the automatic retraction.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ..errors import ConfigError
-from ..robot import RobotSpec
+from ..robot import Robot, RobotSpec
 from .geometry import ClearanceModel, Obstacle
 from .scene import Problem, Segment
 from .surgeon import tip_trace
@@ -143,6 +145,9 @@ HOOK_TURN = (0.5 * np.pi, np.pi)
 #: The fraction of a reach a hook scene may use: of the soft body at full elongation for the
 #: hook's arc, of the farthest insertion plus that for the whole path.
 HOOK_REACH = 0.9
+#: The surgeon's mean speed along the hook, m/s (the segment's duration is its length over this,
+#: rounded up to whole seconds): about the speed of the shipped scenes' deep moves.
+HOOK_SPEED = 0.015
 
 
 def hook_scene(spec: RobotSpec, seed: int, dt: float = 0.01, retract: float | None = None) -> Problem:
@@ -153,9 +158,10 @@ def hook_scene(spec: RobotSpec, seed: int, dt: float = 0.01, retract: float | No
     In the plane of the axis and a random direction u about it, the organ (an ellipsoid, semi-
     axes a_u, a_z in that plane 0.5 to 1.25 r, r the body radius, and 1.5 to 3 r across it) lies
     at lateral distance R = max(a_u, a_z) + r + m, m 6 to 12 mm (HOOK_MARGINS); its top 0.25 to
-    0.45 of the nominal body length M L0 (1 + e) below the trocar, and at least 3 r. The tip goes to 0.4 to 0.7 of the organ's top depth, explores, then
-    straight in beside the organ to the depth of its centre, and along the circle of radius R about
-    the centre by the hook's turn. A body that cuts the hook's corner meets the organ, as the tip
+    0.45 of the nominal body length M L0 (1 + e) below the trocar, and at least 3 r. The tip goes
+    to 0.4 to 0.7 of the organ's top depth, explores, then straight in beside the organ to the
+    depth of its centre, and along the circle of radius R about the centre by the hook's turn
+    (HOOK_SPEED). A body that cuts the hook's corner meets the organ, as the tip
     never did.
 
     Checked before a layout is kept, else another is drawn: the hook's arc (R times the turn)
@@ -166,8 +172,6 @@ def hook_scene(spec: RobotSpec, seed: int, dt: float = 0.01, retract: float | No
     the tip path keeps m less 1 mm from the organ (sampled densely) and the organ keeps 3 r from
     the trocar, where the body starts. With ``retract`` (m/s) the path ends with the automatic
     retraction at that speed."""
-    from ..robot import Robot
-
     rng = np.random.default_rng(seed)
     r, rest = spec.radius, spec.rest_length
     longest = spec.modules * rest * (1 + spec.max_elongation)
@@ -196,7 +200,7 @@ def hook_scene(spec: RobotSpec, seed: int, dt: float = 0.01, retract: float | No
         path = [Segment("to", 2.0, target=(0.0, 0.0, float(rng.uniform(0.4, 0.7) * top))),
                 Segment("explore", 4.0, amplitude=float(0.25 * r), cycles=2.0),
                 Segment("to", 3.0, target=(0.0, 0.0, float(centre_z))),
-                Segment("to", float(np.ceil(radius * turn / 0.015)), target=arc[-1], via=tuple(arc[1:-1]))]
+                Segment("to", float(np.ceil(radius * turn / HOOK_SPEED)), target=arc[-1], via=tuple(arc[1:-1]))]
         clearance = ClearanceModel((organ,), r)
         if _path_is_clear(path, clearance, margin - 0.001, source=f"hook {seed}") and not organ.contains(
                 np.zeros(3), margin=3 * r):
