@@ -3,8 +3,7 @@ Carlo (flexopt.sim.scenegen.hook_scene), as one table: collision steps, min clea
 median and largest follow-the-leader deviation (flexopt.sim.ftl) per scene and controller.
 
     python benchmarks/hook.py --write-scenes      # problems/hook-2.yaml, problems/hook-3.yaml
-    flexopt montecarlo --family hook --robots stiff-flop-2,stiff-flop-3 --trials 50 \\
-        --controllers qp,pinv --jobs 2 --out benchmarks/hook-50
+    flexopt montecarlo --family hook --trials 50 --controllers qp,pinv --jobs 2 --out benchmarks/hook-50
     python benchmarks/hook.py [--montecarlo benchmarks/hook-50/montecarlo.json] [--jobs 2] [--out benchmarks/hook.json]
 
 The shipped scenes are members of the family (SCENES: robot and seed), their numbers rounded to
