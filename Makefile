@@ -21,8 +21,8 @@ run: $(VENV)/.installed
 chromium:
 	@{ command -v chromium && command -v chromedriver; } >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; }
 
-# the suite without the tests marked slow, on every core: 74-86 s on the 2-core development machine in a
-# fresh clone with empty compile caches; the slow tests (`.venv/bin/pytest -m slow`) take about 6.5 min more
+# the suite without the tests marked slow, on every core: about 110 s on the 2-core development machine in
+# a fresh clone; the slow tests (`.venv/bin/pytest -m slow`) take about 5 min more
 test: $(VENV)/.installed
 	$(VENV)/bin/pytest -m "not slow"
 
