@@ -141,6 +141,27 @@ def test_a_model_without_actuation_writes_no_pressures(tmp_path):
     assert "actuation_error" in saved
 
 
+def test_a_straight_tendon_module_may_bend_toward_every_direction_under_the_tension_rows():
+    """The slackest tendon is at 0 by construction (the least tensions): rows on T >= 0 would be
+    the linearisation of a minimum where it switches, and at a straight module, whose tendons are
+    all at 0, they let it bend toward a 60-degree cone of directions only (on tendon-3 the hard
+    level then had no answer with the trocar, and the body touched an organ with the trocar
+    relaxed). The rows are the upper ones alone: every small bend of a straight module keeps them."""
+    from flexopt.control.limits.pressure import PressureLimit
+    from flexopt.robot import load_robot
+
+    robot = load_robot("tendon-3")
+    q = robot.initial_configuration()
+    limit = PressureLimit()
+    step = type("Step", (), {"q": q, "robot": robot})()
+    G, h = limit.qp_rows(step)
+    assert G.shape[0] == robot.n_modules * robot.actuation.chambers  # T <= T_max alone
+    for angle in np.linspace(0.0, 2 * np.pi, 12, endpoint=False):
+        dq = np.zeros(robot.n_dof)
+        dq[robot.layout.bending[1]] = 0.02 * np.array([np.cos(angle), np.sin(angle)])
+        assert np.all(G @ dq <= h + 1e-12), angle
+
+
 def test_the_controller_never_commands_a_pressure_past_its_range_against_gravity():
     # a soft body (E = 40 kPa in the controller's model) whose weight needs over 1 rad of rest
     # bending straight: the tip pushed sideways as far as it goes needs more than the chambers give

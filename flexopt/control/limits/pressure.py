@@ -1,5 +1,6 @@
 """The actuators' force range, hard: every chamber pressure in [0, p_max] (every tendon tension in
-[0, T_max]) at the command, with the gravity feedforward of :mod:`flexopt.robot.pressure`.
+[0, T_max], its lower end held by the tension model itself) at the command, with the gravity
+feedforward of :mod:`flexopt.robot.pressure`.
 
 g = L0 [MARGIN - f / f_max, f / f_max - 1 + MARGIN] <= 0 for the forces f (M n,) of q: rows in m
 (the force's fraction of its range times L0, as the other limits' rows are lengths), one pair per
@@ -55,11 +56,18 @@ class PressureLimit(Limit):
 
     def constraint(self, robot, q):
         """L0 [MARGIN - f / f_max, f / f_max - 1 + MARGIN] (m) of the forces f of q (CasADi; none
-        without actuation)."""
+        without actuation). A tendon model's rows are the upper ones alone: its tensions are the
+        least that make the moment (:func:`flexopt.robot.pressure.actuator_forces`), the slackest
+        tendon at 0, so T >= 0 holds at every q by construction, and a row on it would be the
+        linearisation of that minimum where it switches: at a straight module, whose tendons are
+        all at 0, such rows let it bend toward a 60-degree cone of directions only."""
         if robot.actuation is None:
             return ca.SX.zeros(0)
         fraction = ca.vec(forces_expr(robot, q, self.gravity).T) / robot.actuation.max_force
-        return robot.rest_length * ca.vertcat(MARGIN - fraction, fraction - 1 + MARGIN)
+        upper = fraction - 1 + MARGIN
+        if robot.actuation.type == "tendon":
+            return robot.rest_length * upper
+        return robot.rest_length * ca.vertcat(MARGIN - fraction, upper)
 
     def __repr__(self) -> str:
         return f"PressureLimit(gravity={self.gravity})"
