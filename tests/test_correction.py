@@ -5,33 +5,28 @@ at round-off is not reported relaxed; a limit that cannot be held says so in the
 command stays finite and within its bounds; a forbidden zone is held the same way."""
 from __future__ import annotations
 
-import casadi as ca
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
 import flexopt
 from flexopt.control.limits.points import ForbiddenLimit
-from flexopt.robot import pcc
 
 from test_controllers import DT, make_robot
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from curved import Ball  # noqa: E402
 
 #: How far past a hard limit a configuration after an optimal step may be, m.
 HELD = 1e-9
 
 
-class CasadiBall(flexopt.Limit):
-    """The body point at index ``sigma`` out of the ball (``center``, ``radius``; m):
-    g = radius - |P(q) - center|, in CasADi (AD Jacobian)."""
-
-    name = "ball"
-
-    def __init__(self, center, radius: float, sigma: float):
-        self.center, self.radius, self.sigma = np.asarray(center, float), radius, sigma
-
-    def constraint(self, robot, q):
-        d = pcc.build_points_function(robot.layout, (self.sigma,))(q) - ca.DM(self.center)
-        return self.radius - ca.sqrt(ca.dot(d, d))
+#: The ball of benchmarks/curved.py (g = radius - |P(q) - center|, in CasADi: AD Jacobian), the
+#: limit the benchmark times, so that the test holds what the benchmark measures.
+CasadiBall = Ball
 
 
 class NumpyBall(CasadiBall):
@@ -47,11 +42,6 @@ class NumpyBallWithJacobian(NumpyBall):
     def jacobian(self, robot, q):
         d = robot.point(q, self.sigma) - self.center
         return -(d / np.linalg.norm(d)) @ robot.point_jacobian(q, self.sigma)
-
-
-def outside(robot, ball, q) -> float:
-    """The ball's g at q, m (> 0: the point is inside)."""
-    return ball.radius - float(np.linalg.norm(robot.point(q, ball.sigma) - ball.center))
 
 
 def start(robot) -> np.ndarray:
@@ -104,7 +94,7 @@ def test_a_ball_pushed_toward_for_hundreds_of_steps_is_held_to_1e_9_after_every_
     ctrl.reset(q0)
     touching = []
     worst, statuses, results = pushed(robot, q0, ctrl, 300,
-                                      lambda q: touching.append(outside(robot, ball, q)) or touching[-1])
+                                      lambda q: touching.append(ball.outside(robot, q)) or touching[-1])
     assert worst <= HELD  # first order alone: 1e-5 m past the ball
     assert statuses.get("optimal", 0) >= 0.9 * 300, statuses
     assert sum(g > -1e-6 for g in touching) >= 10  # the ball was pushed against, not missed
@@ -211,6 +201,6 @@ def test_any_ball_in_the_way_is_held_after_every_optimal_step(dx, dy, radius, si
     ball = ball_in_the_way(robot, q0, CasadiBall, sigma, radius, (dx, dy, 0.0))
     ctrl = flexopt.make_controller("qp", robot, limits=[ball])
     ctrl.reset(q0)
-    worst, _, results = pushed(robot, q0, ctrl, 150, lambda q: outside(robot, ball, q))
+    worst, _, results = pushed(robot, q0, ctrl, 150, lambda q: ball.outside(robot, q))
     assert worst <= HELD
     assert all(np.isfinite(r.dq).all() for r in results)
